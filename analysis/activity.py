@@ -16,9 +16,9 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from analysis.figure import check_output, new_figure, save_figure, styled
-from common.network import Genome
-from worker.trace import Trace
+from ens3.analysis.figure import check_output, new_figure, save_figure, styled
+from ens3.common.network import Genome
+from ens3.worker.trace import Trace
 
 LEFT, RIGHT = "#1f77b4", "#d62728"
 _MOTOR = ("left motor", "right motor")

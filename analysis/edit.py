@@ -17,8 +17,8 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from common.errors import Ens3Error
-from common.network import Genome, Synapse, parse_genome
+from ens3.common.errors import Ens3Error
+from ens3.common.network import Genome, Synapse, parse_genome
 
 _EDGE = re.compile(r"\s*(\d+)\s*->\s*(\d+)\s*")
 _WEIGHTED = re.compile(r"(?P<edge>[^=]+)=(?P<w>.+)")

@@ -15,7 +15,7 @@ from matplotlib import rc_context
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from common.errors import Ens3Error
+from ens3.common.errors import Ens3Error
 
 FORMATS = (".png", ".svg", ".pdf")
 DPI = 150

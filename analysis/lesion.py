@@ -17,14 +17,14 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from multiprocessing import get_context
 
-from analysis.edit import Edge, delete_synapse, find_synapse, scale_weight
-from common.network import Genome
-from common.robot import RobotConfig
-from common.seeding import cli_episode_seed
-from common.task import TaskConfig
-from common.world import World
-from worker.evaluate import check_fits, evaluate_episode
-from worker.fitness import total_fitness
+from ens3.analysis.edit import Edge, delete_synapse, find_synapse, scale_weight
+from ens3.common.network import Genome
+from ens3.common.robot import RobotConfig
+from ens3.common.seeding import cli_episode_seed
+from ens3.common.task import TaskConfig
+from ens3.common.world import World
+from ens3.worker.evaluate import check_fits, evaluate_episode
+from ens3.worker.fitness import total_fitness
 
 SELF_SCALES = (0.0, 0.5, 1.5)
 

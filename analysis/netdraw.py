@@ -23,8 +23,8 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, FancyArrowPatch, Patch, Rectangle
 from matplotlib.path import Path as MplPath
 
-from analysis.figure import new_figure, styled
-from common.network import Genome, Synapse
+from ens3.analysis.figure import new_figure, styled
+from ens3.common.network import Genome, Synapse
 
 EXCITATORY, INHIBITORY = "#c0392b", "#1f5fa8"
 FROZEN = "#d5d5d5"

@@ -15,15 +15,15 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from analysis.figure import new_figure, styled
-from common.network import Genome
-from common.robot import RobotConfig
-from common.seeding import cli_episode_seed
-from common.task import TaskConfig
-from common.world import World
-from worker.evaluate import evaluate_episode
-from worker.sim.draw import draw_paths, draw_world
-from worker.trace import Trace
+from ens3.analysis.figure import new_figure, styled
+from ens3.common.network import Genome
+from ens3.common.robot import RobotConfig
+from ens3.common.seeding import cli_episode_seed
+from ens3.common.task import TaskConfig
+from ens3.common.world import World
+from ens3.worker.evaluate import evaluate_episode
+from ens3.worker.sim.draw import draw_paths, draw_world
+from ens3.worker.trace import Trace
 
 COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b",
            "#e377c2", "#7f7f7f", "#bcbd22")

@@ -18,8 +18,8 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from analysis.figure import new_figure, styled
-from common.errors import Ens3Error
+from ens3.analysis.figure import new_figure, styled
+from ens3.common.errors import Ens3Error
 
 BEST, MEAN = "#c0392b", "#555555"
 STAGE, CHANGE = "#2c7a3f", "#8e44ad"

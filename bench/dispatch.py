@@ -24,11 +24,11 @@ from concurrent.futures import ProcessPoolExecutor
 from contextlib import closing
 from pathlib import Path
 
-from common.messages import LeasedJob, Result
-from common.network import Genome
-from coordinator.dispatcher import ZenohDispatcher
-from coordinator.records import EvaluationResult, NewIndividual, NewJob, NewMember
-from coordinator.store import Store
+from ens3.common.messages import LeasedJob, Result
+from ens3.common.network import Genome
+from ens3.coordinator.dispatcher import ZenohDispatcher
+from ens3.coordinator.records import EvaluationResult, NewIndividual, NewJob, NewMember
+from ens3.coordinator.store import Store
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -61,9 +61,9 @@ def store_only(n_jobs: int, batch: int) -> float:
 
 
 def end_to_end(n_jobs: int, workers: int, batch: int) -> float:
-    from cli.service import _free_port, stop_workers
-    from common.zenoh_config import make_config, open_session
-    from worker.service import WorkerSettings, worker_main
+    from ens3.cli.service import _free_port, stop_workers
+    from ens3.common.zenoh_config import make_config, open_session
+    from ens3.worker.service import WorkerSettings, worker_main
 
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     with tempfile.TemporaryDirectory() as d, Store.open(Path(d) / "b.sqlite") as store:
@@ -93,7 +93,7 @@ def scaling() -> tuple[float, float]:
     for n in (1, 2):
         with tempfile.TemporaryDirectory() as d:
             db = Path(d) / "s.sqlite"
-            subprocess.run([sys.executable, "-m", "cli", "run", str(exp), "--workers", str(n),
+            subprocess.run([sys.executable, "-m", "ens3", "run", str(exp), "--workers", str(n),
                             "--db", str(db), "--generations", "6"], check=True, capture_output=True, cwd=ROOT)
             with closing(sqlite3.connect(db)) as con:
                 rows = con.execute("SELECT timings FROM generations WHERE generation BETWEEN 1 "
@@ -104,10 +104,10 @@ def scaling() -> tuple[float, float]:
 
 def _episodes(k: int) -> float:
     """Steps/s of 8 simulator episodes in this process: the bare work of a worker."""
-    from common.robot import RobotConfig
-    from common.task import TaskConfig
-    from common.world import load_world
-    from worker.evaluate import evaluate_episode
+    from ens3.common.robot import RobotConfig
+    from ens3.common.task import TaskConfig
+    from ens3.common.world import load_world
+    from ens3.worker.evaluate import evaluate_episode
 
     genome = Genome.model_validate_json((ROOT / "experiments" / "braitenberg.json").read_text())
     world, robot, task = load_world("challenging"), RobotConfig(), TaskConfig()

@@ -23,13 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
-from common.network import Genome, load_genome
-from common.robot import RobotConfig
-from common.seeding import cli_episode_seed
-from common.task import TaskConfig
-from common.world import load_world
-from coordinator.store import Store
-from worker.evaluate import evaluate_episode
+from ens3.common.network import Genome, load_genome
+from ens3.common.robot import RobotConfig
+from ens3.common.seeding import cli_episode_seed
+from ens3.common.task import TaskConfig
+from ens3.common.world import load_world
+from ens3.coordinator.store import Store
+from ens3.worker.evaluate import evaluate_episode
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENT = ROOT / "experiments" / "obstacle_avoidance.toml"
@@ -40,7 +40,7 @@ GOOD_FITNESS = 1500.0
 
 def run(experiment: Path, seed: int, generations: int, out: Path) -> Path:
     db = out / f"seed{seed}.sqlite"
-    subprocess.run([sys.executable, "-m", "cli", "run", str(experiment), "--inline", "--seed",
+    subprocess.run([sys.executable, "-m", "ens3", "run", str(experiment), "--inline", "--seed",
                     str(seed), "--generations", str(generations), "--db", str(db)],
                    check=True, capture_output=True, cwd=ROOT)
     return db

@@ -34,9 +34,9 @@ from typing import Any
 import numpy as np
 from sqlalchemy.orm import Session
 
-from coordinator import lineage
-from coordinator.database import upgrade_db
-from coordinator.store import Store
+from ens3.coordinator import lineage
+from ens3.coordinator.database import upgrade_db
+from ens3.coordinator.store import Store
 
 RUN_ID = 1
 BATCH_GENERATIONS = 200

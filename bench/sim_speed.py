@@ -23,17 +23,17 @@ import time
 
 import numpy as np
 
-from common.network import Network, load_genome
-from common.robot import RobotConfig
-from common.seeding import cli_episode_seed
-from common.task import TaskConfig
-from common.world import World, load_world
-from worker.episode import run_episode
-from worker.evaluate import evaluate_episode
-from worker.sim.khepera import SimBody
-from worker.sim.physics import SENSE_FILTER, add_robot, build_space
-from worker.sim.queries import Queries, RayCaster
-from worker.sim.sensors import SensorLayout
+from ens3.common.network import Network, load_genome
+from ens3.common.robot import RobotConfig
+from ens3.common.seeding import cli_episode_seed
+from ens3.common.task import TaskConfig
+from ens3.common.world import World, load_world
+from ens3.worker.episode import run_episode
+from ens3.worker.evaluate import evaluate_episode
+from ens3.worker.sim.khepera import SimBody
+from ens3.worker.sim.physics import SENSE_FILTER, add_robot, build_space
+from ens3.worker.sim.queries import Queries, RayCaster
+from ens3.worker.sim.sensors import SensorLayout
 
 ROBOT = RobotConfig()
 NET = "experiments/braitenberg.json"

@@ -1,5 +1,5 @@
-"""``python -m cli``: the ens3 command."""
+"""``python -m ens3.cli``: the ens3 command."""
 
-from cli.main import main
+from ens3.cli.main import main
 
 main()

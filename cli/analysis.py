@@ -13,13 +13,13 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from cli.main import app
-from common.errors import Ens3Error
+from ens3.cli.main import app
+from ens3.common.errors import Ens3Error
 
 if TYPE_CHECKING:
-    from common.network import Genome
-    from common.task import TaskKind
-    from coordinator.store import Store
+    from ens3.common.network import Genome
+    from ens3.common.task import TaskKind
+    from ens3.coordinator.store import Store
 
 plot_app = typer.Typer(help="Pictures: a run's course, a network, robot paths.",
                        no_args_is_help=True)
@@ -40,13 +40,13 @@ Steps = Annotated[int | None, typer.Option("--steps", "-t", min=1, help="steps p
 
 
 def _store(db: Path) -> Store:
-    from coordinator.store import Store
+    from ens3.coordinator.store import Store
 
     return Store.open(db, readonly=True)
 
 
 def _network(arg: str) -> Genome:
-    from cli.netref import resolve_network
+    from ens3.cli.netref import resolve_network
 
     return resolve_network(arg)
 
@@ -61,8 +61,8 @@ def _echo(text: str) -> None:
 @app.command()
 def runs(db: Db, json_: Json = False) -> None:
     """The runs in a DB: seed, status, generations completed, best fitness."""
-    from analysis.tables import table, to_json
-    from coordinator.lineage import run_summaries
+    from ens3.analysis.tables import table, to_json
+    from ens3.coordinator.lineage import run_summaries
 
     with _store(db) as store:
         found = run_summaries(store)
@@ -87,8 +87,8 @@ def best(
     top: Annotated[int, typer.Option("--top", "-n", min=1)] = 5, json_: Json = False,
 ) -> None:
     """The fittest individuals of a generation, with their network size."""
-    from analysis.tables import table, to_json
-    from coordinator.lineage import best_of_generation, completed_generation, pick_run
+    from ens3.analysis.tables import table, to_json
+    from ens3.coordinator.lineage import best_of_generation, completed_generation, pick_run
 
     with _store(db) as store:
         info = pick_run(store, run)
@@ -118,8 +118,8 @@ def lineage(
 
     Each step shows its mutations and its fitness in the generations it lived (best, last).
     """
-    from analysis.tables import to_json
-    from coordinator import lineage as lin
+    from ens3.analysis.tables import to_json
+    from ens3.coordinator import lineage as lin
 
     with _store(db) as store:
         run_id, me = lin.find_individual(store, individual)
@@ -132,7 +132,7 @@ def lineage(
 
 
 def _lineage_text(run_id: int, number: int, steps: list[Any], forward: bool) -> str:
-    from analysis.tables import table
+    from ens3.analysis.tables import table
 
     what = (f"{number} and its {len(steps) - 1} descendants" if forward else
             f"ancestry of {number}: {len(steps)} individuals, back to individual "
@@ -172,8 +172,8 @@ def export(
     output: Annotated[Path, typer.Option("--output", "-o", help="network file to write")],
 ) -> None:
     """Write an individual's network as an ens3.network/1 file."""
-    from common.network import parse_genome
-    from coordinator.lineage import find_individual
+    from ens3.common.network import parse_genome
+    from ens3.coordinator.lineage import find_individual
 
     with _store(db) as store:
         run_id, me = find_individual(store, individual)
@@ -183,7 +183,7 @@ def export(
 
 
 def _save(genome: Genome, output: Path) -> None:
-    from common.network import save_genome
+    from ens3.common.network import save_genome
 
     if not output.parent.is_dir():
         raise Ens3Error(f"{output}: directory {output.parent} does not exist")
@@ -208,7 +208,7 @@ def edit(
         "--remove-neuron", help="N: remove a hidden neuron and its synapses")] = None,
 ) -> None:
     """Change a network by hand (each flag repeatable): remove neurons, delete, set, add."""
-    from analysis.edit import apply_edits, parse_edits
+    from ens3.analysis.edit import apply_edits, parse_edits
 
     edits = parse_edits(set_ or (), delete or (), add or (), remove_neuron or ())
     genome = _network(network)
@@ -231,9 +231,9 @@ def lesion(
 
     Every variant runs on the same episode seeds as the intact network; largest effect first.
     """
-    from analysis.edit import parse_edge
-    from analysis.lesion import Setting, episode_seeds, study
-    from analysis.tables import table, to_json
+    from ens3.analysis.edit import parse_edge
+    from ens3.analysis.lesion import Setting, episode_seeds, study
+    from ens3.analysis.tables import table, to_json
 
     only = [parse_edge(s, "--synapse") for s in synapse or ()]
     genome = _network(network)
@@ -257,19 +257,19 @@ def _percent(delta: float, base: float) -> str:
 
 
 def _world(name: str) -> Any:
-    from common.world import load_world
+    from ens3.common.world import load_world
 
     return load_world(name)
 
 
 def _robot() -> Any:
-    from common.robot import RobotConfig
+    from ens3.common.robot import RobotConfig
 
     return RobotConfig()
 
 
 def _task(kind: str | None, genome: Genome, steps: int | None) -> Any:
-    from common.task import TaskConfig
+    from ens3.common.task import TaskConfig
 
     if kind is None:  # as ens3 evaluate does
         kind = {8: "obstacle", 16: "phototaxis"}.get(genome.inputs)
@@ -291,9 +291,9 @@ def plot_run(db: Db, output: Out, run: RunOpt = None) -> None:
 
     Best and mean fitness, synapses and hidden neurons; stage and parameter changes marked.
     """
-    from analysis.figure import check_output, save_figure
-    from analysis.runplot import run_figure
-    from coordinator.lineage import history, pick_run
+    from ens3.analysis.figure import check_output, save_figure
+    from ens3.analysis.runplot import run_figure
+    from ens3.coordinator.lineage import history, pick_run
 
     check_output(output)
     with _store(db) as store:
@@ -311,8 +311,8 @@ def plot_net(
     title: Annotated[str | None, typer.Option(help="default: the network argument")] = None,
 ) -> None:
     """The network as in the paper's figs. 5 and 6."""
-    from analysis.figure import check_output, save_figure
-    from analysis.netdraw import network_figure
+    from ens3.analysis.figure import check_output, save_figure
+    from ens3.analysis.netdraw import network_figure
 
     check_output(output)
     genome = _network(network)
@@ -328,8 +328,8 @@ def plot_paths(
     task: Task = None, steps: Steps = None,
 ) -> None:
     """Several episodes' paths of one network in one arena (paper fig. 7)."""
-    from analysis.figure import check_output, save_figure
-    from analysis.paths import paths_figure, run_traces
+    from ens3.analysis.figure import check_output, save_figure
+    from ens3.analysis.paths import paths_figure, run_traces
 
     check_output(output)
     genome = _network(network)

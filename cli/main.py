@@ -9,7 +9,7 @@ import sys
 
 import typer
 
-from common.errors import Ens3Error
+from ens3.common.errors import Ens3Error
 
 app = typer.Typer(
     name="ens3",
@@ -26,7 +26,7 @@ def _register() -> None:
     import importlib
 
     for name in ("service", "sim", "analysis", "transfer", "robot"):
-        importlib.import_module(f"cli.{name}")
+        importlib.import_module(f"ens3.cli.{name}")
 
 
 def main() -> None:

@@ -12,13 +12,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from common.errors import Ens3Error
-from common.network import Genome, load_genome
+from ens3.common.errors import Ens3Error
+from ens3.common.network import Genome, load_genome
 
 
 def resolve_network(arg: str) -> Genome:
     """The genome a command-line network argument names."""
-    from coordinator.lineage import is_database, network_from_db, split_db_ref
+    from ens3.coordinator.lineage import is_database, network_from_db, split_db_ref
 
     ref = split_db_ref(arg)
     if ref is not None and ref[0].exists():

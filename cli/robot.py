@@ -13,8 +13,8 @@ from typing import Annotated
 
 import typer
 
-from cli.main import app
-from common.errors import Ens3Error
+from ens3.cli.main import app
+from ens3.common.errors import Ens3Error
 
 PortOption = Annotated[
     str, typer.Option("--port", help="serial device or URL: /dev/ttyUSB0, socket://host:port")
@@ -33,7 +33,7 @@ def robot_emulator(
     host: Annotated[str, typer.Option(help="address to listen on with --tcp")] = "127.0.0.1",
 ) -> None:
     """Run a virtual Khepera; print its device path (or socket:// URL), serve until Ctrl-C."""
-    from worker.robot.emulator import run_emulator
+    from ens3.worker.robot.emulator import run_emulator
 
     if speedup <= 0:
         raise Ens3Error(f"--speedup must be > 0, got {speedup}")
@@ -53,7 +53,7 @@ def robot_check(
     timeout: Annotated[float, typer.Option(help="seconds to wait for a reply")] = 0.5,
 ) -> None:
     """Ask the robot for its version, speeds and sensor readings; stop its motors."""
-    from worker.robot.protocol import KheperaLink, SerialSettings
+    from ens3.worker.robot.protocol import KheperaLink, SerialSettings
 
     settings = SerialSettings.build(port=port, baudrate=baud, timeout=timeout)
     with KheperaLink.from_settings(settings) as link:
@@ -83,11 +83,11 @@ def robot_episode(
     """
     import json
 
-    from common.network import load_genome
-    from common.robot import RobotConfig
-    from common.task import TaskConfig
-    from worker.robot.episode import run_robot_episode
-    from worker.robot.protocol import KheperaLink, SerialSettings
+    from ens3.common.network import load_genome
+    from ens3.common.robot import RobotConfig
+    from ens3.common.task import TaskConfig
+    from ens3.worker.robot.episode import run_robot_episode
+    from ens3.worker.robot.protocol import KheperaLink, SerialSettings
 
     if task not in ("obstacle", "phototaxis") or dt <= 0 or not 0 <= clamp <= 127:
         raise Ens3Error(f"bad option: --task {task} --dt {dt} --clamp {clamp}")
@@ -131,8 +131,8 @@ def robot_worker(
     Ctrl-C or SIGTERM stops the worker (exit 0; a job it was running goes back to the queue);
     a lost link fails the job at hand and ends the worker with exit code 1.
     """
-    from worker.robot.protocol import SerialSettings
-    from worker.robot.service import BETWEEN, open_robot, serve
+    from ens3.worker.robot.protocol import SerialSettings
+    from ens3.worker.robot.service import BETWEEN, open_robot, serve
 
     chosen = between or ("prompt" if sys.stdin.isatty() else "reposition")
     if chosen not in BETWEEN:

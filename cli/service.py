@@ -18,10 +18,10 @@ from typing import Annotated, Any
 
 import typer
 
-from cli.main import app
-from common import keys
-from common.errors import Ens3Error
-from common.messages import ControlReply, ControlRequest, decode, encode
+from ens3.cli.main import app
+from ens3.common import keys
+from ens3.common.errors import Ens3Error
+from ens3.common.messages import ControlReply, ControlRequest, decode, encode
 
 db_app = typer.Typer(help="The lineage database.", no_args_is_help=True)
 app.add_typer(db_app, name="db")
@@ -42,7 +42,7 @@ def run(
     resume: Annotated[Path | None, typer.Option(help="go on with the unfinished run in this DB")] = None,
 ) -> None:
     """Run an experiment: the coordinator on loopback plus local workers, the DB under runs/."""
-    from coordinator.service import create_run, prepare
+    from ens3.coordinator.service import create_run, prepare
 
     if resume is not None:
         _refuse_new_run_options(experiment, seed, generations)
@@ -68,7 +68,7 @@ def _default_db(name: str) -> Path:
 
 
 def _open_store(path: Path, readonly: bool = False) -> Any:
-    from coordinator.store import Store
+    from ens3.coordinator.store import Store
 
     return Store.open(path, readonly=readonly)
 
@@ -89,9 +89,9 @@ def _interruptible(store: Any, run_id: int) -> Iterator[None]:
 
 
 def _run_inline(store: Any, run_id: int) -> None:
-    from coordinator.evolution import Evolution, LiveParams
-    from coordinator.inline import InlineDispatcher
-    from coordinator.service import Prepared
+    from ens3.coordinator.evolution import Evolution, LiveParams
+    from ens3.coordinator.inline import InlineDispatcher
+    from ens3.coordinator.service import Prepared
 
     prepared = Prepared.from_record(store.run(run_id).experiment)
     params = lambda: LiveParams.from_dict(store.run(run_id).params)  # noqa: E731
@@ -115,8 +115,8 @@ def _run_embedded(store: Any, run_id: int, workers: int, port: int) -> None:
 
 def _coordinate(store: Any, run_id: int, listen: list[str], zenoh_config: Path | None,
                 connect: list[str] | None = None, linger: float = 0.0) -> None:
-    from common.zenoh_config import make_config, open_session
-    from coordinator.service import Coordinator
+    from ens3.common.zenoh_config import make_config, open_session
+    from ens3.coordinator.service import Coordinator
 
     session = open_session(make_config(listen=listen, connect=connect, config_file=zenoh_config))
     try:
@@ -139,7 +139,7 @@ def _interrupt(*_: object) -> None:
 
 def _progress(store: Any, run_id: int) -> tuple[Any, Callable[[Any], None]]:
     """The live view, and the per-generation report that feeds it."""
-    from coordinator.progress import RunProgress
+    from ens3.coordinator.progress import RunProgress
 
     progress = RunProgress(int(store.run(run_id).params["generations"]))
 
@@ -184,7 +184,7 @@ def _free_port() -> int:
 def spawn_workers(endpoints: list[str], zenoh_config: Path | None, n: int,
                   batch: int = 8) -> list[multiprocessing.process.BaseProcess]:
     """N worker processes; spawned, not forked: each opens its own zenoh session."""
-    from worker.service import WorkerSettings, worker_main
+    from ens3.worker.service import WorkerSettings, worker_main
 
     ctx = multiprocessing.get_context("spawn")
     procs: list[multiprocessing.process.BaseProcess] = []
@@ -222,7 +222,7 @@ def coordinator(
                                           "robot transfer jobs for up to this many seconds")] = 0.0,
 ) -> None:
     """Run a coordinator alone; workers on any host join with `ens3 worker --connect`."""
-    from coordinator.service import create_run, prepare
+    from ens3.coordinator.service import create_run, prepare
 
     if resume is not None:
         _refuse_new_run_options(experiment, seed, generations)
@@ -268,7 +268,7 @@ def worker(
     batch: Annotated[int, typer.Option(min=1, max=1024, help="jobs per lease")] = 8,
 ) -> None:
     """Start N stateless sim workers serving whichever runs announce work."""
-    from common.zenoh_config import make_config
+    from ens3.common.zenoh_config import make_config
 
     make_config(connect=connect, config_file=zenoh_config)  # fail here, not in N children
     stopping = threading.Event()
@@ -285,7 +285,7 @@ def worker(
 
 def _query(connect: list[str], zenoh_config: Path | None, selector: str,
            payload: bytes | None = None, timeout: float = 3.0) -> list[bytes]:
-    from common.zenoh_config import make_config, open_session
+    from ens3.common.zenoh_config import make_config, open_session
 
     session = open_session(make_config(connect=connect, config_file=zenoh_config))
     try:
@@ -343,7 +343,7 @@ def set_params(
     zenoh_config: ZenohConfig = None,
 ) -> None:
     """Change variation, selection or stage parameters of a live run (from the next generation)."""
-    from coordinator.steering import parse_assignments
+    from ens3.coordinator.steering import parse_assignments
 
     changes = parse_assignments(assignments)
     payload = encode(ControlRequest(changes=changes))
@@ -362,7 +362,7 @@ def set_params(
 @db_app.command("upgrade")
 def db_upgrade(db: Annotated[Path, typer.Argument(help="SQLite file")]) -> None:
     """Bring a lineage DB's schema up to date (the coordinator also does this at start)."""
-    from coordinator.store import upgrade_db
+    from ens3.coordinator.store import upgrade_db
 
     if not db.is_file():
         raise Ens3Error(f"{db}: no such database")

@@ -13,16 +13,16 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from cli.main import app
-from common.errors import Ens3Error
-from common.network import Genome
-from common.robot import RobotConfig
-from common.seeding import cli_episode_seed
-from common.task import TaskConfig
-from common.world import World, builtin_worlds, load_world
+from ens3.cli.main import app
+from ens3.common.errors import Ens3Error
+from ens3.common.network import Genome
+from ens3.common.robot import RobotConfig
+from ens3.common.seeding import cli_episode_seed
+from ens3.common.task import TaskConfig
+from ens3.common.world import World, builtin_worlds, load_world
 
 if TYPE_CHECKING:
-    from worker.episode import EpisodeResult
+    from ens3.worker.episode import EpisodeResult
 
 world_app = typer.Typer(help="Look at one world.", no_args_is_help=True)
 app.add_typer(world_app, name="world")
@@ -59,7 +59,7 @@ def _start(text: str | None) -> tuple[float, float, float] | None:
 
 
 def _network(arg: str) -> Genome:
-    from cli.netref import resolve_network
+    from ens3.cli.netref import resolve_network
 
     return resolve_network(arg)
 
@@ -72,7 +72,7 @@ def evaluate(
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
     """Run a network in the simulator: fitness, steps survived and bumps per episode."""
-    from worker.evaluate import evaluate_episode
+    from ens3.worker.evaluate import evaluate_episode
 
     genome, w = _network(net), load_world(world)
     cfg, pose = _task(task, genome, steps), _start(start)
@@ -112,8 +112,8 @@ def replay(
     = None,
 ) -> None:
     """Draw one episode's left and right wheel paths in the world (dots: start, crosses: end)."""
-    from worker.evaluate import evaluate_episode
-    from worker.sim.draw import save_picture
+    from ens3.worker.evaluate import evaluate_episode
+    from ens3.worker.sim.draw import save_picture
 
     genome, w = _network(net), load_world(world)
     cfg, pose = _task(task, genome, steps), _start(start)
@@ -124,7 +124,7 @@ def replay(
     if trace is not None:
         result.trace.to_csv(trace)
     if activity is not None:  # analysis/activity.py draws it
-        from analysis.activity import save_activity
+        from ens3.analysis.activity import save_activity
 
         save_activity(result.trace, genome, activity, f"{net} in {w.name}, episode {episode}")
     ending = "bumped" if result.bumped else "survived"
@@ -160,7 +160,7 @@ def world_show(
     output: Annotated[Path, typer.Option("-o", "--output", help="PNG to write")],
 ) -> None:
     """Draw a world: walls, boxes, cylinders, lamps (with their 250 mm reach), start area."""
-    from worker.sim.draw import save_picture
+    from ens3.worker.sim.draw import save_picture
 
     w = load_world(world)
     save_picture(output, w)

@@ -11,11 +11,11 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from cli.main import app
-from cli.service import Connect, ZenohConfig, _open_store, _query
-from common import keys
-from common.errors import Ens3Error
-from common.messages import ControlReply, ControlRequest, TransferRequest, decode, encode
+from ens3.cli.main import app
+from ens3.cli.service import Connect, ZenohConfig, _open_store, _query
+from ens3.common import keys
+from ens3.common.errors import Ens3Error
+from ens3.common.messages import ControlReply, ControlRequest, TransferRequest, decode, encode
 
 
 @app.command()
@@ -41,7 +41,7 @@ def transfer(
 
 def _individual(ref: str) -> tuple[Path, int, str]:
     """(DB, individual number, run key) for ``DB:ID``, ``DB:RUN/ID`` or ``DB:best``."""
-    from coordinator.lineage import find_individual, split_db_ref
+    from ens3.coordinator.lineage import find_individual, split_db_ref
 
     parts = split_db_ref(ref)
     if parts is None:
@@ -59,7 +59,7 @@ def transfer_report_cmd(
     as_json: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """Sim vs robot fitness, steps and bumps for every individual tested on the robot."""
-    from coordinator.transfer import transfer_report
+    from ens3.coordinator.transfer import transfer_report
 
     with _open_store(db, readonly=True) as store:
         info = store.run(run) if run is not None else store.latest_run()

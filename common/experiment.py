@@ -10,10 +10,10 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from common.errors import parse_toml, read_text, validated
-from common.params import SelectionParams, VariationParams
-from common.robot import RobotConfig
-from common.task import TaskConfig
+from ens3.common.errors import parse_toml, read_text, validated
+from ens3.common.params import SelectionParams, VariationParams
+from ens3.common.robot import RobotConfig
+from ens3.common.task import TaskConfig
 
 ModuleMode = Literal["restricted", "semi-restricted", "free"]
 

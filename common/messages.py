@@ -9,7 +9,7 @@ from typing import Any, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from common.errors import Ens3Error, describe
+from ens3.common.errors import Ens3Error, describe
 
 SCHEMA: Literal[1] = 1
 Target = Literal["sim", "robot"]

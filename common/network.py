@@ -20,7 +20,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from common.errors import Ens3Error, read_text, validated
+from ens3.common.errors import Ens3Error, read_text, validated
 
 FORMAT: Literal["ens3.network/1"] = "ens3.network/1"
 Frozen = Literal["structure", "all"]

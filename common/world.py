@@ -19,12 +19,12 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from common.errors import Ens3Error, parse_toml, read_text, validated
+from ens3.common.errors import Ens3Error, parse_toml, read_text, validated
 
 Vec2 = tuple[float, float]
 Range = tuple[float, float]
 START_CLEARANCE = 40.0  # mm from a start's centre to anything: Khepera radius 27.5 + 12.5 margin
-_WORLDS_PACKAGE = "worker.sim.worlds"
+_WORLDS_PACKAGE = "ens3.worker.sim.worlds"
 _GRID = 24  # grid points per axis when checking that a start region has free space
 _MAX_TRIES = 10_000  # rejection-sampling attempts for a start in a region
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import zenoh
 
-from common.errors import Ens3Error
+from ens3.common.errors import Ens3Error
 
 _RUST_LOCATION = re.compile(r"\s*at \S+\.rs:\d+\.?|Json5Err\(Message \{ msg: |, location: .*$")
 RETRY = '{"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 1.5}'

@@ -27,8 +27,8 @@ from alembic.script import ScriptDirectory
 from sqlalchemy import Connection, Engine, create_engine, event
 from sqlalchemy.engine import URL
 
-import migrations
-from common.errors import Ens3Error
+from ens3 import migrations
+from ens3.common.errors import Ens3Error
 
 BUSY_TIMEOUT_S = 10.0
 BEGIN_OPTION = "ens3_begin"  # execution option read by the begin hook: "IMMEDIATE" or "DEFERRED"

@@ -19,9 +19,9 @@ from typing import Any, Protocol
 
 import zenoh
 
-from common import keys
-from common.errors import Ens3Error
-from common.messages import (
+from ens3.common import keys
+from ens3.common.errors import Ens3Error
+from ens3.common.messages import (
     Announce,
     ControlReply,
     ControlRequest,
@@ -34,7 +34,7 @@ from common.messages import (
     decode,
     encode,
 )
-from coordinator.records import EvaluationResult, SubmitOutcome
+from ens3.coordinator.records import EvaluationResult, SubmitOutcome
 
 
 class JobStore(Protocol):

@@ -20,13 +20,13 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from common.experiment import Experiment
-from common.network import Genome
-from common.params import SelectionParams, VariationParams
-from common.seeding import breeding_rng, episode_seed
-from common.task import TaskConfig
-from coordinator.modules import initial_population
-from coordinator.records import (
+from ens3.common.experiment import Experiment
+from ens3.common.network import Genome
+from ens3.common.params import SelectionParams, VariationParams
+from ens3.common.seeding import breeding_rng, episode_seed
+from ens3.common.task import TaskConfig
+from ens3.coordinator.modules import initial_population
+from ens3.coordinator.records import (
     EvaluationRow,
     FinishedGeneration,
     GenerationInfo,
@@ -35,8 +35,8 @@ from coordinator.records import (
     NewJob,
     NewMember,
 )
-from coordinator.selection import select
-from coordinator.variation import mutate
+from ens3.coordinator.selection import select
+from ens3.coordinator.variation import mutate
 
 TRANSFER_EPISODE = 10_000  # robot episodes are numbered apart from the sim ones
 

@@ -10,10 +10,10 @@ import time
 from collections.abc import Callable
 from typing import Protocol
 
-from common.errors import Ens3Error
-from common.messages import JobSpec
-from coordinator.records import EvaluationResult, LeasedJob, SubmitOutcome
-from worker.job import run_job
+from ens3.common.errors import Ens3Error
+from ens3.common.messages import JobSpec
+from ens3.coordinator.records import EvaluationResult, LeasedJob, SubmitOutcome
+from ens3.worker.job import run_job
 
 WORKER_ID = "inline"
 

@@ -35,8 +35,8 @@ from sqlalchemy import (
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
 
-from coordinator.models import JOB_STATES, Evaluation, Job, Worker
-from coordinator.records import EvaluationResult, LeasedJob, NewJob, SubmitOutcome
+from ens3.coordinator.models import JOB_STATES, Evaluation, Job, Worker
+from ens3.coordinator.records import EvaluationResult, LeasedJob, NewJob, SubmitOutcome
 
 # Core statements on the hot paths: no ORM bookkeeping per row.
 JOBS = cast(Table, Job.__table__)

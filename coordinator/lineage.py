@@ -23,14 +23,14 @@ from typing import TYPE_CHECKING, Any
 from sqlalchemy import TextClause, select, text
 from sqlalchemy.orm import Session
 
-from common.errors import Ens3Error
-from common.network import Genome, parse_genome
-from coordinator.database import SQLITE_MAGIC
-from coordinator.models import Individual
-from coordinator.records import NewIndividual
+from ens3.common.errors import Ens3Error
+from ens3.common.network import Genome, parse_genome
+from ens3.coordinator.database import SQLITE_MAGIC
+from ens3.coordinator.models import Individual
+from ens3.coordinator.records import NewIndividual
 
 if TYPE_CHECKING:  # the store imports this module: no import cycle at run time
-    from coordinator.store import RunInfo, Store
+    from ens3.coordinator.store import RunInfo, Store
 
 
 # A row of ``individuals`` reads back as the very record that wrote it.
@@ -360,7 +360,7 @@ def is_database(path: Path) -> bool:
 
 def network_from_db(path: Path, ref: str) -> Genome:
     """The genome of individual ``ref`` (see :func:`find_individual`) in the DB at ``path``."""
-    from coordinator.store import Store  # at call time: the store imports this module
+    from ens3.coordinator.store import Store  # at call time: the store imports this module
 
     with Store.open(path, readonly=True) as store:
         _, found = find_individual(store, ref)

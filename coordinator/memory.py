@@ -9,7 +9,7 @@ import time
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from coordinator.records import (
+from ens3.coordinator.records import (
     EvaluationResult,
     EvaluationRow,
     FinishedGeneration,

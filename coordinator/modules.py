@@ -32,9 +32,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from common.errors import Ens3Error
-from common.experiment import ModuleMode
-from common.network import Frozen, Genome
+from ens3.common.errors import Ens3Error
+from ens3.common.experiment import ModuleMode
+from ens3.common.network import Frozen, Genome
 
 _MARK: dict[str, Frozen | None] = {
     "restricted": "all",

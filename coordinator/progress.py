@@ -7,7 +7,7 @@ from typing import Any
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
-from coordinator.evolution import GenerationReport
+from ens3.coordinator.evolution import GenerationReport
 
 
 class RunProgress:

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.params import SelectionParams
+from ens3.common.params import SelectionParams
 
 
 @dataclass(frozen=True)

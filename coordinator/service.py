@@ -16,15 +16,15 @@ from typing import Any
 
 import zenoh
 
-from common.errors import Ens3Error
-from common.experiment import Experiment, load_experiment, parse_experiment
-from common.messages import ControlReply, ControlRequest
-from common.network import Genome, load_genome
-from common.world import load_world
-from coordinator.dispatcher import DispatchSettings, ZenohDispatcher
-from coordinator.evolution import Evolution, GenerationReport, LiveParams, transfer_jobs
-from coordinator.steering import apply_changes
-from coordinator.store import Store
+from ens3.common.errors import Ens3Error
+from ens3.common.experiment import Experiment, load_experiment, parse_experiment
+from ens3.common.messages import ControlReply, ControlRequest
+from ens3.common.network import Genome, load_genome
+from ens3.common.world import load_world
+from ens3.coordinator.dispatcher import DispatchSettings, ZenohDispatcher
+from ens3.coordinator.evolution import Evolution, GenerationReport, LiveParams, transfer_jobs
+from ens3.coordinator.steering import apply_changes
+from ens3.coordinator.store import Store
 
 CODE_VERSION = "0.1.0"
 

@@ -12,9 +12,9 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
-from common.errors import Ens3Error, describe
-from common.params import SelectionParams, VariationParams
-from common.task import TaskConfig
+from ens3.common.errors import Ens3Error, describe
+from ens3.common.params import SelectionParams, VariationParams
+from ens3.common.task import TaskConfig
 
 SECTIONS: dict[str, type[BaseModel]] = {
     "variation": VariationParams,

@@ -24,16 +24,16 @@ from sqlalchemy import CursorResult, Engine, Table, func, insert, select, update
 from sqlalchemy.orm import Session, sessionmaker
 from sqlalchemy.orm.exc import StaleDataError
 
-from common.errors import Ens3Error
-from coordinator import jobqueue, lineage
-from coordinator.database import make_engine, open_readonly, upgrade_db, writer
-from coordinator.jobqueue import WorkerInfo
-from coordinator.lineage import IndividualInfo
-from coordinator.models import RUN_STATUSES, Evaluation, Generation, Individual, Job, Run
-from coordinator.models import Member as MemberRow
-from coordinator.models import ParamChange as ParamChangeRow
-from coordinator.models import Trace as TraceRow
-from coordinator.records import (
+from ens3.common.errors import Ens3Error
+from ens3.coordinator import jobqueue, lineage
+from ens3.coordinator.database import make_engine, open_readonly, upgrade_db, writer
+from ens3.coordinator.jobqueue import WorkerInfo
+from ens3.coordinator.lineage import IndividualInfo
+from ens3.coordinator.models import RUN_STATUSES, Evaluation, Generation, Individual, Job, Run
+from ens3.coordinator.models import Member as MemberRow
+from ens3.coordinator.models import ParamChange as ParamChangeRow
+from ens3.coordinator.models import Trace as TraceRow
+from ens3.coordinator.records import (
     EvaluationResult,
     EvaluationRow,
     FinishedGeneration,

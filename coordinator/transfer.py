@@ -11,7 +11,7 @@ from typing import Any
 
 from sqlalchemy import text
 
-from coordinator.store import Store
+from ens3.coordinator.store import Store
 
 _REPORT = text("""
     SELECT e.number AS number, e.target AS target, count(*) AS episodes,

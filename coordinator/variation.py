@@ -64,8 +64,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from common.network import Frozen, Genome
-from common.params import VariationParams
+from ens3.common.network import Frozen, Genome
+from ens3.common.params import VariationParams
 
 _NONE, _STRUCTURE, _ALL = 0, 1, 2
 _CODE: dict[Frozen | None, int] = {None: _NONE, "structure": _STRUCTURE, "all": _ALL}

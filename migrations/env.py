@@ -16,8 +16,8 @@ from typing import Any
 
 from alembic import context
 
-from coordinator.database import make_engine, writer
-from coordinator.models import Base
+from ens3.coordinator.database import make_engine, writer
+from ens3.coordinator.models import Base
 
 config = context.config
 target_metadata = Base.metadata

@@ -9,7 +9,7 @@ from typing import Protocol
 
 import numpy as np
 
-from common.robot import RobotConfig
+from ens3.common.robot import RobotConfig
 
 Pose = tuple[float, float, float]  # x mm, y mm, heading rad
 

@@ -13,12 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.network import Network
-from common.robot import RobotConfig
-from common.task import TaskConfig
-from worker.body import Body
-from worker.fitness import step_fitness
-from worker.trace import Trace, TraceRecorder
+from ens3.common.network import Network
+from ens3.common.robot import RobotConfig
+from ens3.common.task import TaskConfig
+from ens3.worker.body import Body
+from ens3.worker.fitness import step_fitness
+from ens3.worker.trace import Trace, TraceRecorder
 
 
 @dataclass(frozen=True)

@@ -11,13 +11,13 @@ import math
 
 import numpy as np
 
-from common.errors import Ens3Error
-from common.network import Genome, Network
-from common.robot import RobotConfig
-from common.task import TaskConfig
-from common.world import World
-from worker.episode import EpisodeResult, run_episode
-from worker.sim.khepera import SimBody
+from ens3.common.errors import Ens3Error
+from ens3.common.network import Genome, Network
+from ens3.common.robot import RobotConfig
+from ens3.common.task import TaskConfig
+from ens3.common.world import World
+from ens3.worker.episode import EpisodeResult, run_episode
+from ens3.worker.sim.khepera import SimBody
 
 
 def check_fits(genome: Genome, task: TaskConfig) -> None:

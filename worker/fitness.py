@@ -17,8 +17,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from common.network import Genome
-from common.task import TaskConfig
+from ens3.common.network import Genome
+from ens3.common.task import TaskConfig
 
 LIGHT_OFFSET = 8  # light inputs follow the 8 proximity inputs
 FRONT = (0, 2, 3, 5)  # in_f: four of the six front light sensors, as in the paper

@@ -6,13 +6,13 @@ import time
 
 from pydantic import ValidationError
 
-from common.errors import Ens3Error, describe
-from common.messages import JobSpec, Result
-from common.network import Genome
-from common.robot import RobotConfig
-from common.task import TaskConfig
-from common.world import World
-from worker.evaluate import evaluate_episode
+from ens3.common.errors import Ens3Error, describe
+from ens3.common.messages import JobSpec, Result
+from ens3.common.network import Genome
+from ens3.common.robot import RobotConfig
+from ens3.common.task import TaskConfig
+from ens3.common.world import World
+from ens3.worker.evaluate import evaluate_episode
 
 
 def run_job(job_id: int, spec: JobSpec) -> Result:

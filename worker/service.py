@@ -22,9 +22,9 @@ from threading import Event
 
 import zenoh
 
-from common import keys
-from common.errors import Ens3Error
-from common.messages import (
+from ens3.common import keys
+from ens3.common.errors import Ens3Error
+from ens3.common.messages import (
     Announce,
     LeasedJob,
     LeaseReply,
@@ -58,7 +58,7 @@ class WorkerSettings:
 
 
 def evaluate_in_sim(job: LeasedJob) -> Result:
-    from worker.job import run_job  # the simulator loads only where it is used
+    from ens3.worker.job import run_job  # the simulator loads only where it is used
 
     try:
         return run_job(job.job_id, job.spec)
@@ -184,7 +184,7 @@ def install_stop_handlers(stop: Event) -> None:
 def worker_main(endpoints: list[str], zenoh_config: str | None, settings: WorkerSettings,
                 evaluate: Evaluate = evaluate_in_sim) -> None:
     """Entry point of one worker process (spawned: the zenoh session opens here, after spawn)."""
-    from common.zenoh_config import make_config, open_session
+    from ens3.common.zenoh_config import make_config, open_session
 
     stop = Event()
     install_stop_handlers(stop)

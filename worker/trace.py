@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common.errors import Ens3Error
+from ens3.common.errors import Ens3Error
 
 N_SENSORS = 8
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.image import imread
 
-from analysis.figure import DPI
+from ens3.analysis.figure import DPI
 
 
 def png_pixels(path: Path) -> np.ndarray:

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from coordinator.evolution import Evolution, GenerationReport, LiveParams
-from coordinator.inline import InlineDispatcher
-from coordinator.service import create_run, prepare
-from coordinator.steering import apply_changes
-from coordinator.store import Store
+from ens3.coordinator.evolution import Evolution, GenerationReport, LiveParams
+from ens3.coordinator.inline import InlineDispatcher
+from ens3.coordinator.service import create_run, prepare
+from ens3.coordinator.steering import apply_changes
+from ens3.coordinator.store import Store
 
 TINY = Path(__file__).resolve().parents[1] / "integration" / "tiny.toml"
 CHANGE = ("selection.gamma", "2.0")  # set while generation 1 runs: effective from 2

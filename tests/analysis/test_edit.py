@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from analysis.edit import (
+from ens3.analysis.edit import (
     Edits,
     add_synapse,
     apply_edits,
@@ -18,8 +18,8 @@ from analysis.edit import (
     remove_neuron,
     set_weight,
 )
-from common.errors import Ens3Error
-from common.network import Genome, Neuron, Synapse, load_genome, save_genome
+from ens3.common.errors import Ens3Error
+from ens3.common.network import Genome, Neuron, Synapse, load_genome, save_genome
 
 
 def net() -> Genome:

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import pytest
 
-from analysis.lesion import SELF_SCALES, Setting, episode_seeds, lesions, score, study
-from common.errors import Ens3Error
-from common.network import Genome, Neuron, Synapse
-from common.robot import RobotConfig
-from common.task import TaskConfig
-from common.world import load_world
+from ens3.analysis.lesion import SELF_SCALES, Setting, episode_seeds, lesions, score, study
+from ens3.common.errors import Ens3Error
+from ens3.common.network import Genome, Neuron, Synapse
+from ens3.common.robot import RobotConfig
+from ens3.common.task import TaskConfig
+from ens3.common.world import load_world
 
 
 def avoider() -> Genome:

@@ -7,9 +7,9 @@ from pathlib import Path
 from matplotlib.colors import to_hex
 from matplotlib.patches import FancyArrowPatch
 
-from analysis.figure import save_figure
-from analysis.netdraw import EXCITATORY, FROZEN, INHIBITORY, layout, network_figure
-from common.network import Genome, Neuron, Synapse
+from ens3.analysis.figure import save_figure
+from ens3.analysis.netdraw import EXCITATORY, FROZEN, INHIBITORY, layout, network_figure
+from ens3.common.network import Genome, Neuron, Synapse
 from tests.analysis.images import assert_picture, assert_svg
 
 

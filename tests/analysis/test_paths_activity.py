@@ -8,17 +8,17 @@ import numpy as np
 import pytest
 from matplotlib.image import AxesImage
 
-from analysis.activity import LEFT, RIGHT, activity_figure, save_activity
-from analysis.figure import save_figure
-from analysis.paths import COLOURS, paths_figure, run_traces
-from common.errors import Ens3Error
-from common.network import Genome, load_genome
-from common.robot import RobotConfig
-from common.seeding import cli_episode_seed
-from common.task import TaskConfig
-from common.world import load_world
+from ens3.analysis.activity import LEFT, RIGHT, activity_figure, save_activity
+from ens3.analysis.figure import save_figure
+from ens3.analysis.paths import COLOURS, paths_figure, run_traces
+from ens3.common.errors import Ens3Error
+from ens3.common.network import Genome, load_genome
+from ens3.common.robot import RobotConfig
+from ens3.common.seeding import cli_episode_seed
+from ens3.common.task import TaskConfig
+from ens3.common.world import load_world
+from ens3.worker.evaluate import evaluate_episode
 from tests.analysis.images import assert_picture, assert_svg
-from worker.evaluate import evaluate_episode
 
 NET = Path(__file__).resolve().parents[2] / "experiments" / "braitenberg.json"
 

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from analysis.figure import save_figure
-from analysis.runplot import BEST, CHANGE, STAGE, run_figure
-from common.errors import Ens3Error
-from coordinator.lineage import GenerationPoint, history
-from coordinator.store import Store
+from ens3.analysis.figure import save_figure
+from ens3.analysis.runplot import BEST, CHANGE, STAGE, run_figure
+from ens3.common.errors import Ens3Error
+from ens3.coordinator.lineage import GenerationPoint, history
+from ens3.coordinator.store import Store
 from tests.analysis.images import assert_picture
 
 

@@ -10,11 +10,11 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import _register, app
-from cli.netref import resolve_network
-from common.errors import Ens3Error
-from common.network import load_genome
-from coordinator.store import Store
+from ens3.cli.main import _register, app
+from ens3.cli.netref import resolve_network
+from ens3.common.errors import Ens3Error
+from ens3.common.network import load_genome
+from ens3.coordinator.store import Store
 from tests.analysis.images import assert_picture, assert_svg
 from tests.analysis.rundb import build_run_db
 
@@ -153,7 +153,7 @@ def test_replay_activity(db: Path, tmp_path: Path) -> None:
 
 def test_real_entry_point_prints_one_line_and_exits_2(db: Path) -> None:
     """Through the console entry point a bad individual is `ens3: error: …`, exit 2."""
-    proc = subprocess.run([sys.executable, "-c", "from cli.main import main; main()",
+    proc = subprocess.run([sys.executable, "-c", "from ens3.cli.main import main; main()",
                            "lineage", str(db), "4242"], capture_output=True, text=True,
                           cwd=ROOT, timeout=60)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr

@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import _register, app
-from common.errors import Ens3Error
+from ens3.cli.main import _register, app
+from ens3.common.errors import Ens3Error
 
 NET = "experiments/braitenberg.json"
 ROOT = Path(__file__).resolve().parents[2]
@@ -37,7 +37,7 @@ def ens3_error(*args: str) -> str:
 
 def ens3_fails(*args: str) -> str:
     """Run the real entry point in a process; it must fail with exit 2 and one line, no traceback."""
-    proc = subprocess.run([sys.executable, "-c", "from cli.main import main; main()", *args],
+    proc = subprocess.run([sys.executable, "-c", "from ens3.cli.main import main; main()", *args],
                           capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr
@@ -118,7 +118,7 @@ def test_cli_errors_are_one_line(tmp_path: Path) -> None:
 
 def test_resolve_network_paths_and_databases(tmp_path: Path) -> None:
     """A network argument is a file path; a bare run database asks for :ID."""
-    from cli.netref import resolve_network
+    from ens3.cli.netref import resolve_network
 
     assert resolve_network(NET).inputs == 8
     db = tmp_path / "run.sqlite"

@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.errors import Ens3Error
-from common.network import Genome, Network, load_genome, parse_genome, save_genome
+from ens3.common.errors import Ens3Error
+from ens3.common.network import Genome, Network, load_genome, parse_genome, save_genome
 
 
 def literal_step(genome: Genome, activity: dict[int, float], inputs: np.ndarray) -> dict[int, float]:

@@ -6,17 +6,17 @@ import time
 
 import pytest
 
-from common.experiment import Experiment, parse_experiment
-from common.network import Genome
-from coordinator.evolution import (
+from ens3.common.experiment import Experiment, parse_experiment
+from ens3.common.network import Genome
+from ens3.coordinator.evolution import (
     Evolution,
     LiveParams,
     generation_stats,
     next_stage,
     score,
 )
-from coordinator.memory import MemoryStore
-from coordinator.records import EvaluationResult, EvaluationRow, Member
+from ens3.coordinator.memory import MemoryStore
+from ens3.coordinator.records import EvaluationResult, EvaluationRow, Member
 
 WORLDS = [{"name": "a"}, {"name": "b"}]
 

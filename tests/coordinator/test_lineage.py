@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from common.errors import Ens3Error
-from common.network import Genome
-from coordinator import lineage
-from coordinator.store import Store
-from coordinator.variation import parse_record
+from ens3.common.errors import Ens3Error
+from ens3.common.network import Genome
+from ens3.coordinator import lineage
+from ens3.coordinator.store import Store
+from ens3.coordinator.variation import parse_record
 from tests.analysis.rundb import build_run_db
 
 

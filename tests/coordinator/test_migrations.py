@@ -13,16 +13,16 @@ from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 
-from common.errors import Ens3Error
-from coordinator.database import (
+from ens3.common.errors import Ens3Error
+from ens3.coordinator.database import (
     MIGRATIONS_DIR,
     alembic_config,
     head_revision,
     make_engine,
     writer,
 )
-from coordinator.models import Base
-from coordinator.store import Store, upgrade_db
+from ens3.coordinator.models import Base
+from ens3.coordinator.store import Store, upgrade_db
 
 TABLES = {"runs", "generations", "individuals", "members", "evaluations", "jobs", "workers",
           "param_changes", "traces"}

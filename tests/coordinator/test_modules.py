@@ -7,12 +7,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.errors import Ens3Error
-from common.experiment import ModuleMode
-from common.network import Genome, Network
-from common.params import VariationParams
-from coordinator.modules import expand_module, initial_population
-from coordinator.variation import mutate
+from ens3.common.errors import Ens3Error
+from ens3.common.experiment import ModuleMode
+from ens3.common.network import Genome, Network
+from ens3.common.params import VariationParams
+from ens3.coordinator.modules import expand_module, initial_population
+from ens3.coordinator.variation import mutate
 from tests.coordinator.test_variation import genomes
 
 MODES = st.sampled_from(["restricted", "semi-restricted", "free"])

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.params import SelectionParams
-from coordinator.selection import offspring_counts, offspring_probabilities, plan, select
+from ens3.common.params import SelectionParams
+from ens3.coordinator.selection import offspring_counts, offspring_probabilities, plan, select
 
 FITNESS = st.lists(st.floats(-1e3, 1e3), min_size=1, max_size=40).map(np.array)
 FAST = settings(max_examples=80, deadline=None)

@@ -14,8 +14,8 @@ from hypothesis import strategies as st
 from sqlalchemy import event, text
 from sqlalchemy.exc import IntegrityError, StatementError
 
-from common.errors import Ens3Error
-from coordinator.records import (
+from ens3.common.errors import Ens3Error
+from ens3.coordinator.records import (
     EvaluationResult,
     FinishedGeneration,
     NewIndividual,
@@ -23,7 +23,7 @@ from coordinator.records import (
     NewMember,
     SubmitOutcome,
 )
-from coordinator.store import Store
+from ens3.coordinator.store import Store
 
 OK = EvaluationResult(fitness=1.5, steps=2000, bumped=False, duration_s=0.2, target="sim")
 

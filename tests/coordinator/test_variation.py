@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.network import Genome
-from common.params import VariationParams
-from coordinator.variation import MutationRecord, mutate, parse_record
+from ens3.common.network import Genome
+from ens3.common.params import VariationParams
+from ens3.coordinator.variation import MutationRecord, mutate, parse_record
 
 FROZEN = st.sampled_from([None, None, "structure", "all"])
 

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 TINY = Path(__file__).with_name("tiny.toml")
-ENS3 = [sys.executable, "-m", "cli"]
+ENS3 = [sys.executable, "-m", "ens3"]
 
 
 def free_port() -> int:

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from common import keys
-from common.messages import (
+from ens3.common import keys
+from ens3.common.messages import (
     LeaseReply,
     LeaseRequest,
     Result,
@@ -19,7 +19,7 @@ from common.messages import (
     decode,
     encode,
 )
-from common.zenoh_config import make_config, open_session
+from ens3.common.zenoh_config import make_config, open_session
 from tests.integration.helpers import (
     TINY,
     count,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from common.network import Genome, load_genome
+from ens3.common.network import Genome, load_genome
 
 BRAITENBERG = "experiments/braitenberg.json"
 

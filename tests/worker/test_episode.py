@@ -9,11 +9,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from common.network import Genome, Network
-from common.robot import RobotConfig
-from common.task import TaskConfig
-from worker.episode import preprocess, run_episode
-from worker.fitness import cost, obstacle_term, phototaxis_term, total_fitness
+from ens3.common.network import Genome, Network
+from ens3.common.robot import RobotConfig
+from ens3.common.task import TaskConfig
+from ens3.worker.episode import preprocess, run_episode
+from ens3.worker.fitness import cost, obstacle_term, phototaxis_term, total_fitness
 
 from .networks import constant_drive
 

@@ -6,12 +6,12 @@ import math
 
 import pytest
 
-from common.errors import Ens3Error
-from common.robot import RobotConfig
-from common.seeding import cli_episode_seed
-from common.task import TaskConfig
-from common.world import load_world
-from worker.evaluate import evaluate, evaluate_episode
+from ens3.common.errors import Ens3Error
+from ens3.common.robot import RobotConfig
+from ens3.common.seeding import cli_episode_seed
+from ens3.common.task import TaskConfig
+from ens3.common.world import load_world
+from ens3.worker.evaluate import evaluate, evaluate_episode
 
 from .networks import braitenberg, constant_drive, lamp_seeker
 

@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from common.robot import RobotConfig
-from common.task import TaskConfig
-from common.world import World, load_world, parse_world
-from worker.evaluate import evaluate_episode
-from worker.sim.khepera import CONTACT_TOLERANCE, SimBody
-from worker.sim.physics import SENSE_FILTER, build_space
-from worker.sim.queries import Queries, RayCaster
-from worker.sim.sensors import IRModel
+from ens3.common.robot import RobotConfig
+from ens3.common.task import TaskConfig
+from ens3.common.world import World, load_world, parse_world
+from ens3.worker.evaluate import evaluate_episode
+from ens3.worker.sim.khepera import CONTACT_TOLERANCE, SimBody
+from ens3.worker.sim.physics import SENSE_FILTER, build_space
+from ens3.worker.sim.queries import Queries, RayCaster
+from ens3.worker.sim.sensors import IRModel
 
 from .networks import constant_drive
 

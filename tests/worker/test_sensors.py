@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from common.robot import RobotConfig
-from worker.sim.sensors import IRModel, LightModel, SensorLayout, bearing
+from ens3.common.robot import RobotConfig
+from ens3.worker.sim.sensors import IRModel, LightModel, SensorLayout, bearing
 
 ROBOT = RobotConfig()
 IR = IRModel(ROBOT)

@@ -7,12 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.errors import Ens3Error
-from common.robot import RobotConfig
-from common.task import TaskConfig
-from common.world import load_world
-from worker.evaluate import evaluate_episode
-from worker.trace import Trace
+from ens3.common.errors import Ens3Error
+from ens3.common.robot import RobotConfig
+from ens3.common.task import TaskConfig
+from ens3.common.world import load_world
+from ens3.worker.evaluate import evaluate_episode
+from ens3.worker.trace import Trace
 
 from .networks import braitenberg
 

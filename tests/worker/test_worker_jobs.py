@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import pytest
 
-from common.messages import JobSpec, LeasedJob
-from common.network import Genome
-from common.robot import RobotConfig
-from common.task import TaskConfig
-from common.world import load_world
-from worker import job as job_module
-from worker.service import evaluate_in_sim
+from ens3.common.messages import JobSpec, LeasedJob
+from ens3.common.network import Genome
+from ens3.common.robot import RobotConfig
+from ens3.common.task import TaskConfig
+from ens3.common.world import load_world
+from ens3.worker import job as job_module
+from ens3.worker.service import evaluate_in_sim
 
 
 def leased(**changes: object) -> LeasedJob:

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.errors import Ens3Error
-from common.world import START_CLEARANCE, World, builtin_worlds, load_world, parse_world
+from ens3.common.errors import Ens3Error
+from ens3.common.world import START_CLEARANCE, World, builtin_worlds, load_world, parse_world
 
 BUILTINS = ["challenging", "light_obstacles", "light_open", "open_arena", "simple"]
 

@@ -29,8 +29,8 @@ from typing import TextIO
 
 import numpy as np
 
-from worker.body import Body
-from worker.robot.protocol import (
+from ens3.worker.body import Body
+from ens3.worker.robot.protocol import (
     MAX_LINE,
     SENSOR,
     SPEED,
@@ -248,9 +248,9 @@ def run_emulator(
     The simulated robot takes the firmware's whole speed range (±127 units of 8 mm/s), so the
     emulator's max_speed is 127 whatever a controller's RobotConfig says.
     """
-    from common.robot import RobotConfig
-    from common.world import load_world
-    from worker.sim.khepera import SimBody
+    from ens3.common.robot import RobotConfig
+    from ens3.common.world import load_world
+    from ens3.worker.sim.khepera import SimBody
 
     robot = RobotConfig(max_speed=SPEED[1])
     body = SimBody(load_world(world_name), robot, np.random.default_rng(seed))

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from common.network import Genome, Network
-from common.robot import RobotConfig
-from common.task import TaskConfig
-from worker.episode import EpisodeResult, run_episode
-from worker.evaluate import check_fits
-from worker.robot.khepera import KheperaBody, motors_guard
-from worker.robot.protocol import KheperaLink
+from ens3.common.network import Genome, Network
+from ens3.common.robot import RobotConfig
+from ens3.common.task import TaskConfig
+from ens3.worker.episode import EpisodeResult, run_episode
+from ens3.worker.evaluate import check_fits
+from ens3.worker.robot.khepera import KheperaBody, motors_guard
+from ens3.worker.robot.protocol import KheperaLink
 
 
 @dataclass(frozen=True)

@@ -23,9 +23,9 @@ from typing import TypeVar
 
 import numpy as np
 
-from common.robot import RobotConfig
-from worker.body import Body, Pose
-from worker.robot.protocol import SPEED, KheperaLink, LinkError
+from ens3.common.robot import RobotConfig
+from ens3.worker.body import Body, Pose
+from ens3.worker.robot.protocol import SPEED, KheperaLink, LinkError
 
 log = logging.getLogger(__name__)
 

@@ -27,7 +27,7 @@ from typing import Literal, Protocol, TypeVar
 import serial
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from common.errors import Ens3Error
+from ens3.common.errors import Ens3Error
 
 Range = tuple[int, int]
 

@@ -13,10 +13,10 @@ import math
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from common.robot import RobotConfig
-from worker.body import Body
-from worker.robot.khepera import KheperaBody
-from worker.robot.protocol import KheperaLink
+from ens3.common.robot import RobotConfig
+from ens3.worker.body import Body
+from ens3.worker.robot.khepera import KheperaBody
+from ens3.worker.robot.protocol import KheperaLink
 
 REAR = (6, 7)  # the two IR sensors at the back (DESIGN §3 layout)
 

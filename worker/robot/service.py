@@ -31,17 +31,17 @@ from typing import Literal, TextIO
 import numpy as np
 from pydantic import ValidationError
 
-from common.errors import Ens3Error, describe
-from common.messages import LeasedJob, Result
-from common.network import Genome
-from common.robot import RobotConfig
-from common.task import TaskConfig
-from worker.robot.episode import run_robot_episode
-from worker.robot.khepera import KheperaBody, motors_guard
-from worker.robot.protocol import KheperaLink, LinkError, SerialSettings
-from worker.robot.reposition import RepositionSettings, reposition
-from worker.robot.tracejson import trace_to_dict
-from worker.service import Worker, WorkerSettings, install_stop_handlers
+from ens3.common.errors import Ens3Error, describe
+from ens3.common.messages import LeasedJob, Result
+from ens3.common.network import Genome
+from ens3.common.robot import RobotConfig
+from ens3.common.task import TaskConfig
+from ens3.worker.robot.episode import run_robot_episode
+from ens3.worker.robot.khepera import KheperaBody, motors_guard
+from ens3.worker.robot.protocol import KheperaLink, LinkError, SerialSettings
+from ens3.worker.robot.reposition import RepositionSettings, reposition
+from ens3.worker.robot.tracejson import trace_to_dict
+from ens3.worker.service import Worker, WorkerSettings, install_stop_handlers
 
 Between = Literal["prompt", "reposition", "none"]
 BETWEEN: tuple[Between, ...] = ("prompt", "reposition", "none")
@@ -176,7 +176,7 @@ def serve(link: KheperaLink, endpoints: list[str], zenoh_config: str | None,
           between: Between = "prompt", clamp: int = 10,
           out: Callable[[str], None] = print) -> Outcome:
     """Serve robot jobs until a signal or a lost link; the zenoh session opens and closes here."""
-    from common.zenoh_config import make_config, open_session
+    from ens3.common.zenoh_config import make_config, open_session
 
     stop = Event()
     install_stop_handlers(stop)

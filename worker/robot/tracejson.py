@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from common.errors import Ens3Error
-from common.robot import RobotConfig
-from worker.trace import N_SENSORS, Trace, wheel_positions
+from ens3.common.errors import Ens3Error
+from ens3.common.robot import RobotConfig
+from ens3.worker.trace import N_SENSORS, Trace, wheel_positions
 
 FORMAT = "ens3.trace/1"
 DIGITS = 4

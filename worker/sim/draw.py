@@ -15,13 +15,13 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon, Rectangle
 
-from common.errors import Ens3Error
-from common.world import START_CLEARANCE, World
+from ens3.common.errors import Ens3Error
+from ens3.common.world import START_CLEARANCE, World
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from worker.trace import Trace
+    from ens3.worker.trace import Trace
 
 _WALL = "#333333"
 _STATIC = "#8c8c8c"

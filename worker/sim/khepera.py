@@ -19,13 +19,13 @@ from typing import Any
 
 import numpy as np
 
-from common.robot import RobotConfig
-from common.world import World
-from worker.body import Pose
-from worker.sim.physics import SENSE_FILTER, add_robot, build_space
-from worker.sim.queries import Queries, RayCaster
-from worker.sim.sensors import IRModel, LightModel, SensorLayout, bearing
-from worker.trace import wheel_positions
+from ens3.common.robot import RobotConfig
+from ens3.common.world import World
+from ens3.worker.body import Pose
+from ens3.worker.sim.physics import SENSE_FILTER, add_robot, build_space
+from ens3.worker.sim.queries import Queries, RayCaster
+from ens3.worker.sim.sensors import IRModel, LightModel, SensorLayout, bearing
+from ens3.worker.trace import wheel_positions
 
 CONTACT_TOLERANCE = 0.1  # mm: pymunk's default collision slop; closer than this is contact
 _BLOCK = 256  # control steps of noise drawn at a time

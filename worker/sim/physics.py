@@ -14,8 +14,8 @@ import math
 
 import pymunk
 
-from common.robot import RobotConfig
-from common.world import Box, Cylinder, World
+from ens3.common.robot import RobotConfig
+from ens3.common.world import Box, Cylinder, World
 
 ROBOT_CATEGORY = 0b10
 # Sensor queries see every shape except the robot's own body.

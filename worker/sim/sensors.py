@@ -24,7 +24,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from common.robot import RobotConfig
+from ens3.common.robot import RobotConfig
 
 
 class SensorLayout:

@@ -38,7 +38,7 @@ class Emulator:
 
 def ens3_command(*args: str) -> list[str]:
     """The argv that runs ``ens3 ARGS`` with this interpreter."""
-    return [sys.executable, "-c", "from cli.main import main; main()", *args]
+    return [sys.executable, "-c", "from ens3.cli.main import main; main()", *args]
 
 
 def read_line(proc: subprocess.Popen[str], timeout: float = STARTUP) -> str:

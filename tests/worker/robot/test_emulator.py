@@ -9,9 +9,9 @@ import time
 import numpy as np
 import pytest
 
-from common.robot import RobotConfig
-from worker.robot.emulator import EmulatedKhepera, LineSplitter, Stepper
-from worker.robot.protocol import MAX_LINE, KheperaLink, parse_reply
+from ens3.common.robot import RobotConfig
+from ens3.worker.robot.emulator import EmulatedKhepera, LineSplitter, Stepper
+from ens3.worker.robot.protocol import MAX_LINE, KheperaLink, parse_reply
 
 
 class FakeBody:

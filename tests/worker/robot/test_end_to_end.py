@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cli.main import main
-from common.robot import RobotConfig
+from ens3.cli.main import main
+from ens3.common.robot import RobotConfig
+from ens3.worker.robot.khepera import KheperaBody
+from ens3.worker.robot.protocol import KheperaLink, LinkError
 from tests.worker.robot.procs import Emulator, emulator, wait_for
-from worker.robot.khepera import KheperaBody
-from worker.robot.protocol import KheperaLink, LinkError
 
 
 @pytest.fixture(scope="module")

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import serial
 
-from common.robot import RobotConfig
+from ens3.common.robot import RobotConfig
+from ens3.worker.robot.khepera import KheperaBody, motors_guard
+from ens3.worker.robot.protocol import KheperaLink, LinkError
 from tests.worker.robot.fakes import ScriptedPort
-from worker.robot.khepera import KheperaBody, motors_guard
-from worker.robot.protocol import KheperaLink, LinkError
 
 OK_D = b"d\r\n"
 

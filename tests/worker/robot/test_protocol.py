@@ -9,9 +9,8 @@ import serial
 from hypothesis import given
 from hypothesis import strategies as st
 
-from common.errors import Ens3Error
-from tests.worker.robot.fakes import ScriptedPort
-from worker.robot.protocol import (
+from ens3.common.errors import Ens3Error
+from ens3.worker.robot.protocol import (
     COMMANDS,
     KheperaLink,
     LinkError,
@@ -24,6 +23,7 @@ from worker.robot.protocol import (
     parse_reply,
     parse_text_reply,
 )
+from tests.worker.robot.fakes import ScriptedPort
 
 # --- codec ----------------------------------------------------------------------------------
 

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from common.robot import RobotConfig
+from ens3.common.robot import RobotConfig
+from ens3.worker.robot.emulator import EmulatedKhepera
+from ens3.worker.robot.protocol import KheperaLink
+from ens3.worker.robot.reposition import RepositionSettings, reposition, turn_steps
 from tests.worker.robot.fakes import ScriptedPort
 from tests.worker.robot.test_emulator import EmulatorPort, FakeBody
-from worker.robot.emulator import EmulatedKhepera
-from worker.robot.protocol import KheperaLink
-from worker.robot.reposition import RepositionSettings, reposition, turn_steps
 
 
 def test_backs_off_turns_then_stops() -> None:

@@ -16,9 +16,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.network import Genome, Network, save_genome
-from common.robot import RobotConfig
-from common.task import TaskConfig
+from ens3.common.network import Genome, Network, save_genome
+from ens3.common.robot import RobotConfig
+from ens3.common.task import TaskConfig
+from ens3.worker.episode import run_episode
+from ens3.worker.robot.episode import run_robot_episode
+from ens3.worker.robot.khepera import KheperaBody, motors_guard
+from ens3.worker.robot.protocol import KheperaLink, LinkError
 from tests.worker.robot.procs import (
     Emulator,
     emulator,
@@ -27,10 +31,6 @@ from tests.worker.robot.procs import (
     stop_process,
     wait_for,
 )
-from worker.episode import run_episode
-from worker.robot.episode import run_robot_episode
-from worker.robot.khepera import KheperaBody, motors_guard
-from worker.robot.protocol import KheperaLink, LinkError
 
 FAST = RobotConfig(dt=0.01)  # the client's control step; the emulator runs 10x too
 SPEEDUP = "10"

@@ -11,16 +11,16 @@ from typing import Any
 import pytest
 import serial
 
-from common.errors import Ens3Error
-from common.messages import JobSpec, LeasedJob
-from common.robot import RobotConfig
-from common.task import TaskConfig
+from ens3.common.errors import Ens3Error
+from ens3.common.messages import JobSpec, LeasedJob
+from ens3.common.robot import RobotConfig
+from ens3.common.task import TaskConfig
+from ens3.worker.robot.emulator import EmulatedKhepera
+from ens3.worker.robot.protocol import KheperaLink, LinkError, SerialSettings
+from ens3.worker.robot.reposition import RepositionSettings
+from ens3.worker.robot.service import Fatal, RobotEvaluator, open_robot, wait_for_enter
 from tests.worker.robot.fakes import ScriptedPort
 from tests.worker.robot.test_emulator import EmulatorPort, FakeBody
-from worker.robot.emulator import EmulatedKhepera
-from worker.robot.protocol import KheperaLink, LinkError, SerialSettings
-from worker.robot.reposition import RepositionSettings
-from worker.robot.service import Fatal, RobotEvaluator, open_robot, wait_for_enter
 
 FAST = RobotConfig(dt=0.001)  # the control step of the jobs here: 30 steps in 30 ms
 

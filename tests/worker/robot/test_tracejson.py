@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.errors import Ens3Error
-from worker.robot.tracejson import FORMAT, trace_from_dict, trace_to_dict
-from worker.trace import Trace, TraceRecorder
+from ens3.common.errors import Ens3Error
+from ens3.worker.robot.tracejson import FORMAT, trace_from_dict, trace_to_dict
+from ens3.worker.trace import Trace, TraceRecorder
 
 
 def _trace(steps: int, seed: int = 0, pose: bool = False, light: bool = False) -> Trace:

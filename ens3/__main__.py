@@ -1,0 +1,5 @@
+"""``python -m ens3``: the ens3 command."""
+
+from ens3.cli.main import main
+
+main()
