@@ -10,6 +10,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from ens3.common import limits as L
 from ens3.common.errors import parse_toml, read_text, validated
 from ens3.common.params import SelectionParams, VariationParams
 from ens3.common.robot import RobotConfig
@@ -21,17 +22,17 @@ ModuleMode = Literal["restricted", "semi-restricted", "free"]
 class Stage(BaseModel):
     """One stage of incremental evolution: a world, and when to move on to the next stage."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     world: str = Field(description="built-in world name or path to a world TOML file")
-    until_generation: int | None = Field(None, ge=1, description="leave at this generation")
+    until_generation: int | None = Field(None, ge=1, le=L.MAX_GENERATIONS, description="leave at this generation")
     until_fitness: float | None = Field(None, description="leave when the best fitness passes")
 
 
 class ModuleSeed(BaseModel):
     """Module expansion: start from copies of an evolved module instead of empty networks."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     network: str = Field(description="path to an ens3.network/1 file (relative to the experiment)")
     mode: ModuleMode = "semi-restricted"
@@ -40,28 +41,28 @@ class ModuleSeed(BaseModel):
 class RobotTests(BaseModel):
     """Transfer tests: evaluate champions on a real robot (issue: robot bridge)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    evaluate_best_every: int = Field(0, ge=0, description="every G generations; 0 = never")
-    episodes: int = Field(1, ge=1)
-    steps: int | None = Field(None, ge=1, description="default: the task's steps")
+    evaluate_best_every: int = Field(0, ge=0, le=L.MAX_GENERATIONS, description="every G generations; 0 = never")
+    episodes: int = Field(1, ge=1, le=L.MAX_EPISODES)
+    steps: int | None = Field(None, ge=1, le=L.MAX_STEPS, description="default: the task's steps")
     in_selection: bool = Field(False, description="let robot fitness enter selection")
 
 
 class Experiment(BaseModel):
     """An experiment file, validated."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     name: str = Field(min_length=1)
-    seed: int = Field(1, ge=0)
-    generations: int = Field(100, ge=1)
-    outputs: int = Field(2, ge=1, description="output neurons (2 wheels; more for expansion)")
+    seed: int = Field(1, ge=0, le=L.MAX_ID)
+    generations: int = Field(100, ge=1, le=L.MAX_GENERATIONS)
+    outputs: int = Field(2, ge=1, le=L.MAX_OUTPUTS, description="output neurons (2 wheels; more for expansion)")
     task: TaskConfig = TaskConfig()
     variation: VariationParams = VariationParams()
     selection: SelectionParams = SelectionParams()
     robot: RobotConfig = RobotConfig()
-    stages: list[Stage] = Field(min_length=1)
+    stages: list[Stage] = Field(min_length=1, max_length=1000)
     module: ModuleSeed | None = None
     robot_tests: RobotTests = RobotTests()
 

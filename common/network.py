@@ -20,6 +20,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from ens3.common import limits as L
 from ens3.common.errors import Ens3Error, read_text, validated
 
 FORMAT: Literal["ens3.network/1"] = "ens3.network/1"
@@ -50,10 +51,21 @@ class Genome(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     format: Literal["ens3.network/1"] = FORMAT
-    inputs: int = Field(ge=1)
-    outputs: int = Field(ge=1)
+    inputs: int = Field(ge=1, le=L.MAX_INPUTS)
+    outputs: int = Field(ge=1, le=L.MAX_OUTPUTS)
     neurons: list[Neuron]
     synapses: list[Synapse] = []
+
+    @model_validator(mode="before")
+    @classmethod
+    def _size(cls, data: Any) -> Any:
+        """Count before parsing: 1.5 M neurons must fail at once, not allocate terabytes."""
+        if isinstance(data, dict):
+            problem = (L.count_over(data.get("neurons"), L.MAX_NEURONS, "neurons")
+                       or L.count_over(data.get("synapses"), L.MAX_SYNAPSES, "synapses"))
+            if problem:
+                raise ValueError(problem)
+        return data
 
     @model_validator(mode="after")
     def _check(self) -> Genome:
@@ -119,6 +131,8 @@ def load_genome(path: str | Path) -> Genome:
         data = json.loads(text, parse_constant=_reject_constant)
     except (json.JSONDecodeError, ValueError) as exc:
         raise Ens3Error(f"{p}: not valid JSON: {exc}") from None
+    except RecursionError:  # the json module recurses per nesting level
+        raise Ens3Error(f"{p}: not valid JSON: nested too deeply") from None
     return parse_genome(data, str(p))
 
 

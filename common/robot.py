@@ -24,7 +24,7 @@ KHEPERA_IR_LAYOUT: list[tuple[float, float, float]] = [
 class RobotConfig(BaseModel):
     """Every constant of the robot model, with the defaults of DESIGN §3."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     radius: float = Field(27.5, gt=0, description="body radius, mm")
     wheel_base: float = Field(52.0, gt=0, description="distance between the wheels, mm")
@@ -35,11 +35,11 @@ class RobotConfig(BaseModel):
         (0.95, 1.05), description="per-step multiplicative noise on each wheel, U[lo, hi]"
     )
     ir_layout: list[tuple[float, float, float]] = Field(
-        default_factory=lambda: list(KHEPERA_IR_LAYOUT),
+        default_factory=lambda: list(KHEPERA_IR_LAYOUT), max_length=64,
         description="IR sensors: x forward mm, y left mm, heading degrees",
     )
     ir_rays: list[float] = Field(
-        default_factory=lambda: [-15.0, 0.0, 15.0], description="ray angles about a heading, deg"
+        default_factory=lambda: [-15.0, 0.0, 15.0], max_length=64, description="ray angles about a heading, deg"
     )
     ir_m: float = 1200.0
     ir_x0: float = -0.9

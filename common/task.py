@@ -6,6 +6,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from ens3.common import limits as L
+
 TaskKind = Literal["obstacle", "phototaxis"]
 
 
@@ -20,17 +22,17 @@ class TaskConfig(BaseModel):
     * total = mean over episodes − cost_neuron·hidden − cost_synapse·synapses.
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     kind: TaskKind = "obstacle"
-    steps: int = Field(2000, ge=1, description="episode length T, control steps")
-    episodes: int = Field(1, ge=1, description="episodes per individual and generation")
-    k1: float = 1.0
-    k2: float = 1.0
-    k3: float = -1.0
-    k4: float = 0.5
-    cost_neuron: float = Field(0.0, ge=0)
-    cost_synapse: float = Field(0.0, ge=0)
+    steps: int = Field(2000, ge=1, le=L.MAX_STEPS, description="episode length T, control steps")
+    episodes: int = Field(1, ge=1, le=L.MAX_EPISODES, description="episodes per individual and generation")
+    k1: float = Field(1.0, ge=-L.MAX_PARAM, le=L.MAX_PARAM)
+    k2: float = Field(1.0, ge=-L.MAX_PARAM, le=L.MAX_PARAM)
+    k3: float = Field(-1.0, ge=-L.MAX_PARAM, le=L.MAX_PARAM)
+    k4: float = Field(0.5, ge=-L.MAX_PARAM, le=L.MAX_PARAM)
+    cost_neuron: float = Field(0.0, ge=0, le=L.MAX_PARAM)
+    cost_synapse: float = Field(0.0, ge=0, le=L.MAX_PARAM)
 
     @property
     def inputs(self) -> int:

@@ -14,14 +14,16 @@ from __future__ import annotations
 import math
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from ens3.common import limits as L
 from ens3.common.errors import Ens3Error, parse_toml, read_text, validated
 
-Vec2 = tuple[float, float]
+Coordinate = Annotated[float, Field(ge=-L.MAX_COORDINATE_MM, le=L.MAX_COORDINATE_MM)]
+Vec2 = tuple[Coordinate, Coordinate]
 Range = tuple[float, float]
 START_CLEARANCE = 40.0  # mm from a start's centre to anything: Khepera radius 27.5 + 12.5 margin
 _WORLDS_PACKAGE = "ens3.worker.sim.worlds"
@@ -29,7 +31,7 @@ _GRID = 24  # grid points per axis when checking that a start region has free sp
 _MAX_TRIES = 10_000  # rejection-sampling attempts for a start in a region
 
 _CONFIG = ConfigDict(
-    extra="forbid", frozen=True, validate_by_name=True, validate_by_alias=True,
+    extra="forbid", frozen=True, allow_inf_nan=False, validate_by_name=True, validate_by_alias=True,
     serialize_by_alias=True,
 )
 
@@ -38,8 +40,15 @@ class Arena(BaseModel):
     """The rectangle ``[0, width] × [0, height]``, closed by four walls."""
 
     model_config = _CONFIG
-    width: float = Field(gt=0)
-    height: float = Field(gt=0)
+    width: float = Field(gt=0, le=L.MAX_ARENA_SIDE_MM)
+    height: float = Field(gt=0, le=L.MAX_ARENA_SIDE_MM)
+
+    @model_validator(mode="after")
+    def _area(self) -> Arena:
+        if self.width * self.height > L.MAX_ARENA_AREA_MM2:
+            raise ValueError(f"area {self.width * self.height:.3g} mm² exceeds "
+                             f"{L.MAX_ARENA_AREA_MM2:.3g} mm²")
+        return self
 
 
 class Wall(BaseModel):
@@ -61,7 +70,7 @@ class Box(BaseModel):
 
     model_config = _CONFIG
     center: Vec2
-    size: tuple[float, float]
+    size: tuple[Coordinate, Coordinate]
     angle: float = 0.0
     movable: bool = False
 
@@ -85,7 +94,7 @@ class Cylinder(BaseModel):
 
     model_config = _CONFIG
     center: Vec2
-    radius: float = Field(gt=0)
+    radius: float = Field(gt=0, le=L.MAX_COORDINATE_MM)
     movable: bool = False
 
 
@@ -126,13 +135,25 @@ class World(BaseModel):
     model_config = _CONFIG
     name: str = Field(min_length=1)
     arena: Arena
-    wall_thickness: float = Field(10.0, ge=0, description="of the walls inside the arena, mm")
+    wall_thickness: float = Field(10.0, ge=0, le=L.MAX_COORDINATE_MM, description="of the walls inside the arena, mm")
     walls: list[Wall] = []
     boxes: list[Box] = []
     cylinders: list[Cylinder] = []
     lights: list[Light] = []
     starts: list[StartPose] = []
     start_region: StartRegion | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _count(cls, data: Any) -> Any:
+        """Count shapes before parsing them: 200,000 walls must fail at once, not hang."""
+        if isinstance(data, dict):
+            lists = ("walls", "boxes", "cylinders", "lights", "starts")
+            n = sum(len(v) for k in lists if isinstance(v := data.get(k), list))
+            if n > L.MAX_SHAPES:
+                raise ValueError(f"{n} walls, boxes, cylinders, lights and starts; at most "
+                                 f"{L.MAX_SHAPES} allowed")
+        return data
 
     @model_validator(mode="after")
     def _check(self) -> World:

@@ -7,6 +7,11 @@
   "Enabling Non-Legacy SQLite Transactional Modes". Writes use ``BEGIN IMMEDIATE`` so the write
   lock is taken up front (no deadlock-prone lock upgrade half way through a transaction);
   reads use a deferred BEGIN, so a multi-statement read sees one snapshot.
+* A storage fault (full disk, read-only file or directory, I/O error, the lock not had within
+  the busy timeout) becomes a :class:`StorageFault`: one line, exit 2. Every store call is one
+  transaction, so the fault rolls back whole and the run resumes where the file says.
+* Read-only opens use ``mode=ro``, and ``immutable=1`` where the file's directory cannot be
+  written (a read-only filesystem: SQLite could not create the WAL index there).
 * Before anything touches a file it is checked with a read-only stdlib connection: a file that is
   not SQLite, a foreign SQLite database, or one at a revision this code does not know is refused
   with one line (``Ens3Error``) and left byte for byte as it was.
@@ -14,6 +19,7 @@
 
 from __future__ import annotations
 
+import os
 import sqlite3
 from contextlib import closing
 from functools import partial
@@ -25,7 +31,7 @@ from alembic import command
 from alembic.config import Config
 from alembic.script import ScriptDirectory
 from sqlalchemy import Connection, Engine, create_engine, event
-from sqlalchemy.engine import URL
+from sqlalchemy.engine import URL, ExceptionContext
 
 from ens3 import migrations
 from ens3.common.errors import Ens3Error
@@ -34,19 +40,47 @@ BUSY_TIMEOUT_S = 10.0
 BEGIN_OPTION = "ens3_begin"  # execution option read by the begin hook: "IMMEDIATE" or "DEFERRED"
 SQLITE_MAGIC = b"SQLite format 3\x00"
 MIGRATIONS_DIR = Path(migrations.__file__).resolve().parent
+# SQLite primary result codes that mean the storage, not the statement, failed.
+_FAULTS = {5: "the database is locked by another process", 6: "a table is locked",
+           8: "the database is read-only", 10: "disk I/O error", 13: "the disk is full",
+           14: "cannot open the database file"}
+
+
+class StorageFault(Ens3Error):
+    """The file cannot be written (or read) now; nothing of the failed transaction is kept."""
 
 
 def make_engine(path: Path, readonly: bool = False) -> Engine:
     """An engine for the file at ``path`` with the house pragmas and explicit BEGIN."""
     if readonly:  # mode=ro: SQLite itself refuses writes, and never creates the file
-        query = {"mode": "ro", "uri": "true"}
-        url = URL.create("sqlite", database=f"file:{quote(str(path.resolve()))}", query=query)
+        url = URL.create("sqlite", database=readonly_uri(path), query={"uri": "true"})
     else:
         url = URL.create("sqlite", database=str(path))
     engine = create_engine(url, connect_args={"timeout": BUSY_TIMEOUT_S})
     event.listen(engine, "connect", partial(_on_connect, readonly=readonly))
     event.listen(engine, "begin", _on_begin)
+    event.listen(engine, "handle_error", partial(_storage_fault, path=path))
     return engine
+
+
+def readonly_uri(path: Path) -> str:
+    """``file:…?mode=ro``, plus ``immutable=1`` when the directory is not writable (a read-only
+    filesystem or mount): SQLite then reads the file as it is, without the WAL index it could
+    not create there. Nothing may write it meanwhile, which a read-only mount guarantees."""
+    uri = f"file:{quote(str(path.resolve()))}?mode=ro"
+    if not os.access(path.resolve().parent, os.W_OK):
+        uri += "&immutable=1"
+    return uri
+
+
+def _storage_fault(context: ExceptionContext, path: Path) -> None:
+    """Turn SQLite's storage errors into one line naming the file (the caller's transaction
+    has been rolled back by then)."""
+    orig = context.original_exception
+    code = getattr(orig, "sqlite_errorcode", None)
+    if isinstance(orig, sqlite3.Error) and code is not None and code & 0xFF in _FAULTS:
+        raise StorageFault(f"{path}: {_FAULTS[code & 0xFF]} ({orig}); the transaction was "
+                           "rolled back, nothing half-written") from None
 
 
 def _on_connect(dbapi_conn: Any, _record: Any, readonly: bool) -> None:
@@ -111,7 +145,7 @@ def current_revision(path: Path) -> str | None:
 
 
 def _read_revision(path: Path) -> str | None:
-    uri = f"file:{quote(str(path.resolve()))}?mode=ro"
+    uri = readonly_uri(path)
     with closing(sqlite3.connect(uri, uri=True, timeout=BUSY_TIMEOUT_S)) as conn:
         tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         if not tables:

@@ -3,14 +3,20 @@
 zenoh callbacks only put what arrived on a queue; one thread (the caller of ``wait``) takes
 items off it and talks to the store, so the store has a single writer and no callback ever
 blocks or calls zenoh (DESIGN §5 pitfalls). At-least-once delivery: a lease has a deadline,
-expired leases go back to pending, a job failing ``max_attempts`` times is quarantined, and
-the first valid result for a job wins.
+expired leases go back to pending, and the first valid result for a job wins.
+
+Trust (``coordinator.leases``): a result is taken only with its lease's token and only if the
+task could have produced it; an error result counts against the worker that sent it. No message
+can stop the coordinator: each is handled inside a catch-all that answers with an error and
+counts it — except a storage fault (full disk, read-only file), which stops the run with one
+line and leaves it resumable.
 """
 
 from __future__ import annotations
 
 import json
 import queue
+import sys
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -19,7 +25,7 @@ from typing import Any, Protocol
 
 import zenoh
 
-from ens3.common import keys
+from ens3.common import keys, limits
 from ens3.common.errors import Ens3Error
 from ens3.common.messages import (
     Announce,
@@ -34,6 +40,8 @@ from ens3.common.messages import (
     decode,
     encode,
 )
+from ens3.coordinator.database import StorageFault
+from ens3.coordinator.leases import LeaseBook
 from ens3.coordinator.records import EvaluationResult, SubmitOutcome
 
 
@@ -60,6 +68,7 @@ class DispatchSettings:
     # robot-worker that dies is noticed at once by its liveliness token, not by this deadline.
     robot_lease_s: float = 1800.0
     max_attempts: int = 3  # then the job is quarantined with its last error
+    max_strikes: int = 3  # errors on jobs others then did fine: the worker is quarantined
     announce_every_s: float = 0.5
     reap_every_s: float = 1.0
 
@@ -82,6 +91,7 @@ class ZenohDispatcher:
         self.settings, self.status, self.control, self.on_tick = settings, status, control, on_tick
         self.counters: Counter[str] = Counter()
         self.workers: dict[str, str] = {}  # alive worker id -> kind
+        self.book = LeaseBook(settings.max_attempts, settings.max_strikes)
         self._inbox: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
         self._next_reap = self._next_announce = 0.0
         put = self._inbox.put
@@ -137,24 +147,39 @@ class ZenohDispatcher:
         handler = {"lease": self._lease, "submit": self._submit,
                    "status": self._status, "control": self._control}[kind]
         try:
-            reply = handler(item.payload.to_bytes() if item.payload is not None else b"")
-        except Ens3Error as exc:
-            self.counters["malformed"] += 1
-            item.reply_err(str(exc).encode())
-        else:
-            item.reply(item.key_expr, reply)
+            try:
+                reply = handler(item.payload.to_bytes() if item.payload is not None else b"")
+            except StorageFault:
+                raise  # the run stops with one line; nothing half-written, resumable
+            except Ens3Error as exc:
+                self.counters["malformed"] += 1
+                item.reply_err(str(exc).encode())
+            except Exception as exc:  # a message must never kill the coordinator
+                self.counters["internal_error"] += 1
+                print(f"ens3: coordinator: {kind} request failed: {type(exc).__name__}: "
+                      f"{str(exc)[:200]}", file=sys.stderr, flush=True)
+                item.reply_err(f"internal error: {type(exc).__name__}".encode())
+            else:
+                item.reply(item.key_expr, reply)
+        except zenoh.ZError:
+            self.counters["reply_failed"] += 1  # the asker is gone: nothing to tell
         finally:
             item.drop()
 
     def _lease(self, payload: bytes) -> bytes:
         req = decode(LeaseRequest, payload)
+        if req.worker_id in self.book.quarantined:
+            self.counters["lease_refused"] += 1
+            raise Ens3Error(f"worker {req.worker_id} is quarantined: it reported errors for "
+                            f"{self.settings.max_strikes} jobs that other workers evaluated")
         now = time.time()
         self.store.touch_worker(req.worker_id, req.kind, req.host, now)
         lease_s = self.settings.robot_lease_s if req.kind == "robot" else self.settings.lease_s
         jobs = self.store.lease(req.worker_id, set(req.capabilities), self._share(req.max_jobs),
                                 lease_s, now, self.run_id)
         self.counters["leased"] += len(jobs)
-        leased = [LeasedJob(job_id=j.id, deadline=j.deadline, target=j.target, spec=j.payload)
+        leased = [LeasedJob(job_id=j.id, deadline=j.deadline, target=j.target, spec=j.payload,
+                            token=self.book.issue(j.id, req.worker_id, j.payload))
                   for j in jobs]
         return encode(LeaseReply(run=self.key, jobs=leased))
 
@@ -167,20 +192,39 @@ class ZenohDispatcher:
     def _submit(self, payload: bytes) -> bytes:
         req = decode(SubmitRequest, payload)
         now = time.time()
-        outcomes: dict[int, str] = {}
-        good: list[Result] = []
-        for r in req.results:
-            if r.error is None:
-                good.append(r)
+        outcomes = ["rejected"] * len(req.results)
+        good: list[tuple[int, Result]] = []
+        for i, r in enumerate(req.results):
+            why = self.book.refuse(r.job_id, r.token, r.fitness, r.steps, r.error)
+            if why is not None:
+                self.counters["rejected"] += 1
+                self.counters["rejected_token" if "token" in why else "rejected_result"] += 1
+            elif r.error is not None:
+                outcomes[i] = self._fail(r, req.worker_id, now)
             else:
-                outcomes[r.job_id] = self.store.fail(r.job_id, req.worker_id, r.error, now,
-                                                     self.settings.max_attempts)
-                self.counters["failed"] += 1
-        items = [(r.job_id, req.worker_id, _evaluation(r)) for r in good]
-        for r, outcome in zip(good, self.store.submit_many(items, now), strict=True):
-            outcomes[r.job_id] = outcome.value
+                good.append((i, r))
+        items = [(r.job_id, req.worker_id, _evaluation(r)) for _, r in good]
+        for (i, r), outcome in zip(good, self.store.submit_many(items, now), strict=True):
+            outcomes[i] = outcome.value
             self.counters[outcome.value] += 1
-        return encode(SubmitReply(outcomes=[outcomes[r.job_id] for r in req.results]))
+            if outcome is SubmitOutcome.ACCEPTED:
+                for w in self.book.accepted(r.job_id, req.worker_id):
+                    self.counters["workers_quarantined"] += 1
+                    self.store.release_worker(w)
+        return encode(SubmitReply(outcomes=outcomes))
+
+    def _fail(self, r: Result, worker_id: str, now: float) -> str:
+        """An error result, counted against the worker (``LeaseBook.failed``)."""
+        kind = self.workers.get(worker_id, r.target)
+        able = sum(1 for k in self.workers.values() if k == kind)
+        quarantine = self.book.failed(r.job_id, worker_id, able)
+        # The store quarantines when attempts reach the bound it is given: 1 (always) or never.
+        state = self.store.fail(r.job_id, worker_id, r.error or "", now,
+                                1 if quarantine else limits.MAX_ID)
+        if state == "quarantined":
+            self.book.forget(r.job_id)
+        self.counters["failed"] += 1
+        return state
 
     def _status(self, payload: bytes) -> bytes:
         return json.dumps(self.status()).encode()

@@ -36,6 +36,7 @@ from ens3.common.messages import (
     decode,
     encode,
 )
+from ens3.worker.guard import checked_evaluate
 
 Evaluate = Callable[[LeasedJob], Result]
 FORGET_RUN_S = 600.0
@@ -130,7 +131,7 @@ class Worker:
         for job in jobs:
             if self.stop.is_set():
                 break  # unstarted jobs: released when our token goes
-            results.append(self.evaluate(job))
+            results.append(checked_evaluate(self.evaluate, job))
         if results:
             self._submit(run, results)
         return True

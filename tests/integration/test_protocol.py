@@ -43,8 +43,9 @@ def ask(session: zenoh.Session, key: str, payload: bytes) -> tuple[bool, bytes]:
     raise AssertionError(f"no reply on {key}")
 
 
-def submit(session: zenoh.Session, run: str, worker: str, job_id: int) -> str:
-    req = SubmitRequest(worker_id=worker, results=[Result(job_id=job_id, fitness=1.0, steps=3)])
+def submit(session: zenoh.Session, run: str, worker: str, job_id: int, token: str = "") -> str:
+    result = Result(job_id=job_id, fitness=1.0, steps=3, token=token)
+    req = SubmitRequest(worker_id=worker, results=[result])
     ok, body = ask(session, keys.submit(run), encode(req))
     assert ok
     return decode(SubmitReply, body).outcomes[0]
@@ -94,12 +95,12 @@ def abuse(session: zenoh.Session, db: Path, endpoint: str) -> None:
     lease = LeaseRequest(worker_id="t1", max_jobs=2)
     jobs = decode(LeaseReply, ask(session, keys.lease(run), encode(lease))[1]).jobs
     assert len(jobs) == 2
-    a, b = jobs[0].job_id, jobs[1].job_id
-    assert submit(session, run, "t1", a) == "accepted"
-    assert submit(session, run, "t1", a) == "duplicate"
-    assert submit(session, run, "t2", a) == "late"
-    assert submit(session, run, "t1", 10**9) == "unknown"
-    assert submit(session, run, "t2", b) == "accepted"  # first valid result wins
+    (a, ta), (b, tb) = (jobs[0].job_id, jobs[0].token), (jobs[1].job_id, jobs[1].token)
+    assert submit(session, run, "t1", a, ta) == "accepted"
+    assert submit(session, run, "t1", a, ta) == "duplicate"
+    assert submit(session, run, "t2", a, ta) == "late"
+    assert submit(session, run, "t1", 10**9, ta) == "rejected"  # no lease of that job
+    assert submit(session, run, "t2", b, tb) == "accepted"  # the token is what counts
 
     bad = ens3("set", "--connect", endpoint, "selection.gamma=-1", check=False)
     assert bad.returncode == 2 and "selection.gamma" in bad.stderr
@@ -112,7 +113,7 @@ def abuse(session: zenoh.Session, db: Path, endpoint: str) -> None:
     status = json.loads(ens3("status", "--connect", endpoint, "--json").stdout)
     counters = status["counters"]
     assert counters["malformed"] == 3
-    assert (counters["duplicate"], counters["late"], counters["unknown"]) == (1, 1, 1)
+    assert (counters["duplicate"], counters["late"], counters["rejected_token"]) == (1, 1, 1)
     assert counters["control_rejected"] == 2 and counters["control_ok"] == 1
     assert status["params"]["selection"]["gamma"] == 2
 
