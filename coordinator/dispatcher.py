@@ -211,6 +211,9 @@ class ZenohDispatcher:
                 for w in self.book.accepted(r.job_id, req.worker_id):
                     self.counters["workers_quarantined"] += 1
                     self.store.release_worker(w)
+                    print(f"coordinator: worker {w} quarantined: it reported errors for "
+                          f"{self.settings.max_strikes} jobs other workers then evaluated",
+                          file=sys.stderr, flush=True)
         return encode(SubmitReply(outcomes=outcomes))
 
     def _fail(self, r: Result, worker_id: str, now: float) -> str:

@@ -1,0 +1,102 @@
+"""Bounds at the door: `ens3 set` values, experiment files, job specs, wire messages, leases."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from ens3.common import limits
+from ens3.common.errors import Ens3Error
+from ens3.common.experiment import load_experiment
+from ens3.common.messages import JobSpec, SubmitRequest, decode
+from ens3.coordinator.evolution import LiveParams
+from ens3.coordinator.leases import LeaseBook
+from ens3.coordinator.steering import apply_changes
+
+TINY = Path(__file__).parents[1] / "integration" / "tiny.toml"
+
+
+@pytest.fixture
+def params() -> dict:
+    return LiveParams.initial(load_experiment(TINY), None).to_dict()
+
+
+@pytest.mark.parametrize("key, value", [
+    ("task.k1", "NaN"), ("task.k1", "Infinity"), ("task.k1", "1e308"), ("task.k1", "1e999"),
+    ("task.episodes", "100000000"), ("task.steps", "1000000000"),
+    ("selection.max_size", "100000000"), ("variation.max_hidden", "1500000"),
+    ("variation.weight_step", "[-1e300, 1]"), ("generations", "1e999"),
+    ("selection.gamma", "[[[[1]]]]"),
+])
+def test_set_refuses_absurd_and_non_finite_values(params: dict, key: str, value: str) -> None:
+    """Every value that would ruin the run is refused with a line naming the key; no NaN
+    ever reaches the stored parameters (it used to come back as null)."""
+    with pytest.raises(Ens3Error, match=key.split(".")[-1]):
+        apply_changes(params, {key: value}, 2)
+
+
+def test_set_values_survive_the_json_round_trip(params: dict) -> None:
+    """What is stored reads back as what was validated."""
+    new, applied = apply_changes(params, {"task.k1": "2.5", "selection.gamma": "3"}, 2)
+    assert json.loads(json.dumps(new, allow_nan=False)) == new
+    assert [(k, v) for k, _, v in applied] == [("task.k1", 2.5), ("selection.gamma", 3.0)]
+
+
+def test_experiment_file_with_absurd_episodes_is_refused(tmp_path: Path) -> None:
+    """The same episodes value in an experiment file fails at load, before any run starts."""
+    bad = tmp_path / "bad.toml"
+    bad.write_text(TINY.read_text().replace("episodes = 2", "episodes = 100000000"))
+    with pytest.raises(Ens3Error, match=r"task\.episodes"):
+        load_experiment(bad)
+
+
+def test_job_spec_and_submit_bounds() -> None:
+    """A job of 10**9 steps or 1.5 M neurons, a job id of 2^63 and a payload over the cap
+    are refused at decoding."""
+    spec = {"genome": {}, "world": {}, "robot": {}, "task": {}, "seed": 1, "steps": 10**9}
+    with pytest.raises(ValueError, match="steps"):
+        JobSpec.model_validate(spec)
+    neurons = [{"id": i} for i in range(limits.MAX_NEURONS + 1)]
+    with pytest.raises(ValueError, match="neurons"):
+        JobSpec.model_validate({**spec, "steps": 10, "genome": {"neurons": neurons}})
+    with pytest.raises(Ens3Error, match="job_id"):
+        decode(SubmitRequest, '{"schema":1,"worker_id":"w","results":[{"job_id":' + str(2**63) + '}]}')
+    with pytest.raises(Ens3Error, match="bytes"):
+        decode(SubmitRequest, b" " * (limits.MAX_MESSAGE_BYTES + 1))
+
+
+def test_fitness_bound_per_task() -> None:
+    """Obstacle: |F| ≤ steps·(2|k1| + 2|k2|); phototaxis: |F| ≤ steps·(4|k3| + 4|k4|)."""
+    obstacle = {"kind": "obstacle", "k1": 1.0, "k2": 0.5}
+    assert limits.check_fitness(300.0, 100, 100, obstacle) is None
+    assert "exceeds" in (limits.check_fitness(300.1, 100, 100, obstacle) or "")
+    assert "steps" in (limits.check_fitness(1.0, 101, 100, obstacle) or "")
+    assert "finite" in (limits.check_fitness(float("inf"), 1, 100, obstacle) or "")
+    photo = {"kind": "phototaxis", "k3": -1.0, "k4": 0.5}
+    assert limits.check_fitness(-600.0, 100, 100, photo) is None
+    assert limits.check_fitness(600.1, 100, 100, photo) is not None
+
+
+def test_lease_book_tokens_and_blame() -> None:
+    """Only the latest lease's token is taken; a liar's errors quarantine no job, and once
+    others do its jobs fine it is quarantined; a lone worker's bad job still is quarantined."""
+    book = LeaseBook(max_attempts=3, max_strikes=2)
+    payload = {"steps": 10, "task": {"kind": "obstacle"}}
+    old = book.issue(1, "a", payload)
+    new = book.issue(1, "b", payload)
+    assert book.refuse(1, old, 1.0, 10, None) is not None
+    assert book.refuse(1, "", 1.0, 10, None) == "no lease token"
+    assert book.refuse(1, new, 1.0, 10, None) is None
+    assert book.refuse(2, new, 1.0, 10, None) is not None  # another job's token
+    for job in (1, 2):
+        for _ in range(3):
+            book.issue(job, "liar", payload)
+            assert not book.failed(job, "liar", able=2)  # one liar among two workers
+    assert book.accepted(1, "b") == []
+    assert book.accepted(2, "b") == ["liar"]
+    assert "liar" in book.quarantined
+    for _ in range(2):
+        assert not book.failed(3, "lone", able=1)
+    assert book.failed(3, "lone", able=1)  # third failure on the only worker there is

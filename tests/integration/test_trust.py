@@ -1,0 +1,224 @@
+"""Issue 9's attacks, performed by a hostile zenoh peer against a live coordinator: each fails.
+
+Every attack here succeeded against the coordinator before lease tokens, fitness bounds,
+worker-blamed errors and bounded messages. Afterwards the run completes with honest workers
+and its lineage is the one an undisturbed ``ens3 run --inline`` gives for the same seed.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+import zenoh
+
+from ens3.common import keys
+from ens3.common.messages import (
+    Announce,
+    LeasedJob,
+    LeaseReply,
+    LeaseRequest,
+    Result,
+    SubmitReply,
+    SubmitRequest,
+    decode,
+    encode,
+)
+from ens3.common.zenoh_config import make_config, open_session
+from tests.integration.helpers import (
+    TINY,
+    canonical_lineage,
+    count,
+    ens3,
+    free_port,
+    query,
+    start,
+    stop,
+    wait_for,
+)
+from tests.integration.test_protocol import ask, ask_ok
+
+pytestmark = pytest.mark.slow
+
+
+def lease(s: zenoh.Session, run: str, worker: str, n: int) -> list[LeasedJob]:
+    ok, body = ask(s, keys.lease(run), encode(LeaseRequest(worker_id=worker, max_jobs=n)))
+    assert ok, body
+    return decode(LeaseReply, body).jobs
+
+
+def send(s: zenoh.Session, run: str, worker: str, *results: Result) -> list[str]:
+    ok, body = ask(s, keys.submit(run), encode(SubmitRequest(worker_id=worker,
+                                                             results=list(results))))
+    assert ok, body
+    return decode(SubmitReply, body).outcomes
+
+
+def run_key(db: Path) -> str:
+    wait_for(lambda: count(db, "SELECT count(*) FROM jobs") > 0)
+    return str(json.loads(query(db, "SELECT experiment FROM runs")[0][0])["key"])
+
+
+def test_hostile_peer_neither_poisons_nor_kills_a_run(tmp_path: Path) -> None:
+    """Forged, unleased, other-run, out-of-bounds, 2^63, NaN, 1e308, 30 MB and deep submits are
+    refused; three rounds of lease-then-error quarantine no job and get the liar quarantined;
+    absurd `set` values are refused; the run then ends with the undisturbed lineage."""
+    ref = tmp_path / "ref.sqlite"
+    ens3("run", str(TINY), "--inline", "--db", str(ref))
+    db, other_db = tmp_path / "a.sqlite", tmp_path / "b.sqlite"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    coord = start("coordinator", str(TINY), "--db", str(db), "--listen", endpoint,
+                  log=tmp_path / "coord.log")
+    other = start("coordinator", str(TINY), "--db", str(other_db), "--connect", endpoint,
+                  "--listen", f"tcp/127.0.0.1:{free_port()}", log=tmp_path / "other.log")
+    workers = None
+    try:
+        s = open_session(make_config(connect=[endpoint]))
+        try:
+            run, other_run = run_key(db), run_key(other_db)
+            wait_for(lambda: ask_ok(s, run) and ask_ok(s, other_run))
+            bystander = s.liveliness().declare_token(keys.worker_token("sim", "bystander"))
+            token = s.liveliness().declare_token(keys.worker_token("sim", "evil"))
+            forge(s, run, other_run)
+            crash(s, run)
+            liar = lie_about_errors(s, run)
+            steer(endpoint)
+            token.undeclare()
+            bystander.undeclare()
+            assert coord.poll() is None, (tmp_path / "coord.log").read_text()
+            workers = start("worker", "--connect", endpoint, "-n", "2")
+            assert coord.wait(120) == 0, (tmp_path / "coord.log").read_text()
+        finally:
+            s.close()
+    finally:
+        if workers is not None:
+            stop(workers)
+        stop(coord)
+        stop(other)
+    assert canonical_lineage(db) == canonical_lineage(ref)
+    assert query(db, "SELECT count(*) FROM evaluations WHERE worker_id = 'evil'") == [(0,)]
+    assert query(db, "SELECT count(*) FROM jobs WHERE state = 'quarantined'") == [(0,)]
+    assert query(other_db, "SELECT count(*) FROM evaluations WHERE worker_id = 'evil'") == [(0,)]
+    log = (tmp_path / "coord.log").read_text()
+    assert "worker evil quarantined" in log and "Traceback" not in log
+    assert {j.job_id for j in liar} <= {r[0] for r in query(db, "SELECT job_id FROM evaluations")}
+
+
+def forge(s: zenoh.Session, run: str, other_run: str) -> None:
+    """Results without the lease's token, or that the task cannot produce, are refused."""
+    assert send(s, run, "evil", Result(job_id=1, fitness=1.0, steps=10)) == ["rejected"]
+    forged = Result(job_id=1, fitness=1.0, steps=10, token="0" * 32)
+    assert send(s, run, "evil", forged) == ["rejected"]
+    theirs = lease(s, other_run, "evil", 1)[0]  # a job of another run, with its real token
+    stolen = Result(job_id=theirs.job_id, fitness=1.0, steps=10, token=theirs.token)
+    assert send(s, run, "evil", stolen) == ["rejected"]
+    mine = lease(s, run, "evil", 2)
+    job, token = mine[0].job_id, mine[0].token
+    steps = mine[0].spec.steps
+    for fitness, n in ((99999.0, steps), (1e308, steps), (1.0, steps + 1)):
+        assert send(s, run, "evil", Result(job_id=job, fitness=fitness, steps=n,
+                                           token=token)) == ["rejected"]
+    # a replay of another job's token for this job is refused too
+    assert send(s, run, "evil", Result(job_id=mine[1].job_id, fitness=1.0, steps=1,
+                                       token=token)) == ["rejected"]
+    status = json.loads(ask(s, keys.status(run), b"")[1])
+    assert status["counters"]["rejected_token"] == 4
+    assert status["counters"]["rejected_result"] == 3
+    assert "accepted" not in status["counters"]
+
+
+def crash(s: zenoh.Session, run: str) -> None:
+    """Messages that used to kill the coordinator get an error reply; it keeps serving."""
+    big = 2**63
+    for body in (
+        f'{{"schema":1,"worker_id":"evil","results":[{{"job_id":{big},"fitness":1}}]}}',
+        f'{{"schema":1,"worker_id":"evil","results":[{{"job_id":1,"steps":{big}}}]}}',
+        '{"schema":1,"worker_id":"evil","results":[{"job_id":1,"fitness":NaN}]}',
+        '{"schema":1,"worker_id":"evil","results":[{"job_id":1,"trace":'
+        + "[" * 100_000 + "]" * 100_000 + "}]}",
+    ):
+        ok, err = ask(s, keys.submit(run), body.encode())
+        assert not ok and b"SubmitRequest" in err
+    started = time.monotonic()
+    huge = b'{"schema":1,"worker_id":"evil","results":[{"job_id":1,"error":"' + b"x" * 30_000_000
+    replies = list(s.get(keys.submit(run), payload=huge + b'"}]}', timeout=5.0))
+    assert all(r.ok is None for r in replies)  # refused (or dropped by zenoh's own cap)
+    assert time.monotonic() - started < 30  # no timing claim: only that it did not hang
+    wait_for(lambda: ask_ok(s, run), timeout=30)
+
+
+def lie_about_errors(s: zenoh.Session, run: str) -> list[LeasedJob]:
+    """Three rounds of lease-then-error on three jobs leave them pending, not quarantined."""
+    jobs: list[LeasedJob] = []
+    for _ in range(3):
+        jobs = lease(s, run, "evil", 3)
+        assert len(jobs) == 3
+        errors = [Result(job_id=j.job_id, error="boom", token=j.token) for j in jobs]
+        assert send(s, run, "evil", *errors) == ["pending"] * 3
+    status = json.loads(ask(s, keys.status(run), b"")[1])
+    assert status["jobs"]["quarantined"] == 0
+    return jobs
+
+
+def steer(endpoint: str) -> None:
+    """`ens3 set` refuses values that would ruin the run, with one line each."""
+    for change in ("task.k1=NaN", "task.k1=1e308", "task.episodes=100000000",
+                   "selection.max_size=100000000", "generations=1e999", "task.k2=Infinity"):
+        bad = ens3("set", "--connect", endpoint, change, check=False)
+        assert bad.returncode == 2, (change, bad.stdout)
+        assert bad.stderr.startswith("ens3: error: rejected") and bad.stderr.count("\n") == 1
+
+
+def test_worker_refuses_a_fake_coordinators_absurd_jobs(tmp_path: Path) -> None:
+    """A peer announcing a fake run and serving an episode of 10**9 steps, a network of 10**9
+    inputs or a world of 10**12 mm² gets no evaluation: the job is refused at once."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    fake = open_session(make_config(listen=[endpoint]))
+    spec: dict[str, Any] = {
+        "genome": {"inputs": 8, "outputs": 2, "neurons": [{"id": 8}, {"id": 9}]},
+        "world": {"name": "w", "arena": {"width": 1000, "height": 1000},
+                  "start_region": {"x": [100, 900], "y": [100, 900]}},
+        "robot": {}, "task": {"steps": 10}, "seed": 1, "steps": 10,
+    }
+    absurd = [
+        {**spec, "steps": 10**9},
+        {**spec, "genome": {**spec["genome"], "inputs": 10**9}},
+        {**spec, "world": {**spec["world"], "arena": {"width": 1e6, "height": 1e6}}},
+    ]
+    served, submitted = iter([*absurd, spec]), []
+    lock = threading.Lock()
+
+    def on_lease(q: zenoh.Query) -> None:
+        with lock:
+            body = next(served, None)
+        jobs = [] if body is None else [{"job_id": 7, "deadline": 0, "spec": body, "token": "t"}]
+        q.reply(q.key_expr, json.dumps({"schema": 1, "run": "fake", "jobs": jobs}).encode())
+
+    def on_submit(q: zenoh.Query) -> None:
+        req = decode(SubmitRequest, q.payload.to_bytes() if q.payload else b"")
+        submitted.extend(req.results)
+        q.reply(q.key_expr, encode(SubmitReply(outcomes=["accepted"] * len(req.results))))
+
+    entities = [fake.declare_queryable(keys.lease("fake"), on_lease),
+                fake.declare_queryable(keys.submit("fake"), on_submit)]
+    worker = start("worker", "--connect", endpoint, "--batch", "1", log=tmp_path / "w.log")
+    try:
+        deadline = time.monotonic() + 60
+        while len(submitted) < 3 and time.monotonic() < deadline:
+            fake.put(keys.announce("fake"), encode(Announce(run="fake", pending=1)))
+            time.sleep(0.2)
+    finally:
+        stop(worker)
+        for e in entities:
+            e.undeclare()
+        fake.close()
+    # 10**9 steps does not even decode (the whole lease is dropped); the other two are refused
+    # with an error result; the sane job after them is evaluated.
+    assert [r.error is not None for r in submitted[:3]] == [True, True, False]
+    assert "job refused: genome: inputs" in (submitted[0].error or "")
+    assert "job refused: world: arena" in (submitted[1].error or "")
+    assert submitted[2].steps == 10 and all(r.token == "t" for r in submitted)
