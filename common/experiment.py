@@ -16,6 +16,7 @@ from ens3.common.robot import RobotConfig
 from ens3.common.task import TaskConfig
 
 ModuleMode = Literal["restricted", "semi-restricted", "free"]
+Algorithm = Literal["ens3", "neat", "cmaes"]
 
 
 class Stage(BaseModel):
@@ -48,6 +49,34 @@ class RobotTests(BaseModel):
     in_selection: bool = Field(False, description="let robot fitness enter selection")
 
 
+class NeatParams(BaseModel):
+    """``algorithm = "neat"``: neat-python with ens3's network semantics (docs/peers.md).
+
+    The rest of neat-python's configuration is fixed in ``coordinator/neat_strategy.py`` and
+    printed in full by docs/peers.md; these are the knobs a comparison varies.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    pop_size: int = Field(30, ge=2, le=10_000, description="NEAT's fixed population size")
+    conn_add_prob: float = Field(0.3, ge=0, le=1)
+    node_add_prob: float = Field(0.1, ge=0, le=1)
+    compatibility_threshold: float = Field(3.0, gt=0, le=1e6)
+    elitism: int = Field(1, ge=0, le=10_000, description="best of each species kept unchanged")
+
+
+class CmaesParams(BaseModel):
+    """``algorithm = "cmaes"``: CMA-ES (``cma``) over the weights of a fixed network: every
+    input and every output feeds every output, self-loops included (8→2: 16 + 4 = 20 weights,
+    biases 0 as in ENS³'s default)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    popsize: int = Field(12, ge=2, le=10_000, description="λ, candidates per generation")
+    sigma0: float = Field(0.5, gt=0, le=100, description="initial step size")
+    weight_limit: float = Field(10.0, gt=0, le=1e6, description="weights are clipped to ±this")
+
+
 class Experiment(BaseModel):
     """An experiment file, validated."""
 
@@ -64,12 +93,17 @@ class Experiment(BaseModel):
     stages: list[Stage] = Field(min_length=1)
     module: ModuleSeed | None = None
     robot_tests: RobotTests = RobotTests()
+    algorithm: Algorithm = Field("ens3", description="ens3 (default), neat or cmaes")
+    neat: NeatParams = NeatParams()
+    cmaes: CmaesParams = CmaesParams()
 
     @model_validator(mode="after")
     def _stages(self) -> Experiment:
         for i, s in enumerate(self.stages[:-1]):
             if s.until_generation is None and s.until_fitness is None:
                 raise ValueError(f"stages.{i}: needs until_generation or until_fitness")
+        if self.module is not None and self.algorithm != "ens3":
+            raise ValueError(f"module: module expansion is ENS³'s; algorithm is {self.algorithm}")
         return self
 
 

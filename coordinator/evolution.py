@@ -20,12 +20,12 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from ens3.common.errors import Ens3Error
 from ens3.common.experiment import Experiment
 from ens3.common.network import Genome
 from ens3.common.params import SelectionParams, VariationParams
 from ens3.common.seeding import breeding_rng, episode_seed
 from ens3.common.task import TaskConfig
-from ens3.coordinator.modules import initial_population
 from ens3.coordinator.records import (
     EvaluationRow,
     FinishedGeneration,
@@ -35,8 +35,7 @@ from ens3.coordinator.records import (
     NewJob,
     NewMember,
 )
-from ens3.coordinator.selection import select
-from ens3.coordinator.variation import mutate
+from ens3.coordinator.strategy import Batch, Strategy, make_strategy
 
 TRANSFER_EPISODE = 10_000  # robot episodes are numbered apart from the sim ones
 
@@ -155,46 +154,7 @@ def generation_stats(members: Sequence[Member], fitness: dict[int, float]) -> di
     }
 
 
-# -- S and V: breeding ------------------------------------------------------------------------
-
-
-def breed(
-    members: Sequence[Member],
-    fitness: dict[int, float],
-    params: LiveParams,
-    rng: np.random.Generator,
-    next_number: int,
-    generation: int,
-) -> tuple[list[NewIndividual], list[NewMember]]:
-    """Select survivors and parents (S), make mutated copies (V). Survivors keep their number."""
-    values = np.array([fitness[m.number] for m in members])
-    plan = select(values, params.selection, rng)
-    elites = set(plan.survivors[: params.selection.elites])
-    roster = [NewMember(members[i].number, "elite" if i in elites else "survivor")
-              for i in plan.survivors]
-    children: list[NewIndividual] = []
-    for parent_index in plan.children:
-        parent = members[parent_index]
-        genome, mutations = mutate(Genome.model_validate(parent.genome), params.variation, rng)
-        child = _new_individual(next_number + len(children), genome, parent.number, generation,
-                                mutations)
-        children.append(child)
-        roster.append(NewMember(child.number, "child"))
-    return children, roster
-
-
-def _new_individual(
-    number: int, genome: Genome, parent: int | None, generation: int, mutations: list[str]
-) -> NewIndividual:
-    return NewIndividual(
-        number=number,
-        genome=genome.model_dump(exclude_none=True),
-        parent_number=parent,
-        birth_generation=generation,
-        mutations=mutations,
-        hidden=len(genome.hidden_ids),
-        synapses=len(genome.synapses),
-    )
+# -- stages -----------------------------------------------------------------------------------
 
 
 def next_stage(exp: Experiment, stage: int, generation: int, best: float) -> int:
@@ -253,12 +213,15 @@ class Evolution:
         module: Genome | None = None,
         on_generation: Callable[[GenerationReport], None] | None = None,
         clear_stage_request: Callable[[], None] | None = None,
+        strategy: Strategy | None = None,
     ):
         self.store, self.dispatcher, self.run_id = store, dispatcher, run_id
         self.exp, self.worlds, self.params = experiment, list(worlds), params
         self.module = module
         self.on_generation = on_generation
         self.clear_stage_request = clear_stage_request
+        self.strategy: Strategy = strategy or make_strategy(experiment, module)
+        self.state: Any = None
 
     def run(self) -> None:
         """Evaluate, select, vary until the configured number of generations is done."""
@@ -272,17 +235,40 @@ class Evolution:
         if last is None:
             self._create_initial()
             return 0
-        return None if last.completed_at is not None else last.index
+        if last.completed_at is not None:
+            return None
+        self.state = self._restore(last.index)
+        return last.index
 
     def _create_initial(self) -> None:
         p = self.params()
-        mode = self.exp.module.mode if self.exp.module else "free"
-        genomes = initial_population(p.selection.size, p.task.inputs, self.exp.outputs,
-                                     self.module, mode)
-        inds = [_new_individual(i, g, None, 0, []) for i, g in enumerate(genomes)]
-        roster = [NewMember(i.number, "initial") for i in inds]
-        self.store.start_generation(self.run_id, 0, 0, self._world_name(0), inds, roster,
-                                    self._jobs(0, 0, inds, p))
+        self.state = self.strategy.init(p)
+        batch = self._ask(0, p)
+        self.store.start_generation(self.run_id, 0, 0, self._world_name(0), batch.individuals,
+                                    batch.roster, self._jobs(0, 0, batch.individuals, p))
+
+    def _ask(self, g: int, p: LiveParams) -> Batch:
+        batch, self.state = self.strategy.ask(self.state, g, p, breeding_rng(self.exp.seed, g),
+                                              self.store.next_number(self.run_id))
+        return batch
+
+    def _restore(self, g: int) -> Any:
+        """The strategy state as it was when generation ``g`` was asked for (module docstring
+        of coordinator/strategy.py: re-derived from the DB, not pickled)."""
+        p = self.params()
+        state = self.strategy.init(p)
+        if not self.strategy.replays:
+            return state
+        for h in range(g + 1):
+            batch, state = self.strategy.ask(state, h, p, breeding_rng(self.exp.seed, h), 0)
+            stored = self.store.members(self.run_id, h)
+            if sorted(m.number for m in batch.roster) != sorted(m.number for m in stored):
+                raise Ens3Error(f"run {self.run_id}: replaying {self.strategy.name} does not give "
+                                f"the stored generation {h}; the DB was made by other code")
+            if h < g:
+                fitness = {m.number: float(m.fitness) for m in stored if m.fitness is not None}
+                state = self.strategy.tell(state, h, stored, fitness)
+        return state
 
     def _step(self, g: int) -> int | None:
         started = time.monotonic()
@@ -312,11 +298,12 @@ class Evolution:
         new_stage = next_stage(self.exp, stage, g + 1, stats["best"])
         if p.stage is not None:  # a stage asked for with `ens3 set stage=K`
             new_stage = min(max(p.stage, 0), len(self.exp.stages) - 1)
-        rng = breeding_rng(self.exp.seed, g + 1)
-        children, roster = breed(members, fitness, p, rng, self.store.next_number(self.run_id),
-                                 g + 1)
-        genomes = {m.number: m for m in members}
-        evaluated = [genomes[r.number] for r in roster if r.role != "child"] + children
+        self.state = self.strategy.tell(self.state, g, members, fitness)
+        batch = self._ask(g + 1, p)
+        children, roster = batch.individuals, batch.roster
+        genomes: dict[int, Member | NewIndividual] = {m.number: m for m in members}
+        genomes.update((c.number, c) for c in children)
+        evaluated = [genomes[r.number] for r in roster]
         jobs = self._jobs(g + 1, new_stage, evaluated, p)
         if self.exp.robot_tests.in_selection:  # robot episodes count like sim ones
             alive = {m.number for m in roster}

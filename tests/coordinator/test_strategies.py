@@ -1,0 +1,109 @@
+"""The ask/tell seam: NEAT and CMA-ES through the same loop, store and lineage as ENS³."""
+
+from __future__ import annotations
+
+import random
+
+import neat
+import numpy as np
+import pytest
+
+from ens3.common.errors import Ens3Error
+from ens3.common.network import Network
+from ens3.common.seeding import breeding_rng
+from ens3.coordinator.cmaes_strategy import CmaesStrategy, synapse_pairs
+from ens3.coordinator.evolution import LiveParams
+from ens3.coordinator.memory import MemoryStore
+from ens3.coordinator.neat_strategy import NeatStrategy, neat_config, to_genome
+from tests.coordinator.test_evolution import experiment, lineage, run_to_end
+
+PEERS = {
+    "neat": {"algorithm": "neat", "neat": {"pop_size": 10}},
+    "cmaes": {"algorithm": "cmaes", "cmaes": {"popsize": 8}},
+}
+
+
+@pytest.mark.parametrize("algorithm", sorted(PEERS))
+def test_peer_lineage_is_seed_determined_and_survives_a_crash(algorithm: str) -> None:
+    """Same seed → same lineage; a coordinator killed after 3 generations and resumed (state
+    replayed from the store) ends with the uninterrupted lineage; another seed differs."""
+    exp = experiment(**PEERS[algorithm])
+    whole = lineage(*run_to_end(exp))
+    assert whole == lineage(*run_to_end(exp))
+    assert whole != lineage(*run_to_end(experiment(seed=8, **PEERS[algorithm])))
+    store = MemoryStore()
+    run_id = store.create_run(LiveParams.initial(exp).to_dict())
+    with pytest.raises(KeyboardInterrupt):
+        run_to_end(exp, store, run_id, crash_after=3)
+    run_to_end(exp, store, run_id)
+    assert lineage(store, run_id) == whole
+
+
+@pytest.mark.parametrize("algorithm", sorted(PEERS))
+def test_peers_improve_on_a_fitness_they_can_climb(algorithm: str) -> None:
+    """The fake fitness rewards excitatory weights: the last generation's best beats the first's."""
+    store, run_id = run_to_end(experiment(generations=12, **PEERS[algorithm]))
+    first = max(m.fitness for m in store.members(run_id, 0))
+    last = max(m.fitness for m in store.members(run_id, 11))
+    assert last > first
+
+
+def test_neat_elites_keep_their_number_and_children_name_a_parent() -> None:
+    """A NEAT elite is the same individual (no new row); a child's parent is in the previous
+    generation."""
+    store, run_id = run_to_end(experiment(**PEERS["neat"]))
+    for g, _, members in lineage(store, run_id)[1:]:
+        previous = {m.number for m in store.members(run_id, g - 1)}
+        for number, parent, role, _, _ in members:
+            assert (number in previous) if role == "elite" else (parent in previous)
+
+
+def test_a_replay_that_disagrees_with_the_store_is_an_error() -> None:
+    """Resuming a run whose stored generations another algorithm made refuses, loudly."""
+    neat_exp = experiment(**PEERS["neat"])
+    store = MemoryStore()
+    run_id = store.create_run(LiveParams.initial(neat_exp).to_dict())
+    with pytest.raises(KeyboardInterrupt):
+        run_to_end(neat_exp, store, run_id, crash_after=2)
+    with pytest.raises(Ens3Error, match="replaying cmaes"):
+        run_to_end(experiment(**PEERS["cmaes"]), store, run_id)
+
+
+def test_neat_genome_becomes_an_ens3_network_with_the_same_connections() -> None:
+    """Inputs -i-1 → i, outputs j → m+j, hidden after; disabled connections are dropped."""
+    exp = experiment(**PEERS["neat"])
+    config = neat_config(exp, 8)
+    random.seed(3)
+    g = next(iter(neat.Population(config).population.values()))
+    g.mutate_add_node(config.genome_config)
+    (a, b), first = next(iter(g.connections.items()))
+    first.enabled = False
+    genome = to_genome(g, 8, 2)
+    enabled = sum(c.enabled for c in g.connections.values())
+    assert len(genome.synapses) == enabled and genome.hidden_ids == [10]
+    ids = {-i - 1: i for i in range(8)} | {0: 8, 1: 9}
+    pairs = {(s.source, s.target) for s in genome.synapses}
+    assert (ids.get(a, 10), ids.get(b, 10)) not in pairs
+    Network(genome).step(np.zeros(8))  # a valid network
+
+
+def test_neat_leaves_the_global_random_state_alone() -> None:
+    """neat-python's draws come from a seeded, saved-and-restored global random."""
+    exp = experiment(**PEERS["neat"])
+    strategy = NeatStrategy(exp)
+    p = LiveParams.initial(exp)
+    before = random.getstate()
+    strategy.ask(strategy.init(p), 0, p, breeding_rng(1, 0), 0)
+    assert random.getstate() == before
+
+
+def test_cmaes_network_is_fully_recurrent_at_the_outputs() -> None:
+    """8→2: every input and both outputs feed both outputs, self-loops included (20 weights)."""
+    pairs = synapse_pairs(8, 2)
+    assert len(pairs) == 20 and (8, 8) in pairs and (9, 8) in pairs and (9, 9) in pairs
+    exp = experiment(**PEERS["cmaes"])
+    p = LiveParams.initial(exp)
+    strategy = CmaesStrategy(exp)
+    batch, _ = strategy.ask(strategy.init(p), 0, p, breeding_rng(1, 0), 0)
+    assert len(batch.individuals) == 8
+    assert all(i.synapses == 20 and i.hidden == 0 for i in batch.individuals)
