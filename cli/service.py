@@ -366,9 +366,25 @@ def db_upgrade(db: Annotated[Path, typer.Argument(help="SQLite file")]) -> None:
 
     if not db.is_file():
         raise Ens3Error(f"{db}: no such database")
-    before, after = upgrade_db(db)
+    before, after = upgrade_db(db, check_poison=False)
     if before == after:
         print(f"{db}: schema already at revision {after}")
     else:
         print(f"{db}: schema upgraded from revision {before} to {after}")
 
+
+
+@db_app.command("repair")
+def db_repair(db: Annotated[Path, typer.Argument(help="SQLite file")]) -> None:
+    """Make a run poisoned by an older ens3 resumable: impossible results are dropped (their
+    jobs run again), invalid live parameters go back to the experiment's values."""
+    from ens3.coordinator.database import upgrade_db
+    from ens3.coordinator.repair import repair
+
+    upgrade_db(db, check_poison=False) if db.is_file() else None
+    fixed = repair(db)
+    for p in fixed:
+        print(f"run {p.run_id}: {p.what}: {p.reason}: "
+              + ("evaluation dropped, job pending again" if p.job_id is not None
+                 else f"reset to {json.dumps(p.reset_to[2])}"))
+    print(f"{db}: {len(fixed)} item(s) repaired" if fixed else f"{db}: nothing to repair")

@@ -35,6 +35,7 @@ from sqlalchemy.engine import URL, ExceptionContext
 
 from ens3 import migrations
 from ens3.common.errors import Ens3Error
+from ens3.coordinator.repair import refuse_poisoned
 
 BUSY_TIMEOUT_S = 10.0
 BEGIN_OPTION = "ens3_begin"  # execution option read by the begin hook: "IMMEDIATE" or "DEFERRED"
@@ -65,10 +66,14 @@ def make_engine(path: Path, readonly: bool = False) -> Engine:
 
 def readonly_uri(path: Path) -> str:
     """``file:…?mode=ro``, plus ``immutable=1`` when the directory is not writable (a read-only
-    filesystem or mount): SQLite then reads the file as it is, without the WAL index it could
-    not create there. Nothing may write it meanwhile, which a read-only mount guarantees."""
-    uri = f"file:{quote(str(path.resolve()))}?mode=ro"
-    if not os.access(path.resolve().parent, os.W_OK):
+    filesystem or mount) and no WAL is left beside the file: SQLite then reads the file as it
+    is, without the WAL index it could not create there. Nothing can write it meanwhile on a
+    read-only mount. A WAL left behind (a writer was killed) holds committed transactions that
+    ``immutable`` would ignore; plain ``mode=ro`` reads it, using the ``-shm`` left with it."""
+    resolved = path.resolve()
+    uri = f"file:{quote(str(resolved))}?mode=ro"
+    wal = resolved.with_name(resolved.name + "-wal")
+    if not os.access(resolved.parent, os.W_OK) and not (wal.exists() and wal.stat().st_size):
         uri += "&immutable=1"
     return uri
 
@@ -175,17 +180,22 @@ def upgrade_engine(engine: Engine, path: Path) -> tuple[str | None, str]:
     return before, head_revision()
 
 
-def upgrade_db(path: Path | str) -> tuple[str | None, str]:
-    """``ens3 db upgrade DB``: bring (or create) the file at ``path`` to the newest schema."""
+def upgrade_db(path: Path | str, check_poison: bool = True) -> tuple[str | None, str]:
+    """``ens3 db upgrade DB``: bring (or create) the file at ``path`` to the newest schema.
+    With ``check_poison``, refuse (one line) a file holding a run an older ens3 let be
+    poisoned (``coordinator.repair``): opening it to write means going on with it."""
     path = Path(path)
     if not path.parent.is_dir():
         raise Ens3Error(f"{path}: directory {path.parent} does not exist")
     current_revision(path)  # refuse a non-SQLite file before the engine opens (and WALs) it
     engine = make_engine(path)
     try:
-        return upgrade_engine(engine, path)
+        revisions = upgrade_engine(engine, path)
     finally:
         engine.dispose()
+    if check_poison:
+        refuse_poisoned(path, readonly_uri(path))
+    return revisions
 
 
 def open_readonly(path: Path) -> Engine:

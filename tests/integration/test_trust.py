@@ -33,7 +33,6 @@ from tests.integration.helpers import (
     TINY,
     canonical_lineage,
     count,
-    ens3,
     free_port,
     query,
     start,
@@ -63,12 +62,11 @@ def run_key(db: Path) -> str:
     return str(json.loads(query(db, "SELECT experiment FROM runs")[0][0])["key"])
 
 
-def test_hostile_peer_neither_poisons_nor_kills_a_run(tmp_path: Path) -> None:
+def test_hostile_peer_neither_poisons_nor_kills_a_run(tmp_path: Path, inline_reference: Path,
+                                                     cli: Any) -> None:
     """Forged, unleased, other-run, out-of-bounds, 2^63, NaN, 1e308, 30 MB and deep submits are
     refused; three rounds of lease-then-error quarantine no job and get the liar quarantined;
     absurd `set` values are refused; the run then ends with the undisturbed lineage."""
-    ref = tmp_path / "ref.sqlite"
-    ens3("run", str(TINY), "--inline", "--db", str(ref))
     db, other_db = tmp_path / "a.sqlite", tmp_path / "b.sqlite"
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     coord = start("coordinator", str(TINY), "--db", str(db), "--listen", endpoint,
@@ -86,7 +84,7 @@ def test_hostile_peer_neither_poisons_nor_kills_a_run(tmp_path: Path) -> None:
             forge(s, run, other_run)
             crash(s, run)
             liar = lie_about_errors(s, run)
-            steer(endpoint)
+            steer(cli, endpoint)
             token.undeclare()
             bystander.undeclare()
             assert coord.poll() is None, (tmp_path / "coord.log").read_text()
@@ -99,7 +97,7 @@ def test_hostile_peer_neither_poisons_nor_kills_a_run(tmp_path: Path) -> None:
             stop(workers)
         stop(coord)
         stop(other)
-    assert canonical_lineage(db) == canonical_lineage(ref)
+    assert canonical_lineage(db) == canonical_lineage(inline_reference)
     assert query(db, "SELECT count(*) FROM evaluations WHERE worker_id = 'evil'") == [(0,)]
     assert query(db, "SELECT count(*) FROM jobs WHERE state = 'quarantined'") == [(0,)]
     assert query(other_db, "SELECT count(*) FROM evaluations WHERE worker_id = 'evil'") == [(0,)]
@@ -164,11 +162,11 @@ def lie_about_errors(s: zenoh.Session, run: str) -> list[LeasedJob]:
     return jobs
 
 
-def steer(endpoint: str) -> None:
+def steer(cli: Any, endpoint: str) -> None:
     """`ens3 set` refuses values that would ruin the run, with one line each."""
     for change in ("task.k1=NaN", "task.k1=1e308", "task.episodes=100000000",
                    "selection.max_size=100000000", "generations=1e999", "task.k2=Infinity"):
-        bad = ens3("set", "--connect", endpoint, change, check=False)
+        bad = cli("set", "--connect", endpoint, change)
         assert bad.returncode == 2, (change, bad.stdout)
         assert bad.stderr.startswith("ens3: error: rejected") and bad.stderr.count("\n") == 1
 
