@@ -1,0 +1,97 @@
+"""ens3 CLI: campaign (arms × seeds, one coordinator, one DB) and compare (the report)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from ens3.cli.main import app
+from ens3.common.errors import Ens3Error
+
+
+@app.command()
+def campaign(
+    campaign_file: Annotated[Path, typer.Argument(help="campaign TOML file")],
+    workers: Annotated[int, typer.Option("--workers", "-n", min=0, max=256,
+                                         help="local worker processes (0: only remote ones)")]
+    = os.cpu_count() or 2,
+    db: Annotated[Path | None, typer.Option(help="SQLite file (default: runs/NAME.sqlite)")]
+    = None,
+    resume: Annotated[bool, typer.Option(help="go on with the campaign already in the DB")]
+    = False,
+    listen: Annotated[list[str] | None, typer.Option(help="zenoh endpoint to listen on "
+                                                     "(default: a free loopback port)")] = None,
+    concurrent: Annotated[int | None, typer.Option(min=1, max=256,
+                                                   help="runs at a time (default: the file's)")]
+    = None,
+) -> None:
+    """Run every arm × seed of a campaign into one DB: one coordinator, several runs at once."""
+    from ens3.cli.service import _free_port, _open_store, spawn_workers, stop_workers
+    from ens3.common.campaign import load_campaign
+    from ens3.common.zenoh_config import make_config, open_session
+    from ens3.coordinator.campaign import CampaignRunner
+
+    spec = load_campaign(campaign_file)
+    if concurrent is not None:
+        spec = spec.model_copy(update={"concurrent": concurrent})
+    path = db or Path("runs") / f"{spec.name}.sqlite"
+    if resume and not path.is_file():
+        raise Ens3Error(f"{path}: no such database to resume")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    endpoints = listen or [f"tcp/127.0.0.1:{_free_port()}"]
+    with _open_store(path) as store:
+        session = open_session(make_config(listen=endpoints))
+        progress = CampaignProgress(len(spec.grid()))
+        runner = CampaignRunner(store, campaign_file, spec, session, progress.generation,
+                                progress.run_done)
+        todo = runner.plan(resume)
+        progress.start(len(spec.grid()) - len(todo))
+        print(f"campaign {spec.name}: {len(spec.arms)} arms × {len(spec.seed_list)} seeds, "
+              f"{len(todo)} runs to go, {spec.concurrent} at a time; db {path}; listening on "
+              f"{', '.join(endpoints)}", flush=True)
+        procs = spawn_workers(endpoints, None, workers) if workers and todo else []
+        signal.signal(signal.SIGTERM, _interrupt)
+        try:
+            runner.run(todo)
+        except KeyboardInterrupt:
+            print(f"interrupted: campaign {spec.name} is saved in {path}; go on with "
+                  f"`ens3 campaign {campaign_file} --db {path} --resume`", file=sys.stderr)
+            raise typer.Exit(130) from None
+        finally:
+            stop_workers(procs)
+            session.close()
+    print(f"campaign {spec.name}: all {len(spec.grid())} runs finished; db {path}")
+
+
+def _interrupt(*_: object) -> None:
+    raise KeyboardInterrupt
+
+
+class CampaignProgress:
+    """One display for the whole campaign: a line per run generation, a count of runs done."""
+
+    def __init__(self, total_runs: int):
+        self.total, self.done = total_runs, 0
+        self._lock = threading.Lock()
+
+    def start(self, done: int) -> None:
+        self.done = done
+
+    def generation(self, slot: Any, r: Any) -> None:
+        s = r.stats
+        with self._lock:
+            print(f"[{self.done}/{self.total} runs done] {slot.label:<24} gen {r.generation:>4} "
+                  f"stage {r.stage} n={s['size']:<3} best {s['best']:9.2f} mean {s['mean']:9.2f} "
+                  f"net {s['best_hidden']}h/{s['best_synapses']}s", flush=True)
+
+    def run_done(self, slot: Any, run_id: int) -> None:
+        with self._lock:
+            self.done += 1
+            print(f"[{self.done}/{self.total} runs done] {slot.label} finished (run {run_id})",
+                  flush=True)
