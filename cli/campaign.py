@@ -95,3 +95,38 @@ class CampaignProgress:
             self.done += 1
             print(f"[{self.done}/{self.total} runs done] {slot.label} finished (run {run_id})",
                   flush=True)
+
+
+@app.command()
+def compare(
+    db: Annotated[Path, typer.Argument(help="campaign DB (made by `ens3 campaign`)")],
+    out: Annotated[Path, typer.Option("-o", "--out", help="directory for report.md and figures")],
+    as_json: Annotated[bool, typer.Option("--json", help="also print the summary as JSON")]
+    = False,
+    retest: Annotated[bool, typer.Option(help="re-test champions in the held-out worlds")]
+    = True,
+) -> None:
+    """Compare a campaign's arms: curves, budget to threshold, held-out re-tests, U tests."""
+    import json
+
+    from ens3.analysis.compare import load_runs, summarise
+    from ens3.analysis.compare import retest as run_retest
+    from ens3.analysis.comparereport import champions_figure, curves_figure, report_markdown
+
+    runs, tag, records = load_runs(db)
+    if out.exists() and not out.is_dir():
+        raise Ens3Error(f"{out}: exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    if retest:
+        run_retest(db, runs, records, tag)
+    summary = summarise(runs, tag)
+    figures = ["curves.png", "champions.png"]
+    curves_figure(runs, summary, out / figures[0])
+    champions_figure(runs, summary, out / figures[1])
+    command = f"ens3 compare {db} -o {out}"
+    (out / "report.md").write_text(report_markdown(summary, figures, command))
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    if as_json:
+        print(json.dumps(summary, indent=1))
+    else:
+        print(f"{out / 'report.md'}: {len(runs)} runs in {len(summary['arms'])} arms")

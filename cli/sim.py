@@ -76,11 +76,19 @@ def evaluate(
 
     genome, w = _network(net), load_world(world)
     cfg, pose = _task(task, genome, steps), _start(start)
-    results = [evaluate_episode(genome, w, RobotConfig(), cfg, cli_episode_seed(seed, k), start=pose)
+    light = cfg.kind == "phototaxis"  # the behaviour metric reads the trace
+    results = [evaluate_episode(genome, w, RobotConfig(), cfg, cli_episode_seed(seed, k),
+                                start=pose, trace=light)
                for k in range(episodes)]
     mean = sum(r.fitness for r in results) / len(results)
     if as_json:
-        typer.echo(json.dumps({"episodes": [r.summary() for r in results], "mean_fitness": mean}))
+        rows = [r.summary() for r in results]
+        if light:
+            from ens3.worker.behaviour import phototaxis_behaviour
+
+            for row, r in zip(rows, results, strict=True):
+                row["behaviour"] = phototaxis_behaviour(r, w, RobotConfig(), cfg.steps)
+        typer.echo(json.dumps({"episodes": rows, "mean_fitness": mean}))
         return
     _print_results(results, mean, f"{net} in {w.name} ({cfg.kind}, {cfg.steps} steps)")
 

@@ -125,3 +125,18 @@ def test_resolve_network_paths_and_databases(tmp_path: Path) -> None:
     db.write_bytes(b"SQLite format 3\x00" + bytes(100))
     with pytest.raises(Ens3Error, match=r"run\.sqlite: is a run database; name an individual"):
         resolve_network(str(db))
+
+
+def test_evaluate_json_reports_phototaxis_behaviour(tmp_path: Path) -> None:
+    """A phototaxis network's --json episodes carry the behaviour metric (time to a lamp,
+    fraction of the episode there, final distance); obstacle episodes do not."""
+    net = tmp_path / "still.json"
+    net.write_text(json.dumps({"format": "ens3.network/1", "inputs": 16, "outputs": 2,
+                               "neurons": [{"id": 16}, {"id": 17}], "synapses": []}))
+    out = json.loads(ens3("evaluate", str(net), "--world", "light_open", "--steps", "20",
+                          "--json"))
+    b = out["episodes"][0]["behaviour"]
+    assert set(b) >= {"reached_at_s", "fraction_near", "final_distance_mm", "approach_and_stay"}
+    assert b["final_distance_mm"] > 0
+    plain = json.loads(ens3("evaluate", NET, "--world", "simple", "--steps", "20", "--json"))
+    assert "behaviour" not in plain["episodes"][0]

@@ -46,7 +46,7 @@ def test_killed_campaign_resumed_gives_the_uninterrupted_lineages(tmp_path: Path
     proc = start("campaign", str(CAMPAIGN), "--db", str(killed), "--workers", "2",
                  log=tmp_path / "killed.log")
     try:
-        wait_for(lambda: generations_done(killed) >= 4, timeout=120)
+        wait_for(lambda: generations_done(killed) >= 3, timeout=120)
     finally:
         stop(proc, signal.SIGKILL)
     unfinished = query(killed, "SELECT count(*) FROM runs WHERE status != 'finished'")[0][0]
@@ -59,3 +59,15 @@ def test_killed_campaign_resumed_gives_the_uninterrupted_lineages(tmp_path: Path
     assert query(killed, "SELECT count(*) FROM runs WHERE status = 'finished'") == [(3,)]
     assert set(runs_by_cell(killed)) == {("ens3", 3), ("neat", 3), ("cmaes", 3)}
     assert lineages(killed) == lineages(ref)
+    report = tmp_path / "report"
+    out = ens3("compare", str(killed), "-o", str(report), "--json")
+    summary = json.loads(out.stdout)
+    assert list(summary["arms"]) == ["ens3", "neat", "cmaes"]
+    assert all(r["generations"] == 3 for r in summary["runs"])
+    assert all(r["held_out"] is not None for r in summary["runs"])  # re-tested in "challenging"
+    text = (report / "report.md").read_text()
+    assert "## Which arm wins on what" in text and "| neat | 1 (1) |" in text
+    for png in ("curves.png", "champions.png"):
+        assert (report / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    bad = ens3("compare", str(tmp_path / "none.sqlite"), "-o", str(report), check=False)
+    assert bad.returncode == 2 and bad.stderr.startswith("ens3: error:")

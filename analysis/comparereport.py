@@ -1,0 +1,198 @@
+"""``ens3 compare``'s output: figures (curves, champions) and report.md, from analysis.compare.
+
+Words follow fixed rules, so the report never claims more than the numbers: a difference is
+"strong evidence" when the Bonferroni-adjusted p < 0.01, "evidence" when < 0.05, otherwise "no
+clear difference"; the effect size |r| (rank-biserial) is negligible < 0.12 ≤ small < 0.28 ≤
+medium < 0.42 ≤ large (Vargha–Delaney's A = 0.56 / 0.64 / 0.71, as r = 2A − 1).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ens3.analysis.compare import MEASURES, RunData
+from ens3.analysis.figure import new_figure, save_figure, styled
+
+COLOURS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf"]
+
+
+def _arms(summary: dict[str, Any]) -> list[str]:
+    return list(summary["arms"])
+
+
+def curves_figure(runs: list[RunData], summary: dict[str, Any], path: Path) -> None:
+    """Median and interquartile band of each generation's best, per generation and per
+    evaluations spent."""
+    with styled():
+        fig = new_figure(9.0, 3.4)
+        by_gen, by_eval = fig.subplots(1, 2)
+        for i, arm in enumerate(_arms(summary)):
+            mine = [r for r in runs if r.arm == arm and r.best]
+            if not mine:
+                continue
+            c = COLOURS[i % len(COLOURS)]
+            _band(by_gen, *_by_generation(mine), c, f"{arm} (n={len(mine)})")
+            _band(by_eval, *_by_evaluations(mine, summary["budget"]), c, arm)
+        if summary.get("threshold") is not None:
+            for ax in (by_gen, by_eval):
+                ax.axhline(summary["threshold"], color="0.5", lw=0.8, ls="--")
+        by_gen.set(xlabel="generation", ylabel="best fitness of the generation",
+                   title="per generation (median, IQR)")
+        by_eval.set(xlabel="selection evaluations spent", title="per evaluations spent")
+        by_gen.legend(loc="best")
+        save_figure(fig, path)
+
+
+def _band(ax: Any, x: np.ndarray, q: np.ndarray, colour: str, label: str) -> None:
+    ax.plot(x, q[1], color=colour, lw=1.6, label=label)
+    ax.fill_between(x, q[0], q[2], color=colour, alpha=0.2, lw=0)
+
+
+def _by_generation(runs: list[RunData]) -> tuple[np.ndarray, np.ndarray]:
+    n = min(len(r.best) for r in runs)  # generations every run of the arm has done
+    values = np.array([r.best[:n] for r in runs])
+    return np.arange(n), np.percentile(values, [25, 50, 75], axis=0)
+
+
+def _by_evaluations(runs: list[RunData], budget: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each run's latest generation best at each point of a common grid of evaluations."""
+    grid = np.linspace(0, budget, 200)
+    rows = []
+    for r in runs:
+        idx = np.searchsorted(np.array(r.evaluations), grid, side="right") - 1
+        row = np.where(idx >= 0, np.array(r.best)[np.clip(idx, 0, None)], np.nan)
+        row[grid > r.evaluations[-1]] = np.nan  # no extrapolation past a run's end
+        rows.append(row)
+    values = np.array(rows)
+    keep = (~np.isnan(values)).sum(axis=0) >= max(1, len(runs) // 2)
+    q = np.full((3, len(grid)), np.nan)
+    q[:, keep] = np.nanpercentile(values[:, keep], [25, 50, 75], axis=0)
+    return grid, q
+
+
+def champions_figure(runs: list[RunData], summary: dict[str, Any], path: Path) -> None:
+    """One dot per run: held-out re-test fitness, evaluations to threshold, champion size."""
+    arms = _arms(summary)
+    panels = [("held_out", "held-out fitness of the champion"),
+              ("evaluations_to_threshold", "evaluations to threshold\n(× = never: budget + 1)"),
+              ("champion_synapses", "champion synapses")]
+    rows = {r["run_id"]: r for r in summary["runs"]}
+    with styled():
+        fig = new_figure(9.0, 3.2)
+        for ax, (m, title) in zip(fig.subplots(1, 3), panels, strict=True):
+            for i, arm in enumerate(arms):
+                vals = [rows[r.run_id][m] for r in runs if r.arm == arm]
+                vals = [v for v in vals if v is not None]
+                if not vals:
+                    continue
+                x = i + np.linspace(-0.15, 0.15, len(vals)) if len(vals) > 1 else np.array([i])
+                never = np.array(vals) > summary["budget"] if m.startswith("evaluations") \
+                    else np.zeros(len(vals), bool)
+                c = COLOURS[i % len(COLOURS)]
+                ax.scatter(x[~never], np.array(vals)[~never], s=14, color=c)
+                ax.scatter(x[never], np.array(vals)[never], s=20, marker="x", color=c)
+                ax.hlines(np.median(vals), i - 0.3, i + 0.3, color="k", lw=1.2)
+            ax.set_xticks(range(len(arms)), arms, rotation=20)
+            ax.set_title(title)
+        save_figure(fig, path)
+
+
+# -- words --------------------------------------------------------------------------------------
+
+
+def certainty(p_adj: float) -> str:
+    if p_adj < 0.01:
+        return "strong evidence"
+    if p_adj < 0.05:
+        return "evidence"
+    return "no clear difference"
+
+
+def magnitude(r: float) -> str:
+    a = abs(r)
+    return ("negligible" if a < 0.12 else "small" if a < 0.28 else "medium" if a < 0.42
+            else "large")
+
+
+def verdicts(summary: dict[str, Any]) -> list[str]:
+    """Per measure: the arm with the best median, then one clause per pair of arms."""
+    out = []
+    for m, (what, higher_better) in MEASURES.items():
+        medians = {a: v[m]["median"] for a, v in summary["arms"].items()
+                   if v[m]["median"] is not None}
+        if not medians:
+            continue
+        pick = max if higher_better else min
+        lead = pick(medians, key=lambda a: medians[a])
+        clauses = [_clause(pair, t, summary, m, higher_better)
+                   for pair, t in summary["tests"][m].items() if t is not None]
+        direction = "higher" if higher_better else "lower"
+        out.append(f"**{what}** ({direction} is better) — best median: {lead} "
+                   f"({_num(medians[lead])}). " + "; ".join(clauses) + ".")
+    return out
+
+
+def _clause(pair: str, t: dict[str, Any], summary: dict[str, Any], m: str,
+            higher_better: bool) -> str:
+    a, b = pair.split(" vs ")
+    ma, mb = summary["arms"][a][m]["median"], summary["arms"][b][m]["median"]
+    sure = certainty(t["p_bonferroni"])
+    numbers = (f"U = {t['U']:.0f}, p = {t['p']:.3g}, Bonferroni p = {t['p_bonferroni']:.3g}, "
+               f"r = {t['r']:+.2f}, {magnitude(t['r'])} effect")
+    if sure == "no clear difference":
+        return f"{a} vs {b}: no clear difference ({_num(ma)} vs {_num(mb)}; {numbers})"
+    a_better = (t["r"] > 0) == higher_better
+    win, lose = (a, b) if a_better else (b, a)
+    return (f"{win} beats {lose}, {sure} ({_num(ma)} vs {_num(mb)} for {a} vs {b}; "
+            f"{numbers})")
+
+
+def _num(v: float | None) -> str:
+    return "—" if v is None else f"{v:.4g}"
+
+
+def _q(d: dict[str, Any]) -> str:
+    if d["median"] is None:
+        return "—"
+    return f"{_num(d['median'])} [{_num(d['q1'])}, {_num(d['q3'])}]"
+
+
+def report_markdown(summary: dict[str, Any], figures: list[str], command: str) -> str:
+    th = summary["threshold"]
+    lines = [f"# Campaign {summary['campaign']}: arms compared", "",
+             f"Made by `{command}`. Medians with interquartile range [Q1, Q3] over each arm's "
+             f"runs; threshold {_num(th)}; the largest budget spent by a run: "
+             f"{summary['budget']} selection evaluations.", "",
+             "| arm | runs (finished) | evaluations | final best | held-out fitness | "
+             "success | evaluations to threshold (successful runs) | champion hidden | "
+             "champion synapses |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for arm, a in summary["arms"].items():
+        rate = "—" if a["success_rate"] is None else f"{100 * a['success_rate']:.0f} %"
+        lines.append(f"| {arm} | {a['runs']} ({a['finished']}) | {_q(a['evaluations'])} | "
+                     f"{_q(a['final_best'])} | {_q(a['held_out'])} | {rate} | "
+                     f"{_q(a['evaluations_to_threshold_successful'])} | "
+                     f"{_q(a['champion_hidden'])} | {_q(a['champion_synapses'])} |")
+    lines += ["", *[f"![{f}]({f})" for f in figures], "", "## Which arm wins on what", ""]
+    lines += [f"* {v}" for v in verdicts(summary)] or ["* (fewer than two runs per arm: no tests)"]
+    lines += ["", _rules()]
+    behaviour = {k: a["behaviour"] for k, a in summary["arms"].items() if a["behaviour"]}
+    if behaviour:
+        lines += ["", "## Phototaxis behaviour of the champions (held-out worlds)", "",
+                  "| arm | episodes | approach and stay | reached a lamp | fraction of the "
+                  "episode at a lamp | final distance, mm | bumped |", "|---|---|---|---|---|---|---|"]
+        for k, b in behaviour.items():
+            lines.append(f"| {k} | {b['episodes']} | {100 * b['approach_and_stay']:.0f} % | "
+                         f"{100 * b['reached']:.0f} % | {_q(b['fraction_near'])} | "
+                         f"{_q(b['final_distance_mm'])} | {100 * b['bumped']:.0f} % |")
+    return "\n".join(lines) + "\n"
+
+
+def _rules() -> str:
+    return ("Tests: two-sided Mann–Whitney U (scipy) per measure and pair of arms, effect size "
+            "the rank-biserial r = 2U/(n₁n₂) − 1 (r > 0: the first arm's values tend to be "
+            "larger), Bonferroni over the pairs; 'strong evidence' at adjusted p < 0.01, "
+            "'evidence' at < 0.05; |r| < 0.12 negligible, < 0.28 small, < 0.42 medium, else large.")

@@ -1,0 +1,43 @@
+"""The phototaxis behaviour metric: reach a lamp facing it, stay, distance at the end."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ens3.common.robot import RobotConfig
+from ens3.common.world import World
+from ens3.worker.behaviour import phototaxis_behaviour
+from ens3.worker.episode import EpisodeResult
+from ens3.worker.trace import Trace
+
+WORLD = World.model_validate({"name": "w", "arena": {"width": 1000, "height": 1000},
+                              "lights": [{"position": [500, 500]}],
+                              "starts": [{"pose": [100, 500, 0]}]})
+
+
+def episode(xs: list[float], theta: float = 0.0, bumped: bool = False) -> EpisodeResult:
+    t = len(xs)
+    pose = np.column_stack([xs, np.full(t, 500.0), np.full(t, theta)])
+    z = np.zeros((t, 8))
+    trace = Trace(pose, pose[:, :2], pose[:, :2], z, z, z, np.zeros((t, 2)), [8, 9],
+                  np.zeros((t, 2)))
+    return EpisodeResult(0.0, t, bumped, None, trace)
+
+
+def test_approach_facing_the_lamp_then_stay() -> None:
+    """Driving east towards a lamp 400 mm ahead and stopping 50 mm short: reached when 100 mm
+    away (step 31 of 0.1 s), at the lamp from then on, final distance 50 mm."""
+    xs = [100.0 + 10 * k for k in range(36)] + [450.0] * 64
+    b = phototaxis_behaviour(episode(xs), WORLD, RobotConfig(), 100)
+    assert b["reached_at_s"] == 3.1 and b["approach_and_stay"]
+    assert b["final_distance_mm"] == 50.0 and abs(b["fraction_near"] - 0.70) < 1e-9
+
+
+def test_backing_away_facing_away_or_bumping_is_not_approach_and_stay() -> None:
+    """Leaving the 100 mm disc, arriving with the lamp behind, or a bump: no approach-and-stay."""
+    away = [450.0] * 50 + [300.0] * 50
+    assert not phototaxis_behaviour(episode(away), WORLD, RobotConfig(), 100)["approach_and_stay"]
+    backwards = phototaxis_behaviour(episode([450.0] * 100, theta=np.pi), WORLD, RobotConfig())
+    assert backwards["reached_at_s"] is None and backwards["fraction_near"] == 0.0
+    bump = phototaxis_behaviour(episode([450.0] * 100, bumped=True), WORLD, RobotConfig())
+    assert not bump["approach_and_stay"]

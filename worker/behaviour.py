@@ -1,0 +1,60 @@
+"""What a phototaxis episode *did*, beyond its fitness: the paper's "approach a light source as
+fast as possible and stay there" (§3.2, fig. 7), measured on the episode's trace.
+
+* **at a lamp**: the robot's centre within :data:`NEAR_MM` (100 mm) of a lamp, the lamp within
+  ±:data:`FACING_DEG` of its heading;
+* ``reached_at_s``: when it first was at a lamp (None: never);
+* ``fraction_near``: the fraction of the episode's planned steps spent at a lamp;
+* ``final_distance_mm``: from the last pose to the nearest lamp;
+* ``approach_and_stay``: it reached a lamp, never left that lamp's 100 mm disc afterwards, did
+  not bump, and ran the whole episode.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ens3.common.robot import RobotConfig
+from ens3.common.world import World
+from ens3.worker.episode import EpisodeResult
+
+NEAR_MM = 100.0
+FACING_DEG = 45.0
+
+
+def phototaxis_behaviour(ep: EpisodeResult, world: World, robot: RobotConfig,
+                         planned_steps: int | None = None) -> dict[str, Any]:
+    """The behaviour record of one episode (it needs ``ep.trace``)."""
+    if ep.trace is None:
+        raise ValueError("phototaxis_behaviour needs an episode run with trace=True")
+    planned = planned_steps or ep.steps
+    pose = ep.trace.pose[: ep.steps]
+    lamps = np.array([lamp.position for lamp in world.lights], dtype=float).reshape(-1, 2)
+    if len(pose) == 0 or len(lamps) == 0:
+        return {"reached_at_s": None, "fraction_near": 0.0, "final_distance_mm": None,
+                "approach_and_stay": False, "bumped": ep.bumped}
+    d, facing = _geometry(pose, lamps)
+    at = (d <= NEAR_MM) & facing  # (T, lamps)
+    any_at = at.any(axis=1)
+    final = float(d[-1].min())
+    reached = int(np.argmax(any_at)) if any_at.any() else None
+    stay = False
+    if reached is not None and not ep.bumped and ep.steps >= planned:
+        lamp = int(np.argmax(at[reached]))
+        stay = bool((d[reached:, lamp] <= NEAR_MM).all())
+    return {"reached_at_s": None if reached is None else round((reached + 1) * robot.dt, 3),
+            "fraction_near": float(any_at.sum()) / planned,
+            "final_distance_mm": round(final, 1), "approach_and_stay": stay,
+            "bumped": ep.bumped}
+
+
+def _geometry(pose: np.ndarray, lamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance to every lamp (T, L) and whether each lies within ±FACING_DEG of the heading."""
+    delta = lamps[None, :, :] - pose[:, None, :2]
+    d = np.hypot(delta[..., 0], delta[..., 1])
+    bearing = np.arctan2(delta[..., 1], delta[..., 0]) - pose[:, 2:3]
+    bearing = (bearing + math.pi) % (2 * math.pi) - math.pi
+    return d, np.abs(bearing) <= math.radians(FACING_DEG)
