@@ -73,7 +73,9 @@ def _bad_params(run_id: int, params: dict[str, Any], record: dict[str, Any]) -> 
     original = record.get("experiment", {})
     found = []
     for section, model in SECTIONS.items():
-        values = dict(params.get(section) or {})
+        if not isinstance(params.get(section), dict):
+            continue  # not a live-parameter run (a test's bare run, another strategy's)
+        values = dict(params[section])
         try:
             model.model_validate(values)
             continue
@@ -86,7 +88,7 @@ def _bad_params(run_id: int, params: dict[str, Any], record: dict[str, Any]) -> 
             found.append(Poison(run_id, f"{section}.{field}" if field in default else section,
                                 describe_one(err), reset_to=(section, field if field in default
                                                              else "", value)))
-    gens = params.get("generations")
+    gens = params.get("generations", 1)
     if not isinstance(gens, int) or not 1 <= gens <= limits.MAX_GENERATIONS:
         found.append(Poison(run_id, "generations", f"{gens!r} is not an integer in "
                             f"1..{limits.MAX_GENERATIONS}",
