@@ -23,7 +23,7 @@ from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
 from ens3.common.task import TaskConfig
 from ens3.common.world import World
-from ens3.worker.evaluate import check_fits, evaluate_episode
+from ens3.worker.evaluate import check_fits, evaluate_episodes
 from ens3.worker.fitness import total_fitness
 
 SELF_SCALES = (0.0, 0.5, 1.5)
@@ -103,14 +103,25 @@ def episode_seeds(seed: int, episodes: int) -> list[int]:
 
 def score(genome: Genome, setting: Setting) -> Score:
     """Run ``genome`` once per seed; its total fitness and how many episodes ended in a bump."""
-    results = [evaluate_episode(genome, setting.world, setting.robot, setting.task, seed,
-                                steps=setting.task.steps) for seed in setting.seeds]
-    raw = [r.fitness for r in results]
-    return Score(total_fitness(raw, genome, setting.task), raw, sum(r.bumped for r in results))
+    return scores([genome], setting)[0]
 
 
-def _score_pair(args: tuple[Genome, Setting]) -> Score:
-    return score(*args)
+def scores(genomes: Sequence[Genome], setting: Setting) -> list[Score]:
+    """:func:`score` of every genome, all their episodes in one lockstep batch."""
+    seeds = list(setting.seeds)
+    n = len(seeds)
+    results = evaluate_episodes([g for g in genomes for _ in seeds], [setting.world] * n * len(genomes),
+                                setting.robot, setting.task, seeds * len(genomes))
+    out = []
+    for i, genome in enumerate(genomes):
+        mine = results[i * n : (i + 1) * n]
+        raw = [r.fitness for r in mine]
+        out.append(Score(total_fitness(raw, genome, setting.task), raw, sum(r.bumped for r in mine)))
+    return out
+
+
+def _score_chunk(args: tuple[list[Genome], Setting]) -> list[Score]:
+    return scores(*args)
 
 
 def study(
@@ -124,15 +135,19 @@ def study(
     """
     check_fits(genome, setting.task)
     variants = lesions(genome, only)
-    work = [(genome, setting)] + [(v.genome, setting) for v in variants]
-    if jobs > 1 and len(work) > 1:
+    work = [genome] + [v.genome for v in variants]
+    if jobs > 1 and len(work) > 1:  # a lockstep batch per process
+        chunks = [(work[i::jobs], setting) for i in range(min(jobs, len(work)))]
         with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
-            scores = list(pool.map(_score_pair, work))
+            parts = list(pool.map(_score_chunk, chunks))
+        got = [s for part in parts for s in part]
+        order = [i for c in range(len(chunks)) for i in range(c, len(work), jobs)]
+        found = [got[order.index(i)] for i in range(len(work))]
     else:
-        scores = [_score_pair(w) for w in work]
-    intact = scores[0]
+        found = scores(work, setting)
+    intact = found[0]
     rows = [LesionResult(v.name, v.source, v.target, v.weight, v.new_weight, s.fitness,
                          s.fitness - intact.fitness, s.bumped)
-            for v, s in zip(variants, scores[1:], strict=True)]
+            for v, s in zip(variants, found[1:], strict=True)]
     rows.sort(key=lambda r: (-abs(r.delta), r.lesion))
     return intact, rows

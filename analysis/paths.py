@@ -21,7 +21,7 @@ from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
 from ens3.common.task import TaskConfig
 from ens3.common.world import World
-from ens3.worker.evaluate import evaluate_episode
+from ens3.worker.evaluate import evaluate_episodes
 from ens3.worker.sim.draw import draw_paths, draw_world
 from ens3.worker.trace import Trace
 
@@ -44,10 +44,10 @@ def run_traces(
     episodes: int,
 ) -> list[Episode]:
     """Run ``episodes`` traced episodes, episode k seeded with ``cli_episode_seed(seed, k)``."""
+    runs = evaluate_episodes([genome] * episodes, [world] * episodes, robot, task,
+                             [cli_episode_seed(seed, k) for k in range(episodes)], trace=True)
     out = []
-    for k in range(episodes):
-        r = evaluate_episode(genome, world, robot, task, cli_episode_seed(seed, k), trace=True,
-                             steps=task.steps)
+    for r in runs:
         assert r.trace is not None  # asked for
         out.append(Episode(r.trace, r.fitness, r.steps, r.bumped))
     return out

@@ -1,5 +1,8 @@
 """Simulator speed: control steps per second on one core, full loop vs. a bare pymunk loop.
 
+The one-episode loop measured here is the pre-lockstep baseline (``bench/baseline_loop.py``);
+``bench/batch_speed.py`` compares it with the lockstep loop ``ens3`` runs now.
+
 * full loop — ``run_episode`` on a ``SimBody``: IR sensors (nearest-shape check, 24 rays, Enki
   response, noise), network (eq. 1), wheel noise and drive, one ``space.step``, fitness (eq. 2),
   bump check. The obstacle task with the hand-made Braitenberg avoider.
@@ -22,18 +25,14 @@ import argparse
 import time
 
 import numpy as np
+from baseline_loop import Queries, RayCaster, SensorLayout, SimBody, run_episode
 
 from ens3.common.network import Network, load_genome
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
 from ens3.common.task import TaskConfig
 from ens3.common.world import World, load_world
-from ens3.worker.episode import run_episode
-from ens3.worker.evaluate import evaluate_episode
-from ens3.worker.sim.khepera import SimBody
 from ens3.worker.sim.physics import SENSE_FILTER, add_robot, build_space
-from ens3.worker.sim.queries import Queries, RayCaster
-from ens3.worker.sim.sensors import SensorLayout
 
 ROBOT = RobotConfig()
 NET = "experiments/braitenberg.json"
@@ -59,7 +58,7 @@ def full_episode(world: World, task: TaskConfig, seed: int) -> tuple[int, float]
     body = SimBody(world, ROBOT, np.random.default_rng(seed))
     net = Network(load_genome(NET))
     t0 = time.process_time()
-    steps = run_episode(net, body, task).steps
+    steps = run_episode(net, body, task)[1]
     return steps, time.process_time() - t0
 
 
@@ -94,10 +93,12 @@ def bare_episode(world: World, recording: Recording, fast: bool) -> tuple[int, f
 
 
 def whole_episode(world: World, task: TaskConfig, seed: int) -> tuple[int, float]:
-    """evaluate_episode, set-up (world check, space, network) included."""
+    """The old evaluate_episode, set-up (world check, space, network) included."""
+    from baseline_loop import evaluate_episode
+
     genome = load_genome(NET)
     t0 = time.process_time()
-    steps = evaluate_episode(genome, world, ROBOT, task, seed).steps
+    steps = evaluate_episode(genome, world, ROBOT, task, seed)[1]
     return steps, time.process_time() - t0
 
 

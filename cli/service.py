@@ -21,7 +21,7 @@ import typer
 from ens3.cli.main import app
 from ens3.common import keys
 from ens3.common.errors import Ens3Error
-from ens3.common.messages import ControlReply, ControlRequest, decode, encode
+from ens3.common.messages import DEFAULT_BATCH, ControlReply, ControlRequest, decode, encode
 
 db_app = typer.Typer(help="The lineage database.", no_args_is_help=True)
 app.add_typer(db_app, name="db")
@@ -40,6 +40,7 @@ def run(
     inline: Annotated[bool, typer.Option(help="evaluate in this process: no zenoh, no workers")] = False,
     port: Annotated[int, typer.Option(min=0, max=65535, help="loopback port (0: any free)")] = 0,
     resume: Annotated[Path | None, typer.Option(help="go on with the unfinished run in this DB")] = None,
+    batch: Annotated[int, typer.Option(min=1, max=1024, help="jobs per lease: episodes a worker steps in lockstep")] = DEFAULT_BATCH,
 ) -> None:
     """Run an experiment: the coordinator on loopback plus local workers, the DB under runs/."""
     from ens3.coordinator.service import create_run, prepare
@@ -58,7 +59,7 @@ def run(
             if inline:
                 _run_inline(store, run_id)
             else:
-                _run_embedded(store, run_id, workers, port)
+                _run_embedded(store, run_id, workers, port, batch)
         _summary(store, run_id)
 
 
@@ -104,9 +105,9 @@ def _run_inline(store: Any, run_id: int) -> None:
         progress.close()
 
 
-def _run_embedded(store: Any, run_id: int, workers: int, port: int) -> None:
+def _run_embedded(store: Any, run_id: int, workers: int, port: int, batch: int) -> None:
     endpoint = f"tcp/127.0.0.1:{port or _free_port()}"
-    procs = spawn_workers([endpoint], None, workers)
+    procs = spawn_workers([endpoint], None, workers, batch)
     try:
         _coordinate(store, run_id, [endpoint], None)
     finally:
@@ -182,7 +183,7 @@ def _free_port() -> int:
 
 
 def spawn_workers(endpoints: list[str], zenoh_config: Path | None, n: int,
-                  batch: int = 8) -> list[multiprocessing.process.BaseProcess]:
+                  batch: int = DEFAULT_BATCH) -> list[multiprocessing.process.BaseProcess]:
     """N worker processes; spawned, not forked: each opens its own zenoh session."""
     from ens3.worker.service import WorkerSettings, worker_main
 
@@ -265,7 +266,7 @@ def worker(
     connect: Connect,
     n: Annotated[int, typer.Option("-n", min=1, help="worker processes")] = 1,
     zenoh_config: ZenohConfig = None,
-    batch: Annotated[int, typer.Option(min=1, max=1024, help="jobs per lease")] = 8,
+    batch: Annotated[int, typer.Option(min=1, max=1024, help="jobs per lease: episodes a worker steps in lockstep")] = DEFAULT_BATCH,
 ) -> None:
     """Start N stateless sim workers serving whichever runs announce work."""
     from ens3.common.zenoh_config import make_config

@@ -67,17 +67,18 @@ def _network(arg: str) -> Genome:
 @app.command()
 def evaluate(
     net: NetArg, world: WorldOpt, task: TaskOpt = None,
-    episodes: Annotated[int, typer.Option("--episodes", min=1, help="how many episodes")] = 1,
+    episodes: Annotated[int, typer.Option("--episodes", min=1, max=100_000, help="how many episodes")] = 1,
     seed: SeedOpt = 0, steps: StepsOpt = None, start: StartOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
     """Run a network in the simulator: fitness, steps survived and bumps per episode."""
-    from ens3.worker.evaluate import evaluate_episode
+    from ens3.worker.evaluate import evaluate_episodes
 
     genome, w = _network(net), load_world(world)
     cfg, pose = _task(task, genome, steps), _start(start)
-    results = [evaluate_episode(genome, w, RobotConfig(), cfg, cli_episode_seed(seed, k), start=pose)
-               for k in range(episodes)]
+    results = evaluate_episodes([genome] * episodes, [w] * episodes, RobotConfig(), cfg,
+                                [cli_episode_seed(seed, k) for k in range(episodes)],
+                                [pose] * episodes)  # one lockstep batch
     mean = sum(r.fitness for r in results) / len(results)
     if as_json:
         typer.echo(json.dumps({"episodes": [r.summary() for r in results], "mean_fitness": mean}))

@@ -15,6 +15,11 @@ SCHEMA: Literal[1] = 1
 Target = Literal["sim", "robot"]
 
 
+# Jobs a sim worker leases and runs as one lockstep batch, chosen by measurement
+# (bench/batch_speed.py: throughput per core levels off between 32 and 128 episodes); the
+# coordinator's fair share cuts a lease down when a generation has fewer jobs per worker.
+DEFAULT_BATCH = 64
+
 class Message(BaseModel):
     model_config = ConfigDict(extra="forbid")
     schema_version: Literal[1] = Field(SCHEMA, alias="schema")
@@ -44,7 +49,7 @@ class LeaseRequest(Message):
     host: str = ""
     kind: Target = "sim"
     capabilities: list[Target] = ["sim"]
-    max_jobs: int = Field(8, ge=1, le=1024)
+    max_jobs: int = Field(DEFAULT_BATCH, ge=1, le=1024)
 
 
 class LeasedJob(BaseModel):

@@ -183,3 +183,60 @@ class Network:
     def activities(self) -> dict[int, float]:
         """Current activity by neuron id (for traces and plots)."""
         return {nid: float(a) for nid, a in zip(self.neuron_ids, self.activity, strict=True)}
+
+
+class NetworkBatch:
+    """Eq. (1) for K networks at once, padded to the largest: one step is a few array ops.
+
+    ``w`` is (K, n + m, n): column block ``[:n]`` holds ``w[k, i, j]`` transposed (source j
+    first), ``[n:]`` the input weights, so one elementwise product gives every term
+    ``w_ij·tanh(a_j)`` and ``w'_ik·I_k`` of every neuron of every network. The sum over the
+    sources runs in a fixed order (source 0, 1, …, inputs last) starting from +0.0, one array
+    add per source. That makes each network's result bit-identical whatever the batch holds:
+    a padded source adds an exact 0 (and a sum started at +0.0 never becomes −0.0), whereas
+    a BLAS or pairwise-sum reduction would group the terms differently for different n.
+    """
+
+    def __init__(self, nets: list[Network]):
+        if not nets:
+            raise ValueError("a network batch needs at least one network")
+        m = nets[0].n_inputs
+        if any(net.n_inputs != m for net in nets):
+            raise ValueError("the networks of a batch must take the same inputs")
+        self.nets = list(nets)
+        self.sizes = np.array([len(net.neuron_ids) for net in nets])
+        n = int(self.sizes.max())
+        self.n, self.m = n, m
+        k = len(nets)
+        self.w = np.zeros((k, n + m, n))
+        self.bias = np.zeros((k, n))
+        for i, net in enumerate(nets):
+            size = len(net.neuron_ids)
+            self.w[i, :size, :size] = net.w.T
+            self.w[i, n:, :size] = net.w_in.T
+            self.bias[i, :size] = net.bias
+        self.activity = np.zeros((k, n))
+        self._x = np.zeros((k, n + m))
+
+    def __len__(self) -> int:
+        return len(self.nets)
+
+    def step(self, inputs: np.ndarray) -> np.ndarray:
+        """One update of eq. (1) for every network; returns ``tanh`` of outputs 0 and 1 (K, 2)."""
+        x = self._x
+        np.tanh(self.activity, out=x[:, : self.n])
+        x[:, self.n :] = inputs
+        terms = self.w * x[:, :, None]  # (K, n + m, n): source × target
+        a = np.zeros_like(self.activity)
+        for j in range(self.n + self.m):
+            a += terms[:, j]
+        a += self.bias
+        self.activity = a
+        return np.tanh(a[:, :2])
+
+    def keep(self, rows: np.ndarray) -> None:
+        """Keep only these rows (indices or a boolean mask): finished episodes drop out."""
+        idx = np.flatnonzero(rows) if rows.dtype == bool else rows
+        self.nets = [self.nets[i] for i in idx.tolist()]
+        self.sizes, self.w, self.bias = self.sizes[idx], self.w[idx], self.bias[idx]
+        self.activity, self._x = self.activity[idx], self._x[idx]

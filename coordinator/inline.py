@@ -1,4 +1,4 @@
-"""Inline dispatcher: evaluates a generation's jobs in this process, one after another.
+"""Inline dispatcher: evaluates a generation's jobs in this process, a lockstep batch per lease.
 
 The seam the zenoh dispatcher also fills; this one lets ``ens3 run --inline`` validate the
 algorithm without any transport.
@@ -13,7 +13,7 @@ from typing import Protocol
 from ens3.common.errors import Ens3Error
 from ens3.common.messages import JobSpec
 from ens3.coordinator.records import EvaluationResult, LeasedJob, SubmitOutcome
-from ens3.worker.job import run_job
+from ens3.worker.job import run_jobs
 
 WORKER_ID = "inline"
 
@@ -35,8 +35,8 @@ class InlineDispatcher:
         self.store.release_worker(WORKER_ID)
         while jobs := self.store.lease(WORKER_ID, {"sim"}, 64, 3600.0, time.time(), run_id):
             done = []
-            for job in jobs:
-                r = run_job(job.id, JobSpec.model_validate(job.payload))
+            results = run_jobs([(job.id, JobSpec.model_validate(job.payload)) for job in jobs])
+            for job, r in zip(jobs, results, strict=True):  # one lockstep batch per lease
                 if r.error:
                     raise Ens3Error(f"job {job.id}: {r.error}")
                 done.append((job.id, WORKER_ID,

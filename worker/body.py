@@ -1,6 +1,9 @@
-"""The seam between the episode loop and a robot: simulated (pymunk) or real (serial).
+"""The seam between the episode loop and robots: simulated (pymunk) or real (serial).
 
-The episode loop (``worker/episode.py``) is written once against this interface.
+The episode loop (``worker/episode.py``) is written once, against :class:`Bodies` — K robots
+stepped in lockstep, one row each. The simulator is a ``Bodies`` of any K
+(``worker/sim/khepera.py``); a single robot, such as a real Khepera, is a :class:`Body` and
+runs as a batch of one through :class:`OneBody`.
 """
 
 from __future__ import annotations
@@ -46,3 +49,83 @@ class Body(Protocol):
     def stop(self) -> None:
         """Stop the motors. Called on every way out of an episode."""
         ...
+
+
+class Bodies(Protocol):
+    """K robots stepped together; every array has one row per robot still running.
+
+    ``keep`` drops the robots whose episodes ended: later calls return only the rows kept.
+    """
+
+    config: RobotConfig
+
+    def __len__(self) -> int: ...
+
+    def read_proximity(self) -> np.ndarray:
+        """(K, 8) raw IR readings."""
+        ...
+
+    def read_light(self) -> np.ndarray:
+        """(K, 8) raw ambient-light readings."""
+        ...
+
+    def set_wheel_speeds(self, left: np.ndarray, right: np.ndarray) -> None:
+        """Wheel commands (K,) each, in (−1, 1)."""
+        ...
+
+    def advance(self) -> None:
+        """One control step for every robot."""
+        ...
+
+    def touching(self) -> np.ndarray:
+        """(K,) bool: in contact after the last advance."""
+        ...
+
+    def poses(self) -> np.ndarray | None:
+        """(K, 3) x mm, y mm, theta rad in (−π, π], or None if unknown."""
+        ...
+
+    def keep(self, rows: np.ndarray) -> None:
+        """Keep only the robots at these row indices (ascending)."""
+        ...
+
+    def stop(self) -> None:
+        """Stop every robot still kept. Called on every way out of the loop."""
+        ...
+
+
+class OneBody:
+    """One :class:`Body` as a batch of one."""
+
+    def __init__(self, body: Body):
+        self.body = body
+        self.config = body.config
+        self._alive = True
+
+    def __len__(self) -> int:
+        return int(self._alive)
+
+    def read_proximity(self) -> np.ndarray:
+        return np.asarray(self.body.read_proximity(), dtype=float).reshape(1, -1)
+
+    def read_light(self) -> np.ndarray:
+        return np.asarray(self.body.read_light(), dtype=float).reshape(1, -1)
+
+    def set_wheel_speeds(self, left: np.ndarray, right: np.ndarray) -> None:
+        self.body.set_wheel_speeds(float(left[0]), float(right[0]))
+
+    def advance(self) -> None:
+        self.body.advance()
+
+    def touching(self) -> np.ndarray:
+        return np.array([bool(self.body.touching())])
+
+    def poses(self) -> np.ndarray | None:
+        pose = self.body.pose()
+        return None if pose is None else np.array([pose], dtype=float)
+
+    def keep(self, rows: np.ndarray) -> None:
+        self._alive = self._alive and len(rows) == 1
+
+    def stop(self) -> None:
+        self.body.stop()

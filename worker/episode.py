@@ -1,22 +1,28 @@
-"""The episode loop, written once against :class:`worker.body.Body` (simulator and real robot).
+"""The episode loop, written once against :class:`worker.body.Bodies`: K episodes in lockstep.
 
-Each control step: read the sensors → preprocess them into network inputs (paper, sect. 3)
-→ one network update (eq. 1) → drive the wheels (output 0 = left, output 1 = right) → let the
-step pass → add the step's fitness term (eq. 2 or 3) → end the episode on a bump (body
-contact, or any raw IR reading at or above ``robot.bump_ir``). ``body.stop()`` runs on every
-way out.
+Each control step, for every episode still running: read the sensors → preprocess them into
+network inputs (paper, sect. 3) → one network update (eq. 1) → drive the wheels (output 0 =
+left, output 1 = right) → let the step pass → add the step's fitness term (eq. 2 or 3) → end
+the episode on a bump (body contact, or any raw IR reading at or above ``robot.bump_ir``) or
+after its T steps. Ended episodes drop out of the arrays; the others go on untouched.
+
+Everything per episode is elementwise over the rows (sensors, eq. 1, fitness), so an
+episode's result — fitness, steps, bump, trace — is bit-identical whichever episodes share
+its batch. A single robot (the real Khepera) runs as a batch of one (:func:`run_episode`).
+``bodies.stop()`` runs on every way out.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from ens3.common.network import Network
+from ens3.common.network import Network, NetworkBatch
 from ens3.common.robot import RobotConfig
 from ens3.common.task import TaskConfig
-from ens3.worker.body import Body
+from ens3.worker.body import Bodies, Body, OneBody
 from ens3.worker.fitness import step_fitness
 from ens3.worker.trace import Trace, TraceRecorder
 
@@ -46,50 +52,108 @@ class EpisodeResult:
 def preprocess(prox_raw: np.ndarray, light_raw: np.ndarray | None, robot: RobotConfig) -> np.ndarray:
     """Network inputs: proximity ``2·raw/max − 1`` in [−1, 1] (grows as an obstacle nears);
     with light, ``(raw − dark)/gain`` clipped to [−1, 0] (more negative = brighter) after them.
+    Rows are robots (the last axis is the sensor).
     """
     prox = prox_raw * (2.0 / robot.ir_max) - 1.0
     if light_raw is None:
         return prox
     light = np.clip((light_raw - robot.light_dark) / robot.light_gain, -1.0, 0.0)
-    return np.concatenate((prox, light))
+    return np.concatenate((prox, light), axis=-1)
 
 
 def run_episode(
     net: Network, body: Body, task: TaskConfig, steps: int | None = None, trace: bool = False
 ) -> EpisodeResult:
-    """Run one episode of ``steps`` (default ``task.steps``) control steps, or until a bump."""
-    robot = body.config
-    n_steps = task.steps if steps is None else steps
-    with_light = task.kind == "phototaxis"
-    term, bump = step_fitness(task), robot.bump_ir
-    recorder = TraceRecorder(n_steps, net.n_inputs, net.neuron_ids, robot.wheel_base) if trace \
-        else None
-    start = _degrees(body.pose())
-    net.reset()
-    fitness, done, bumped = 0.0, 0, False
+    """One robot's episode of ``steps`` (default ``task.steps``) control steps, or until a bump:
+    the lockstep loop on a batch of one."""
+    return run_episodes([net], OneBody(body), task, [steps], trace)[0]
+
+
+def run_episodes(
+    nets: Sequence[Network], bodies: Bodies, task: TaskConfig,
+    steps: Sequence[int | None] | None = None, trace: bool = False,
+) -> list[EpisodeResult]:
+    """Run K episodes in lockstep (network k drives robot k), each for its ``steps[k]``
+    (default ``task.steps``) control steps or until it bumps; results in the same order."""
+    k = len(nets)
+    if len(bodies) != k:
+        raise ValueError(f"{k} networks for {len(bodies)} robots")
+    robot = bodies.config
+    limits = np.array([task.steps if s is None else s for s in (steps or [None] * k)])
+    run = _Run(NetworkBatch(list(nets)), bodies, task, limits, trace)
     try:
-        while done < n_steps and not bumped:
-            prox = body.read_proximity()
-            light = body.read_light() if with_light else None
-            inputs = preprocess(prox, light, robot)
-            out = net.step(inputs)
-            left, right = out[:2].tolist()
-            body.set_wheel_speeds(left, right)
-            body.advance()
-            fitness += term(left, right, inputs)
-            # max() of a short list: a third of the cost of ndarray.max() on 8 values
-            bumped = body.touching() or max(prox.tolist()) >= bump
-            if recorder is not None:
-                recorder.record(done, body.pose(), prox, light, inputs, net.activity, out)
-            done += 1
+        while run.live.size:
+            run.step(robot)
     finally:
-        body.stop()
-    return EpisodeResult(fitness=float(fitness), steps=done, bumped=bumped, start=start,
-                         trace=None if recorder is None else recorder.finish(done))
+        bodies.stop()
+    return [r for r in run.results if r is not None]
 
 
-def _degrees(pose: tuple[float, float, float] | None) -> tuple[float, float, float] | None:
-    if pose is None:
-        return None
-    x, y, theta = pose
+class _Run:
+    """The state of one lockstep loop: the live rows and what each episode has so far."""
+
+    def __init__(self, nets: NetworkBatch, bodies: Bodies, task: TaskConfig,
+                 limits: np.ndarray, trace: bool):
+        k = len(nets)
+        self.nets, self.bodies, self.task = nets, bodies, task
+        self.term = step_fitness(task)
+        self.with_light = task.kind == "phototaxis"
+        self.live = np.arange(k)  # episode index of each row
+        self.limits = limits
+        self.fitness = np.zeros(k)
+        self.done = 0
+        self.results: list[EpisodeResult | None] = [None] * k
+        poses = bodies.poses()
+        self.starts = [None] * k if poses is None else [_degrees(p) for p in poses]
+        robot = bodies.config
+        self.recorders = [TraceRecorder(max(0, int(limits[i])), nets.m, nets.nets[i].neuron_ids,
+                                        robot.wheel_base) for i in range(k)] if trace else None
+        nets.activity[:] = 0.0
+        empty = limits <= 0
+        if empty.any():  # nothing to run: no step at all
+            self._finish(np.flatnonzero(empty), np.zeros(k, dtype=bool))
+
+    def step(self, robot: RobotConfig) -> None:
+        prox = self.bodies.read_proximity()
+        light = self.bodies.read_light() if self.with_light else None
+        inputs = preprocess(prox, light, robot)
+        out = self.nets.step(inputs)
+        left, right = out[:, 0], out[:, 1]
+        self.bodies.set_wheel_speeds(left, right)
+        self.bodies.advance()
+        self.fitness += self.term(left, right, inputs)
+        bumped = self.bodies.touching() | (prox.max(axis=1) >= robot.bump_ir)
+        self.done += 1
+        if self.recorders is not None:
+            self._record(prox, light, inputs, out)
+        ended = bumped | (self.done >= self.limits)
+        if ended.any():
+            self._finish(np.flatnonzero(ended), bumped)
+
+    def _record(self, prox: np.ndarray, light: np.ndarray | None, inputs: np.ndarray,
+                out: np.ndarray) -> None:
+        assert self.recorders is not None
+        poses = self.bodies.poses()
+        for row, ep in enumerate(self.live.tolist()):
+            size = int(self.nets.sizes[row])
+            self.recorders[ep].record(
+                self.done - 1, None if poses is None else tuple(poses[row].tolist()), prox[row],
+                None if light is None else light[row], inputs[row],
+                self.nets.activity[row, :size], out[row])
+
+    def _finish(self, rows: np.ndarray, bumped: np.ndarray) -> None:
+        for row in rows.tolist():
+            ep = int(self.live[row])
+            trace = None if self.recorders is None else self.recorders[ep].finish(self.done)
+            self.results[ep] = EpisodeResult(fitness=float(self.fitness[row]), steps=self.done,
+                                             bumped=bool(bumped[row]), start=self.starts[ep],
+                                             trace=trace)
+        keep = np.setdiff1d(np.arange(len(self.live)), rows)
+        self.live, self.fitness, self.limits = self.live[keep], self.fitness[keep], self.limits[keep]
+        self.nets.keep(keep)
+        self.bodies.keep(keep)
+
+
+def _degrees(pose: np.ndarray) -> tuple[float, float, float]:
+    x, y, theta = pose.tolist()
     return float(x), float(y), float(np.degrees(theta))

@@ -24,28 +24,31 @@ LIGHT_OFFSET = 8  # light inputs follow the 8 proximity inputs
 FRONT = (0, 2, 3, 5)  # in_f: four of the six front light sensors, as in the paper
 REAR = (6, 7)  # in_r: the two rear light sensors
 
-StepFitness = Callable[[float, float, np.ndarray], float]  # (left, right, inputs) -> term
+StepFitness = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+"""(left (K,), right (K,), inputs (K, m)) -> the step's term for each of K robots."""
 
 
-def obstacle_term(left: float, right: float, task: TaskConfig) -> float:
-    """Eq. (2) for one step, from the two wheel outputs."""
-    m1, m2 = max(0.0, left), max(0.0, right)
-    return task.k1 * (m1 + m2) - task.k2 * abs(m1 - m2)
+def obstacle_term(left: np.ndarray | float, right: np.ndarray | float,
+                  task: TaskConfig) -> np.ndarray:
+    """Eq. (2) for one step, from the two wheel outputs (elementwise over robots)."""
+    m1, m2 = np.maximum(0.0, left), np.maximum(0.0, right)
+    return task.k1 * (m1 + m2) - task.k2 * np.abs(m1 - m2)
 
 
-def phototaxis_term(light: Sequence[float], task: TaskConfig) -> float:
-    """Eq. (3) for one step, from the 8 preprocessed light inputs ``l0..l7``."""
-    in_f = light[FRONT[0]] + light[FRONT[1]] + light[FRONT[2]] + light[FRONT[3]]
-    in_r = light[REAR[0]] + light[REAR[1]]
-    return task.k3 * in_f + task.k4 * abs(in_f - in_r)
+def phototaxis_term(light: np.ndarray | Sequence[float], task: TaskConfig) -> np.ndarray:
+    """Eq. (3) for one step, from the 8 preprocessed light inputs ``l0..l7`` (last axis)."""
+    lt = np.asarray(light, dtype=float)
+    in_f = lt[..., FRONT[0]] + lt[..., FRONT[1]] + lt[..., FRONT[2]] + lt[..., FRONT[3]]
+    in_r = lt[..., REAR[0]] + lt[..., REAR[1]]
+    return task.k3 * in_f + task.k4 * np.abs(in_f - in_r)
 
 
 def step_fitness(task: TaskConfig) -> StepFitness:
-    """The per-step term of the task, as a function of (left output, right output, inputs)."""
+    """The per-step term of the task, as a function of (left, right, inputs) of K robots."""
     if task.kind == "obstacle":
         return lambda left, right, _inputs: obstacle_term(left, right, task)
     return lambda _left, _right, inputs: phototaxis_term(
-        inputs[LIGHT_OFFSET : LIGHT_OFFSET + 8].tolist(), task
+        inputs[:, LIGHT_OFFSET : LIGHT_OFFSET + 8], task
     )
 
 

@@ -1,9 +1,17 @@
-"""The stateless worker's core: one job spec in, one result out. No I/O, no zenoh."""
+"""The stateless worker's core: job specs in, results out, in lockstep batches. No I/O, no zenoh.
+
+A batch is cut by what must be shared (the robot model and the task); each spec is checked on
+its own first, so a bad spec fails alone. Should the simulator itself fail on a batch, its jobs
+are run again one by one, so the failure lands on the job that caused it.
+"""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
+from dataclasses import dataclass
 
+import numpy as np
 from pydantic import ValidationError
 
 from ens3.common.errors import Ens3Error, describe
@@ -12,22 +20,72 @@ from ens3.common.network import Genome
 from ens3.common.robot import RobotConfig
 from ens3.common.task import TaskConfig
 from ens3.common.world import World
-from ens3.worker.evaluate import evaluate_episode
+from ens3.worker.evaluate import check_fits, evaluate_episodes, start_pose
+
+
+@dataclass
+class _Job:
+    job_id: int
+    genome: Genome
+    world: World
+    robot: RobotConfig
+    task: TaskConfig
+    spec: JobSpec
 
 
 def run_job(job_id: int, spec: JobSpec) -> Result:
     """Evaluate one episode in the simulator. A bad spec becomes a Result with ``error`` set."""
-    started = time.perf_counter()
+    return run_jobs([(job_id, spec)])[0]
+
+
+def run_jobs(jobs: Sequence[tuple[int, JobSpec]]) -> list[Result]:
+    """Evaluate every job, in lockstep batches; one result per job, in order."""
+    results: dict[int, Result] = {}
+    groups: dict[tuple[str, str], list[_Job]] = {}
+    for job_id, spec in jobs:
+        parsed = _parse(job_id, spec)
+        if isinstance(parsed, Result):
+            results[job_id] = parsed
+        else:
+            key = (parsed.robot.model_dump_json(), parsed.task.model_dump_json())
+            groups.setdefault(key, []).append(parsed)
+    for group in groups.values():
+        results.update(_run_group(group))
+    return [results[job_id] for job_id, _ in jobs]
+
+
+def _parse(job_id: int, spec: JobSpec) -> _Job | Result:
     try:
-        genome = Genome.model_validate(spec.genome)
-        world = World.model_validate(spec.world)
-        robot = RobotConfig.model_validate(spec.robot)
-        task = TaskConfig.model_validate(spec.task)
-        episode = evaluate_episode(genome, world, robot, task, spec.seed, start=spec.start,
-                                   steps=spec.steps)
+        job = _Job(job_id, Genome.model_validate(spec.genome), World.model_validate(spec.world),
+                   RobotConfig.model_validate(spec.robot), TaskConfig.model_validate(spec.task),
+                   spec)
     except ValidationError as exc:
         return Result(job_id=job_id, error=f"bad job: {describe(exc)}")
-    except (Ens3Error, ValueError) as exc:
+    try:
+        check_fits(job.genome, job.task)
+        if spec.start is not None:
+            start_pose(job.world, spec.start, np.random.default_rng(0))
+    except Ens3Error as exc:
         return Result(job_id=job_id, error=f"cannot evaluate: {exc}")
-    return Result(job_id=job_id, fitness=episode.fitness, steps=episode.steps,
-                  bumped=episode.bumped, duration_s=time.perf_counter() - started)
+    return job
+
+
+def _run_group(group: list[_Job]) -> dict[int, Result]:
+    started = time.perf_counter()
+    try:
+        episodes = evaluate_episodes(
+            [j.genome for j in group], [j.world for j in group], group[0].robot, group[0].task,
+            [j.spec.seed for j in group], [j.spec.start for j in group],
+            [j.spec.steps for j in group])
+    except (Ens3Error, ValueError) as exc:
+        if len(group) == 1:
+            return {group[0].job_id: Result(job_id=group[0].job_id, error=f"cannot evaluate: {exc}")}
+        out: dict[int, Result] = {}
+        for j in group:  # find the one that failed; the others still count
+            out.update(_run_group([j]))
+        return out
+    elapsed = time.perf_counter() - started
+    total = sum(e.steps for e in episodes) or 1
+    return {j.job_id: Result(job_id=j.job_id, fitness=e.fitness, steps=e.steps, bumped=e.bumped,
+                             duration_s=elapsed * e.steps / total)
+            for j, e in zip(group, episodes, strict=True)}

@@ -1,9 +1,10 @@
 """The stateless sim worker over zenoh: lease a batch, evaluate, submit until acked, repeat.
 
-It serves whichever runs announce work, survives coordinator restarts (zenoh reconnects; a
-lost submit is retried), and on SIGINT/SIGTERM finishes the episode at hand, submits what it
-has, and closes its session — its liveliness token goes, so the coordinator releases the
-rest of its leases at once.
+A sim worker leases up to ``--batch`` jobs and runs them as one lockstep batch
+(``worker/job.py``). It serves whichever runs announce work, survives coordinator restarts
+(zenoh reconnects; a lost submit is retried), and on SIGINT/SIGTERM finishes the batch at hand,
+submits what it has, and closes its session — its liveliness token goes, so the coordinator
+releases the rest of its leases at once.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import zenoh
 from ens3.common import keys
 from ens3.common.errors import Ens3Error
 from ens3.common.messages import (
+    DEFAULT_BATCH,
     Announce,
     LeasedJob,
     LeaseReply,
@@ -37,13 +39,13 @@ from ens3.common.messages import (
     encode,
 )
 
-Evaluate = Callable[[LeasedJob], Result]
+Evaluate = Callable[[list[LeasedJob]], list[Result]]  # a result per job, in order
 FORGET_RUN_S = 600.0
 
 
 @dataclass
 class WorkerSettings:
-    batch: int = 8
+    batch: int = DEFAULT_BATCH
     kind: Target = "sim"
     capabilities: list[Target] = field(default_factory=lambda: ["sim"])
     query_timeout_s: float = 5.0
@@ -57,13 +59,28 @@ class WorkerSettings:
         return dataclasses.replace(self, worker_id=wid)
 
 
-def evaluate_in_sim(job: LeasedJob) -> Result:
-    from ens3.worker.job import run_job  # the simulator loads only where it is used
+def evaluate_in_sim(jobs: list[LeasedJob]) -> list[Result]:
+    """The leased jobs as lockstep batches; an unexpected failure is each job's error."""
+    from ens3.worker.job import run_jobs  # the simulator loads only where it is used
 
     try:
-        return run_job(job.job_id, job.spec)
-    except Exception as exc:  # a worker outlives any one job: the error goes to the job's row
-        return Result(job_id=job.job_id, error=f"worker failed: {type(exc).__name__}: {exc}")
+        return run_jobs([(job.job_id, job.spec) for job in jobs])
+    except Exception as exc:  # a worker outlives any batch: the error goes to the jobs' rows
+        if len(jobs) > 1:  # one by one, so the failure lands on the job that caused it
+            return [r for job in jobs for r in evaluate_in_sim([job])]
+        return [Result(job_id=jobs[0].job_id, error=f"worker failed: {type(exc).__name__}: {exc}")]
+
+
+def one_at_a_time(evaluate: Callable[[LeasedJob], Result], stop: Event) -> Evaluate:
+    """A one-job evaluator (a real robot) as an :data:`Evaluate`; stops between jobs."""
+    def run(jobs: list[LeasedJob]) -> list[Result]:
+        results = []
+        for job in jobs:
+            if stop.is_set():
+                break  # unstarted jobs: released when our token goes
+            results.append(evaluate(job))
+        return results
+    return run
 
 
 class Worker:
@@ -126,11 +143,7 @@ class Worker:
         jobs = self._lease(run)
         if not jobs:
             return False
-        results = []
-        for job in jobs:
-            if self.stop.is_set():
-                break  # unstarted jobs: released when our token goes
-            results.append(self.evaluate(job))
+        results = self.evaluate(jobs)
         if results:
             self._submit(run, results)
         return True

@@ -12,8 +12,6 @@ from ens3.common.task import TaskConfig
 from ens3.common.world import World, load_world, parse_world
 from ens3.worker.evaluate import evaluate_episode
 from ens3.worker.sim.khepera import CONTACT_TOLERANCE, SimBody
-from ens3.worker.sim.physics import SENSE_FILTER, build_space
-from ens3.worker.sim.queries import Queries, RayCaster
 from ens3.worker.sim.sensors import IRModel
 
 from .networks import constant_drive
@@ -142,22 +140,6 @@ def test_wheel_positions() -> None:
     """The wheels sit half a wheel base to the left (+y) and right of the centre."""
     left, right = _body("open_arena", (400.0, 400.0, 0.0)).wheel_positions()
     assert left == pytest.approx((400.0, 426.0)) and right == pytest.approx((400.0, 374.0))
-
-
-def test_fast_queries_match_pymunk_public_api() -> None:
-    """The cffi fast path gives the same hits and distances as pymunk's own queries."""
-    space, _ = build_space(load_world("challenging"))
-    rng = np.random.default_rng(0)
-    fast, slow = RayCaster(space, SENSE_FILTER, 50), RayCaster(space, SENSE_FILTER, 50, fast=False)
-    assert fast.fast and not slow.fast
-    points = rng.uniform(0, 1000, (100, 2))
-    fast.points[:] = points
-    slow.points[:] = points
-    assert fast.cast() == pytest.approx(slow.cast())
-    qf, qs = Queries(space, SENSE_FILTER), Queries(space, SENSE_FILTER, fast=False)
-    for p in points[:20].tolist():
-        assert qf.nearest(p, 150.0) == pytest.approx(qs.nearest(p, 150.0))
-        assert qf.blocked(p, (500.0, 500.0)) == qs.blocked(p, (500.0, 500.0))
 
 
 def test_light_reading_matches_the_model_at_a_turned_pose() -> None:

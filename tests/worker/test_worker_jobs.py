@@ -22,21 +22,21 @@ def leased(**changes: object) -> LeasedJob:
 
 def test_a_good_job_is_evaluated() -> None:
     """A valid spec gives a result with the episode's steps and no error."""
-    r = evaluate_in_sim(leased())
+    r = evaluate_in_sim([leased()])[0]
     assert r.error is None and r.job_id == 7 and r.steps == 20
 
 
 def test_a_bad_spec_is_the_jobs_error() -> None:
     """A genome that does not fit the task (8 inputs for phototaxis) is reported, not raised."""
-    r = evaluate_in_sim(leased(task=TaskConfig(kind="phototaxis").model_dump()))
+    r = evaluate_in_sim([leased(task=TaskConfig(kind="phototaxis").model_dump())])[0]
     assert r.error is not None and "16" in r.error
 
 
 def test_a_crash_is_the_jobs_error(monkeypatch: pytest.MonkeyPatch) -> None:
     """An unexpected exception in the simulator ends the job, not the worker."""
-    def boom(job_id: int, spec: JobSpec) -> None:
+    def boom(jobs: object) -> None:
         raise RuntimeError("chipmunk exploded")
 
-    monkeypatch.setattr(job_module, "run_job", boom)
-    r = evaluate_in_sim(leased())
+    monkeypatch.setattr(job_module, "run_jobs", boom)
+    r = evaluate_in_sim([leased()])[0]
     assert r.error == "worker failed: RuntimeError: chipmunk exploded"

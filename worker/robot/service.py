@@ -41,7 +41,7 @@ from ens3.worker.robot.khepera import KheperaBody, motors_guard
 from ens3.worker.robot.protocol import KheperaLink, LinkError, SerialSettings
 from ens3.worker.robot.reposition import RepositionSettings, reposition
 from ens3.worker.robot.tracejson import trace_to_dict
-from ens3.worker.service import Worker, WorkerSettings, install_stop_handlers
+from ens3.worker.service import Worker, WorkerSettings, install_stop_handlers, one_at_a_time
 
 Between = Literal["prompt", "reposition", "none"]
 BETWEEN: tuple[Between, ...] = ("prompt", "reposition", "none")
@@ -185,7 +185,7 @@ def serve(link: KheperaLink, endpoints: list[str], zenoh_config: str | None,
     interrupted: int | None = None
     session = open_session(make_config(connect=endpoints, config_file=zenoh_config))
     try:
-        worker = Worker(session, settings, evaluator, stop)
+        worker = Worker(session, settings, one_at_a_time(evaluator, stop), stop)
         out(f"robot-worker {settings.worker_id}: robot on {link.name}, serving robot jobs "
             f"via {', '.join(endpoints) or 'the zenoh config'}; Ctrl-C stops")
         try:

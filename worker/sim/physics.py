@@ -6,13 +6,25 @@ top-down floor friction: a pivot joint and a gear joint to the static body with 
 (they only resist motion, they never pull back) and ``max_force`` = μ·m·g, the way pymunk's
 top-down examples model friction. The robot is a dynamic disc whose velocity the simulator
 sets every control step from the wheel speeds; pymunk resolves its contacts.
+
+A lockstep batch (``worker/sim/khepera.py``) puts the robots of episodes in the same world into
+one shared space — robots never collide with robots (their filter masks each other out), and
+the sensors never see them (they are computed from the world's own geometry) — and gives an
+episode whose world has movable obstacles a space of its own, since its obstacles must feel
+only its robot. :class:`Drive` sets the velocities, steps the spaces and reads the poses back.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import pymunk
+
+try:  # pymunk's compiled chipmunk binding (pymunk 6.x and 7.x): skips the per-call wrapping
+    from pymunk._chipmunk_cffi import lib as _lib
+except ImportError:  # pragma: no cover - depends on the installed pymunk
+    _lib = None
 
 from ens3.common.robot import RobotConfig
 from ens3.common.world import Box, Cylinder, World
@@ -20,6 +32,9 @@ from ens3.common.world import Box, Cylinder, World
 ROBOT_CATEGORY = 0b10
 # Sensor queries see every shape except the robot's own body.
 SENSE_FILTER = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ ROBOT_CATEGORY)
+# A robot collides with everything but other robots (robots of a batch share a space).
+ROBOT_FILTER = pymunk.ShapeFilter(categories=ROBOT_CATEGORY,
+                                  mask=pymunk.ShapeFilter.ALL_MASKS() ^ ROBOT_CATEGORY)
 ROBOT_MASS = 80.0  # g, a Khepera I
 OBSTACLE_DENSITY = 0.002  # g/mm² of floor area (a 100 mm × 100 mm box weighs 20 g)
 FLOOR_FRICTION = 0.6  # μ between a pushed obstacle and the floor
@@ -86,6 +101,70 @@ def add_robot(space: pymunk.Space, robot: RobotConfig, pose: tuple[float, float,
     body.position = pose[:2]
     body.angle = pose[2]
     shape = pymunk.Circle(body, robot.radius)
-    shape.filter = pymunk.ShapeFilter(categories=ROBOT_CATEGORY)
+    shape.filter = ROBOT_FILTER
     space.add(body, shape)
     return body
+
+
+class Drive:
+    """The robots' bodies of a batch, row by row, in their spaces.
+
+    ``spaces[i]`` is the space of row i (shared rows share a space object). ``fast`` calls
+    chipmunk through pymunk's cffi handle (a fifth of the cost of the property setters); both
+    paths do the same chipmunk calls (``cpBodySetVelocity``, ``cpSpaceStep``, ...).
+    """
+
+    def __init__(self, bodies: list[pymunk.Body], spaces: list[pymunk.Space], fast: bool = True):
+        self.bodies, self.spaces = bodies, spaces
+        self.fast = fast and _lib is not None
+        self._unique = _unique(spaces)
+
+    def poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """x, y, angle (raw, unwrapped) of every row."""
+        if self.fast:
+            get_p, get_a = _lib.cpBodyGetPosition, _lib.cpBodyGetAngle
+            handles = [b._body for b in self.bodies]
+            ps = [get_p(h) for h in handles]
+            return (np.array([p.x for p in ps]), np.array([p.y for p in ps]),
+                    np.array([get_a(h) for h in handles]))
+        ps = [b.position for b in self.bodies]
+        return (np.array([p.x for p in ps]), np.array([p.y for p in ps]),
+                np.array([b.angle for b in self.bodies]))
+
+    def step(self, vx: np.ndarray, vy: np.ndarray, omega: np.ndarray, dt: float) -> None:
+        """Set each row's velocity and step every space once."""
+        rows = zip(self.bodies, vx.tolist(), vy.tolist(), omega.tolist(), strict=True)
+        unique = self._unique
+        if self.fast:
+            set_v, set_w = _lib.cpBodySetVelocity, _lib.cpBodySetAngularVelocity
+            for body, x, y, w in rows:
+                set_v(body._body, (x, y))
+                set_w(body._body, w)
+            for space in unique:
+                _lib.cpSpaceStep(space._space, dt)
+            return
+        for body, x, y, w in rows:
+            body.velocity = (x, y)
+            body.angular_velocity = w
+        for space in unique:
+            space.step(dt)
+
+    def halt(self) -> None:
+        """Zero every row's velocity (no step)."""
+        for body in self.bodies:
+            body.velocity = (0.0, 0.0)
+            body.angular_velocity = 0.0
+
+    def keep(self, rows: list[int]) -> None:
+        """Keep these rows; the bodies of the others leave their spaces."""
+        kept = set(rows)
+        for i, (body, space) in enumerate(zip(self.bodies, self.spaces, strict=True)):
+            if i not in kept:
+                space.remove(body, *body.shapes)
+        self.bodies = [self.bodies[i] for i in rows]
+        self.spaces = [self.spaces[i] for i in rows]
+        self._unique = _unique(self.spaces)
+
+
+def _unique(spaces: list[pymunk.Space]) -> list[pymunk.Space]:
+    return list({id(s): s for s in spaces}.values())

@@ -1,5 +1,8 @@
 """The Khepera's sensor models (DESIGN §3), as pure numpy functions of distances and angles.
 
+All of them take arrays with one row per robot of a lockstep batch (``worker/sim/khepera.py``)
+and work elementwise, so a robot's readings do not depend on which robots share its batch.
+
 * IR proximity — Enki's response (S. Magnenat et al., Enki, ``IRSensor::responseFunction``):
   ``F(x) = m·(c − x0²) / (x² − 2·x0·x + c)``, x in cm from the sensor, ``F = 0`` beyond the
   range. Each sensor casts 3 rays (−15°, 0°, +15° about its heading). **A sensor reads its
@@ -8,19 +11,16 @@
   same distance. (A mean over the rays would make such a wall end read a third as strong —
   robots then drove into wall ends they could not see — and Enki's centre-minus-sides
   kernel can even go negative.) Then Gaussian noise (sd 20) and a clamp to ``0..1023``.
-* Ambient light — 500 is dark; each lamp that a sensor sees (within ``light_range`` and
-  ``±light_fov`` of its heading, not occluded) lowers the reading by
-  ``cos(angle·90°/fov)·(range − d)/range·gain`` (= ``cos(1.5·angle)`` for fov = 60°), floor 50,
-  then ×U[0.95, 1.05] noise. Occlusion is decided by the simulator (a segment query).
-
-Both are plain Python floats, not numpy: for 8 sensors numpy's per-call overhead costs more
-than the arithmetic, and this runs every control step.
+* Ambient light — 500 is dark; each lamp that a sensor sees (``lamp_visible``: within
+  ``light_range`` and ``±light_fov`` of its heading; and not occluded, which the simulator
+  decides) lowers the reading by ``lamp_drop`` = ``cos(angle·90°/fov)·(range − d)/range·gain``
+  (= ``cos(1.5·angle)`` for fov = 60°); the drops add, floor 50, then ×U[0.95, 1.05] noise.
+  ``lamp_visible`` and ``lamp_drop`` are the whole lamp response: change them to change it.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import numpy as np
 
@@ -45,27 +45,26 @@ class SensorLayout:
         starts = np.repeat(self.positions, self.rays_per_sensor, axis=0)
         ends = starts + robot.ir_range * np.column_stack((np.cos(angles), np.sin(angles)))
         self.rays = np.vstack((starts, ends))
-        self._rays_z = self.rays[:, 0] + 1j * self.rays[:, 1]
         # Anything a ray can hit lies within this distance of the robot's centre.
-        self.reach = float(np.max(np.hypot(*self.positions.T))) + robot.ir_range
+        self.radius = float(np.max(np.hypot(*self.positions.T)))
+        self.reach = self.radius + robot.ir_range
 
     def rays_to_world(self, x: float, y: float, theta: float, out: np.ndarray) -> None:
-        """``rays`` placed at the pose, written into ``out`` ((2n, 2) float64, C order).
+        """``rays`` placed at one pose, written into ``out`` ((2n, 2))."""
+        px, py = to_world(self.rays, np.array([x]), np.array([y]), np.array([theta]))
+        out[:, 0], out[:, 1] = px[0], py[0]
 
-        Points as complex numbers: one multiply rotates them all, one add moves them — a
-        third of the cost of a matrix product for 48 points.
-        """
-        z = out.view(np.complex128).reshape(-1)
-        np.multiply(self._rays_z, complex(math.cos(theta), math.sin(theta)), out=z)
-        np.add(z, complex(x, y), out=z)
+
+def to_world(points: np.ndarray, x: np.ndarray, y: np.ndarray,
+             theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Robot-frame points (P, 2) placed at K poses: world x and y, each (K, P)."""
+    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    lx, ly = points[:, 0], points[:, 1]
+    return x[:, None] + (c * lx - s * ly), y[:, None] + (s * lx + c * ly)
 
 
 class IRModel:
-    """Enki's IR response and the 3-ray combination, in plain Python floats.
-
-    Plain floats, not numpy: for 24 rays a list comprehension is several times cheaper than
-    numpy's per-call overhead, and this runs every control step.
-    """
+    """Enki's IR response and the 3-ray combination."""
 
     def __init__(self, robot: RobotConfig):
         self.numerator = robot.ir_m * (robot.ir_c - robot.ir_x0**2)
@@ -81,26 +80,24 @@ class IRModel:
         x = distance_mm / 10.0  # the formula takes centimetres
         return self.numerator / (x * x - 2.0 * self.x0 * x + self.c)
 
-    def readings(self, ray_fractions: list[float], noise: Sequence[float]) -> list[float]:
-        """Raw readings from each ray's hit (fraction 0..1 of the range, inf for none).
+    def readings(self, ray_fractions: np.ndarray, noise: np.ndarray) -> np.ndarray:
+        """Raw readings (K, 8) from each ray's hit (K, 24; fraction 0..1 of the range, inf for
+        none) and the noise (K, 8).
 
         Each sensor reads its strongest ray, plus noise, clamped to 0..max. ``F`` falls with
         distance, so the strongest ray is the nearest hit: one ``F`` per sensor, not per ray.
-        The formula is inlined (same as ``response``); a miss (inf) gives ``numerator/inf = 0``.
+        A miss (inf) gives ``numerator/inf = 0``.
         """
-        num, b, c, top = self.numerator, 2.0 * self.x0, self.c, self.max
-        scale = self.range_mm / 10.0
-        rays = iter(ray_fractions)
-        out = []
-        for nearest, n in zip(map(min, *[rays] * self.rays), noise, strict=True):
-            x = nearest * scale
-            v = num / (x * (x - b) + c) + n
-            out.append(0.0 if v < 0.0 else (top if v > top else v))
-        return out
+        fractions = np.asarray(ray_fractions, dtype=float)
+        noise = np.asarray(noise, dtype=float)
+        nearest = fractions.reshape(*noise.shape, self.rays).min(axis=-1)
+        x = nearest * (self.range_mm / 10.0)
+        v = self.numerator / (x * (x - 2.0 * self.x0) + self.c) + noise
+        return np.clip(v, 0.0, self.max)
 
 
 class LightModel:
-    """The ambient-light model for one sensor and one lamp, in plain Python floats."""
+    """The ambient-light model: the dark level, the floor, and the lamp response."""
 
     def __init__(self, robot: RobotConfig):
         self.range = robot.light_range
@@ -108,19 +105,35 @@ class LightModel:
         self.scale = 0.5 * math.pi / self.fov  # 1.5 for a ±60° view: cos reaches 0 at its edge
         self.gain, self.dark, self.floor = robot.light_gain, robot.light_dark, robot.light_floor
 
-    def sees(self, distance: float, bearing: float) -> bool:
+    def sees(self, distance: np.ndarray | float, angle: np.ndarray | float) -> np.ndarray:
         """Is a lamp at this distance and bearing (rad off the heading) in range and in view?"""
-        return distance < self.range and abs(bearing) < self.fov
+        return lamp_visible(distance, angle, self)
 
-    def drop(self, distance: float, bearing: float) -> float:
-        """How much one visible lamp lowers the reading: cos(1.5·angle)·(range − d)/range·gain."""
-        return math.cos(self.scale * bearing) * (self.range - distance) / self.range * self.gain
+    def drop(self, distance: np.ndarray | float, angle: np.ndarray | float) -> np.ndarray:
+        """How much one visible lamp lowers the reading."""
+        return lamp_drop(distance, angle, self)
 
-    def reading(self, total_drop: float, noise: float) -> float:
+    def reading(self, total_drop: np.ndarray | float, noise: np.ndarray | float) -> np.ndarray:
         """The raw reading from the summed drops of the visible lamps, floored, times noise."""
-        return max(self.floor, self.dark - total_drop) * noise
+        return np.maximum(self.floor, self.dark - np.asarray(total_drop)) * noise
 
 
-def bearing(dx: float, dy: float, heading: float) -> float:
+def lamp_visible(distance: np.ndarray | float, angle: np.ndarray | float,
+                 light: LightModel) -> np.ndarray:
+    """Could a sensor see a lamp at this distance (mm) and angle off its heading (rad)?
+    Only these lamps are checked for occlusion."""
+    return (np.asarray(distance) < light.range) & (np.abs(angle) < light.fov)
+
+
+def lamp_drop(distance: np.ndarray | float, angle: np.ndarray | float,
+              light: LightModel) -> np.ndarray:
+    """The lamp response: how much one visible, unoccluded lamp lowers the reading,
+    ``cos(scale·angle)·(range − d)/range·gain``."""
+    return np.cos(light.scale * np.asarray(angle)) * (light.range - distance) / light.range \
+        * light.gain
+
+
+def bearing(dx: np.ndarray | float, dy: np.ndarray | float,
+            heading: np.ndarray | float) -> np.ndarray:
     """Angle of the direction (dx, dy) off ``heading``, wrapped to [−π, π)."""
-    return (math.atan2(dy, dx) - heading + math.pi) % (2.0 * math.pi) - math.pi
+    return (np.arctan2(dy, dx) - heading + math.pi) % (2.0 * math.pi) - math.pi

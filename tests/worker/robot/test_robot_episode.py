@@ -13,7 +13,6 @@ import subprocess
 from collections.abc import Iterator
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from ens3.common.network import Genome, Network, save_genome
@@ -94,27 +93,27 @@ def test_bump_ends_the_episode_and_stops(tmp_path: Path) -> None:
         _moved_then_stopped(emu)
 
 
-class FailingNetwork(Network):
-    """A network that raises after a few steps (a controller crash inside the loop)."""
+class FailingBody(KheperaBody):
+    """A body whose control step raises after a few steps (a crash inside the loop)."""
 
-    def __init__(self, genome: Genome, steps: int) -> None:
-        super().__init__(genome)
+    def __init__(self, link: KheperaLink, robot: RobotConfig, steps: int) -> None:
+        super().__init__(link, robot)
         self.left = steps
 
-    def step(self, inputs: np.ndarray) -> np.ndarray:
+    def advance(self) -> None:
         self.left -= 1
         if self.left < 0:
             raise RuntimeError("controller crashed")
-        return super().step(inputs)
+        super().advance()
 
 
 def test_exception_in_the_loop_stops(open_emu: Emulator) -> None:
     """An exception inside the episode loop propagates, and the motors are stopped."""
     since = len(open_emu.speeds())
     with KheperaLink.open(open_emu.where, timeout=2.0) as link:
-        body = KheperaBody(link, FAST)
+        body = FailingBody(link, FAST, 5)
         with pytest.raises(RuntimeError, match="crashed"), motors_guard(body):
-            run_episode(FailingNetwork(_genome(0.5), 5), body, TaskConfig(steps=100))
+            run_episode(Network(_genome(0.5)), body, TaskConfig(steps=100))
     _moved_then_stopped(open_emu, since)
 
 
@@ -156,27 +155,27 @@ def test_robot_episode_cli_prints_the_result(tmp_path: Path, open_emu: Emulator)
     _moved_then_stopped(open_emu, since)
 
 
-class KillingNetwork(Network):
-    """A network that kills the emulator process after a few steps: the link is lost."""
+class KillingBody(KheperaBody):
+    """A body that kills the emulator process after a few steps: the link is lost."""
 
-    def __init__(self, genome: Genome, emu: Emulator, steps: int) -> None:
-        super().__init__(genome)
+    def __init__(self, link: KheperaLink, robot: RobotConfig, emu: Emulator, steps: int) -> None:
+        super().__init__(link, robot)
         self.emu, self.left = emu, steps
 
-    def step(self, inputs: np.ndarray) -> np.ndarray:
+    def advance(self) -> None:
         self.left -= 1
         if self.left == 0:
             self.emu.proc.kill()
             self.emu.proc.wait()
-        return super().step(inputs)
+        super().advance()
 
 
 def test_lost_link_raises_and_attempts_a_stop(tmp_path: Path) -> None:
     """The emulator dies mid-episode: LinkError comes out, after the body tried D,0,0."""
     with emulator(tmp_path, "--world", _world(tmp_path, OPEN)) as emu:
         with KheperaLink.open(emu.where, timeout=0.5) as link:
-            body = KheperaBody(link, FAST)
+            body = KillingBody(link, FAST, emu, 5)
             with pytest.raises(LinkError), motors_guard(body):
-                run_episode(KillingNetwork(_genome(0.5), emu, 5), body, TaskConfig(steps=100))
+                run_episode(Network(_genome(0.5)), body, TaskConfig(steps=100))
         assert body.stop_error is not None  # the stop was attempted, and could not get through
         assert emu.last_speed() != (0, 0)  # a real robot would keep driving: hence the attempt
