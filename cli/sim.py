@@ -76,12 +76,19 @@ def evaluate(
 
     genome, w = _network(net), load_world(world)
     cfg, pose = _task(task, genome, steps), _start(start)
+    light = cfg.kind == "phototaxis"  # the behaviour metric reads the trace
     results = evaluate_episodes([genome] * episodes, [w] * episodes, RobotConfig(), cfg,
                                 [cli_episode_seed(seed, k) for k in range(episodes)],
-                                [pose] * episodes)  # one lockstep batch
+                                [pose] * episodes, trace=light)  # in lockstep batches
     mean = sum(r.fitness for r in results) / len(results)
     if as_json:
-        typer.echo(json.dumps({"episodes": [r.summary() for r in results], "mean_fitness": mean}))
+        rows = [r.summary() for r in results]
+        if light:
+            from ens3.worker.behaviour import phototaxis_behaviour
+
+            for row, r in zip(rows, results, strict=True):
+                row["behaviour"] = phototaxis_behaviour(r, w, RobotConfig(), cfg.steps)
+        typer.echo(json.dumps({"episodes": rows, "mean_fitness": mean}))
         return
     _print_results(results, mean, f"{net} in {w.name} ({cfg.kind}, {cfg.steps} steps)")
 

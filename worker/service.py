@@ -38,6 +38,7 @@ from ens3.common.messages import (
     decode,
     encode,
 )
+from ens3.worker.guard import checked_evaluate
 
 Evaluate = Callable[[list[LeasedJob]], list[Result]]  # a result per job, in order
 FORGET_RUN_S = 600.0
@@ -143,7 +144,7 @@ class Worker:
         jobs = self._lease(run)
         if not jobs:
             return False
-        results = self.evaluate(jobs)
+        results = checked_evaluate(self.evaluate, jobs)
         if results:
             self._submit(run, results)
         return True
