@@ -21,6 +21,11 @@ Name = Annotated[str, Field(min_length=1, max_length=200)]
 Token = Annotated[str, Field(max_length=64)]
 
 
+# Jobs a sim worker leases and runs as one lockstep batch, chosen by measurement
+# (bench/batch_speed.py: throughput per core levels off between 32 and 128 episodes); the
+# coordinator's fair share cuts a lease down when a generation has fewer jobs per worker.
+DEFAULT_BATCH = 64
+
 class Message(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     schema_version: Literal[1] = Field(SCHEMA, alias="schema")
@@ -64,7 +69,7 @@ class LeaseRequest(Message):
     host: str = Field("", max_length=200)
     kind: Target = "sim"
     capabilities: list[Target] = Field(["sim"], max_length=2)
-    max_jobs: int = Field(8, ge=1, le=1024)
+    max_jobs: int = Field(DEFAULT_BATCH, ge=1, le=1024)
 
 
 class LeasedJob(BaseModel):
