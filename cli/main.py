@@ -25,7 +25,7 @@ def _register() -> None:
     # order `ens3 --help` lists them.
     import importlib
 
-    for name in ("service", "campaign", "sim", "analysis", "transfer", "robot"):
+    for name in ("service", "campaign", "sim", "analysis", "transfer", "robot", "deploy"):
         importlib.import_module(f"ens3.cli.{name}")
 
 

@@ -1,0 +1,90 @@
+"""Secure by default: who may reach a coordinator, and with what credentials.
+
+* A coordinator listening anywhere but loopback must run on an encrypted, authenticated
+  zenoh config (only ``tls/``/``quic/`` endpoints, mutual TLS: ``ens3 deploy init`` makes
+  one); ``--insecure`` overrides that, and says so loudly.
+* ``ens3 run`` with local workers listens on loopback with a fresh per-run secret (zenoh
+  user/password authentication), so another user of the same machine cannot join the run:
+  the secret lives in a 0700 directory only the run's processes read, removed at the end.
+"""
+
+from __future__ import annotations
+
+import json
+import secrets
+import shutil
+import sys
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from ens3.common import limits
+from ens3.common.errors import Ens3Error
+from ens3.common.zenoh_config import make_config
+
+ENCRYPTED = ("tls/", "quic/")
+LOOPBACK = ("127.", "localhost", "[::1]", "::1")
+
+
+def _host(endpoint: str) -> str:
+    return endpoint.split("/", 1)[-1].split("#", 1)[0]
+
+
+def is_loopback(endpoint: str) -> bool:
+    return _host(endpoint).startswith(LOOPBACK)
+
+
+def check_exposure(listen: list[str], config_file: str | Path | None, insecure: bool) -> None:
+    """Refuse (one line) to listen off loopback without TLS and mutual authentication."""
+    config = make_config(config_file=config_file)
+    from_file = json.loads(config.get_json("listen/endpoints"))
+    if isinstance(from_file, dict):  # per-mode lists
+        from_file = from_file.get(json.loads(config.get_json("mode")), [])
+    exposed = [e for e in [*listen, *(from_file or [])] if not is_loopback(e)]
+    if not exposed:
+        return
+    plain = [e for e in exposed if not e.startswith(ENCRYPTED)]
+    mtls = json.loads(config.get_json("transport/link/tls/enable_mtls"))
+    if not plain and mtls:
+        return
+    why = (f"{plain[0]} is not encrypted" if plain
+           else "the zenoh config does not require mutual TLS (transport/link/tls/enable_mtls)")
+    if not insecure:
+        raise Ens3Error(f"listening on {', '.join(exposed)}: {why}; anyone who can reach it "
+                        "could read genomes and forge results. Use a config from `ens3 deploy "
+                        "init` (--zenoh-config), or pass --insecure to run wide open")
+    print(f"ens3: WARNING: --insecure: listening on {', '.join(exposed)} with no encryption "
+          "or authentication — anyone on the network can read genomes, steer the run and "
+          "forge results", file=sys.stderr, flush=True)
+
+
+@contextmanager
+def local_run_configs() -> Iterator[tuple[Path, Path]]:
+    """(coordinator config, worker config) for one local run: loopback only, a fresh secret."""
+    private = Path(tempfile.mkdtemp(prefix="ens3-run-"))  # 0700
+    try:
+        password = secrets.token_urlsafe(24)
+        dictionary = private / "users.txt"
+        _write(dictionary, f"ens3:{password}\n")
+        coord, worker = private / "coordinator.json5", private / "worker.json5"
+        login = {"user": "ens3", "password": password}
+        _write(coord, json.dumps(_config({**login, "dictionary_file": str(dictionary)})))
+        _write(worker, json.dumps(_config(login)))
+        yield coord, worker
+    finally:
+        shutil.rmtree(private, ignore_errors=True)
+
+
+def _config(usrpwd: dict[str, str]) -> dict[str, Any]:
+    link = {"rx": {"max_message_size": limits.MAX_MESSAGE_BYTES + 64 * 1024}}
+    return {"mode": "peer",
+            "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+            "transport": {"link": link, "auth": {"usrpwd": usrpwd}}}
+
+
+def _write(path: Path, text: str) -> None:
+    from ens3.common.pki import write_private
+
+    write_private(path, text.encode())
