@@ -177,8 +177,15 @@ def client_config(inv: dict[str, Any], ca_pem: bytes, own: pki.Issued) -> dict[s
         "connect_certificate_base64": _b64(own.cert_pem),
         "connect_private_key_base64": _b64(own.key_pem),
     })
-    config["mode"] = "client"
-    config["connect"] = {"endpoints": [f"tls/{_host(h)}:{inv['port']}" for h in inv["hosts"]]}
+    # A peer, not a client: it may start before the coordinator and keeps retrying (a client
+    # gives up at once). It listens nowhere and scouts nothing, so it talks to the
+    # coordinator's router only.
+    config["mode"] = "peer"
+    config["listen"] = {"endpoints": []}
+    config["connect"] = {"endpoints": [f"tls/{_host(h)}:{inv['port']}" for h in inv["hosts"]],
+                         "timeout_ms": 1000, "exit_on_failure": False,
+                         "retry": {"period_init_ms": 100, "period_max_ms": 1000,
+                                   "period_increase_factor": 1.5}}
     return config
 
 
