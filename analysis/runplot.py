@@ -4,7 +4,7 @@ Three panels on one generation axis: best and mean fitness; synapses of the best
 the population mean; hidden neurons of the best and the mean. Stage changes of incremental
 evolution (paper section 3.1: the simple world, then the challenging one) are dashed vertical
 lines named after the new world; live parameter changes (``ens3 set``) dotted lines labelled
-``key old→new``. The data are ``coordinator.lineage.history`` and the store's ``param_changes``.
+``key old→new``. The data are ``Store.history`` and the store's ``param_changes``.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ STAGE, CHANGE = "#2c7a3f", "#8e44ad"
 
 
 class Point(Protocol):
-    """One completed generation (``coordinator.lineage.GenerationPoint``)."""
+    """One completed generation (``coordinator.queries.GenerationPoint``)."""
 
     @property
     def generation(self) -> int: ...
@@ -39,7 +39,7 @@ class Point(Protocol):
 
 
 class Change(Protocol):
-    """One live parameter change (``coordinator.store.ParamChange``)."""
+    """One live parameter change (``coordinator.records.ParamChangeInfo``)."""
 
     @property
     def key(self) -> str: ...

@@ -61,11 +61,11 @@ def store_only(n_jobs: int, batch: int) -> float:
 
 
 def end_to_end(n_jobs: int, workers: int, batch: int) -> float:
-    from ens3.cli.service import _free_port, stop_workers
     from ens3.common.zenoh_config import make_config, open_session
+    from ens3.worker.pool import loopback_endpoint, stop_workers
     from ens3.worker.service import WorkerSettings, worker_main
 
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = loopback_endpoint()
     with tempfile.TemporaryDirectory() as d, Store.open(Path(d) / "b.sqlite") as store:
         session = open_session(make_config(listen=[endpoint]))
         ctx = multiprocessing.get_context("spawn")

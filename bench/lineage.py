@@ -32,7 +32,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from sqlalchemy.orm import Session
 
 from ens3.coordinator import lineage
 from ens3.coordinator.database import upgrade_db
@@ -140,10 +139,11 @@ def python_walk(path: Path, number: int) -> int:
     return steps
 
 
-def _query(store: Store, clause: Any, number: int) -> Callable[[], int]:
+def _query(path: Path, clause: Any, number: int) -> Callable[[], int]:
+    """The bare CTE of ``clause`` on a read-only connection of its own (no store around it)."""
     def run() -> int:
-        with Session(store.engine) as s, s.begin():
-            return len(s.execute(clause, {"run_id": RUN_ID, "number": number}).all())
+        with closing(sqlite3.connect(f"file:{path}?mode=ro", uri=True)) as con:
+            return len(con.execute(str(clause), {"run_id": RUN_ID, "number": number}).fetchall())
     return run
 
 
@@ -167,19 +167,19 @@ def measure(path: Path, individuals: int, generations: int) -> dict[str, float]:
     figures: dict[str, float] = {}
     with Store.open(path, readonly=True) as store:
         add("numbers", "ancestry: the line (WITH RECURSIVE, numbers)",
-            _query(store, lineage._ANCESTRY, deepest), lambda n: f"{n} individuals")
+            _query(path, lineage._ANCESTRY, deepest), lambda n: f"{n} individuals")
         add("light", "ancestry: + parent, birth, mutations, size",
-            _query(store, lineage._ANCESTRY_LIGHT, deepest), lambda n: f"{n} individuals")
+            _query(path, lineage._ANCESTRY_LIGHT, deepest), lambda n: f"{n} individuals")
         add("lineage", "ens3 lineage: + fitness in every generation",
-            lambda: lineage.lineage(store, RUN_ID, deepest), lambda r: f"{len(r)} steps")
+            lambda: store.lineage(RUN_ID, deepest), lambda r: f"{len(r)} steps")
         add("shallow", f"ens3 lineage of {shallow} ({SHALLOW} deep)",
-            lambda: lineage.lineage(store, RUN_ID, shallow), lambda r: f"{len(r)} steps")
+            lambda: store.lineage(RUN_ID, shallow), lambda r: f"{len(r)} steps")
         add("genomes", "store.ancestry: + genomes decoded",
             lambda: store.ancestry(RUN_ID, deepest), lambda r: f"{len(r)} individuals", 3)
         add("down", f"descendants of {sub} (50 generations up)",
             lambda: store.descendants(RUN_ID, sub), lambda r: f"{len(r)} individuals")
         add("best", f"best 5 of generation {mid}",
-            lambda: lineage.best_of_generation(store, RUN_ID, mid, 5),
+            lambda: store.ranked(RUN_ID, mid, 5),
             lambda r: f"best: {r[0].number}", 21)
         add("members", "baseline: whole generation, max in Python",
             lambda: max(store.members(RUN_ID, mid), key=lambda m: m.fitness or 0),
@@ -189,7 +189,7 @@ def measure(path: Path, individuals: int, generations: int) -> dict[str, float]:
     _drop_index(path)
     with Store.open(path, readonly=True) as store:
         add("unindexed", f"baseline: ens3 lineage of {shallow}, without index 0002",
-            lambda: lineage.lineage(store, RUN_ID, shallow), lambda r: f"{len(r)} steps", 1)
+            lambda: store.lineage(RUN_ID, shallow), lambda r: f"{len(r)} steps", 1)
     _report(path, individuals, rows, figures)
     return figures
 

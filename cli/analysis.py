@@ -1,7 +1,7 @@
 """ens3 CLI: analysis — runs, best, lineage, export, edit, lesion, plot {run, net, paths}.
 
-Thin adapters: queries live in ``coordinator.lineage``, pictures, edits and lesions in the
-``analysis`` package. A network argument is a ``ens3.network/1`` file or an individual of a
+Thin adapters: queries go through the store's public read API (``coordinator.store``,
+``coordinator.reports``), pictures, edits and lesions live in the ``analysis`` package. A network argument is a ``ens3.network/1`` file or an individual of a
 DB (``DB:ID``, ``DB:RUN/ID``, ``DB:best``; see ``cli.netref``). Every query command has
 ``--json``; heavy imports happen inside the commands so ``ens3 --help`` stays fast.
 """
@@ -13,17 +13,12 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from ens3.cli.main import app
+from ens3.cli.netref import find_individual, resolve_network, task_for
 from ens3.common.errors import Ens3Error
 
 if TYPE_CHECKING:
     from ens3.common.network import Genome
-    from ens3.common.task import TaskKind
     from ens3.coordinator.store import Store
-
-plot_app = typer.Typer(help="Pictures: a run's course, a network, robot paths.",
-                       no_args_is_help=True)
-app.add_typer(plot_app, name="plot")
 
 Db = Annotated[Path, typer.Argument(help="SQLite file of a run (ens3 run --db)")]
 Net = Annotated[str, typer.Argument(help="network: FILE.json, DB:ID, DB:RUN/ID or DB:best")]
@@ -45,12 +40,6 @@ def _store(db: Path) -> Store:
     return Store.open(db, readonly=True)
 
 
-def _network(arg: str) -> Genome:
-    from ens3.cli.netref import resolve_network
-
-    return resolve_network(arg)
-
-
 def _echo(text: str) -> None:
     typer.echo(text)
 
@@ -58,14 +47,11 @@ def _echo(text: str) -> None:
 # ---- queries ------------------------------------------------------------------------------------
 
 
-@app.command()
 def runs(db: Db, json_: Json = False) -> None:
     """The runs in a DB: seed, status, generations completed, best fitness."""
     from ens3.analysis.tables import table, to_json
-    from ens3.coordinator.lineage import run_summaries
-
     with _store(db) as store:
-        found = run_summaries(store)
+        found = store.run_summaries()
     if json_:
         return _echo(to_json(found))
     rows = [(r.id, r.name, r.seed, r.status, r.completed, r.generations, r.best,
@@ -79,7 +65,6 @@ def _when(t: float) -> str:
     return datetime.fromtimestamp(t).strftime("%Y-%m-%d %H:%M")
 
 
-@app.command()
 def best(
     db: Db, run: RunOpt = None,
     generation: Annotated[int | None, typer.Option("--generation", "-g", min=0,
@@ -88,12 +73,12 @@ def best(
 ) -> None:
     """The fittest individuals of a generation, with their network size."""
     from ens3.analysis.tables import table, to_json
-    from ens3.coordinator.lineage import best_of_generation, completed_generation, pick_run
+    from ens3.coordinator.reports import completed_generation, pick_run
 
     with _store(db) as store:
         info = pick_run(store, run)
         g = completed_generation(store, info.id, generation)
-        ranked = best_of_generation(store, info.id, g, top)
+        ranked = store.ranked(info.id, g, top)
         size = len(store.members(info.id, g))
         gen = store.generation(info.id, g)
     if json_:
@@ -106,7 +91,6 @@ def best(
                  "role"], rows))
 
 
-@app.command()
 def lineage(
     db: Db, individual: Ind,
     descendants: Annotated[bool, typer.Option("--descendants", help="forward: all offspring")]
@@ -119,11 +103,9 @@ def lineage(
     Each step shows its mutations and its fitness in the generations it lived (best, last).
     """
     from ens3.analysis.tables import to_json
-    from ens3.coordinator import lineage as lin
-
     with _store(db) as store:
-        run_id, me = lin.find_individual(store, individual)
-        steps = lin.lineage(store, run_id, me.number, forward=descendants)
+        run_id, me = find_individual(store, individual)
+        steps = store.lineage(run_id, me.number, forward=descendants)
     if json_:
         return _echo(to_json({"run": run_id, "individual": me.number,
                               "direction": "descendants" if descendants else "ancestry",
@@ -166,14 +148,12 @@ def _dot(run_id: int, steps: list[Any]) -> str:
     return "\n".join(lines)
 
 
-@app.command()
 def export(
     db: Db, individual: Ind,
     output: Annotated[Path, typer.Option("--output", "-o", help="network file to write")],
 ) -> None:
     """Write an individual's network as an ens3.network/1 file."""
     from ens3.common.network import parse_genome
-    from ens3.coordinator.lineage import find_individual
 
     with _store(db) as store:
         run_id, me = find_individual(store, individual)
@@ -196,7 +176,6 @@ def _save(genome: Genome, output: Path) -> None:
 # ---- editing and lesions ------------------------------------------------------------------------
 
 
-@app.command()
 def edit(
     network: Net,
     output: Annotated[Path, typer.Option("--output", "-o", help="network file to write")],
@@ -211,14 +190,13 @@ def edit(
     from ens3.analysis.edit import apply_edits, parse_edits
 
     edits = parse_edits(set_ or (), delete or (), add or (), remove_neuron or ())
-    genome = _network(network)
+    genome = resolve_network(network)
     result = apply_edits(genome, edits, str(output))
     _save(result, output)
     _echo(f"{network}: {len(genome.synapses)} -> {len(result.synapses)} synapses, "
           f"{len(genome.hidden_ids)} -> {len(result.hidden_ids)} hidden -> {output}")
 
 
-@app.command()
 def lesion(
     network: Net, world: World, task: Task = None, episodes: Episodes = 5, seed: Seed = 0,
     steps: Steps = None,
@@ -236,8 +214,8 @@ def lesion(
     from ens3.analysis.tables import table, to_json
 
     only = [parse_edge(s, "--synapse") for s in synapse or ()]
-    genome = _network(network)
-    setting = Setting(_world(world), _robot(), _task(task, genome, steps),
+    genome = resolve_network(network)
+    setting = Setting(_world(world), _robot(), task_for(task, genome, steps),
                       episode_seeds(seed, episodes))
     intact, rows = study(genome, setting, jobs, only)
     if json_:
@@ -268,24 +246,9 @@ def _robot() -> Any:
     return RobotConfig()
 
 
-def _task(kind: str | None, genome: Genome, steps: int | None) -> Any:
-    from ens3.common.task import TaskConfig
-
-    if kind is None:  # as ens3 evaluate does
-        kind = {8: "obstacle", 16: "phototaxis"}.get(genome.inputs)
-        if kind is None:
-            raise Ens3Error(f"network has {genome.inputs} inputs; give --task (8 or 16 fit one)")
-    if kind not in ("obstacle", "phototaxis"):
-        raise Ens3Error(f"--task: {kind!r} is not one of obstacle, phototaxis")
-    chosen: TaskKind = "obstacle" if kind == "obstacle" else "phototaxis"
-    task = TaskConfig(kind=chosen)
-    return task if steps is None else task.model_copy(update={"steps": steps})
-
-
 # ---- plots --------------------------------------------------------------------------------------
 
 
-@plot_app.command("run")
 def plot_run(db: Db, output: Out, run: RunOpt = None) -> None:
     """A run's fitness and network size per generation (paper fig. 3).
 
@@ -293,18 +256,17 @@ def plot_run(db: Db, output: Out, run: RunOpt = None) -> None:
     """
     from ens3.analysis.figure import check_output, save_figure
     from ens3.analysis.runplot import run_figure
-    from ens3.coordinator.lineage import history, pick_run
+    from ens3.coordinator.reports import pick_run
 
     check_output(output)
     with _store(db) as store:
         info = pick_run(store, run)
-        points, changes = history(store, info.id), store.param_changes(info.id)
+        points, changes = store.history(info.id), store.param_changes(info.id)
     title = f"{info.name}: run {info.id}, seed {info.seed}"
     save_figure(run_figure(points, changes, title), output)
     _echo(f"run {info.id}: {len(points)} generations -> {output}")
 
 
-@plot_app.command("net")
 def plot_net(
     network: Net, output: Out,
     weights: Annotated[bool, typer.Option("--weights", help="label every synapse")] = False,
@@ -315,14 +277,13 @@ def plot_net(
     from ens3.analysis.netdraw import network_figure
 
     check_output(output)
-    genome = _network(network)
+    genome = resolve_network(network)
     heading = title if title is not None else (
         f"{network}: {len(genome.hidden_ids)} hidden, {len(genome.synapses)} synapses")
     save_figure(network_figure(genome, weights, heading), output)
     _echo(f"{network} -> {output}")
 
 
-@plot_app.command("paths")
 def plot_paths(
     network: Net, world: World, output: Out, episodes: Episodes = 3, seed: Seed = 0,
     task: Task = None, steps: Steps = None,
@@ -332,9 +293,21 @@ def plot_paths(
     from ens3.analysis.paths import paths_figure, run_traces
 
     check_output(output)
-    genome = _network(network)
-    w, t = _world(world), _task(task, genome, steps)
+    genome = resolve_network(network)
+    w, t = _world(world), task_for(task, genome, steps)
     traces = run_traces(genome, w, _robot(), t, seed, episodes)
     save_figure(paths_figure(w, traces, f"{network} in {w.name}: {episodes} episodes, "
                                         f"seed {seed}"), output)
     _echo(f"{network}: {episodes} episodes in {w.name} -> {output}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the analysis commands (and the ``plot`` group) to ``app``."""
+    for command in (runs, best, lineage, export, edit, lesion):
+        app.command()(command)
+    plot_app = typer.Typer(help="Pictures: a run's course, a network, robot paths.",
+                           no_args_is_help=True)
+    plot_app.command("run")(plot_run)
+    plot_app.command("net")(plot_net)
+    plot_app.command("paths")(plot_paths)
+    app.add_typer(plot_app, name="plot")

@@ -13,7 +13,6 @@ from typing import Annotated
 
 import typer
 
-from ens3.cli.main import app
 from ens3.common.errors import Ens3Error
 
 PortOption = Annotated[
@@ -21,7 +20,6 @@ PortOption = Annotated[
 ]
 
 
-@app.command("robot-emulator")
 def robot_emulator(
     world: Annotated[str, typer.Option(help="built-in world name or TOML file")] = "simple",
     tcp: Annotated[
@@ -46,7 +44,6 @@ def robot_emulator(
         raise Ens3Error(f"robot-emulator: {exc}") from None
 
 
-@app.command("robot-check")
 def robot_check(
     port: PortOption,
     baud: Annotated[int, typer.Option(help="9600, 19200 or 38400 on a Khepera I")] = 9600,
@@ -65,11 +62,11 @@ def robot_check(
         print("light    ", *link.read_light())
 
 
-@app.command("robot-episode")
 def robot_episode(
-    genome: Annotated[Path, typer.Argument(help="network file (ens3.network/1 JSON)")],
+    genome: Annotated[str, typer.Argument(metavar="NET", help="network file, or DB:ID")],
     port: PortOption,
-    task: Annotated[str, typer.Option(help="obstacle or phototaxis")] = "obstacle",
+    task: Annotated[str | None, typer.Option(
+        help="obstacle or phototaxis (default: from the network's 8 or 16 inputs)")] = None,
     steps: Annotated[int, typer.Option(min=1, help="control steps (episode length)")] = 2000,
     baud: Annotated[int, typer.Option(help="9600, 19200 or 38400 on a Khepera I")] = 9600,
     timeout: Annotated[float, typer.Option(help="seconds to wait for a reply")] = 0.5,
@@ -83,17 +80,17 @@ def robot_episode(
     """
     import json
 
-    from ens3.common.network import load_genome
+    from ens3.cli.netref import resolve_network, task_for
     from ens3.common.robot import RobotConfig
-    from ens3.common.task import TaskConfig
     from ens3.worker.robot.episode import run_robot_episode
     from ens3.worker.robot.protocol import KheperaLink, SerialSettings
 
-    if task not in ("obstacle", "phototaxis") or dt <= 0 or not 0 <= clamp <= 127:
-        raise Ens3Error(f"bad option: --task {task} --dt {dt} --clamp {clamp}")
-    net = load_genome(genome)
+    if dt <= 0 or not 0 <= clamp <= 127:
+        raise Ens3Error(f"bad option: --dt {dt} --clamp {clamp}")
+    net = resolve_network(genome)
+    config = task_for(task, net, steps)
     settings = SerialSettings.build(port=port, baudrate=baud, timeout=timeout)
-    robot, config = RobotConfig(dt=dt), TaskConfig(kind=task, steps=steps)
+    robot = RobotConfig(dt=dt)
     try:
         with KheperaLink.from_settings(settings) as link:
             episode = run_robot_episode(net, link, config, robot, trace=trace is not None,
@@ -106,7 +103,6 @@ def robot_episode(
     print(json.dumps(episode.summary()))
 
 
-@app.command("robot-worker")
 def robot_worker(
     port: PortOption,
     connect: Annotated[
@@ -148,3 +144,11 @@ def robot_worker(
     print(outcome.message, file=sys.stderr if outcome.code else sys.stdout, flush=True)
     if outcome.code:
         raise typer.Exit(outcome.code)
+
+
+def register(app: typer.Typer) -> None:
+    """Add the robot commands to ``app``."""
+    app.command("robot-emulator")(robot_emulator)
+    app.command("robot-check")(robot_check)
+    app.command("robot-episode")(robot_episode)
+    app.command("robot-worker")(robot_worker)

@@ -1,36 +1,36 @@
-"""ens3 CLI: the service — run, coordinator, worker, status, set, db."""
+"""ens3 CLI: the service — run, coordinator, worker, status, set, db.
+
+Argument handling only: the run itself goes through ``coordinator.service.coordinate``, the one
+run path of ``ens3 run`` (inline or with local workers) and ``ens3 coordinator``.
+"""
 
 from __future__ import annotations
 
 import json
-import multiprocessing
 import os
 import signal
-import socket
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from datetime import datetime
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from ens3.cli.main import app
+from ens3.cli.main import raise_interrupt, signals_handled
 from ens3.common import keys
 from ens3.common.errors import Ens3Error
 from ens3.common.messages import ControlReply, ControlRequest, decode, encode
 
-db_app = typer.Typer(help="The lineage database.", no_args_is_help=True)
-app.add_typer(db_app, name="db")
+if TYPE_CHECKING:
+    from ens3.coordinator.service import Transport
+    from ens3.coordinator.store import Store
 
 Connect = Annotated[list[str], typer.Option("--connect", "-c", help="zenoh endpoint, e.g. tcp/HOST:7447")]
 ZenohConfig = Annotated[Path | None, typer.Option("--zenoh-config", help="zenoh config file (JSON5)")]
 
 
-@app.command()
 def run(
     experiment: Annotated[Path | None, typer.Argument(help="experiment TOML file")] = None,
     workers: Annotated[int, typer.Option("--workers", "-n", min=1, help="local worker processes")] = os.cpu_count() or 2,
@@ -42,24 +42,22 @@ def run(
     resume: Annotated[Path | None, typer.Option(help="go on with the unfinished run in this DB")] = None,
 ) -> None:
     """Run an experiment: the coordinator on loopback plus local workers, the DB under runs/."""
-    from ens3.coordinator.service import create_run, prepare
+    from ens3.coordinator.service import Transport, create_run, prepare, resumable_run
+    from ens3.worker.pool import loopback_endpoint
 
     if resume is not None:
         _refuse_new_run_options(experiment, seed, generations)
-        store = _open_store(resume)
+        store = open_store(resume)
     else:
         if experiment is None:
             raise Ens3Error("need an EXPERIMENT file (or --resume DB)")
         prepared = prepare(experiment, seed)
-        store = _open_store(db or _default_db(prepared.experiment.name))
+        store = open_store(db or _default_db(prepared.experiment.name))
     with store:
-        run_id = _resumable_run(store) if resume else create_run(store, prepared, generations)
-        with _interruptible(store, run_id):
-            if inline:
-                _run_inline(store, run_id)
-            else:
-                _run_embedded(store, run_id, workers, port)
-        _summary(store, run_id)
+        run_id = resumable_run(store) if resume else create_run(store, prepared, generations)
+        transport = (Transport(inline=True) if inline else
+                     Transport(listen=(loopback_endpoint(port),), local_workers=workers))
+        _coordinate(store, run_id, transport)
 
 
 def _default_db(name: str) -> Path:
@@ -67,104 +65,34 @@ def _default_db(name: str) -> Path:
     return Path("runs") / f"{name}-{datetime.now():%Y%m%d-%H%M%S}.sqlite"
 
 
-def _open_store(path: Path, readonly: bool = False) -> Any:
+def open_store(path: Path, readonly: bool = False) -> Store:
     from ens3.coordinator.store import Store
 
     return Store.open(path, readonly=readonly)
 
 
-@contextmanager
-def _interruptible(store: Any, run_id: int) -> Iterator[None]:
-    """Ctrl-C or SIGTERM: the run is saved as 'interrupted'; say how to go on, exit 130."""
-    signal.signal(signal.SIGTERM, _interrupt)
+def _coordinate(store: Store, run_id: int, transport: Transport, linger: float = 0.0) -> None:
+    """The run through the coordinator; SIGTERM acts as Ctrl-C while it goes on (the previous
+    handler is back afterwards): the run is saved 'interrupted', a line says how to go on,
+    exit 130. Then the one-paragraph summary."""
+    from ens3.coordinator.service import coordinate
+
     try:
-        yield
+        with signals_handled([signal.SIGTERM], raise_interrupt):
+            coordinate(store, run_id, transport, linger, announce=_say)
     except KeyboardInterrupt:
-        if store.run(run_id).status != "finished":
-            store.set_run_status(run_id, "interrupted")
         print(f"interrupted: run {run_id} is saved in {store.path}; go on with "
               f"`ens3 run --resume {store.path}` (or `ens3 coordinator --resume …`)",
               file=sys.stderr)
         raise typer.Exit(130) from None
+    _summary(store, run_id)
 
 
-def _run_inline(store: Any, run_id: int) -> None:
-    from ens3.coordinator.evolution import Evolution, LiveParams
-    from ens3.coordinator.inline import InlineDispatcher
-    from ens3.coordinator.service import Prepared
-
-    prepared = Prepared.from_record(store.run(run_id).experiment)
-    params = lambda: LiveParams.from_dict(store.run(run_id).params)  # noqa: E731
-    progress, report = _progress(store, run_id)
-    evolution = Evolution(store, InlineDispatcher(store), run_id, prepared.experiment,
-                          prepared.worlds, params, prepared.module, report)
-    try:
-        evolution.run()
-    finally:
-        progress.close()
+def _say(line: str) -> None:
+    print(line, flush=True)
 
 
-def _run_embedded(store: Any, run_id: int, workers: int, port: int) -> None:
-    endpoint = f"tcp/127.0.0.1:{port or _free_port()}"
-    procs = spawn_workers([endpoint], None, workers)
-    try:
-        _coordinate(store, run_id, [endpoint], None)
-    finally:
-        stop_workers(procs)
-
-
-def _coordinate(store: Any, run_id: int, listen: list[str], zenoh_config: Path | None,
-                connect: list[str] | None = None, linger: float = 0.0) -> None:
-    from ens3.common.zenoh_config import make_config, open_session
-    from ens3.coordinator.service import Coordinator
-
-    session = open_session(make_config(listen=listen, connect=connect, config_file=zenoh_config))
-    try:
-        progress, report = _progress(store, run_id)
-        coord = Coordinator(store, run_id, session, on_generation=report,
-                            on_tick=_ticker(progress))
-        print(f"coordinator: run {coord.key} (id {run_id}) in {store.path}, listening on "
-              f"{', '.join(listen) or 'zenoh config'}", flush=True)
-        try:
-            coord.run(linger)
-        finally:
-            progress.close()
-    finally:
-        session.close()
-
-
-def _interrupt(*_: object) -> None:
-    raise KeyboardInterrupt
-
-
-def _progress(store: Any, run_id: int) -> tuple[Any, Callable[[Any], None]]:
-    """The live view, and the per-generation report that feeds it."""
-    from ens3.coordinator.progress import RunProgress
-
-    progress = RunProgress(int(store.run(run_id).params["generations"]))
-
-    def report(r: Any) -> None:
-        done = store.job_counts(run_id, r.generation, "selection")["done"]
-        progress.generation(r, done)
-
-    return progress, report
-
-
-def _ticker(progress: Any) -> Any:
-    last = [0.0]
-
-    def tick(coord: Any) -> None:
-        now = time.monotonic()
-        if now - last[0] < 0.25:
-            return
-        last[0] = now
-        counts = coord.store.job_counts(coord.run_id, coord.generation, "selection")
-        progress.jobs(coord.generation, counts["done"] + counts["quarantined"], sum(counts.values()))
-
-    return tick
-
-
-def _summary(store: Any, run_id: int) -> None:
+def _summary(store: Store, run_id: int) -> None:
     info = store.run(run_id)
     last = store.last_generation(run_id)
     stats = (last.stats or {}) if last else {}
@@ -175,40 +103,6 @@ def _summary(store: Any, run_id: int) -> None:
     print(f"database: {store.path}")
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def spawn_workers(endpoints: list[str], zenoh_config: Path | None, n: int,
-                  batch: int = 8) -> list[multiprocessing.process.BaseProcess]:
-    """N worker processes; spawned, not forked: each opens its own zenoh session."""
-    from ens3.worker.service import WorkerSettings, worker_main
-
-    ctx = multiprocessing.get_context("spawn")
-    procs: list[multiprocessing.process.BaseProcess] = []
-    for _ in range(n):
-        settings = WorkerSettings(batch=batch)  # unnamed: each process names itself
-        p = ctx.Process(target=worker_main, args=(endpoints, str(zenoh_config) if zenoh_config else None, settings), daemon=True)
-        p.start()
-        procs.append(p)
-    return procs
-
-
-def stop_workers(procs: list[multiprocessing.process.BaseProcess], grace_s: float = 10.0) -> None:
-    for p in procs:
-        if p.is_alive():
-            p.terminate()  # SIGTERM: the worker ends after its episode and closes its session
-    deadline = time.monotonic() + grace_s
-    for p in procs:
-        p.join(max(0.0, deadline - time.monotonic()))
-        if p.is_alive():
-            p.kill()
-            p.join()
-
-
-@app.command()
 def coordinator(
     experiment: Annotated[Path | None, typer.Argument(help="experiment TOML (omit with --resume)")] = None,
     db: Annotated[Path | None, typer.Option(help="SQLite file")] = None,
@@ -222,26 +116,21 @@ def coordinator(
                                           "robot transfer jobs for up to this many seconds")] = 0.0,
 ) -> None:
     """Run a coordinator alone; workers on any host join with `ens3 worker --connect`."""
-    from ens3.coordinator.service import create_run, prepare
+    from ens3.coordinator.service import Transport, create_run, prepare, resumable_run
 
     if resume is not None:
         _refuse_new_run_options(experiment, seed, generations)
-        store = _open_store(resume)
-        with store:
-            run_id = _resumable_run(store)
-            with _interruptible(store, run_id):
-                _coordinate(store, run_id, listen or [], zenoh_config, connect, linger)
-            _summary(store, run_id)
-        return
-    if experiment is None or db is None:
+        path = resume
+    elif experiment is None or db is None:
         raise Ens3Error("need EXPERIMENT and --db PATH (or --resume DB)")
-    prepared = prepare(experiment, seed)
-    with _open_store(db) as store:
-        run_id = create_run(store, prepared, generations)
-        with _interruptible(store, run_id):
-            _coordinate(store, run_id, listen or ["tcp/127.0.0.1:7447"], zenoh_config, connect,
-                        linger)
-        _summary(store, run_id)
+    else:
+        prepared, path = prepare(experiment, seed), db
+    default = [] if resume is not None else ["tcp/127.0.0.1:7447"]
+    transport = Transport(listen=tuple(listen or default), connect=tuple(connect or ()),
+                          config_file=zenoh_config)
+    with open_store(path) as store:
+        run_id = resumable_run(store) if resume else create_run(store, prepared, generations)
+        _coordinate(store, run_id, transport, linger)
 
 
 def _refuse_new_run_options(experiment: Path | None, seed: int | None,
@@ -253,14 +142,6 @@ def _refuse_new_run_options(experiment: Path | None, seed: int | None,
                         "its own (change generations with `ens3 set generations=N`)")
 
 
-def _resumable_run(store: Any) -> int:
-    runs = [r for r in store.runs() if r.status != "finished"]
-    if not runs:
-        raise Ens3Error(f"{store.path}: no unfinished run to resume")
-    return int(runs[-1].id)
-
-
-@app.command()
 def worker(
     connect: Connect,
     n: Annotated[int, typer.Option("-n", min=1, help="worker processes")] = 1,
@@ -269,21 +150,22 @@ def worker(
 ) -> None:
     """Start N stateless sim workers serving whichever runs announce work."""
     from ens3.common.zenoh_config import make_config
+    from ens3.worker.pool import spawn_workers, stop_workers
 
     make_config(connect=connect, config_file=zenoh_config)  # fail here, not in N children
     stopping = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stopping.set())
-    procs = spawn_workers(connect, zenoh_config, n, batch)
-    print(f"{n} worker(s) connecting to {', '.join(connect)}; Ctrl-C stops them", flush=True)
-    try:
-        while not stopping.wait(0.5) and any(p.is_alive() for p in procs):
-            pass
-    finally:
-        stop_workers(procs)
+    with signals_handled([signal.SIGINT, signal.SIGTERM], lambda *_: stopping.set()):
+        procs = spawn_workers(connect, zenoh_config, n, batch)
+        print(f"{n} worker(s) connecting to {', '.join(connect)}; Ctrl-C stops them",
+              flush=True)
+        try:
+            while not stopping.wait(0.5) and any(p.is_alive() for p in procs):
+                pass
+        finally:
+            stop_workers(procs)
 
 
-def _query(connect: list[str], zenoh_config: Path | None, selector: str,
+def query(connect: list[str], zenoh_config: Path | None, selector: str,
            payload: bytes | None = None, timeout: float = 3.0) -> list[bytes]:
     from ens3.common.zenoh_config import make_config, open_session
 
@@ -301,7 +183,6 @@ def _query(connect: list[str], zenoh_config: Path | None, selector: str,
         session.close()
 
 
-@app.command()
 def status(
     connect: Connect,
     run_key: Annotated[str | None, typer.Option("--run", help="run key (default: all runs)")] = None,
@@ -309,7 +190,7 @@ def status(
     zenoh_config: ZenohConfig = None,
 ) -> None:
     """Where a live run is: generation, stage, workers, jobs by state, best fitness, parameters."""
-    replies = [json.loads(r) for r in _query(connect, zenoh_config, keys.status(run_key or "*"))]
+    replies = [json.loads(r) for r in query(connect, zenoh_config, keys.status(run_key or "*"))]
     if not replies:
         raise Ens3Error(f"no coordinator answered on {', '.join(connect)}"
                         + (f" for run {run_key}" if run_key else ""))
@@ -335,7 +216,6 @@ def _print_status(s: dict[str, Any]) -> None:
         print(f"  {section}: {vals}")
 
 
-@app.command("set")
 def set_params(
     connect: Connect,
     assignments: Annotated[list[str], typer.Argument(help="KEY=VALUE, e.g. selection.gamma=2")],
@@ -347,7 +227,7 @@ def set_params(
 
     changes = parse_assignments(assignments)
     payload = encode(ControlRequest(changes=changes))
-    replies = _query(connect, zenoh_config, keys.control(run_key or "*"), payload)
+    replies = query(connect, zenoh_config, keys.control(run_key or "*"), payload)
     if not replies:
         raise Ens3Error(f"no coordinator answered on {', '.join(connect)}")
     if len(replies) > 1:
@@ -359,7 +239,6 @@ def set_params(
         print(f"{k} = {json.dumps(v)}  (from generation {reply.generation})")
 
 
-@db_app.command("upgrade")
 def db_upgrade(db: Annotated[Path, typer.Argument(help="SQLite file")]) -> None:
     """Bring a lineage DB's schema up to date (the coordinator also does this at start)."""
     from ens3.coordinator.store import upgrade_db
@@ -372,3 +251,15 @@ def db_upgrade(db: Annotated[Path, typer.Argument(help="SQLite file")]) -> None:
     else:
         print(f"{db}: schema upgraded from revision {before} to {after}")
 
+
+
+def register(app: typer.Typer) -> None:
+    """Add the service commands (and the ``db`` group) to ``app``."""
+    app.command()(run)
+    app.command()(coordinator)
+    app.command()(worker)
+    app.command()(status)
+    app.command("set")(set_params)
+    db_app = typer.Typer(help="The lineage database.", no_args_is_help=True)
+    db_app.command("upgrade")(db_upgrade)
+    app.add_typer(db_app, name="db")

@@ -13,19 +13,14 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from ens3.cli.main import app
+from ens3.cli.netref import resolve_network, task_for
 from ens3.common.errors import Ens3Error
-from ens3.common.network import Genome
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
-from ens3.common.task import TaskConfig
 from ens3.common.world import World, builtin_worlds, load_world
 
 if TYPE_CHECKING:
     from ens3.worker.episode import EpisodeResult
-
-world_app = typer.Typer(help="Look at one world.", no_args_is_help=True)
-app.add_typer(world_app, name="world")
 
 NetArg = Annotated[str, typer.Argument(metavar="NET", help="network file, or DB:ID")]
 WorldOpt = Annotated[str, typer.Option("--world", help="built-in world name or TOML file")]
@@ -35,17 +30,6 @@ SeedOpt = Annotated[int, typer.Option("--seed", help="episode k uses cli_episode
 StepsOpt = Annotated[int | None, typer.Option("--steps", min=1, help="control steps (default 2000)")]
 StartOpt = Annotated[str | None, typer.Option(
     "--start", metavar="X,Y,THETA_DEG", help="start pose (default: drawn from the world)")]
-
-
-def _task(kind: str | None, genome: Genome, steps: int | None) -> TaskConfig:
-    """The task named by --task, or the one the network's input count implies."""
-    if kind is None:
-        kind = {8: "obstacle", 16: "phototaxis"}.get(genome.inputs)
-        if kind is None:
-            raise Ens3Error(f"network has {genome.inputs} inputs; give --task (8 or 16 fit one)")
-    if kind not in ("obstacle", "phototaxis"):
-        raise Ens3Error(f"--task: {kind!r} is not one of obstacle, phototaxis")
-    return TaskConfig(kind=kind, steps=steps or TaskConfig().steps)
 
 
 def _start(text: str | None) -> tuple[float, float, float] | None:
@@ -58,13 +42,6 @@ def _start(text: str | None) -> tuple[float, float, float] | None:
     return x, y, theta
 
 
-def _network(arg: str) -> Genome:
-    from ens3.cli.netref import resolve_network
-
-    return resolve_network(arg)
-
-
-@app.command()
 def evaluate(
     net: NetArg, world: WorldOpt, task: TaskOpt = None,
     episodes: Annotated[int, typer.Option("--episodes", min=1, help="how many episodes")] = 1,
@@ -74,8 +51,8 @@ def evaluate(
     """Run a network in the simulator: fitness, steps survived and bumps per episode."""
     from ens3.worker.evaluate import evaluate_episode
 
-    genome, w = _network(net), load_world(world)
-    cfg, pose = _task(task, genome, steps), _start(start)
+    genome, w = resolve_network(net), load_world(world)
+    cfg, pose = task_for(task, genome, steps), _start(start)
     results = [evaluate_episode(genome, w, RobotConfig(), cfg, cli_episode_seed(seed, k), start=pose)
                for k in range(episodes)]
     mean = sum(r.fitness for r in results) / len(results)
@@ -100,7 +77,6 @@ def _print_results(results: list[EpisodeResult], mean: float, title: str) -> Non
     Console().print(table)
 
 
-@app.command()
 def replay(
     net: NetArg, world: WorldOpt,
     output: Annotated[Path, typer.Option("-o", "--output", help="PNG to write")],
@@ -115,8 +91,8 @@ def replay(
     from ens3.worker.evaluate import evaluate_episode
     from ens3.worker.sim.draw import save_picture
 
-    genome, w = _network(net), load_world(world)
-    cfg, pose = _task(task, genome, steps), _start(start)
+    genome, w = resolve_network(net), load_world(world)
+    cfg, pose = task_for(task, genome, steps), _start(start)
     result = evaluate_episode(genome, w, RobotConfig(), cfg, cli_episode_seed(seed, episode),
                               start=pose, trace=True)
     assert result.trace is not None
@@ -131,7 +107,6 @@ def replay(
     typer.echo(f"{output}: {result.steps} steps, {ending}, fitness {result.fitness:.2f}")
 
 
-@app.command()
 def worlds() -> None:
     """List the built-in worlds."""
     from rich.console import Console
@@ -154,7 +129,6 @@ def _starts(w: World) -> str:
     return f"region x {r.x[0]:g}..{r.x[1]:g}, y {r.y[0]:g}..{r.y[1]:g}"
 
 
-@world_app.command("show")
 def world_show(
     world: Annotated[str, typer.Argument(metavar="WORLD", help="built-in name or TOML file")],
     output: Annotated[Path, typer.Option("-o", "--output", help="PNG to write")],
@@ -165,3 +139,13 @@ def world_show(
     w = load_world(world)
     save_picture(output, w)
     typer.echo(f"{output}: {w.name}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the simulator commands (and the ``world`` group) to ``app``."""
+    app.command()(evaluate)
+    app.command()(replay)
+    app.command()(worlds)
+    world_app = typer.Typer(help="Look at one world.", no_args_is_help=True)
+    world_app.command("show")(world_show)
+    app.add_typer(world_app, name="world")

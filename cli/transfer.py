@@ -11,14 +11,13 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from ens3.cli.main import app
-from ens3.cli.service import Connect, ZenohConfig, _open_store, _query
+from ens3.cli.netref import find_individual, split_db_ref
+from ens3.cli.service import Connect, ZenohConfig, open_store, query
 from ens3.common import keys
 from ens3.common.errors import Ens3Error
 from ens3.common.messages import ControlReply, ControlRequest, TransferRequest, decode, encode
 
 
-@app.command()
 def transfer(
     individual: Annotated[str, typer.Argument(help="DB:ID (or DB:best) of the individual to test")],
     connect: Connect,
@@ -28,7 +27,7 @@ def transfer(
     """Queue robot episodes for an individual of a live run (a robot-worker runs them)."""
     db, number, run_key = _individual(individual)
     payload = encode(ControlRequest(transfer=TransferRequest(number=number, episodes=episodes)))
-    replies = _query(connect, zenoh_config, keys.control(run_key), payload)
+    replies = query(connect, zenoh_config, keys.control(run_key), payload)
     if not replies:
         raise Ens3Error(f"the coordinator of run {run_key} ({db}) did not answer on "
                         f"{', '.join(connect)}: is it running?")
@@ -41,30 +40,25 @@ def transfer(
 
 def _individual(ref: str) -> tuple[Path, int, str]:
     """(DB, individual number, run key) for ``DB:ID``, ``DB:RUN/ID`` or ``DB:best``."""
-    from ens3.coordinator.lineage import find_individual, split_db_ref
-
     parts = split_db_ref(ref)
     if parts is None:
         raise Ens3Error(f"{ref!r}: expected DB:ID, e.g. runs/x.sqlite:42 or runs/x.sqlite:best")
     path, who = parts
-    with _open_store(path, readonly=True) as store:
+    with open_store(path, readonly=True) as store:
         run_id, ind = find_individual(store, who)
         return path, ind.number, str(store.run(run_id).experiment["key"])
 
 
-@app.command("transfer-report")
 def transfer_report_cmd(
     db: Annotated[Path, typer.Argument(help="SQLite file")],
     run: Annotated[int | None, typer.Option("--run", help="run id (default: the latest)")] = None,
     as_json: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """Sim vs robot fitness, steps and bumps for every individual tested on the robot."""
-    from ens3.coordinator.transfer import transfer_report
+    from ens3.coordinator.reports import pick_run, transfer_report
 
-    with _open_store(db, readonly=True) as store:
-        info = store.run(run) if run is not None else store.latest_run()
-        if info is None:
-            raise Ens3Error(f"{db}: holds no run")
+    with open_store(db, readonly=True) as store:
+        info = pick_run(store, run)
         rows = transfer_report(store, info.id)
     if as_json:
         print(json.dumps([_finite(r.to_dict()) for r in rows], indent=1))
@@ -86,3 +80,9 @@ def transfer_report_cmd(
 def _finite(d: dict[str, Any]) -> dict[str, Any]:
     """JSON has no NaN: an absent figure is null."""
     return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
+
+
+def register(app: typer.Typer) -> None:
+    """Add the transfer-test commands to ``app``."""
+    app.command()(transfer)
+    app.command("transfer-report")(transfer_report_cmd)

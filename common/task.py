@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 TaskKind = Literal["obstacle", "phototaxis"]
@@ -36,3 +38,17 @@ class TaskConfig(BaseModel):
     def inputs(self) -> int:
         """Network inputs: 8 proximity, plus 8 light for phototaxis."""
         return 8 if self.kind == "obstacle" else 16
+
+    def network_cost(self, hidden: int, synapses: int) -> float:
+        """``cost_neuron·hidden + cost_synapse·synapses``."""
+        return self.cost_neuron * hidden + self.cost_synapse * synapses
+
+    def total_fitness(self, episodes: Sequence[float], hidden: int, synapses: int) -> float:
+        """An individual's fitness: the mean of its episodes' fitness minus its network cost.
+
+        The one place this formula is written: the coordinator scores with it, the worker
+        and analysis use it through ``worker.fitness.total_fitness``.
+        """
+        if len(episodes) == 0:
+            raise ValueError("total fitness needs at least one episode")
+        return float(np.mean(episodes)) - self.network_cost(hidden, synapses)

@@ -15,7 +15,7 @@ import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import zenoh
 
@@ -34,23 +34,7 @@ from ens3.common.messages import (
     decode,
     encode,
 )
-from ens3.coordinator.records import EvaluationResult, SubmitOutcome
-
-
-class JobStore(Protocol):
-    def lease(self, worker_id: str, capabilities: set[str], max_jobs: int, lease_s: float,
-              now: float, run_id: int | None = None) -> list[Any]: ...
-    def submit_many(self, items: list[tuple[int, str, EvaluationResult]],
-                    now: float) -> list[SubmitOutcome]: ...
-    def fail(self, job_id: int, worker_id: str, error: str, now: float,
-             max_attempts: int) -> str: ...
-    def release_worker(self, worker_id: str, max_attempts: int | None = None) -> int: ...
-    def pending(self, run_id: int) -> int: ...
-    def reap_expired(self, now: float, max_attempts: int) -> int: ...
-    def generation_done(self, run_id: int, generation: int) -> bool: ...
-    def touch_worker(self, worker_id: str, kind: str, host: str, now: float) -> None: ...
-    def job_counts(self, run_id: int, generation: int | None = None,
-                   purpose: str | None = None) -> dict[str, int]: ...
+from ens3.coordinator.records import EvaluationResult, RunStore
 
 
 @dataclass(frozen=True)
@@ -70,7 +54,7 @@ class ZenohDispatcher:
     def __init__(
         self,
         session: zenoh.Session,
-        store: JobStore,
+        store: RunStore,
         run_id: int,
         run_key: str,
         settings: DispatchSettings = DispatchSettings(),
@@ -84,6 +68,8 @@ class ZenohDispatcher:
         self.workers: dict[str, str] = {}  # alive worker id -> kind
         self._inbox: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
         self._next_reap = self._next_announce = 0.0
+        self._reply_key = {"lease": keys.lease(run_key), "submit": keys.submit(run_key),
+                           "status": keys.status(run_key), "control": keys.control(run_key)}
         put = self._inbox.put
         self._entities: list[Any] = [
             session.declare_queryable(keys.lease(run_key), lambda q: put(("lease", q))),
@@ -142,7 +128,8 @@ class ZenohDispatcher:
             self.counters["malformed"] += 1
             item.reply_err(str(exc).encode())
         else:
-            item.reply(item.key_expr, reply)
+            # the concrete key, not the query's: a client asking ens3/*/status learns the run
+            item.reply(self._reply_key[kind], reply)
         finally:
             item.drop()
 

@@ -1,7 +1,7 @@
 """The ENS³ loop, p(t+1) = S·E·V p(t) (Pasemann et al., section 2), over two seams.
 
-* a population store (``PopulationStore``: the SQLite store, or the in-memory fake), which holds
-  generations, individuals, jobs and evaluations;
+* a store (``coordinator.records.RunStore``: the SQLite store, or the in-memory fake), which
+  holds generations, individuals, jobs and evaluations;
 * a job dispatcher (``Dispatcher``: zenoh workers, or inline evaluation), which gets a
   generation's jobs evaluated and returns when the last one is in.
 
@@ -27,44 +27,18 @@ from ens3.common.seeding import breeding_rng, episode_seed
 from ens3.common.task import TaskConfig
 from ens3.coordinator.modules import initial_population
 from ens3.coordinator.records import (
-    EvaluationRow,
+    EvaluationInfo,
     FinishedGeneration,
-    GenerationInfo,
-    Member,
+    MemberInfo,
     NewIndividual,
     NewJob,
     NewMember,
+    RunStore,
 )
 from ens3.coordinator.selection import select
 from ens3.coordinator.variation import mutate
 
 TRANSFER_EPISODE = 10_000  # robot episodes are numbered apart from the sim ones
-
-
-class PopulationStore(Protocol):
-    def start_generation(
-        self,
-        run_id: int,
-        index: int,
-        stage: int,
-        world: str,
-        new_individuals: list[NewIndividual],
-        members: list[NewMember],
-        jobs: list[NewJob],
-        finish: FinishedGeneration | None = None,
-    ) -> bool: ...
-    def finish_generation(
-        self, run_id: int, index: int, stats: dict[str, Any], fitness: dict[int, float],
-        timings: dict[str, Any],
-    ) -> None: ...
-    def last_generation(self, run_id: int) -> GenerationInfo | None: ...
-    def members(self, run_id: int, generation: int) -> list[Member]: ...
-    def evaluations(
-        self, run_id: int, generation: int, purpose: str = "selection"
-    ) -> list[EvaluationRow]: ...
-    def next_number(self, run_id: int) -> int: ...
-    def set_run_status(self, run_id: int, status: str) -> None: ...
-    def create_jobs(self, jobs: list[NewJob]) -> list[int]: ...
 
 
 class Dispatcher(Protocol):
@@ -121,7 +95,7 @@ class GenerationReport:
 
 
 def score(
-    members: Sequence[Member], evaluations: Sequence[EvaluationRow], task: TaskConfig
+    members: Sequence[MemberInfo], evaluations: Sequence[EvaluationInfo], task: TaskConfig
 ) -> dict[int, float]:
     """Total fitness per individual: mean over its episodes − cost terms (DESIGN §3).
 
@@ -134,13 +108,12 @@ def score(
     for m in members:
         eps = sorted(by_number.get(m.number, []))  # episode order: sums are reproducible
         if eps:
-            raw = float(np.mean([f for _, f in eps]))
-            fitness[m.number] = raw - task.cost_neuron * m.hidden - task.cost_synapse * m.synapses
+            fitness[m.number] = task.total_fitness([f for _, f in eps], m.hidden, m.synapses)
     worst = min(fitness.values(), default=0.0)
     return {m.number: fitness.get(m.number, worst) for m in members}
 
 
-def generation_stats(members: Sequence[Member], fitness: dict[int, float]) -> dict[str, Any]:
+def generation_stats(members: Sequence[MemberInfo], fitness: dict[int, float]) -> dict[str, Any]:
     values = np.array([fitness[m.number] for m in members])
     best = members[int(np.argmax(values))]  # first of equals: argmax is stable
     return {
@@ -159,7 +132,7 @@ def generation_stats(members: Sequence[Member], fitness: dict[int, float]) -> di
 
 
 def breed(
-    members: Sequence[Member],
+    members: Sequence[MemberInfo],
     fitness: dict[int, float],
     params: LiveParams,
     rng: np.random.Generator,
@@ -244,7 +217,7 @@ class Evolution:
 
     def __init__(
         self,
-        store: PopulationStore,
+        store: RunStore,
         dispatcher: Dispatcher,
         run_id: int,
         experiment: Experiment,
@@ -306,7 +279,7 @@ class Evolution:
         return g + 1
 
     def _create_next(
-        self, g: int, stage: int, members: list[Member], fitness: dict[int, float],
+        self, g: int, stage: int, members: list[MemberInfo], fitness: dict[int, float],
         stats: dict[str, Any], timings: dict[str, Any], p: LiveParams, transfer: list[NewJob],
     ) -> None:
         new_stage = next_stage(self.exp, stage, g + 1, stats["best"])
@@ -331,7 +304,7 @@ class Evolution:
             self.clear_stage_request()
 
     def _jobs(
-        self, g: int, stage: int, individuals: Sequence[Member | NewIndividual], p: LiveParams
+        self, g: int, stage: int, individuals: Sequence[MemberInfo | NewIndividual], p: LiveParams
     ) -> list[NewJob]:
         world = self.worlds[stage]
         robot = self.exp.robot.model_dump(mode="json")
@@ -347,7 +320,7 @@ class Evolution:
         return jobs
 
     def _transfer_jobs(
-        self, g: int, stage: int, members: list[Member], stats: dict[str, Any], p: LiveParams
+        self, g: int, stage: int, members: list[MemberInfo], stats: dict[str, Any], p: LiveParams
     ) -> list[NewJob]:
         """Robot jobs for the champion of generation g, every ``evaluate_best_every`` generations."""
         every = self.exp.robot_tests.evaluate_best_every

@@ -1,39 +1,37 @@
 """Inline dispatcher: evaluates a generation's jobs in this process, one after another.
 
-The seam the zenoh dispatcher also fills; this one lets ``ens3 run --inline`` validate the
-algorithm without any transport.
+The seam the zenoh dispatcher also fills (``wait``, ``serve``, ``close``, ``workers``,
+``counters``); with it the ``Coordinator`` runs ``ens3 run --inline`` through the very same
+path as a zenoh run — status, lease hand-back on resume, interruption — without any transport.
+It serves sim jobs only: robot transfer jobs stay queued for a later zenoh coordinator.
 """
 
 from __future__ import annotations
 
 import time
+from collections import Counter
 from collections.abc import Callable
-from typing import Protocol
 
 from ens3.common.errors import Ens3Error
 from ens3.common.messages import JobSpec
-from ens3.coordinator.records import EvaluationResult, LeasedJob, SubmitOutcome
+from ens3.coordinator.records import EvaluationResult, RunStore
 from ens3.worker.job import run_job
 
 WORKER_ID = "inline"
 
 
-class JobSource(Protocol):
-    def lease(self, worker_id: str, capabilities: set[str], max_jobs: int, lease_s: float,
-              now: float, run_id: int | None = None) -> list[LeasedJob]: ...
-    def submit_many(self, items: list[tuple[int, str, EvaluationResult]],
-                    now: float) -> list[SubmitOutcome]: ...
-    def release_worker(self, worker_id: str) -> int: ...
-
-
 class InlineDispatcher:
-    def __init__(self, store: JobSource, on_job: Callable[[], None] | None = None):
-        self.store, self.on_job = store, on_job
+    def __init__(self, store: RunStore, run_id: int, on_job: Callable[[], None] | None = None):
+        self.store, self.run_id, self.on_job = store, run_id, on_job
+        self.workers: dict[str, str] = {WORKER_ID: "sim"}
+        self.counters: Counter[str] = Counter()
 
     def wait(self, run_id: int, generation: int) -> None:
+        """Evaluate every pending sim job of the run (the generation's among them)."""
         # Jobs this process leased before it was interrupted come back first.
         self.store.release_worker(WORKER_ID)
         while jobs := self.store.lease(WORKER_ID, {"sim"}, 64, 3600.0, time.time(), run_id):
+            self.counters["leased"] += len(jobs)
             done = []
             for job in jobs:
                 r = run_job(job.id, JobSpec.model_validate(job.payload))
@@ -43,4 +41,13 @@ class InlineDispatcher:
                              EvaluationResult(r.fitness, r.steps, r.bumped, r.duration_s)))
                 if self.on_job:
                     self.on_job()
-            self.store.submit_many(done, time.time())
+            for outcome in self.store.submit_many(done, time.time()):
+                self.counters[outcome.value] += 1
+
+    def serve(self, seconds: float) -> None:
+        """Nothing arrives inline: evaluate what is pending, then let the time pass."""
+        self.wait(self.run_id, -1)
+        time.sleep(max(0.0, seconds))
+
+    def close(self) -> None:
+        """Nothing to undeclare."""

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
 from typing import Any, cast
 
 from sqlalchemy import (
@@ -35,26 +34,22 @@ from sqlalchemy import (
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
 
-from ens3.coordinator.models import JOB_STATES, Evaluation, Job, Worker
-from ens3.coordinator.records import EvaluationResult, LeasedJob, NewJob, SubmitOutcome
+from ens3.coordinator.models import JOB_STATES, EvaluationRow, JobRow, TraceRow, WorkerRow
+from ens3.coordinator.records import (
+    EvaluationInfo,
+    EvaluationResult,
+    LeasedJobInfo,
+    NewJob,
+    Submission,
+    SubmitOutcome,
+    WorkerInfo,
+)
 
 # Core statements on the hot paths: no ORM bookkeeping per row.
-JOBS = cast(Table, Job.__table__)
-WORKERS = cast(Table, Worker.__table__)
-EVALUATIONS = cast(Table, Evaluation.__table__)
-@dataclass(frozen=True)
-class WorkerInfo:
-    """A row of ``workers``."""
+JOBS = cast(Table, JobRow.__table__)
+WORKERS = cast(Table, WorkerRow.__table__)
+EVALUATIONS = cast(Table, EvaluationRow.__table__)
 
-    id: str
-    kind: str
-    host: str
-    first_seen: float
-    last_seen: float
-    jobs_done: int
-
-
-Submission = tuple[int, str, EvaluationResult]  # (job id, worker id, result)
 TOUCH_EVERY_S = 5.0  # last_seen granularity: presence is zenoh's job, this row is a record
 _IN_CHUNK = 500  # ids per IN (...) list, well under SQLite's bound-variable limit
 
@@ -86,7 +81,7 @@ def insert_jobs(s: Session, jobs: Sequence[NewJob], now: float) -> None:
 def lease(
     s: Session, worker_id: str, capabilities: Iterable[str], max_jobs: int, deadline: float,
     run_id: int | None,
-) -> list[LeasedJob]:
+) -> list[LeasedJobInfo]:
     """Lease up to ``max_jobs`` of the oldest pending jobs this worker can run."""
     ids = _oldest_pending(s, capabilities, max_jobs, run_id)
     if not ids:
@@ -98,7 +93,7 @@ def lease(
                 attempts=JOBS.c.attempts + 1)
         .returning(JOBS.c.id, JOBS.c.run_id, JOBS.c.payload, JOBS.c.target)
     )
-    jobs = [LeasedJob(r.id, r.run_id, r.payload, deadline, r.target) for r in s.execute(stmt)]
+    jobs = [LeasedJobInfo(r.id, r.run_id, r.payload, deadline, r.target) for r in s.execute(stmt)]
     return sorted(jobs, key=lambda j: j.id)  # RETURNING order is unspecified
 
 
@@ -124,7 +119,7 @@ def _job_states(s: Session, ids: Sequence[int]) -> dict[int, Any]:
     cols = (c.id, c.state, c.lease_owner, c.run_id, c.generation, c.number, c.episode)
     for i in range(0, len(unique), _IN_CHUNK):
         chunk = unique[i : i + _IN_CHUNK]
-        found.update({r.id: r for r in s.execute(select(*cols).where(Job.id.in_(chunk)))})
+        found.update({r.id: r for r in s.execute(select(*cols).where(JobRow.id.in_(chunk)))})
     return found
 
 
@@ -158,7 +153,17 @@ def submit_many(s: Session, items: Sequence[Submission], now: float) -> list[Sub
     outcomes, accepted = _judge(items, jobs)
     if accepted:
         _record(s, accepted, jobs, now)
+        _insert_traces(s, accepted, jobs)
     return outcomes
+
+
+def _insert_traces(s: Session, accepted: list[Submission], jobs: dict[int, Any]) -> None:
+    """Store the traces of accepted results, filed under their job's run and individual."""
+    rows = [{"job_id": j, "run_id": jobs[j].run_id, "number": jobs[j].number, "data": r.trace,
+             "format": str(r.trace.get("format", ""))}
+            for j, _, r in accepted if r.trace is not None]
+    if rows:
+        s.execute(insert(TraceRow), rows)
 
 
 _MARK_DONE = (
@@ -204,7 +209,7 @@ def fail(
     Only the worker holding the lease can fail a job; otherwise nothing changes and the
     job's current state is returned ('unknown' for no such job).
     """
-    job = s.execute(select(Job.state, Job.lease_owner, Job.attempts).where(Job.id == job_id))
+    job = s.execute(select(JobRow.state, JobRow.lease_owner, JobRow.attempts).where(JobRow.id == job_id))
     row = job.first()
     if row is None:
         return "unknown"
@@ -212,7 +217,7 @@ def fail(
         return str(row.state)
     state = "quarantined" if row.attempts >= max_attempts else "pending"
     s.execute(
-        update(Job).where(Job.id == job_id)
+        update(JobRow).where(JobRow.id == job_id)
         .values(state=state, last_error=error, lease_owner=None, lease_deadline=None)
     )
     return state
@@ -225,9 +230,9 @@ def _requeue(
     """Leased jobs matching ``where`` → pending, or quarantined once out of attempts."""
     state: Any = "pending"
     if max_attempts is not None:
-        state = case((Job.attempts >= max_attempts, "quarantined"), else_="pending")
+        state = case((JobRow.attempts >= max_attempts, "quarantined"), else_="pending")
     stmt = (
-        update(Job).where(Job.state == "leased", where)
+        update(JobRow).where(JobRow.state == "leased", where)
         .values(state=state, last_error=error, lease_owner=None, lease_deadline=None)
     )
     result = s.execute(stmt, execution_options={"synchronize_session": False})
@@ -237,18 +242,18 @@ def _requeue(
 def release_worker(s: Session, worker_id: str, max_attempts: int | None) -> int:
     """A worker left (liveliness DELETE): its leases go back at once; how many."""
     error = f"worker {worker_id} left while holding the lease"
-    return _requeue(s, Job.lease_owner == worker_id, error, max_attempts)
+    return _requeue(s, JobRow.lease_owner == worker_id, error, max_attempts)
 
 
 def release_run(s: Session, run_id: int) -> int:
     """A restarted coordinator gives back every lease of its run; how many."""
-    return _requeue(s, Job.run_id == run_id, "the coordinator restarted", None)
+    return _requeue(s, JobRow.run_id == run_id, "the coordinator restarted", None)
 
 
 def reap_expired(s: Session, now: float, max_attempts: int) -> int:
     """Leases past their deadline go back (or to quarantine); how many."""
-    error = "lease expired (held by " + Job.lease_owner + ")"
-    return _requeue(s, Job.lease_deadline < now, error, max_attempts)
+    error = "lease expired (held by " + JobRow.lease_owner + ")"
+    return _requeue(s, JobRow.lease_deadline < now, error, max_attempts)
 
 
 def job_counts(
@@ -272,11 +277,34 @@ def job_counts(
     return counts
 
 
+def pending(s: Session, run_id: int) -> int:
+    """Pending jobs of the run, any generation or purpose (one range of an index)."""
+    stmt = select(func.count()).select_from(JOBS).where(JOBS.c.run_id == run_id,
+                                                        JOBS.c.state == "pending")
+    return int(s.execute(stmt).scalar_one())
+
+
+def evaluations(
+    s: Session, run_id: int, generation: int | None, purpose: str
+) -> list[EvaluationInfo]:
+    """Accepted evaluations of a generation (None: of jobs outside any) for jobs of
+    ``purpose``, by individual and episode."""
+    e = EvaluationRow
+    gen = e.generation.is_(None) if generation is None else e.generation == generation
+    stmt = (
+        select(e.number, e.episode, e.fitness, e.steps, e.bumped, e.worker_id, e.target)
+        .join(JobRow, JobRow.id == e.job_id)
+        .where(e.run_id == run_id, gen, JobRow.purpose == purpose)
+        .order_by(e.number, e.episode, e.id)
+    )
+    return [EvaluationInfo(**r) for r in s.execute(stmt).mappings()]
+
+
 def generation_done(s: Session, run_id: int, generation: int) -> bool:
     """True once no selection job of the generation is pending or leased."""
-    open_job = select(Job.id).where(
-        Job.run_id == run_id, Job.generation == generation, Job.purpose == "selection",
-        Job.state.in_(("pending", "leased")),
+    open_job = select(JobRow.id).where(
+        JobRow.run_id == run_id, JobRow.generation == generation, JobRow.purpose == "selection",
+        JobRow.state.in_(("pending", "leased")),
     )
     return s.execute(open_job.limit(1)).first() is None
 

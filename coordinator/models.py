@@ -1,6 +1,6 @@
 """The SQLite schema as SQLAlchemy 2 ORM models (DESIGN §6; documented in docs/schema.md).
 
-These classes are the store's private vocabulary: ``coordinator.store`` turns rows into plain
+These classes (one ``…Row`` per table) are the store's private vocabulary: ``coordinator.store`` turns rows into plain
 dataclasses (``coordinator.records``) so no ORM object ever leaves the store. Alembic's
 ``migrations/versions`` must create exactly this metadata (tests/coordinator/test_migrations.py
 compares the two with autogenerate).
@@ -60,7 +60,7 @@ class Base(DeclarativeBase):
     type_annotation_map: ClassVar[dict[Any, Any]] = {dict[str, Any]: JSON, list[str]: JSON}
 
 
-class Run(Base):
+class RunRow(Base):
     """One evolution run: the experiment it follows and its live parameters."""
 
     __tablename__ = "runs"
@@ -77,7 +77,7 @@ class Run(Base):
     params: Mapped[dict[str, Any]]
 
 
-class Generation(Base):
+class GenerationRow(Base):
     """One generation of a run; ``completed_at`` stays NULL until all its evaluations are in."""
 
     __tablename__ = "generations"
@@ -94,7 +94,7 @@ class Generation(Base):
     timings: Mapped[dict[str, Any] | None] = mapped_column(JSON(none_as_null=True))
 
 
-class Individual(Base):
+class IndividualRow(Base):
     """A network ever created in a run, with its lineage (parent, birth, mutations)."""
 
     __tablename__ = "individuals"
@@ -118,7 +118,7 @@ class Individual(Base):
     synapses: Mapped[int] = mapped_column(Integer)
 
 
-class Member(Base):
+class MemberRow(Base):
     """Membership of an individual in a generation's population, with its fitness there."""
 
     __tablename__ = "members"
@@ -139,7 +139,7 @@ class Member(Base):
     role: Mapped[str] = mapped_column(String)
 
 
-class Job(Base):
+class JobRow(Base):
     """One episode to evaluate; the dispatcher's work queue (at-least-once, leased)."""
 
     __tablename__ = "jobs"
@@ -172,7 +172,7 @@ class Job(Base):
     done_at: Mapped[float | None] = mapped_column(Float)
 
 
-class Evaluation(Base):
+class EvaluationRow(Base):
     """The accepted result of one job (the first valid one; unique per job)."""
 
     __tablename__ = "evaluations"
@@ -196,7 +196,7 @@ class Evaluation(Base):
     created_at: Mapped[float] = mapped_column(Float)
 
 
-class Worker(Base):
+class WorkerRow(Base):
     """A worker ever seen (sim or robot), with how many results it had accepted."""
 
     __tablename__ = "workers"
@@ -210,7 +210,7 @@ class Worker(Base):
     jobs_done: Mapped[int] = mapped_column(Integer)
 
 
-class ParamChange(Base):
+class ParamChangeRow(Base):
     """One live parameter change (``ens3 set``) and the generation it took effect."""
 
     __tablename__ = "param_changes"
@@ -224,7 +224,7 @@ class ParamChange(Base):
     changed_at: Mapped[float] = mapped_column(Float)
 
 
-class Trace(Base):
+class TraceRow(Base):
     """The per-step trace (JSON, ``worker/robot/tracejson.py``) sent with an accepted result."""
 
     __tablename__ = "traces"

@@ -1,5 +1,8 @@
-"""The coordinator: a run's ENS³ loop, its SQLite store and its zenoh dispatcher, glued.
+"""The coordinator: a run's ENS³ loop, its store and its dispatcher, glued — the one run path.
 
+``coordinate`` is the single entry point of ``ens3 run`` (inline, or zenoh with local workers)
+and ``ens3 coordinator``: it sets the run 'running', gives back stale leases, drives the loop,
+shows progress, and leaves the run 'finished' or, if anything stops it early, 'interrupted'.
 Starting a run records everything it needs in the DB (the experiment with the worlds and
 the seed module resolved), so ``--resume DB`` needs no file but the DB.
 """
@@ -9,10 +12,12 @@ from __future__ import annotations
 import re
 import time
 import uuid
+from collections import Counter
 from collections.abc import Callable
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import zenoh
 
@@ -23,8 +28,10 @@ from ens3.common.network import Genome, load_genome
 from ens3.common.world import load_world
 from ens3.coordinator.dispatcher import DispatchSettings, ZenohDispatcher
 from ens3.coordinator.evolution import Evolution, GenerationReport, LiveParams, transfer_jobs
+from ens3.coordinator.inline import InlineDispatcher
+from ens3.coordinator.progress import RunProgress
+from ens3.coordinator.records import RunStore
 from ens3.coordinator.steering import apply_changes
-from ens3.coordinator.store import Store
 
 CODE_VERSION = "0.1.0"
 
@@ -78,21 +85,41 @@ def run_key(name: str) -> str:
     return f"{slug}-{uuid.uuid4().hex[:8]}"
 
 
-def create_run(store: Store, prepared: Prepared, generations: int | None = None) -> int:
+def create_run(store: RunStore, prepared: Prepared, generations: int | None = None) -> int:
     exp = prepared.experiment
     params = LiveParams.initial(exp, generations).to_dict()
     record = prepared.record(run_key(exp.name))
     return store.create_run(exp.name, record, exp.seed, CODE_VERSION, params)
 
 
+def resumable_run(store: RunStore) -> int:
+    """The newest run of the file that is not finished; Ens3Error if there is none."""
+    runs = [r for r in store.runs() if r.status != "finished"]
+    if not runs:
+        raise Ens3Error(f"{store.path}: no unfinished run to resume")
+    return runs[-1].id
+
+
+class RunDispatcher(Protocol):
+    """What the coordinator needs of a dispatcher (zenoh or inline)."""
+
+    workers: dict[str, str]  # alive worker id -> kind
+    counters: Counter[str]
+
+    def wait(self, run_id: int, generation: int) -> None: ...
+    def serve(self, seconds: float) -> None: ...
+    def close(self) -> None: ...
+
+
 class Coordinator:
-    """Runs one stored run to its end, serving workers over the given zenoh session."""
+    """Runs one stored run to its end, serving workers over the given zenoh session (None:
+    evaluating every job inline, in this process)."""
 
     def __init__(
         self,
-        store: Store,
+        store: RunStore,
         run_id: int,
-        session: zenoh.Session,
+        session: zenoh.Session | None,
         settings: DispatchSettings = DispatchSettings(),
         on_generation: Callable[[GenerationReport], None] | None = None,
         on_tick: Callable[[Coordinator], None] | None = None,
@@ -105,9 +132,13 @@ class Coordinator:
         self.started = time.monotonic()
         self.evals_at_start = 0
         tick = (lambda: on_tick(self)) if on_tick else None
-        self.dispatcher = ZenohDispatcher(session, store, run_id, self.key, settings,
-                                          status=self.status, control=self.control,
-                                          on_tick=tick)
+        self.dispatcher: RunDispatcher
+        if session is None:
+            self.dispatcher = InlineDispatcher(store, run_id, on_job=tick)
+        else:
+            self.dispatcher = ZenohDispatcher(session, store, run_id, self.key, settings,
+                                              status=self.status, control=self.control,
+                                              on_tick=tick)
         self.on_generation = on_generation
 
     def params(self) -> LiveParams:
@@ -201,3 +232,88 @@ class Coordinator:
             "last_generation": done.stats if done else None,
             "params": run.params, "counters": dict(self.dispatcher.counters),
         }
+
+
+# ---- the one run path ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Transport:
+    """How a run's jobs reach workers: ``inline`` (evaluated in this process, no zenoh), or a
+    zenoh session listening on ``listen`` / connecting to ``connect`` (or set up by
+    ``config_file``), with ``local_workers`` sim worker processes spawned here on ``listen``."""
+
+    inline: bool = False
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    config_file: Path | None = None
+    local_workers: int = 0
+
+
+def coordinate(store: RunStore, run_id: int, transport: Transport, linger_s: float = 0.0,
+               announce: Callable[[str], None] = print) -> None:
+    """Run ``run_id`` of ``store`` to its end through the coordinator, whatever the transport.
+
+    The run is 'running' while this goes on; it ends 'finished', or 'interrupted' if anything
+    (Ctrl-C, SIGTERM turned into KeyboardInterrupt, an error) stops it first — the exception
+    then propagates. ``announce`` gets the one line saying where a zenoh coordinator listens.
+    """
+    progress = RunProgress(int(store.run(run_id).params["generations"]))
+    try:
+        with ExitStack() as stack:
+            stack.callback(progress.close)
+            session = _transport(stack, transport)
+            coord = Coordinator(store, run_id, session, on_generation=_reporter(progress, store, run_id),
+                                on_tick=_ticker(progress))
+            if session is not None:
+                where = ", ".join(transport.listen) or "zenoh config"
+                announce(f"coordinator: run {coord.key} (id {run_id}) in {store.path}, "
+                         f"listening on {where}")
+            coord.run(linger_s)
+    except BaseException:
+        if store.run(run_id).status != "finished":
+            store.set_run_status(run_id, "interrupted")
+        raise
+
+
+def _transport(stack: ExitStack, t: Transport) -> zenoh.Session | None:
+    """The zenoh session of ``t`` (None inline), its local workers started; all closed by
+    ``stack`` (the session first, then the workers, as they were opened the other way)."""
+    if t.inline:
+        return None
+    from ens3.common.zenoh_config import make_config, open_session
+    from ens3.worker.pool import spawn_workers, stop_workers
+
+    if t.local_workers:
+        stack.callback(stop_workers, spawn_workers(list(t.listen), None, t.local_workers))
+    session = open_session(make_config(listen=list(t.listen), connect=list(t.connect),
+                                       config_file=t.config_file))
+    stack.callback(session.close)
+    return session
+
+
+def _reporter(
+    progress: RunProgress, store: RunStore, run_id: int
+) -> Callable[[GenerationReport], None]:
+    """The per-generation report that feeds the live view (with the evaluations it took)."""
+
+    def report(r: GenerationReport) -> None:
+        progress.generation(r, store.job_counts(run_id, r.generation, "selection")["done"])
+
+    return report
+
+
+def _ticker(progress: RunProgress, every_s: float = 0.25) -> Callable[[Coordinator], None]:
+    """The live view's job counter, refreshed at most every ``every_s`` (a count per tick)."""
+    last = [0.0]
+
+    def tick(coord: Coordinator) -> None:
+        now = time.monotonic()
+        if now - last[0] < every_s:
+            return
+        last[0] = now
+        counts = coord.store.job_counts(coord.run_id, coord.generation, "selection")
+        progress.jobs(coord.generation, counts["done"] + counts["quarantined"],
+                      sum(counts.values()))
+
+    return tick

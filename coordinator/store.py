@@ -1,11 +1,27 @@
 """The SQLite store: runs, generations, lineage and the job queue behind one small API (DESIGN §6).
 
-One writer (the coordinator) and any number of readers (``ens3 runs``, ``ens3 best``, sqlite3).
-Every public method is one short transaction — BEGIN IMMEDIATE for writes, a deferred BEGIN for
-reads — and returns plain frozen dataclasses (``coordinator.records``, ``RunInfo`` and
-``ParamChange`` below, ``IndividualInfo`` and ``WorkerInfo`` re-exported), never ORM objects. A generation is created in one transaction together with the closing of the one before
-it, so a crash anywhere loses nothing and a restart resumes where the file says.
-The schema is documented for sqlite3 users in docs/schema.md.
+One writer (the coordinator) and any number of readers (``ens3 runs``, ``ens3 best``, sqlite3,
+a web view). Every public method is one short transaction — BEGIN IMMEDIATE for writes, a
+deferred BEGIN for reads — and returns plain frozen records (``coordinator.records``,
+``coordinator.queries``, ``coordinator.lineage``), never ORM objects; nothing outside this
+module opens a session on its engine. A generation is created in one transaction together with
+the closing of the one before it, so a crash anywhere loses nothing and a restart resumes where
+the file says. The schema is documented for sqlite3 users in docs/schema.md.
+
+``Store`` fills the one store protocol, ``coordinator.records.RunStore`` (the write side and the
+reads the loop needs). Its **public read API** — safe on a file opened with
+``Store.open(path, readonly=True)`` while a coordinator writes it — is:
+
+* runs: ``runs()``, ``run(id)``, ``latest_run(status=None)``, ``run_summaries()``,
+  ``param_changes(run_id)``;
+* generations: ``generation(run_id, g)``, ``last_generation(run_id)``,
+  ``last_completed(run_id)``, ``history(run_id)`` (completed generations with their stats);
+* individuals: ``members(run_id, g)``, ``ranked(run_id, g, top)``, ``best(run_id)``,
+  ``individual(run_id, n)``, ``ancestry``/``descendants(run_id, n)`` (full records),
+  ``lineage(run_id, n, forward)`` (steps with fitness, for ``ens3 lineage``);
+* evaluations and jobs: ``evaluations(run_id, g, purpose)``, ``job_counts``, ``pending``,
+  ``trace(job_id)``, ``traces(run_id, n)``, ``transfer_counts(run_id)``;
+* workers: ``workers()``.
 """
 
 from __future__ import annotations
@@ -15,72 +31,45 @@ import threading
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any, cast
+from typing import Any
 
-from sqlalchemy import CursorResult, Engine, Table, func, insert, select, update
+from sqlalchemy import Engine, func, insert, select, update
 from sqlalchemy.orm import Session, sessionmaker
-from sqlalchemy.orm.exc import StaleDataError
 
 from ens3.common.errors import Ens3Error
-from ens3.coordinator import jobqueue, lineage
+from ens3.coordinator import generations, jobqueue, lineage, queries
 from ens3.coordinator.database import make_engine, open_readonly, upgrade_db, writer
-from ens3.coordinator.jobqueue import WorkerInfo
-from ens3.coordinator.lineage import IndividualInfo
-from ens3.coordinator.models import RUN_STATUSES, Evaluation, Generation, Individual, Job, Run
-from ens3.coordinator.models import Member as MemberRow
-from ens3.coordinator.models import ParamChange as ParamChangeRow
-from ens3.coordinator.models import Trace as TraceRow
+from ens3.coordinator.lineage import LineageStep
+from ens3.coordinator.models import (
+    RUN_STATUSES,
+    IndividualRow,
+    MemberRow,
+    ParamChangeRow,
+    RunRow,
+    TraceRow,
+)
+from ens3.coordinator.queries import GenerationPoint, Ranked, RunSummary, TransferCount
 from ens3.coordinator.records import (
+    EvaluationInfo,
     EvaluationResult,
-    EvaluationRow,
     FinishedGeneration,
     GenerationInfo,
-    LeasedJob,
-    Member,
+    IndividualInfo,
+    LeasedJobInfo,
+    MemberInfo,
     NewIndividual,
     NewJob,
     NewMember,
+    ParamChangeInfo,
+    RunInfo,
+    Submission,
     SubmitOutcome,
+    WorkerInfo,
 )
 
-__all__ = ["IndividualInfo", "ParamChange", "RunInfo", "Store", "WorkerInfo", "upgrade_db"]
-
-
-@dataclass(frozen=True)
-class RunInfo:
-    """A row of ``runs``; ``experiment`` and ``params`` decoded."""
-
-    id: int
-    name: str
-    experiment: dict[str, Any]
-    seed: int
-    status: str
-    code_version: str
-    created_at: float
-    finished_at: float | None
-    params: dict[str, Any]
-
-
-@dataclass(frozen=True)
-class ParamChange:
-    """A row of ``param_changes``: ``key`` went from ``old`` to ``new`` as of ``generation``."""
-
-    id: int
-    key: str
-    old: Any
-    new: Any
-    generation: int
-    changed_at: float
-
-
-_IND = lineage.INDIVIDUAL_COLUMNS
-GENERATIONS = cast(Table, Generation.__table__)
-_GEN = (Generation.generation.label("index"), Generation.stage, Generation.world,
-        Generation.stats, Generation.created_at, Generation.completed_at)
-
+__all__ = ["Store", "upgrade_db"]
 
 _DEFERRED = {signal.SIGINT, signal.SIGTERM}
 
@@ -136,13 +125,10 @@ class Store:
 
     @contextmanager
     def _write(self) -> Iterator[Session]:
-        self._check_writable()
-        with _signals_deferred(), self._writer() as s, s.begin():
-            yield s
-
-    def _check_writable(self) -> None:
         if self.readonly:
             raise Ens3Error(f"{self.path}: opened read-only")
+        with _signals_deferred(), self._writer() as s, s.begin():
+            yield s
 
     # ---- runs -----------------------------------------------------------------------------------
 
@@ -154,12 +140,12 @@ class Store:
         row = {"name": name, "experiment": experiment, "seed": int(seed), "status": "running",
                "code_version": code_version, "created_at": time.time(), "params": params}
         with self._write() as s:
-            return int(s.execute(insert(Run).values(row).returning(Run.id)).scalar_one())
+            return int(s.execute(insert(RunRow).values(row).returning(RunRow.id)).scalar_one())
 
     def run(self, run_id: int) -> RunInfo:
         """The run ``run_id``; Ens3Error if there is none."""
         with self._read() as s:
-            row = s.execute(select(Run.__table__).where(Run.id == run_id)).mappings().first()
+            row = s.execute(select(RunRow.__table__).where(RunRow.id == run_id)).mappings().first()
         if row is None:
             raise Ens3Error(f"{self.path}: no run {run_id}")
         return RunInfo(**row)
@@ -167,17 +153,22 @@ class Store:
     def runs(self) -> list[RunInfo]:
         """All runs, oldest first."""
         with self._read() as s:
-            rows = s.execute(select(Run.__table__).order_by(Run.id)).mappings()
-            return [RunInfo(**r) for r in rows]
+            return [RunInfo(**r) for r in s.execute(
+                select(RunRow.__table__).order_by(RunRow.id)).mappings()]
 
     def latest_run(self, status: str | None = None) -> RunInfo | None:
         """The newest run (with that status, if given)."""
-        stmt = select(Run.__table__).order_by(Run.id.desc()).limit(1)
+        stmt = select(RunRow.__table__).order_by(RunRow.id.desc()).limit(1)
         if status is not None:
-            stmt = stmt.where(Run.status == status)
+            stmt = stmt.where(RunRow.status == status)
         with self._read() as s:
             row = s.execute(stmt).mappings().first()
         return None if row is None else RunInfo(**row)
+
+    def run_summaries(self) -> list[RunSummary]:
+        """Every run, oldest first, with its generations created/completed and best fitness."""
+        with self._read() as s:
+            return queries.run_summaries(s)
 
     def set_run_status(self, run_id: int, status: str) -> None:
         """Set the status; 'finished' also stamps ``finished_at``."""
@@ -187,7 +178,7 @@ class Store:
         if status == "finished":
             values["finished_at"] = time.time()
         with self._write() as s:
-            s.execute(update(Run).where(Run.id == run_id).values(values))
+            s.execute(update(RunRow).where(RunRow.id == run_id).values(values))
 
     def set_params(
         self, run_id: int, params: dict[str, Any], changes: Sequence[tuple[str, Any, Any]],
@@ -198,16 +189,17 @@ class Store:
         rows = [{"run_id": run_id, "key": k, "old": old, "new": new, "generation": generation,
                  "changed_at": now} for k, old, new in changes]
         with self._write() as s:
-            s.execute(update(Run).where(Run.id == run_id).values(params=params))
+            s.execute(update(RunRow).where(RunRow.id == run_id).values(params=params))
             if rows:
                 s.execute(insert(ParamChangeRow), rows)
 
-    def param_changes(self, run_id: int) -> list[ParamChange]:
+    def param_changes(self, run_id: int) -> list[ParamChangeInfo]:
         """Every recorded parameter change of the run, in order."""
         cols = [c for c in ParamChangeRow.__table__.c if c.name != "run_id"]
-        stmt = select(*cols).where(ParamChangeRow.run_id == run_id).order_by(ParamChangeRow.id)
+        stmt = (select(*cols).where(ParamChangeRow.run_id == run_id)
+                .order_by(ParamChangeRow.id))
         with self._read() as s:
-            return [ParamChange(**r) for r in s.execute(stmt).mappings()]
+            return [ParamChangeInfo(**r) for r in s.execute(stmt).mappings()]
 
     # ---- generations ----------------------------------------------------------------------------
 
@@ -219,23 +211,9 @@ class Store:
         """Create generation ``index`` (its new individuals, roster and jobs) and, if ``finish``
         is given, close generation ``finish.index`` — all in one transaction. False (and no
         change) if generation ``index`` already exists: a resumed coordinator may repeat it."""
-        now = time.time()
         with self._write() as s:
-            if s.scalar(select(Generation.id).where(
-                    Generation.run_id == run_id, Generation.generation == index)) is not None:
-                return False
-            if finish is not None:
-                _finish(s, run_id, finish, now)
-            s.execute(insert(Generation).values(
-                run_id=run_id, generation=index, stage=stage, world=world, created_at=now))
-            if new_individuals:
-                s.execute(insert(Individual), [_individual_row(run_id, i) for i in new_individuals])
-            if members:
-                s.execute(insert(MemberRow), [{"run_id": run_id, "generation": index,
-                                               "number": int(m.number), "role": m.role}
-                                              for m in members])
-            jobqueue.insert_jobs(s, jobs, now)
-        return True
+            return generations.start(s, run_id, index, stage, world, new_individuals, members,
+                                     jobs, finish, time.time())
 
     def finish_generation(
         self, run_id: int, index: int, stats: dict[str, Any], fitness: dict[int, float],
@@ -243,34 +221,52 @@ class Store:
     ) -> None:
         """Close the last generation of a run: stats, timings, members' fitness."""
         with self._write() as s:
-            _finish(s, run_id, FinishedGeneration(index, stats, fitness, timings), time.time())
+            generations.close(s, run_id, FinishedGeneration(index, stats, fitness, timings),
+                              time.time())
 
     def generation(self, run_id: int, index: int) -> GenerationInfo | None:
         """Generation ``index`` of the run, or None."""
-        stmt = select(*_GEN).where(Generation.run_id == run_id, Generation.generation == index)
         with self._read() as s:
-            row = s.execute(stmt).mappings().first()
-        return None if row is None else GenerationInfo(**row)
+            return generations.generation(s, run_id, index)
 
     def last_generation(self, run_id: int) -> GenerationInfo | None:
         """The newest generation of the run (complete or not), or None."""
-        stmt = (select(*_GEN).where(Generation.run_id == run_id)
-                .order_by(Generation.generation.desc()).limit(1))
         with self._read() as s:
-            row = s.execute(stmt).mappings().first()
-        return None if row is None else GenerationInfo(**row)
+            return generations.generation(s, run_id, None)
 
-    def members(self, run_id: int, generation: int) -> list[Member]:
-        """The population of one generation, by number, with fitness (None until finished)."""
-        stmt = (
-            select(*_IND, MemberRow.fitness, MemberRow.role)
-            .join(Individual, (Individual.run_id == MemberRow.run_id)
-                  & (Individual.number == MemberRow.number))
-            .where(MemberRow.run_id == run_id, MemberRow.generation == generation)
-            .order_by(MemberRow.number)
-        )
+    def last_completed(self, run_id: int) -> int | None:
+        """The newest generation of the run whose fitness is all in, or None."""
         with self._read() as s:
-            return [Member(**r) for r in s.execute(stmt).mappings()]
+            return queries.last_completed(s, run_id)
+
+    def history(self, run_id: int) -> list[GenerationPoint]:
+        """Every completed generation of the run, in order, with its statistics."""
+        with self._read() as s:
+            return queries.history(s, run_id)
+
+    # ---- individuals ----------------------------------------------------------------------------
+
+    def members(self, run_id: int, generation: int) -> list[MemberInfo]:
+        """The population of one generation, by number, with fitness (None until finished)."""
+        with self._read() as s:
+            return generations.members(s, run_id, generation)
+
+    def ranked(self, run_id: int, generation: int, top: int = 1) -> list[Ranked]:
+        """The ``top`` fittest members of a generation, best first (ties: lower number first)."""
+        with self._read() as s:
+            return queries.ranked(s, run_id, generation, top)
+
+    def best(self, run_id: int) -> tuple[int, MemberInfo] | None:
+        """(generation, member) with the highest total fitness recorded in the run."""
+        stmt = (select(MemberRow.generation, MemberRow.number)
+                .where(MemberRow.run_id == run_id, MemberRow.fitness.is_not(None))
+                .order_by(MemberRow.fitness.desc(), MemberRow.generation).limit(1))
+        with self._read() as s:
+            top = s.execute(stmt).first()
+        if top is None:
+            return None
+        member = next(m for m in self.members(run_id, top[0]) if m.number == top[1])
+        return int(top[0]), member
 
     def individual(self, run_id: int, number: int) -> IndividualInfo | None:
         """Individual ``number`` of the run, or None."""
@@ -279,7 +275,7 @@ class Store:
 
     def next_number(self, run_id: int) -> int:
         """The next free individual number of the run (0 for a new run)."""
-        stmt = select(func.max(Individual.number)).where(Individual.run_id == run_id)
+        stmt = select(func.max(IndividualRow.number)).where(IndividualRow.run_id == run_id)
         with self._read() as s:
             top = s.scalar(stmt)
         return 0 if top is None else int(top) + 1
@@ -294,25 +290,21 @@ class Store:
         with self._read() as s:
             return lineage.descendants(s, run_id, number)
 
-    def best(self, run_id: int) -> tuple[int, Member] | None:
-        """(generation, member) with the highest total fitness recorded in the run."""
-        stmt = (select(MemberRow.generation).where(MemberRow.run_id == run_id,
-                                                   MemberRow.fitness.is_not(None))
-                .order_by(MemberRow.fitness.desc(), MemberRow.generation).limit(1)
-                .add_columns(MemberRow.number))
+    def lineage(self, run_id: int, number: int, forward: bool = False) -> list[LineageStep]:
+        """Ancestry of ``number`` (itself first) or, ``forward``, it and all its descendants by
+        number, each step with its fitness record; Ens3Error if there is no such individual."""
         with self._read() as s:
-            top = s.execute(stmt).first()
-        if top is None:
-            return None
-        member = next(m for m in self.members(run_id, top[0]) if m.number == top[1])
-        return int(top[0]), member
+            steps = lineage.lineage(s, run_id, number, forward)
+        if not steps:
+            raise Ens3Error(f"{self.path}: run {run_id} has no individual {number}")
+        return steps
 
     # ---- jobs -----------------------------------------------------------------------------------
 
     def lease(
         self, worker_id: str, capabilities: set[str], max_jobs: int, lease_s: float = 60.0,
         now: float | None = None, run_id: int | None = None,
-    ) -> list[LeasedJob]:
+    ) -> list[LeasedJobInfo]:
         """Lease up to ``max_jobs`` oldest pending jobs whose target is in ``capabilities``."""
         deadline = (time.time() if now is None else now) + lease_s
         if max_jobs < 1 or not capabilities:
@@ -327,16 +319,14 @@ class Store:
         return self.submit_many([(job_id, worker_id, result)], now)[0]
 
     def submit_many(
-        self, items: Sequence[tuple[int, str, EvaluationResult]], now: float | None = None
+        self, items: Sequence[Submission], now: float | None = None
     ) -> list[SubmitOutcome]:
         """Record (job id, worker id, result) items in one transaction; an outcome per item.
         An accepted result's ``trace`` goes into ``traces`` in the same transaction."""
         if not items:
             return []
         with self._write() as s:
-            outcomes = jobqueue.submit_many(s, items, time.time() if now is None else now)
-            _insert_traces(s, items, outcomes)
-            return outcomes
+            return jobqueue.submit_many(s, items, time.time() if now is None else now)
 
     def trace(self, job_id: int) -> dict[str, Any] | None:
         """The trace stored with job ``job_id``'s accepted result, or None."""
@@ -386,10 +376,8 @@ class Store:
 
     def pending(self, run_id: int) -> int:
         """Pending jobs of the run, any generation or purpose (one range of an index)."""
-        stmt = select(func.count()).select_from(Job).where(Job.run_id == run_id,
-                                                           Job.state == "pending")
         with self._read() as s:
-            return int(s.execute(stmt).scalar_one())
+            return jobqueue.pending(s, run_id)
 
     def generation_done(self, run_id: int, generation: int) -> bool:
         """True once no selection job of the generation is pending or leased."""
@@ -398,19 +386,16 @@ class Store:
 
     def evaluations(
         self, run_id: int, generation: int | None, purpose: str = "selection"
-    ) -> list[EvaluationRow]:
+    ) -> list[EvaluationInfo]:
         """Accepted evaluations of a generation (None: of jobs outside any, i.e. transfer tests)
         for jobs of ``purpose``, by individual and episode."""
-        e = Evaluation
-        gen = e.generation.is_(None) if generation is None else e.generation == generation
-        stmt = (
-            select(e.number, e.episode, e.fitness, e.steps, e.bumped, e.worker_id, e.target)
-            .join(Job, Job.id == e.job_id)
-            .where(e.run_id == run_id, gen, Job.purpose == purpose)
-            .order_by(e.number, e.episode, e.id)
-        )
         with self._read() as s:
-            return [EvaluationRow(**r) for r in s.execute(stmt).mappings()]
+            return jobqueue.evaluations(s, run_id, generation, purpose)
+
+    def transfer_counts(self, run_id: int) -> list[TransferCount]:
+        """Per individual ever tested on the robot: its sim and robot episodes, aggregated."""
+        with self._read() as s:
+            return queries.transfer_counts(s, run_id)
 
     def create_jobs(self, jobs: Sequence[NewJob]) -> list[int]:
         """Jobs outside a generation (transfer tests); their ids."""
@@ -433,44 +418,3 @@ class Store:
         """Every worker ever seen, by id."""
         with self._read() as s:
             return jobqueue.workers(s)
-
-
-def _individual_row(run_id: int, i: NewIndividual) -> dict[str, Any]:
-    parent = None if i.parent_number is None else int(i.parent_number)
-    return {"run_id": run_id, "number": int(i.number), "genome": i.genome,
-            "parent_number": parent, "birth_generation": int(i.birth_generation),
-            "mutations": list(i.mutations), "hidden": int(i.hidden),
-            "synapses": int(i.synapses)}
-
-
-def _insert_traces(
-    s: Session, items: Sequence[tuple[int, str, EvaluationResult]], outcomes: list[SubmitOutcome]
-) -> None:
-    """Store the traces of accepted results, filed under their job's run and individual."""
-    traced = {job_id: r.trace for (job_id, _, r), o in zip(items, outcomes, strict=True)
-              if o is SubmitOutcome.ACCEPTED and r.trace is not None}
-    if not traced:
-        return
-    jobs = s.execute(select(Job.id, Job.run_id, Job.number).where(Job.id.in_(traced)))
-    s.execute(insert(TraceRow), [
-        {"job_id": j.id, "run_id": j.run_id, "number": j.number, "data": traced[j.id],
-         "format": str(traced[j.id].get("format", ""))} for j in jobs])
-
-
-def _finish(s: Session, run_id: int, f: FinishedGeneration, now: float) -> None:
-    """Mark generation ``f.index`` complete and write its members' total fitness."""
-    done = s.execute(
-        update(GENERATIONS)
-        .where(GENERATIONS.c.run_id == run_id, GENERATIONS.c.generation == f.index)
-        .values(stats=f.stats, timings=f.timings, completed_at=now)
-    )
-    if cast(CursorResult[Any], done).rowcount != 1:
-        raise ValueError(f"run {run_id} has no generation {f.index} to finish")
-    rows = [{"run_id": run_id, "generation": f.index, "number": int(n), "fitness": float(v)}
-            for n, v in f.fitness.items()]
-    try:
-        if rows:
-            s.execute(update(MemberRow), rows)  # executemany by primary key
-    except StaleDataError:
-        msg = f"run {run_id} generation {f.index}: fitness given for a non-member"
-        raise ValueError(msg) from None

@@ -8,7 +8,8 @@
   scores positive, and more so when the rear is dark: facing a lamp scores highest.
 * total = mean over an individual's episodes − cost_neuron·hidden − cost_synapse·synapses.
 
-Episode sums are raw (no cost); the cost is taken once per individual in ``total_fitness``.
+Episode sums are raw (no cost); the cost is taken once per individual by
+``TaskConfig.total_fitness``, the one place the total is written.
 """
 
 from __future__ import annotations
@@ -50,12 +51,10 @@ def step_fitness(task: TaskConfig) -> StepFitness:
 
 
 def cost(genome: Genome, task: TaskConfig) -> float:
-    """Network cost: ``cost_neuron·hidden + cost_synapse·synapses``."""
-    return task.cost_neuron * len(genome.hidden_ids) + task.cost_synapse * len(genome.synapses)
+    """Network cost of a genome (``TaskConfig.network_cost``)."""
+    return task.network_cost(len(genome.hidden_ids), len(genome.synapses))
 
 
 def total_fitness(episode_fitnesses: Sequence[float], genome: Genome, task: TaskConfig) -> float:
-    """An individual's fitness: mean over its episodes minus its network cost."""
-    if not episode_fitnesses:
-        raise ValueError("total_fitness needs at least one episode")
-    return float(np.mean(episode_fitnesses)) - cost(genome, task)
+    """A genome's fitness over its episodes (``TaskConfig.total_fitness``)."""
+    return task.total_fitness(episode_fitnesses, len(genome.hidden_ids), len(genome.synapses))

@@ -11,14 +11,14 @@ from matplotlib.figure import Figure
 from ens3.analysis.figure import save_figure
 from ens3.analysis.runplot import BEST, CHANGE, STAGE, run_figure
 from ens3.common.errors import Ens3Error
-from ens3.coordinator.lineage import GenerationPoint, history
+from ens3.coordinator.queries import GenerationPoint
 from ens3.coordinator.store import Store
 from tests.analysis.images import assert_picture
 
 
 def _figure(db: Path) -> tuple[Figure, list[GenerationPoint]]:
     with Store.open(db, readonly=True) as store:
-        return run_figure(history(store, 1), store.param_changes(1), "tiny"), history(store, 1)
+        return run_figure(store.history(1), store.param_changes(1), "tiny"), store.history(1)
 
 
 def test_three_panels_with_the_stored_series(run_db: Path) -> None:

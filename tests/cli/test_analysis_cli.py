@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from ens3.cli.main import _register, app
+from ens3.cli.main import build_app
 from ens3.cli.netref import resolve_network
 from ens3.common.errors import Ens3Error
 from ens3.common.network import load_genome
@@ -20,7 +20,7 @@ from tests.analysis.rundb import build_run_db
 
 ROOT = Path(__file__).resolve().parents[2]
 runner = CliRunner()
-_register()
+app = build_app()
 
 
 @pytest.fixture(scope="module")

@@ -10,13 +10,13 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from ens3.cli.main import _register, app
+from ens3.cli.main import build_app
 from ens3.common.errors import Ens3Error
 
 NET = "experiments/braitenberg.json"
 ROOT = Path(__file__).resolve().parents[2]
 runner = CliRunner()
-_register()
+app = build_app()
 
 
 def ens3(*args: str) -> str:

@@ -16,7 +16,7 @@ from ens3.coordinator.evolution import (
     score,
 )
 from ens3.coordinator.memory import MemoryStore
-from ens3.coordinator.records import EvaluationResult, EvaluationRow, Member
+from ens3.coordinator.records import EvaluationInfo, EvaluationResult, MemberInfo
 
 WORLDS = [{"name": "a"}, {"name": "b"}]
 
@@ -44,16 +44,16 @@ class FakeDispatcher:
         for job in self.store.lease("fake", {"sim"}, 10_000, 60.0, time.time(), run_id):
             g = job.payload["genome"]
             f = sum(max(0.0, s["weight"]) for s in g["synapses"]) + (job.payload["seed"] % 7) * 0.01
-            self.store.submit(job.id, "fake", EvaluationResult(f, 10, False, 0.0))
+            self.store.submit_many([(job.id, "fake", EvaluationResult(f, 10, False, 0.0))])
 
 
 def run_to_end(exp: Experiment, store: MemoryStore | None = None, run_id: int | None = None,
                crash_after: int | None = None) -> tuple[MemoryStore, int]:
     store = store or MemoryStore()
     if run_id is None:
-        run_id = store.create_run(LiveParams.initial(exp).to_dict())
+        run_id = store.create_run(exp.name, {}, exp.seed, "test", LiveParams.initial(exp).to_dict())
     evo = Evolution(store, FakeDispatcher(store, crash_after), run_id, exp, WORLDS,
-                    lambda: LiveParams.from_dict(store.params(run_id)))
+                    lambda: LiveParams.from_dict(store.run(run_id).params))
     evo.run()
     return store, run_id
 
@@ -72,7 +72,7 @@ def lineage(store: MemoryStore, run_id: int) -> list[tuple]:
 def test_lineage_is_complete_and_consistent() -> None:
     """Every child's parent is a member of the previous generation, and every member is scored."""
     store, run_id = run_to_end(experiment())
-    assert store.status(run_id) == "finished"
+    assert store.run(run_id).status == "finished"
     prev: set[int] = set()
     for g, _, members in lineage(store, run_id):
         for number, parent, role, fitness, mutations in members:
@@ -101,7 +101,7 @@ def test_resume_after_crash_gives_the_uninterrupted_lineage() -> None:
     whole = lineage(*run_to_end(experiment()))
     store = MemoryStore()
     exp = experiment()
-    run_id = store.create_run(LiveParams.initial(exp).to_dict())
+    run_id = store.create_run(exp.name, {}, exp.seed, "test", LiveParams.initial(exp).to_dict())
     with pytest.raises(KeyboardInterrupt):
         run_to_end(exp, store, run_id, crash_after=3)
     run_to_end(exp, store, run_id)
@@ -132,18 +132,18 @@ def test_next_stage_by_fitness_bar() -> None:
     assert next_stage(exp, 1, 99, 1e9) == 1
 
 
-def member(number: int, hidden: int = 0, synapses: int = 0) -> Member:
+def member(number: int, hidden: int = 0, synapses: int = 0) -> MemberInfo:
     g = Genome.empty(8, 2).model_dump()
-    return Member(number, g, None, 0, [], hidden, synapses, None, "initial")
+    return MemberInfo(number, g, None, 0, [], hidden, synapses, None, "initial")
 
 
 def test_score_is_episode_mean_minus_costs_and_quarantined_scores_worst() -> None:
     """total = mean over episodes − c_n·hidden − c_s·synapses; no episodes → the generation's worst."""
     task = experiment(task={"cost_neuron": 1.0, "cost_synapse": 0.5}).task
     members = [member(0, hidden=2, synapses=4), member(1), member(2)]
-    evals = [EvaluationRow(0, 0, 10.0, 5, False, "w", "sim"),
-             EvaluationRow(0, 1, 20.0, 5, False, "w", "sim"),
-             EvaluationRow(1, 0, 3.0, 5, True, "w", "sim")]
+    evals = [EvaluationInfo(0, 0, 10.0, 5, False, "w", "sim"),
+             EvaluationInfo(0, 1, 20.0, 5, False, "w", "sim"),
+             EvaluationInfo(1, 0, 3.0, 5, True, "w", "sim")]
     f = score(members, evals, task)
     assert f == {0: 15.0 - 2.0 - 2.0, 1: 3.0, 2: 3.0}
     stats = generation_stats(members, f)
