@@ -111,6 +111,18 @@ def _oldest_pending(
     return sorted(ids)[:max_jobs]
 
 
+def traces(s: Session, job_id: int | None = None, run_id: int | None = None,
+           number: int | None = None) -> dict[int, dict[str, Any]]:
+    """Stored traces of one job, or of one individual of a run: job id → trace, by job."""
+    c = TraceRow.__table__.c
+    stmt = select(c.job_id, c.data).order_by(c.job_id)
+    if job_id is not None:
+        stmt = stmt.where(c.job_id == job_id)
+    else:
+        stmt = stmt.where(c.run_id == run_id, c.number == number)
+    return {int(j): data for j, data in s.execute(stmt)}
+
+
 def _job_states(s: Session, ids: Sequence[int]) -> dict[int, Any]:
     """id → (state, lease_owner, run_id, generation, number, episode) of the given jobs."""
     found: dict[int, Any] = {}

@@ -11,7 +11,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ens3.common.errors import Ens3Error
 from ens3.coordinator.models import RUN_STATUSES
@@ -28,6 +28,7 @@ from ens3.coordinator.records import (
     NewMember,
     ParamChangeInfo,
     RunInfo,
+    RunStore,
     Submission,
     SubmitOutcome,
     WorkerInfo,
@@ -281,3 +282,10 @@ class MemoryStore:
 
     def workers(self) -> list[WorkerInfo]:
         return [w for _, w in sorted(self._workers.items())]
+
+
+if TYPE_CHECKING:  # mypy checks that both stores fill the one protocol
+    from ens3.coordinator.store import Store
+
+    _memory: RunStore = MemoryStore()
+    _sqlite: RunStore = Store.open(":memory:")

@@ -79,6 +79,10 @@ _BEST = text("""
      WHERE m.run_id = :run_id AND m.generation = :generation AND m.fitness IS NOT NULL
      ORDER BY m.fitness DESC, m.number LIMIT :top""")
 
+_BEST_EVER = text("""
+    SELECT generation, number FROM members WHERE run_id = :run_id AND fitness IS NOT NULL
+     ORDER BY fitness DESC, generation LIMIT 1""")
+
 _LAST_COMPLETED = text("""
     SELECT MAX(generation) FROM generations
      WHERE run_id = :run_id AND completed_at IS NOT NULL""")
@@ -112,6 +116,12 @@ def ranked(s: Session, run_id: int, generation: int, top: int) -> list[Ranked]:
     """The ``top`` fittest members of a generation, best first (ties: lower number first)."""
     params = {"run_id": run_id, "generation": generation, "top": top}
     return [Ranked(**r) for r in s.execute(_BEST, params).mappings()]
+
+
+def best_member(s: Session, run_id: int) -> tuple[int, int] | None:
+    """(generation, number) of the highest total fitness recorded in the run (earliest first)."""
+    top = s.execute(_BEST_EVER, {"run_id": run_id}).first()
+    return None if top is None else (int(top[0]), int(top[1]))
 
 
 def history(s: Session, run_id: int) -> list[GenerationPoint]:

@@ -42,14 +42,7 @@ from ens3.common.errors import Ens3Error
 from ens3.coordinator import generations, jobqueue, lineage, queries
 from ens3.coordinator.database import make_engine, open_readonly, upgrade_db, writer
 from ens3.coordinator.lineage import LineageStep
-from ens3.coordinator.models import (
-    RUN_STATUSES,
-    IndividualRow,
-    MemberRow,
-    ParamChangeRow,
-    RunRow,
-    TraceRow,
-)
+from ens3.coordinator.models import RUN_STATUSES, IndividualRow, ParamChangeRow, RunRow
 from ens3.coordinator.queries import GenerationPoint, Ranked, RunSummary, TransferCount
 from ens3.coordinator.records import (
     EvaluationInfo,
@@ -258,15 +251,10 @@ class Store:
 
     def best(self, run_id: int) -> tuple[int, MemberInfo] | None:
         """(generation, member) with the highest total fitness recorded in the run."""
-        stmt = (select(MemberRow.generation, MemberRow.number)
-                .where(MemberRow.run_id == run_id, MemberRow.fitness.is_not(None))
-                .order_by(MemberRow.fitness.desc(), MemberRow.generation).limit(1))
         with self._read() as s:
-            top = s.execute(stmt).first()
-        if top is None:
-            return None
-        member = next(m for m in self.members(run_id, top[0]) if m.number == top[1])
-        return int(top[0]), member
+            top = queries.best_member(s, run_id)
+            return None if top is None else (top[0], next(
+                m for m in generations.members(s, run_id, top[0]) if m.number == top[1]))
 
     def individual(self, run_id: int, number: int) -> IndividualInfo | None:
         """Individual ``number`` of the run, or None."""
@@ -331,15 +319,12 @@ class Store:
     def trace(self, job_id: int) -> dict[str, Any] | None:
         """The trace stored with job ``job_id``'s accepted result, or None."""
         with self._read() as s:
-            return s.scalar(select(TraceRow.data).where(TraceRow.job_id == job_id))
+            return jobqueue.traces(s, job_id=job_id).get(job_id)
 
     def traces(self, run_id: int, number: int) -> dict[int, dict[str, Any]]:
         """Every trace stored for individual ``number``: job id → trace, oldest job first."""
-        stmt = (select(TraceRow.job_id, TraceRow.data)
-                .where(TraceRow.run_id == run_id, TraceRow.number == number)
-                .order_by(TraceRow.job_id))
         with self._read() as s:
-            return {int(job_id): data for job_id, data in s.execute(stmt)}
+            return jobqueue.traces(s, run_id=run_id, number=number)
 
     def fail(
         self, job_id: int, worker_id: str, error: str, now: float, max_attempts: int

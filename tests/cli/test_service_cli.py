@@ -68,7 +68,8 @@ def test_out_of_range_options_exit_2(flag: list[str]) -> None:
 def test_sigterm_saves_the_run_as_interrupted(tmp_path: Path, mode: list[str]) -> None:
     """SIGTERM mid-run: exit 130, one line saying how to resume, the run marked 'interrupted',
     the file intact (an interrupt never lands inside a store transaction); `run --resume`
-    then ends with the lineage of an uninterrupted run."""
+    shows the run 'running' while it goes on (inline too: one run path) and ends with the
+    lineage of an uninterrupted run."""
     import signal
 
     from tests.integration.helpers import canonical_lineage, generations_done, start, wait_for
@@ -88,7 +89,17 @@ def test_sigterm_saves_the_run_as_interrupted(tmp_path: Path, mode: list[str]) -
     assert len(lines) == 1 and "ens3 run --resume" in lines[0], lines
     assert query(db, "SELECT status FROM runs") == [("interrupted",)]
     assert query(db, "PRAGMA integrity_check") == [("ok",)]
-    ens3("run", "--resume", str(db), *mode)
+    done = generations_done(db)
+    resumed = start("run", "--resume", str(db), *mode, log=tmp_path / "resume.log")
+    try:
+        wait_for(lambda: generations_done(db) > done)
+        assert query(db, "SELECT status FROM runs") == [("running",)]
+        assert resumed.wait(120) == 0
+    finally:
+        if resumed.poll() is None:
+            resumed.kill()
+            resumed.wait()
+    assert query(db, "SELECT status FROM runs") == [("finished",)]
     whole = tmp_path / "whole.sqlite"
     ens3("run", str(TINY), "--generations", "40", "--db", str(whole), "--inline")
     assert canonical_lineage(db) == canonical_lineage(whole)
