@@ -120,12 +120,16 @@ def robot_worker(
     ] = None,
     clamp: Annotated[int, typer.Option(help="cap on |wheel speed|, units of 8 mm/s")] = 10,
     timeout: Annotated[float, typer.Option(help="seconds to wait for a reply")] = 0.5,
+    recover: Annotated[float, typer.Option(
+        min=0, max=3600, help="after a lost link, seconds to wait for the robot to answer "
+                              "again before stopping")] = 10.0,
 ) -> None:
     """Serve robot jobs (transfer tests) of any run on one robot, one at a time.
 
     The serial link is opened once and checked; the motors are stopped however a job ends.
     Ctrl-C or SIGTERM stops the worker (exit 0; a job it was running goes back to the queue);
-    a lost link fails the job at hand and ends the worker with exit code 1.
+    a lost link fails the job at hand; if the robot answers again within --recover seconds the
+    worker serves on, otherwise it ends with exit code 1.
     """
     from ens3.worker.robot.protocol import SerialSettings
     from ens3.worker.robot.service import BETWEEN, open_robot, serve
@@ -140,7 +144,8 @@ def robot_worker(
     with link:
         print(f"robot on {port}: firmware {version}; motors stopped", flush=True)
         outcome = serve(link, connect, str(zenoh_config) if zenoh_config else None,
-                        chosen, clamp, out=lambda line: print(line, flush=True))
+                        chosen, clamp, out=lambda line: print(line, flush=True),
+                        recover_s=recover)
     print(outcome.message, file=sys.stderr if outcome.code else sys.stdout, flush=True)
     if outcome.code:
         raise typer.Exit(outcome.code)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import pytest
 
 from ens3.common.experiment import Experiment, parse_experiment
@@ -17,6 +18,7 @@ from ens3.coordinator.evolution import (
 )
 from ens3.coordinator.memory import MemoryStore
 from ens3.coordinator.records import EvaluationInfo, EvaluationResult, MemberInfo
+from ens3.coordinator.variation import parse_record
 
 WORLDS = [{"name": "a"}, {"name": "b"}]
 
@@ -75,12 +77,12 @@ def test_lineage_is_complete_and_consistent() -> None:
     assert store.run(run_id).status == "finished"
     prev: set[int] = set()
     for g, _, members in lineage(store, run_id):
-        for number, parent, role, fitness, mutations in members:
+        for number, parent, role, fitness, _ in members:
             assert fitness is not None
             if g == 0:
                 assert role == "initial" and parent is None
             elif role == "child":
-                assert parent in prev and mutations
+                assert parent in prev
             else:
                 assert number in prev
         prev = {m[0] for m in members}
@@ -108,12 +110,57 @@ def test_resume_after_crash_gives_the_uninterrupted_lineage() -> None:
     assert lineage(store, run_id) == whole
 
 
-def test_fitness_improves_under_selection() -> None:
-    """With a fitness that rewards excitatory weights, the best of the last generation beats the first."""
-    store, run_id = run_to_end(experiment(generations=15))
-    first = max(m.fitness for m in store.members(run_id, 0))
-    last = max(m.fitness for m in store.members(run_id, 14))
-    assert last > first
+def test_selection_follows_the_fitness_the_loop_scored() -> None:
+    """The wiring from E to S: in every generation the elite of the next one is the member the
+    loop scored best, and the parents of the children are fitter than the generation on
+    average (a selection that ranked a random permutation fails both)."""
+    store, run_id = run_to_end(experiment(generations=8))
+    advantage = []
+    for g in range(7):
+        members = store.members(run_id, g)
+        fitness = {m.number: m.fitness for m in members}
+        best = max(members, key=lambda m: (m.fitness, -m.number))  # ties: lower number
+        nxt = store.members(run_id, g + 1)
+        assert [m.number for m in nxt if m.role == "elite"] == [best.number]
+        parents = [fitness[m.parent_number] for m in nxt if m.role == "child"]
+        advantage.append(np.mean(parents) - np.mean(list(fitness.values())))
+    assert min(advantage) > 0, advantage
+
+
+def _changes(parent: dict, child: dict) -> dict[str, set]:
+    """The structural difference child − parent, computed from the two genomes alone."""
+    a, b = Genome.model_validate(parent), Genome.model_validate(child)
+    pa = {(s.source, s.target): s.weight for s in a.synapses}
+    pb = {(s.source, s.target): s.weight for s in b.synapses}
+    return {"+neuron": set(b.hidden_ids) - set(a.hidden_ids),
+            "-neuron": set(a.hidden_ids) - set(b.hidden_ids),
+            "+synapse": set(pb) - set(pa), "-synapse": set(pa) - set(pb),
+            "w": {k for k in pa.keys() & pb.keys() if pa[k] != pb[k]}}
+
+
+def test_mutation_records_are_the_difference_from_the_parent() -> None:
+    """The real rule (V may leave a child unchanged): a child's records name exactly the
+    neurons and synapses it gained or lost against its parent, and every weight that differs;
+    a child without records is an exact copy of its parent."""
+    store, run_id = run_to_end(experiment(generations=5))
+    seen_full = 0
+    for g in range(1, 5):
+        for m in store.members(run_id, g):
+            if m.role != "child" or m.birth_generation != g:
+                continue
+            parent = store.individual(run_id, m.parent_number)
+            assert parent is not None
+            diff = _changes(parent.genome, m.genome)
+            records = [parse_record(r) for r in m.mutations]
+            named = {k: {(r.source, r.target) if r.target is not None else r.source
+                         for r in records if r.kind == k} for k in diff}
+            assert {k: named[k] for k in diff if k != "w"} == {k: v for k, v in diff.items()
+                                                              if k != "w"}
+            assert diff["w"] <= named["w"]  # a record may name a change clipped to nothing
+            if not m.mutations:
+                assert m.genome == parent.genome
+            seen_full += bool(m.mutations)
+    assert seen_full > 0
 
 
 def test_stage_advances_at_its_generation() -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -16,26 +17,38 @@ FITNESS = st.lists(st.floats(-1e3, 1e3), min_size=1, max_size=40).map(np.array)
 FAST = settings(max_examples=80, deadline=None)
 
 
-def literal_o(p: list[float], gamma: float) -> list[float]:
-    """DESIGN §4 written out term by term, for comparison (uniform when all are equal)."""
-    if max(p) == min(p):
-        return [1 / len(p)] * len(p)
-    m = -min(0.0, min(p))
-    top = max(p) + m
-    q = [(x + m) / top for x in p]
-    mean = sum(q) / len(q)
-    var = sum((x - mean) ** 2 for x in q) / len(q)
-    e = [math.exp(-gamma * (1 - x) / var) for x in q]
-    return [x / sum(e) for x in e]
-
-
 @settings(max_examples=150, deadline=None)
 @given(FITNESS, st.floats(0.05, 5))
-def test_probabilities_match_the_literal_formula(p: np.ndarray, gamma: float) -> None:
-    """o_i = exp(−γ(1 − p'_i)/σ²) / Σ_j exp(−γ(1 − p'_j)/σ²), or uniform when all are equal."""
+def test_probabilities_rank_by_fitness(p: np.ndarray, gamma: float) -> None:
+    """o is a distribution that follows the ranking: fitter never gets less, equal gets equal,
+    and the best gets the most (properties, not the formula again)."""
     o = offspring_probabilities(p, gamma)
-    np.testing.assert_allclose(o, literal_o(p.tolist(), gamma), rtol=1e-9, atol=1e-12)
-    assert math.isclose(o.sum(), 1.0)
+    assert math.isclose(o.sum(), 1.0) and np.all(o >= 0)
+    order = np.argsort(p, kind="stable")
+    assert np.all(np.diff(o[order]) >= -1e-12)
+    for i, j in itertools.pairwise(order):
+        if p[i] == p[j]:
+            assert o[i] == pytest.approx(o[j], rel=1e-9, abs=1e-300)
+    assert o[np.argmax(p)] == pytest.approx(o.max())
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.integers(0, 1000), min_size=2, max_size=30).map(np.array),
+       st.sampled_from([2.0 ** k for k in range(-8, 9)]), st.floats(0.05, 5))
+def test_probabilities_ignore_the_scale_of_fitness(p: np.ndarray, c: float, gamma: float) -> None:
+    """p' = p / p_max for non-negative fitness: multiplying every fitness by c > 0 (a power of
+    two, exact in floating point) changes nothing."""
+    np.testing.assert_allclose(offspring_probabilities(c * p, gamma),
+                               offspring_probabilities(p, gamma), rtol=1e-6, atol=1e-12)
+
+
+def test_probabilities_worked_by_hand() -> None:
+    """p = [1, 2, 4], γ = 1: p' = [1/4, 1/2, 1], σ² = 7/72, o ∝ exp(−[54/7, 36/7, 0]);
+    p = [−1, 1], γ = 2: m = 1, p' = [0, 1], σ² = 1/4, o ∝ [e^−8, 1]."""
+    e = np.exp(-np.array([54 / 7, 36 / 7, 0.0]))
+    np.testing.assert_allclose(offspring_probabilities(np.array([1.0, 2, 4]), 1.0), e / e.sum())
+    np.testing.assert_allclose(offspring_probabilities(np.array([-1.0, 1]), 2.0),
+                               np.array([math.exp(-8), 1]) / (1 + math.exp(-8)))
 
 
 def test_probabilities_worked_example() -> None:

@@ -164,11 +164,12 @@ def test_sigkill_mid_episode_releases_the_lease_at_once(waiting: Live) -> None:
 
 def test_a_lost_link_fails_the_job_and_ends_the_worker(waiting: Live) -> None:
     """The robot's link dies mid-episode (its emulator killed): the job fails with an error
-    result naming the link (the coordinator retries or quarantines it) and the worker exits 1
-    with one line saying why."""
+    result naming the link (the coordinator retries or quarantines it); the robot does not
+    answer again within --recover, so the worker exits 1 with one line saying why."""
     with emulator(waiting.tmp, "--tcp", "0", speedup=1) as emu:
         proc = start("robot-worker", "--port", emu.where, "--connect", waiting.endpoint,
-                     "--between", "none", "--timeout", "0.2", log=waiting.tmp / "lost.log")
+                     "--between", "none", "--timeout", "0.2", "--recover", "1",
+                     log=waiting.tmp / "lost.log")
         live = Live(waiting.db, waiting.endpoint, emu, waiting.coordinator, waiting.tmp)
         _mid_episode(live, proc)
         emu.proc.kill()
@@ -179,4 +180,4 @@ def test_a_lost_link_fails_the_job_and_ends_the_worker(waiting: Live) -> None:
     wait_for(lambda: waiting.robot_jobs()[0][1] != "leased")
     _, state, _, error = waiting.robot_jobs()[0]
     assert state in ("pending", "quarantined")  # quarantined once out of attempts
-    assert error is not None and error.startswith("robot-worker stopped: ")
+    assert error is not None and error.startswith("robot link failed: ")

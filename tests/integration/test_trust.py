@@ -86,7 +86,7 @@ def test_hostile_peer_neither_poisons_nor_kills_a_run(tmp_path: Path) -> None:
             forge(s, run, other_run)
             crash(s, run)
             liar = lie_about_errors(s, run)
-            steer(endpoint)
+            steer(endpoint, run)
             token.undeclare()
             bystander.undeclare()
             assert coord.poll() is None, (tmp_path / "coord.log").read_text()
@@ -164,11 +164,12 @@ def lie_about_errors(s: zenoh.Session, run: str) -> list[LeasedJob]:
     return jobs
 
 
-def steer(endpoint: str) -> None:
-    """`ens3 set` refuses values that would ruin the run, with one line each."""
+def steer(endpoint: str, run: str) -> None:
+    """`ens3 set` refuses values that would ruin the run, with one line each (``--run``: two
+    coordinators answer on this network, each on its own key)."""
     for change in ("task.k1=NaN", "task.k1=1e308", "task.episodes=100000000",
                    "selection.max_size=100000000", "generations=1e999", "task.k2=Infinity"):
-        bad = ens3("set", "--connect", endpoint, change, check=False)
+        bad = ens3("set", "--connect", endpoint, "--run", run, change, check=False)
         assert bad.returncode == 2, (change, bad.stdout)
         assert bad.stderr.startswith("ens3: error: rejected") and bad.stderr.count("\n") == 1
 

@@ -6,14 +6,12 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
-from hypothesis import strategies as st
 
 from ens3.common.network import Genome, Network
 from ens3.common.robot import RobotConfig
 from ens3.common.task import TaskConfig
 from ens3.worker.episode import preprocess, run_episode
-from ens3.worker.fitness import cost, obstacle_term, phototaxis_term, total_fitness
+from ens3.worker.fitness import cost, phototaxis_term, total_fitness
 
 from .networks import constant_drive
 
@@ -65,23 +63,6 @@ def test_preprocess_proximity_and_light() -> None:
     both = preprocess(prox, light, ROBOT)
     assert both.shape == (16,)
     assert both[8:].tolist() == pytest.approx([0, -1, -0.5, 0, -1, 0, 0, 0])
-
-
-@given(st.floats(-1, 1), st.floats(-1, 1), st.floats(0, 3), st.floats(0, 3))
-def test_obstacle_term_is_eq2(left: float, right: float, k1: float, k2: float) -> None:
-    """Eq. (2): k1·(m1 + m2) − k2·|m1 − m2| with m_i = max(0, out_i)."""
-    task = TaskConfig(k1=k1, k2=k2)
-    m1, m2 = max(0.0, left), max(0.0, right)
-    assert obstacle_term(left, right, task) == pytest.approx(k1 * (m1 + m2) - k2 * abs(m1 - m2))
-
-
-@given(st.lists(st.floats(-1, 0), min_size=8, max_size=8))
-def test_phototaxis_term_is_eq3(light: list[float]) -> None:
-    """Eq. (3): k3·in_f + k4·|in_f − in_r|, in_f = l0+l2+l3+l5, in_r = l6+l7."""
-    task = TaskConfig(kind="phototaxis", k3=-1.0, k4=0.5)
-    in_f = light[0] + light[2] + light[3] + light[5]
-    in_r = light[6] + light[7]
-    assert phototaxis_term(light, task) == pytest.approx(-in_f + 0.5 * abs(in_f - in_r))
 
 
 def test_phototaxis_defaults_reward_facing_the_light() -> None:

@@ -12,8 +12,9 @@ by CR LF. An unrecognised or malformed command is answered by an error line star
 The codec (``encode_command``, ``parse_reply`` and the emulator's ``parse_command``,
 ``encode_reply``) is strict: a wrong letter, a wrong field count, a non-integer or an
 out-of-range value is a :class:`ProtocolError` that quotes the offending bytes. The link retries a
-garbled or mismatched reply (a noisy cable, a stale line from an interrupted exchange) and turns
-silence or a dead port into :class:`LinkError`.
+garbled, mismatched or missing reply (a noisy cable, a stale line from an interrupted exchange, a
+reply whose final line feed was lost) and turns a dead port, or a robot silent on every try, into
+:class:`LinkError`.
 """
 
 from __future__ import annotations
@@ -206,7 +207,7 @@ class SerialSettings(BaseModel):
     parity: Literal["N", "E", "O", "M", "S"] = "N"
     stopbits: float = Field(2, description="1, 1.5 or 2")
     timeout: float = Field(0.5, gt=0, le=60, description="seconds to wait for one reply")
-    retries: int = Field(3, ge=0, le=20, description="re-sends after a garbled reply")
+    retries: int = Field(3, ge=0, le=20, description="re-sends after a garbled or lost reply")
 
     @field_validator("baudrate")
     @classmethod
@@ -238,9 +239,9 @@ class SerialSettings(BaseModel):
 class KheperaLink:
     """Commands to one Khepera over a serial port. Not thread-safe: one owner at a time.
 
-    Each request is sent, its reply read and checked; a garbled, truncated, mismatched or error
-    reply is retried ``retries`` times (input flushed first, so a stale line cannot answer the
-    re-sent command). No reply at all within the timeout, or an I/O error, is a LinkError.
+    Each request is sent, its reply read and checked; a garbled, truncated, mismatched, error
+    or missing reply is retried ``retries`` times (input flushed first, so a stale line cannot
+    answer the re-sent command). Every try failing, or an I/O error, is a LinkError.
     """
 
     def __init__(self, port: SerialPort, retries: int = 3, name: str = "robot") -> None:
@@ -331,18 +332,28 @@ class KheperaLink:
     def request(
         self, letter: str, args: tuple[int, ...], parse: Callable[[str, bytes], _T]
     ) -> _T:
-        """Send a command and return its parsed reply, retrying garbled replies."""
+        """Send a command and return its parsed reply. A garbled reply and no reply at all are
+        treated alike: flush the input, send again, up to ``retries`` more times; only when
+        every try fails is it a LinkError (so a dead link fails within about
+        ``timeout × (retries + 1)``). Re-sending is safe for every command (docs/robot.md)."""
         command = encode_command(letter, *args)
-        error: ProtocolError | None = None
+        failures: list[str] = []
         for attempt in range(self.retries + 1):
             if attempt:
                 self._flush()
             self._send(command)
+            raw = self._receive(command)
+            if not raw:
+                failures.append("no reply")
+                continue
             try:
-                return parse(letter, self._receive(command))
+                return parse(letter, raw)
             except ProtocolError as exc:
-                error = exc
-        raise LinkError(f"{self.name}: {self.retries + 1} tries of {command!r} failed: {error}")
+                failures.append(str(exc))
+        tries = len(failures)
+        if all(f == "no reply" for f in failures):
+            raise LinkError(f"{self.name}: no reply to {command!r} in {tries} tries (timeout)")
+        raise LinkError(f"{self.name}: {tries} tries of {command!r} failed: {failures[-1]}")
 
     def _send(self, command: bytes) -> None:
         try:
@@ -351,13 +362,11 @@ class KheperaLink:
             raise LinkError(f"{self.name}: writing {command!r} failed: {exc}") from None
 
     def _receive(self, command: bytes) -> bytes:
+        """One reply line, or b"" if none came within the timeout."""
         try:
-            raw = self.port.read_until(b"\n", MAX_LINE)
+            return self.port.read_until(b"\n", MAX_LINE)
         except (serial.SerialException, OSError) as exc:
             raise LinkError(f"{self.name}: reading the reply to {command!r}: {exc}") from None
-        if not raw:
-            raise LinkError(f"{self.name}: no reply to {command!r} (timeout)")
-        return raw
 
     def _flush(self) -> None:
         try:

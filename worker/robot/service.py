@@ -14,8 +14,10 @@ The motors stop on every way out. Inside an episode (and a reposition) ``motors_
 SIGINT/SIGTERM into exceptions that unwind through ``D,0,0``; the worker then closes its zenoh
 session and its leased job goes back to the queue. Outside, the signals set ``stop`` and the loop
 ends after the job at hand. A lost link fails the job at hand with an error result (so the
-coordinator retries it elsewhere or quarantines it) and ends the worker: a robot that does not
-answer cannot run the next job either.
+coordinator retries it elsewhere or quarantines it); the worker then probes the robot for up to
+``recover_s``: if it answers again (a glitch on the cable, the robot switched back on) the
+motors are stopped and the worker goes on serving; if not, the worker ends with exit code 1 —
+a robot that does not answer cannot run the next job either.
 """
 
 from __future__ import annotations
@@ -92,11 +94,12 @@ class RobotEvaluator:
     def __init__(self, link: KheperaLink, stop: Event, between: Between = "prompt",
                  clamp: int = 10, prompt: Callable[[str], None] | None = None,
                  out: Callable[[str], None] = print,
-                 moves: RepositionSettings | None = None) -> None:
+                 moves: RepositionSettings | None = None, recover_s: float = 10.0) -> None:
         if between not in BETWEEN:
             raise Ens3Error(f"--between {between!r}: must be one of {', '.join(BETWEEN)}")
         self.link, self.stop, self.between, self.clamp, self.out = link, stop, between, clamp, out
         self.moves = moves or RepositionSettings()
+        self.recover_s = recover_s
         self.prompt = prompt or (lambda message: wait_for_enter(message, stop, out=out))
         self.episodes = 0  # episodes started: the robot has moved since it was placed
         self.current: int | None = None  # the job being run, for the interrupt message
@@ -116,12 +119,36 @@ class RobotEvaluator:
         try:
             self._prepare(job, spec.robot)
             return self._episode(job, spec)
-        except (Fatal, LinkError) as exc:  # the link is gone for every later job as well
+        except LinkError as exc:
+            result = self._error(job, f"robot link failed: {exc}")
+            if not self._recovered():  # the link is gone for every later job as well
+                self.fatal = f"{exc} (job {job.job_id} reported as failed)"
+                self.stop.set()
+            return result
+        except Fatal as exc:
             self.fatal = f"{exc} (job {job.job_id} reported as failed)"
             self.stop.set()
             return self._error(job, f"robot-worker stopped: {exc}")
         except Ens3Error as exc:  # the network does not fit the task
             return self._error(job, f"cannot evaluate: {exc}")
+
+    def _recovered(self) -> bool:
+        """Probe the robot (version, then motors off) until it answers or ``recover_s`` is
+        over (always at least once); True if it answered."""
+        deadline = time.monotonic() + self.recover_s
+        while True:
+            try:
+                self.link.version()
+                self.link.set_speed(0, 0)
+            except LinkError as exc:
+                if time.monotonic() >= deadline or self.stop.is_set():
+                    return False
+                self.out(f"robot link: no answer yet ({exc}); trying again")
+                self.stop.wait(min(1.0, max(0.0, deadline - time.monotonic())))
+            else:
+                self.out(f"robot link: {self.link.name} answers again; motors stopped, "
+                         f"serving on")
+                return True
 
     def _prepare(self, job: LeasedJob, robot: RobotConfig) -> None:
         """Get the robot ready for the episode (between-episodes policy); then check ``stop``."""
@@ -174,13 +201,13 @@ class Outcome:
 
 def serve(link: KheperaLink, endpoints: list[str], zenoh_config: str | None,
           between: Between = "prompt", clamp: int = 10,
-          out: Callable[[str], None] = print) -> Outcome:
+          out: Callable[[str], None] = print, recover_s: float = 10.0) -> Outcome:
     """Serve robot jobs until a signal or a lost link; the zenoh session opens and closes here."""
     from ens3.common.zenoh_config import make_config, open_session
 
     stop = Event()
     install_stop_handlers(stop)
-    evaluator = RobotEvaluator(link, stop, between, clamp, out=out)
+    evaluator = RobotEvaluator(link, stop, between, clamp, out=out, recover_s=recover_s)
     settings = SETTINGS.named()
     interrupted: int | None = None
     session = open_session(make_config(connect=endpoints, config_file=zenoh_config))

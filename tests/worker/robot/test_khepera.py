@@ -102,10 +102,10 @@ def test_stop_tolerates_a_dead_link() -> None:
 
 def test_lost_link_attempts_a_stop_then_raises() -> None:
     """A LinkError during a reading makes the body send D,0,0 before it propagates."""
-    body, port = _body([b"", OK_D])  # the N gets no reply; the stop is answered
+    body, port = _body([b""] * 4 + [OK_D])  # the N gets no reply to any try; the stop does
     with pytest.raises(LinkError):
         body.read_proximity()
-    assert port.written == [b"N\n", b"D,0,0\n"]
+    assert port.written == [b"N\n"] * 4 + [b"D,0,0\n"]
     assert body.last_speed == (0, 0)
 
 

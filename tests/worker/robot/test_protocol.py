@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import select
+import threading
 
 import pytest
 import serial
@@ -10,6 +12,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from ens3.common.errors import Ens3Error
+from ens3.worker.robot.emulator import EmulatedKhepera
 from ens3.worker.robot.protocol import (
     COMMANDS,
     KheperaLink,
@@ -24,6 +27,7 @@ from ens3.worker.robot.protocol import (
     parse_text_reply,
 )
 from tests.worker.robot.fakes import ScriptedPort
+from tests.worker.robot.test_emulator import FakeBody
 
 # --- codec ----------------------------------------------------------------------------------
 
@@ -193,12 +197,27 @@ def test_too_many_failures_is_a_link_error() -> None:
     assert len(port.written) == 3
 
 
-def test_silence_is_a_link_error_at_once() -> None:
-    """No reply at all within the timeout is a LinkError, without re-sending."""
-    port = ScriptedPort([b""])
-    with pytest.raises(LinkError, match="timeout"):
-        KheperaLink(port).set_speed(0, 0)
-    assert port.written == [b"D,0,0\n"]
+def test_one_lost_reply_is_re_sent() -> None:
+    """No reply within the timeout is treated like a garbled one: flush, send again, succeed."""
+    port = ScriptedPort([b"", b"e,1,1\r\n"])
+    assert KheperaLink(port).read_speed() == (1, 1)
+    assert port.written == [b"E\n", b"E\n"] and port.flushes == 1
+
+
+def test_a_reply_that_lost_its_line_feed_is_re_sent() -> None:
+    """A corrupted final LF leaves the reply unterminated when the timeout ends the read: it is
+    dropped, the command sent again."""
+    port = ScriptedPort([b"n,1,2,3,4,5,6,7,8\r", b"n,8,7,6,5,4,3,2,1\r\n"])
+    assert KheperaLink(port).read_proximity() == (8, 7, 6, 5, 4, 3, 2, 1)
+    assert len(port.written) == 2
+
+
+def test_silence_on_every_try_is_a_link_error() -> None:
+    """A robot silent on all retries + 1 tries is a LinkError saying so; nothing more is sent."""
+    port = ScriptedPort([b""] * 10)
+    with pytest.raises(LinkError, match=r"no reply to b'D,0,0\\n' in 4 tries \(timeout\)"):
+        KheperaLink(port, retries=3).set_speed(0, 0)
+    assert port.written == [b"D,0,0\n"] * 4
 
 
 def test_io_errors_are_link_errors() -> None:
@@ -217,19 +236,69 @@ def test_loop_url_echo_is_garbled() -> None:
         link.read_proximity()
 
 
-def test_pty_with_nothing_answering_times_out() -> None:
-    """A real pty that nobody answers: the read times out and raises LinkError."""
-    master, slave = os.openpty()
+class PtyKhepera:
+    """An emulated Khepera answering on the master side of a real pty, in a thread; the replies
+    to the commands numbered in ``drop`` (0-based; ``None``: all) are never sent."""
+
+    def __init__(self, drop: set[int] | None) -> None:
+        self.master, self.slave = os.openpty()
+        self.drop = drop
+        self.seen: list[bytes] = []
+        self.emu = EmulatedKhepera(FakeBody())
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._serve, daemon=True)
+        self._thread.start()
+
+    @property
+    def device(self) -> str:
+        return os.ttyname(self.slave)
+
+    def _serve(self) -> None:
+        pending = b""
+        while not self._stop.is_set():
+            if not select.select([self.master], [], [], 0.02)[0]:
+                continue
+            pending += os.read(self.master, 256)
+            while b"\n" in pending:
+                line, pending = pending.split(b"\n", 1)
+                number = len(self.seen)
+                self.seen.append(line + b"\n")
+                if self.drop is not None and number not in self.drop:
+                    os.write(self.master, self.emu.handle(line + b"\n"))
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join()
+        os.close(self.master)
+        os.close(self.slave)
+
+
+def test_a_lost_reply_on_a_real_pty_is_re_sent() -> None:
+    """Through a real pty to an emulated Khepera that drops its reply to the second command:
+    that command is sent twice and every call returns what the robot says."""
+    robot = PtyKhepera(drop={1})
+    try:
+        with KheperaLink.open(robot.device, timeout=0.1, retries=2) as link:
+            link.set_speed(3, -3)
+            assert link.read_speed() == (3, -3)
+            link.set_speed(0, 0)
+        assert robot.seen == [b"D,3,-3\n", b"E\n", b"E\n", b"D,0,0\n"]
+    finally:
+        robot.close()
+
+
+def test_a_dead_link_on_a_real_pty_fails_after_every_try() -> None:
+    """A real pty whose robot never answers: retries + 1 sends, then LinkError."""
+    robot = PtyKhepera(drop=None)
     try:
         with (
-            KheperaLink.open(os.ttyname(slave), timeout=0.05) as link,
-            pytest.raises(LinkError, match="no reply"),
+            KheperaLink.open(robot.device, timeout=0.05, retries=2) as link,
+            pytest.raises(LinkError, match=r"no reply .* in 3 tries"),
         ):
             link.read_light()
-        assert os.read(master, 100) == b"O\n"
+        assert robot.seen == [b"O\n"] * 3
     finally:
-        os.close(master)
-        os.close(slave)
+        robot.close()
 
 
 def test_opening_a_missing_device_is_a_link_error() -> None:

@@ -102,15 +102,47 @@ def test_a_bad_job_fails_alone() -> None:
 
 
 def test_a_lost_link_fails_the_job_and_stops_the_worker() -> None:
-    """The cable pulled mid-episode: the job gets an error result (the coordinator retries it),
-    ``fatal`` says why and the worker's stop is set."""
+    """The cable pulled mid-episode for good: the job gets an error result (the coordinator
+    retries it), the robot does not answer the probe, ``fatal`` says why and the worker's stop
+    is set."""
     emu = EmulatedKhepera(FakeBody())
-    evaluate, _, lines = _evaluator(DyingPort(emu, writes=12))
+    evaluate, _, lines = _evaluator(DyingPort(emu, writes=12), recover_s=0.0)
     result = evaluate(_job())
     assert result.error is not None and "device disconnected" in result.error
     assert evaluate.fatal is not None and "device disconnected" in evaluate.fatal
     assert evaluate.stop.is_set()
-    assert lines[-1].startswith("job 7: failed: robot-worker stopped")
+    assert lines[-1].startswith("job 7: failed: robot link failed")
+
+
+class GlitchPort(EmulatorPort):
+    """The emulator's far end with the cable out for writes ``start`` .. ``start + length - 1``:
+    those commands never arrive and nothing answers them (the read times out)."""
+
+    def __init__(self, emulator: EmulatedKhepera, start: int, length: int) -> None:
+        super().__init__(emulator)
+        self.writes, self.start, self.length = 0, start, length
+
+    def write(self, data: bytes, /) -> int:
+        self.writes += 1
+        if self.start <= self.writes < self.start + self.length:
+            return len(data)
+        return super().write(data)
+
+
+def test_the_worker_serves_on_when_the_link_comes_back() -> None:
+    """A glitch longer than one exchange's tries fails the episode at hand; the robot answers
+    the probe that follows, so the motors are stopped, the worker is not stopped, and the next
+    job runs to its end."""
+    emu = EmulatedKhepera(FakeBody())
+    port = GlitchPort(emu, start=10, length=8)  # 4 tries of one command, 4 of the stop
+    evaluate, _, lines = _evaluator(port)
+    failed = evaluate(_job(7))
+    assert failed.error is not None and "no reply" in failed.error
+    assert evaluate.fatal is None and not evaluate.stop.is_set()
+    assert any("answers again" in line for line in lines)
+    assert _speeds(emu)[-1] == (0, 0)  # the probe stopped the motors
+    ok = evaluate(_job(8))
+    assert ok.error is None and ok.steps == 30
 
 
 def test_prompt_comes_before_every_episode() -> None:

@@ -1,0 +1,66 @@
+"""Eqs. (2) and (3) of the paper (worker/fitness.py) against hand-worked values and identities
+that do not restate the implementation's formula."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from ens3.common.task import TaskConfig
+from ens3.worker.fitness import obstacle_term, phototaxis_term
+
+OUT = st.floats(-1, 1)
+K = st.floats(0, 3)
+
+
+@pytest.mark.parametrize(("left", "right", "k1", "k2", "term"), [
+    (1.0, 1.0, 1.0, 1.0, 2.0),  # full speed straight ahead: the most there is
+    (1.0, -1.0, 1.0, 1.0, 0.0),  # spinning on the spot: one wheel counts, and is all turn
+    (-1.0, -1.0, 1.0, 1.0, 0.0),  # reversing scores nothing
+    (0.5, 0.25, 1.0, 1.0, 0.5),  # 0.75 forward, 0.25 of it turning
+    (0.8, 0.2, 2.0, 0.5, 1.7),  # 2·1.0 − 0.5·0.6
+])
+def test_obstacle_term_worked_by_hand(left: float, right: float, k1: float, k2: float,
+                                      term: float) -> None:
+    """Eq. (2) on wheel outputs whose score is obvious from the paper's words."""
+    assert obstacle_term(left, right, TaskConfig(k1=k1, k2=k2)) == pytest.approx(term)
+
+
+@given(OUT, OUT, K, K)
+def test_obstacle_term_identities(left: float, right: float, k1: float, k2: float) -> None:
+    """Symmetric in the wheels; blind to backward motion; with k2 = 0 it is forward speed
+    k1·(m1 + m2); with k2 = k1 it is 2·k1·min(m1, m2) — only the straight part counts."""
+    task = TaskConfig(k1=k1, k2=k2)
+    m1, m2 = max(0.0, left), max(0.0, right)
+    assert obstacle_term(left, right, task) == pytest.approx(obstacle_term(right, left, task))
+    assert obstacle_term(left, right, task) == pytest.approx(
+        obstacle_term(m1, m2, task), abs=1e-12)
+    assert obstacle_term(left, right, TaskConfig(k1=k1, k2=0.0)) == pytest.approx(
+        k1 * m1 + k1 * m2)
+    assert obstacle_term(left, right, TaskConfig(k1=k1, k2=k1)) == pytest.approx(
+        2 * k1 * min(m1, m2), abs=1e-12)
+
+
+@pytest.mark.parametrize(("light", "term"), [
+    ([-1, 0, 0, 0, 0, 0, 0, 0], 1.5),  # one front sensor lit: in_f = −1, in_r = 0
+    ([0, 0, 0, 0, 0, 0, -1, 0], 0.5),  # one rear sensor lit: contrast only
+    ([-0.5] * 8, 2.5),  # even light: in_f = −2, in_r = −1
+    ([0, -1, 0, 0, -1, 0, 0, 0], 0.0),  # l1 and l4 are not part of in_f
+])
+def test_phototaxis_term_worked_by_hand(light: list[float], term: float) -> None:
+    """Eq. (3) with the default k3 = −1, k4 = 0.5 on light patterns worked out by hand."""
+    assert phototaxis_term(light, TaskConfig(kind="phototaxis")) == pytest.approx(term)
+
+
+@given(st.lists(st.floats(-1, 0), min_size=8, max_size=8), st.floats(-1, 0), st.floats(-1, 0))
+def test_phototaxis_term_identities(light: list[float], a: float, b: float) -> None:
+    """Only the sums in_f (l0, l2, l3, l5) and in_r (l6, l7) matter: swapping within a group,
+    or changing l1 and l4, leaves the term as it was."""
+    task = TaskConfig(kind="phototaxis")
+    base = phototaxis_term(light, task)
+    swapped = [light[5], light[1], light[3], light[2], light[4], light[0], light[7], light[6]]
+    assert phototaxis_term(swapped, task) == pytest.approx(base, abs=1e-12)
+    other = list(light)
+    other[1], other[4] = a, b
+    assert phototaxis_term(other, task) == pytest.approx(base, abs=1e-12)
