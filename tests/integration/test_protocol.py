@@ -116,6 +116,20 @@ def abuse(session: zenoh.Session, db: Path, endpoint: str) -> None:
     assert (counters["duplicate"], counters["late"], counters["rejected_token"]) == (1, 1, 1)
     assert counters["control_rejected"] == 2 and counters["control_ok"] == 1
     assert status["params"]["selection"]["gamma"] == 2
+    status_names_the_run(endpoint, run)
+
+
+def status_names_the_run(endpoint: str, run: str) -> None:
+    """A plain zenoh client (no ens3 code) asking ``ens3/*/status`` gets the reply on the
+    concrete key ``ens3/<run>/status``, so it learns the run key from the reply."""
+    config = zenoh.Config()
+    config.insert_json5("mode", '"client"')
+    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    config.insert_json5("scouting/multicast/enabled", "false")
+    with zenoh.open(config) as plain:
+        replies = [r.ok for r in plain.get("ens3/*/status", timeout=5.0) if r.ok is not None]
+    assert [str(r.key_expr) for r in replies] == [f"ens3/{run}/status"]
+    assert json.loads(replies[0].payload.to_bytes())["run"] == run
 
 
 def ask_ok(session: zenoh.Session, run: str) -> bool:

@@ -324,7 +324,10 @@ class KheperaLink:
         return self.request("B", (), parse_text_reply)
 
     def led(self, number: int, state: int) -> None:
-        """``L,n,s``: LED ``n`` off (0), on (1) or toggled (2)."""
+        """``L,n,s``: LED ``n`` off (0) or on (1). The firmware's toggle (2) is never sent: a
+        re-sent toggle whose first copy did arrive would undo itself (docs/robot.md)."""
+        if state not in (0, 1):
+            raise ProtocolError(f"LED state {state}: the link sends 0 (off) or 1 (on) only")
         self.request("L", (number, state), parse_reply)
 
     # --- the exchange ---

@@ -197,6 +197,14 @@ def test_too_many_failures_is_a_link_error() -> None:
     assert len(port.written) == 3
 
 
+def test_the_link_never_sends_a_toggle() -> None:
+    """L,n,2 would undo itself if a lost reply made the link send it twice: refused, unsent."""
+    port = ScriptedPort([b"l\r\n"])
+    with pytest.raises(ProtocolError, match="0 \\(off\\) or 1 \\(on\\)"):
+        KheperaLink(port).led(0, 2)
+    assert port.written == []
+
+
 def test_one_lost_reply_is_re_sent() -> None:
     """No reply within the timeout is treated like a garbled one: flush, send again, succeed."""
     port = ScriptedPort([b"", b"e,1,1\r\n"])
