@@ -9,6 +9,7 @@ the seed module resolved), so ``--resume DB`` needs no file but the DB.
 
 from __future__ import annotations
 
+import contextlib
 import re
 import time
 import uuid
@@ -263,7 +264,8 @@ def coordinate(store: RunStore, run_id: int, transport: Transport, linger_s: flo
         with ExitStack() as stack:
             stack.callback(progress.close)
             session = _transport(stack, transport)
-            coord = Coordinator(store, run_id, session, on_generation=_reporter(progress, store, run_id),
+            coord = Coordinator(store, run_id, session,
+                                on_generation=_reporter(progress, store, run_id),
                                 on_tick=_ticker(progress))
             if session is not None:
                 where = ", ".join(transport.listen) or "zenoh config"
@@ -271,8 +273,10 @@ def coordinate(store: RunStore, run_id: int, transport: Transport, linger_s: flo
                          f"listening on {where}")
             coord.run(linger_s)
     except BaseException:
-        if store.run(run_id).status != "finished":
-            store.set_run_status(run_id, "interrupted")
+        # the failure that stopped the run is what the user must see, not a second one here
+        with contextlib.suppress(Exception):
+            if store.run(run_id).status != "finished":
+                store.set_run_status(run_id, "interrupted")
         raise
 
 
