@@ -21,7 +21,7 @@ import typer
 from ens3.cli.main import raise_interrupt, signals_handled
 from ens3.common import keys
 from ens3.common.errors import Ens3Error
-from ens3.common.messages import ControlReply, ControlRequest, decode, encode
+from ens3.common.messages import DEFAULT_BATCH, ControlReply, ControlRequest, decode, encode
 
 if TYPE_CHECKING:
     from ens3.coordinator.service import Transport
@@ -40,6 +40,7 @@ def run(
     inline: Annotated[bool, typer.Option(help="evaluate in this process: no zenoh, no workers")] = False,
     port: Annotated[int, typer.Option(min=0, max=65535, help="loopback port (0: any free)")] = 0,
     resume: Annotated[Path | None, typer.Option(help="go on with the unfinished run in this DB")] = None,
+    batch: Annotated[int, typer.Option(min=1, max=1024, help="jobs per lease: episodes a worker steps in lockstep")] = DEFAULT_BATCH,
 ) -> None:
     """Run an experiment: the coordinator on loopback plus local workers, the DB under runs/."""
     from ens3.coordinator.service import Transport, create_run, prepare, resumable_run
@@ -56,7 +57,8 @@ def run(
     with store:
         run_id = resumable_run(store) if resume else create_run(store, prepared, generations)
         transport = (Transport(inline=True) if inline else
-                     Transport(listen=(loopback_endpoint(port),), local_workers=workers))
+                     Transport(listen=(loopback_endpoint(port),), local_workers=workers,
+                               worker_batch=batch))
         _coordinate(store, run_id, transport)
 
 
@@ -146,7 +148,7 @@ def worker(
     connect: Connect,
     n: Annotated[int, typer.Option("-n", min=1, help="worker processes")] = 1,
     zenoh_config: ZenohConfig = None,
-    batch: Annotated[int, typer.Option(min=1, max=1024, help="jobs per lease")] = 8,
+    batch: Annotated[int, typer.Option(min=1, max=1024, help="jobs per lease: episodes a worker steps in lockstep")] = DEFAULT_BATCH,
 ) -> None:
     """Start N stateless sim workers serving whichever runs announce work."""
     from ens3.common.zenoh_config import make_config

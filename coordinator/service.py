@@ -24,7 +24,7 @@ import zenoh
 
 from ens3.common.errors import Ens3Error
 from ens3.common.experiment import Experiment, load_experiment, parse_experiment
-from ens3.common.messages import ControlReply, ControlRequest
+from ens3.common.messages import DEFAULT_BATCH, ControlReply, ControlRequest
 from ens3.common.network import Genome, load_genome
 from ens3.common.world import load_world
 from ens3.coordinator.dispatcher import DispatchSettings, ZenohDispatcher
@@ -242,13 +242,15 @@ class Coordinator:
 class Transport:
     """How a run's jobs reach workers: ``inline`` (evaluated in this process, no zenoh), or a
     zenoh session listening on ``listen`` / connecting to ``connect`` (or set up by
-    ``config_file``), with ``local_workers`` sim worker processes spawned here on ``listen``."""
+    ``config_file``), with ``local_workers`` sim worker processes spawned here on ``listen``,
+    each leasing ``worker_batch`` jobs at a time."""
 
     inline: bool = False
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
     config_file: Path | None = None
     local_workers: int = 0
+    worker_batch: int = DEFAULT_BATCH
 
 
 def coordinate(store: RunStore, run_id: int, transport: Transport, linger_s: float = 0.0,
@@ -289,7 +291,8 @@ def _transport(stack: ExitStack, t: Transport) -> zenoh.Session | None:
     from ens3.worker.pool import spawn_workers, stop_workers
 
     if t.local_workers:
-        stack.callback(stop_workers, spawn_workers(list(t.listen), None, t.local_workers))
+        stack.callback(stop_workers, spawn_workers(list(t.listen), None, t.local_workers,
+                                                   t.worker_batch))
     session = open_session(make_config(listen=list(t.listen), connect=list(t.connect),
                                        config_file=t.config_file))
     stack.callback(session.close)

@@ -31,9 +31,17 @@ def job_problem(spec: JobSpec) -> str | None:
     return None
 
 
-def checked_evaluate(evaluate: Callable[[LeasedJob], Result], job: LeasedJob) -> Result:
-    """``evaluate(job)`` if the job is within bounds, else an error result; either way the
-    result carries the lease's token, so the coordinator can tell it from a forgery."""
-    problem = job_problem(job.spec)
-    result = Result(job_id=job.job_id, error=problem) if problem else evaluate(job)
-    return result.model_copy(update={"token": job.token})
+def checked_evaluate(evaluate: Callable[[list[LeasedJob]], list[Result]],
+                     jobs: list[LeasedJob]) -> list[Result]:
+    """``evaluate`` on the jobs within bounds (one batch), an error result for each of the
+    others; every result carries its lease's token, so the coordinator can tell it from a
+    forgery. ``evaluate`` may return fewer results than jobs (it stopped early)."""
+    problems = {job.job_id: job_problem(job.spec) for job in jobs}
+    results = {r.job_id: r for r in evaluate([j for j in jobs if problems[j.job_id] is None])}
+    out = []
+    for job in jobs:
+        problem = problems[job.job_id]
+        result = Result(job_id=job.job_id, error=problem) if problem else results.get(job.job_id)
+        if result is not None:
+            out.append(result.model_copy(update={"token": job.token}))
+    return out

@@ -8,6 +8,7 @@ import socket
 import time
 from pathlib import Path
 
+from ens3.common.messages import DEFAULT_BATCH
 from ens3.worker.service import WorkerSettings, worker_main
 
 Process = multiprocessing.process.BaseProcess
@@ -23,7 +24,7 @@ def loopback_endpoint(port: int = 0) -> str:
 
 
 def spawn_workers(endpoints: list[str], zenoh_config: Path | None, n: int,
-                  batch: int = 8) -> list[Process]:
+                  batch: int = DEFAULT_BATCH) -> list[Process]:
     """N worker processes; spawned, not forked: each opens its own zenoh session."""
     ctx = multiprocessing.get_context("spawn")
     procs: list[Process] = []
