@@ -7,13 +7,7 @@ from typing import Annotated
 
 import typer
 
-from ens3.cli.main import app
 from ens3.common.errors import Ens3Error
-
-deploy_app = typer.Typer(help="Credentials and zenoh configs for a coordinator, workers and "
-                              "operators on several hosts (docs/deploy.md).",
-                         no_args_is_help=True)
-app.add_typer(deploy_app, name="deploy")
 
 Dir = Annotated[Path, typer.Argument(help="deployment directory")]
 
@@ -22,7 +16,6 @@ def _names(value: str) -> list[str]:
     return [n.strip() for n in value.split(",") if n.strip()]
 
 
-@deploy_app.command("init")
 def init(
     root: Dir,
     coordinator: Annotated[str, typer.Option(help="HOST[,HOST…]: names or addresses workers "
@@ -42,7 +35,6 @@ def init(
     print(f"{root}/ca/ca.key is the CA's key: keep it here, copy only the role directories")
 
 
-@deploy_app.command("add-worker")
 def add_worker(
     root: Dir, name: Annotated[str, typer.Argument(help="the new worker's name")],
     robot: Annotated[bool, typer.Option(help="a robot-worker")] = False,
@@ -51,7 +43,6 @@ def add_worker(
     _add(root, name, "robot-worker" if robot else "worker")
 
 
-@deploy_app.command("add-operator")
 def add_operator(root: Dir, name: Annotated[str, typer.Argument()]) -> None:
     """A new operator identity (may `ens3 set` and `ens3 transfer`)."""
     _add(root, name, "operator")
@@ -65,7 +56,6 @@ def _add(root: Path, name: str, role: str) -> None:
     print(f"{root}/coordinator/zenoh.json5 rewritten: copy it to the coordinator and restart it")
 
 
-@deploy_app.command("revoke")
 def revoke(root: Dir, name: Annotated[str, typer.Argument()]) -> None:
     """Remove an identity: the coordinator's access control denies it from its next start."""
     from ens3.common import deployment
@@ -75,3 +65,15 @@ def revoke(root: Dir, name: Annotated[str, typer.Argument()]) -> None:
     cn = deployment.revoke(root, name)
     print(f"revoked {cn}; {root}/coordinator/zenoh.json5 rewritten: copy it to the "
           "coordinator and restart it")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``deploy`` group to ``app``."""
+    deploy_app = typer.Typer(help="Credentials and zenoh configs for a coordinator, workers "
+                                  "and operators on several hosts (docs/deploy.md).",
+                             no_args_is_help=True)
+    deploy_app.command("init")(init)
+    deploy_app.command("add-worker")(add_worker)
+    deploy_app.command("add-operator")(add_operator)
+    deploy_app.command("revoke")(revoke)
+    app.add_typer(deploy_app, name="deploy")

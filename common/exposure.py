@@ -39,10 +39,13 @@ def is_loopback(endpoint: str) -> bool:
 def check_exposure(listen: list[str], config_file: str | Path | None, insecure: bool) -> None:
     """Refuse (one line) to listen off loopback without TLS and mutual authentication."""
     config = make_config(config_file=config_file)
-    from_file = json.loads(config.get_json("listen/endpoints"))
-    if isinstance(from_file, dict):  # per-mode lists
-        from_file = from_file.get(json.loads(config.get_json("mode")), [])
-    exposed = [e for e in [*listen, *(from_file or [])] if not is_loopback(e)]
+    endpoints = listen  # given endpoints replace the config's
+    if not endpoints:
+        from_file = json.loads(config.get_json("listen/endpoints"))
+        if isinstance(from_file, dict):  # per-mode lists
+            from_file = from_file.get(json.loads(config.get_json("mode")), [])
+        endpoints = list(from_file or [])
+    exposed = [e for e in endpoints if not is_loopback(e)]
     if not exposed:
         return
     plain = [e for e in exposed if not e.startswith(ENCRYPTED)]

@@ -35,6 +35,9 @@ def make_config(
         config = zenoh.Config()
         config.insert_json5("mode", '"peer"')
         config.insert_json5("scouting/multicast/enabled", "false")
+        # zenoh's peers listen on tcp/[::]:0 by default: any host could then connect to a
+        # worker and serve it jobs. Listen only where asked to.
+        config.insert_json5("listen/endpoints", "[]")
     try:
         if listen:
             config.insert_json5("listen/endpoints", json.dumps(listen))

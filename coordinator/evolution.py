@@ -1,7 +1,7 @@
 """The ENS³ loop, p(t+1) = S·E·V p(t) (Pasemann et al., section 2), over two seams.
 
-* a population store (``PopulationStore``: the SQLite store, or the in-memory fake), which holds
-  generations, individuals, jobs and evaluations;
+* a store (``coordinator.records.RunStore``: the SQLite store, or the in-memory fake), which
+  holds generations, individuals, jobs and evaluations;
 * a job dispatcher (``Dispatcher``: zenoh workers, or inline evaluation), which gets a
   generation's jobs evaluated and returns when the last one is in.
 
@@ -27,43 +27,16 @@ from ens3.common.params import SelectionParams, VariationParams
 from ens3.common.seeding import breeding_rng, episode_seed
 from ens3.common.task import TaskConfig
 from ens3.coordinator.records import (
-    EvaluationRow,
+    EvaluationInfo,
     FinishedGeneration,
-    GenerationInfo,
-    Member,
+    MemberInfo,
     NewIndividual,
     NewJob,
-    NewMember,
+    RunStore,
 )
 from ens3.coordinator.strategy import Batch, Strategy, make_strategy
 
 TRANSFER_EPISODE = 10_000  # robot episodes are numbered apart from the sim ones
-
-
-class PopulationStore(Protocol):
-    def start_generation(
-        self,
-        run_id: int,
-        index: int,
-        stage: int,
-        world: str,
-        new_individuals: list[NewIndividual],
-        members: list[NewMember],
-        jobs: list[NewJob],
-        finish: FinishedGeneration | None = None,
-    ) -> bool: ...
-    def finish_generation(
-        self, run_id: int, index: int, stats: dict[str, Any], fitness: dict[int, float],
-        timings: dict[str, Any],
-    ) -> None: ...
-    def last_generation(self, run_id: int) -> GenerationInfo | None: ...
-    def members(self, run_id: int, generation: int) -> list[Member]: ...
-    def evaluations(
-        self, run_id: int, generation: int, purpose: str = "selection"
-    ) -> list[EvaluationRow]: ...
-    def next_number(self, run_id: int) -> int: ...
-    def set_run_status(self, run_id: int, status: str) -> None: ...
-    def create_jobs(self, jobs: list[NewJob]) -> list[int]: ...
 
 
 class Dispatcher(Protocol):
@@ -120,7 +93,7 @@ class GenerationReport:
 
 
 def score(
-    members: Sequence[Member], evaluations: Sequence[EvaluationRow], task: TaskConfig
+    members: Sequence[MemberInfo], evaluations: Sequence[EvaluationInfo], task: TaskConfig
 ) -> dict[int, float]:
     """Total fitness per individual: mean over its episodes − cost terms (DESIGN §3).
 
@@ -133,13 +106,12 @@ def score(
     for m in members:
         eps = sorted(by_number.get(m.number, []))  # episode order: sums are reproducible
         if eps:
-            raw = float(np.mean([f for _, f in eps]))
-            fitness[m.number] = raw - task.cost_neuron * m.hidden - task.cost_synapse * m.synapses
+            fitness[m.number] = task.total_fitness([f for _, f in eps], m.hidden, m.synapses)
     worst = min(fitness.values(), default=0.0)
     return {m.number: fitness.get(m.number, worst) for m in members}
 
 
-def generation_stats(members: Sequence[Member], fitness: dict[int, float]) -> dict[str, Any]:
+def generation_stats(members: Sequence[MemberInfo], fitness: dict[int, float]) -> dict[str, Any]:
     values = np.array([fitness[m.number] for m in members])
     best = members[int(np.argmax(values))]  # first of equals: argmax is stable
     return {
@@ -204,7 +176,7 @@ class Evolution:
 
     def __init__(
         self,
-        store: PopulationStore,
+        store: RunStore,
         dispatcher: Dispatcher,
         run_id: int,
         experiment: Experiment,
@@ -292,7 +264,7 @@ class Evolution:
         return g + 1
 
     def _create_next(
-        self, g: int, stage: int, members: list[Member], fitness: dict[int, float],
+        self, g: int, stage: int, members: list[MemberInfo], fitness: dict[int, float],
         stats: dict[str, Any], timings: dict[str, Any], p: LiveParams, transfer: list[NewJob],
     ) -> None:
         new_stage = next_stage(self.exp, stage, g + 1, stats["best"])
@@ -301,7 +273,7 @@ class Evolution:
         self.state = self.strategy.tell(self.state, g, members, fitness)
         batch = self._ask(g + 1, p)
         children, roster = batch.individuals, batch.roster
-        genomes: dict[int, Member | NewIndividual] = {m.number: m for m in members}
+        genomes: dict[int, MemberInfo | NewIndividual] = {m.number: m for m in members}
         genomes.update((c.number, c) for c in children)
         evaluated = [genomes[r.number] for r in roster]
         jobs = self._jobs(g + 1, new_stage, evaluated, p)
@@ -318,7 +290,7 @@ class Evolution:
             self.clear_stage_request()
 
     def _jobs(
-        self, g: int, stage: int, individuals: Sequence[Member | NewIndividual], p: LiveParams
+        self, g: int, stage: int, individuals: Sequence[MemberInfo | NewIndividual], p: LiveParams
     ) -> list[NewJob]:
         world = self.worlds[stage]
         robot = self.exp.robot.model_dump(mode="json")
@@ -334,7 +306,7 @@ class Evolution:
         return jobs
 
     def _transfer_jobs(
-        self, g: int, stage: int, members: list[Member], stats: dict[str, Any], p: LiveParams
+        self, g: int, stage: int, members: list[MemberInfo], stats: dict[str, Any], p: LiveParams
     ) -> list[NewJob]:
         """Robot jobs for the champion of generation g, every ``evaluate_best_every`` generations."""
         every = self.exp.robot_tests.evaluate_best_every
