@@ -139,11 +139,10 @@ def python_walk(path: Path, number: int) -> int:
     return steps
 
 
-def _query(path: Path, clause: Any, number: int) -> Callable[[], int]:
+def _query(con: sqlite3.Connection, clause: Any, number: int) -> Callable[[], int]:
     """The bare CTE of ``clause`` on a read-only connection of its own (no store around it)."""
     def run() -> int:
-        with closing(sqlite3.connect(f"file:{path}?mode=ro", uri=True)) as con:
-            return len(con.execute(str(clause), {"run_id": RUN_ID, "number": number}).fetchall())
+        return len(con.execute(str(clause), {"run_id": RUN_ID, "number": number}).fetchall())
     return run
 
 
@@ -165,11 +164,12 @@ def measure(path: Path, individuals: int, generations: int) -> dict[str, float]:
         figures[key] = best
 
     figures: dict[str, float] = {}
-    with Store.open(path, readonly=True) as store:
+    with (Store.open(path, readonly=True) as store,
+          closing(sqlite3.connect(f"file:{path}?mode=ro", uri=True)) as con):
         add("numbers", "ancestry: the line (WITH RECURSIVE, numbers)",
-            _query(path, lineage._ANCESTRY, deepest), lambda n: f"{n} individuals")
+            _query(con, lineage._ANCESTRY, deepest), lambda n: f"{n} individuals")
         add("light", "ancestry: + parent, birth, mutations, size",
-            _query(path, lineage._ANCESTRY_LIGHT, deepest), lambda n: f"{n} individuals")
+            _query(con, lineage._ANCESTRY_LIGHT, deepest), lambda n: f"{n} individuals")
         add("lineage", "ens3 lineage: + fitness in every generation",
             lambda: store.lineage(RUN_ID, deepest), lambda r: f"{len(r)} steps")
         add("shallow", f"ens3 lineage of {shallow} ({SHALLOW} deep)",
