@@ -27,10 +27,23 @@ class InlineDispatcher:
         self.counters: Counter[str] = Counter()
 
     def wait(self, run_id: int, generation: int) -> None:
-        """Evaluate every pending sim job of the run (the generation's among them)."""
+        """Evaluate every pending sim job of the run, the generation's among them (the loop
+        asks once per generation; what else is pending is sim work of this run too)."""
+        self._drain()
+
+    def serve(self, seconds: float) -> None:
+        """Nothing arrives inline: evaluate what is pending, then let the time pass."""
+        self._drain()
+        time.sleep(max(0.0, seconds))
+
+    def close(self) -> None:
+        """Nothing to undeclare."""
+
+    def _drain(self) -> None:
         # Jobs this process leased before it was interrupted come back first.
         self.store.release_worker(WORKER_ID)
-        while jobs := self.store.lease(WORKER_ID, {"sim"}, 64, 3600.0, time.time(), run_id):
+        while jobs := self.store.lease(WORKER_ID, {"sim"}, 64, 3600.0, time.time(),
+                                       self.run_id):
             self.counters["leased"] += len(jobs)
             done = []
             results = run_jobs([(job.id, JobSpec.model_validate(job.payload)) for job in jobs])
@@ -43,11 +56,3 @@ class InlineDispatcher:
                     self.on_job()
             for outcome in self.store.submit_many(done, time.time()):
                 self.counters[outcome.value] += 1
-
-    def serve(self, seconds: float) -> None:
-        """Nothing arrives inline: evaluate what is pending, then let the time pass."""
-        self.wait(self.run_id, -1)
-        time.sleep(max(0.0, seconds))
-
-    def close(self) -> None:
-        """Nothing to undeclare."""

@@ -23,6 +23,7 @@ a robot that does not answer cannot run the next job either.
 from __future__ import annotations
 
 import select
+import signal
 import sys
 import time
 from collections.abc import Callable
@@ -202,18 +203,29 @@ class Outcome:
 def serve(link: KheperaLink, endpoints: list[str], zenoh_config: str | None,
           between: Between = "prompt", clamp: int = 10,
           out: Callable[[str], None] = print, recover_s: float = 10.0) -> Outcome:
-    """Serve robot jobs until a signal or a lost link; the zenoh session opens and closes here."""
+    """Serve robot jobs until a signal or a lost link; the zenoh session opens and closes here.
+    SIGINT/SIGTERM stop the worker while it serves; the previous handlers are back after."""
+    stop = Event()
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    install_stop_handlers(stop)
+    try:
+        return _serve(link, endpoints, zenoh_config, stop,
+                      RobotEvaluator(link, stop, between, clamp, out=out, recover_s=recover_s))
+    finally:  # the caller's handlers again (Ctrl-C means Ctrl-C once the worker is done)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def _serve(link: KheperaLink, endpoints: list[str], zenoh_config: str | None, stop: Event,
+           evaluator: RobotEvaluator) -> Outcome:
     from ens3.common.zenoh_config import make_config, open_session
 
-    stop = Event()
-    install_stop_handlers(stop)
-    evaluator = RobotEvaluator(link, stop, between, clamp, out=out, recover_s=recover_s)
     settings = SETTINGS.named()
     interrupted: int | None = None
     session = open_session(make_config(connect=endpoints, config_file=zenoh_config))
     try:
         worker = Worker(session, settings, one_at_a_time(evaluator, stop), stop)
-        out(f"robot-worker {settings.worker_id}: robot on {link.name}, serving robot jobs "
+        evaluator.out(f"robot-worker {settings.worker_id}: robot on {link.name}, serving robot jobs "
             f"via {', '.join(endpoints) or 'the zenoh config'}; Ctrl-C stops")
         try:
             worker.run()
