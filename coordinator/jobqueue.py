@@ -34,8 +34,9 @@ from sqlalchemy import (
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
 
-from ens3.coordinator.models import JOB_STATES, EvaluationRow, JobRow, TraceRow, WorkerRow
+from ens3.coordinator.models import EvaluationRow, JobRow, TraceRow, WorkerRow
 from ens3.coordinator.records import (
+    JOB_STATES,
     EvaluationInfo,
     EvaluationResult,
     LeasedJobInfo,

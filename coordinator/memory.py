@@ -14,8 +14,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ens3.common.errors import Ens3Error
-from ens3.coordinator.models import RUN_STATUSES
 from ens3.coordinator.records import (
+    JOB_STATES,
+    RUN_STATUSES,
     EvaluationInfo,
     EvaluationResult,
     FinishedGeneration,
@@ -264,7 +265,7 @@ class MemoryStore:
 
     def job_counts(self, run_id: int, generation: int | None = None,
                    purpose: str | None = None) -> dict[str, int]:
-        counts = dict.fromkeys(("pending", "leased", "done", "quarantined"), 0)
+        counts = dict.fromkeys(JOB_STATES, 0)
         for j in self._jobs.values():
             s = j.spec
             if s.run_id == run_id and generation in (None, s.generation) \

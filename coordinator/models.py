@@ -31,6 +31,9 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
+# The vocabularies the CHECK constraints enforce live with the records (no SQLAlchemy there).
+from ens3.coordinator.records import JOB_STATES, PURPOSES, ROLES, RUN_STATUSES, TARGETS
+
 # Named constraints: SQLite's ALTER is emulated by Alembic's batch mode, which needs names.
 NAMING = {
     "ix": "ix_%(column_0_label)s",
@@ -39,12 +42,6 @@ NAMING = {
     "fk": "fk_%(table_name)s_%(column_0_N_name)s_%(referred_table_name)s",
     "pk": "pk_%(table_name)s",
 }
-
-RUN_STATUSES = ("running", "finished", "interrupted", "failed")
-TARGETS = ("sim", "robot")
-PURPOSES = ("selection", "transfer")
-JOB_STATES = ("pending", "leased", "done", "quarantined")
-ROLES = ("initial", "elite", "survivor", "child")
 
 
 def _one_of(column: str, values: tuple[str, ...]) -> CheckConstraint:

@@ -26,6 +26,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
+RUN_STATUSES = ("running", "finished", "interrupted", "failed")
+TARGETS = ("sim", "robot")
+PURPOSES = ("selection", "transfer")
+JOB_STATES = ("pending", "leased", "done", "quarantined")
+ROLES = ("initial", "elite", "survivor", "child")
+
 # ---- into the store ----------------------------------------------------------------------------
 
 

@@ -42,9 +42,10 @@ from ens3.common.errors import Ens3Error
 from ens3.coordinator import generations, jobqueue, lineage, queries
 from ens3.coordinator.database import make_engine, open_readonly, upgrade_db, writer
 from ens3.coordinator.lineage import LineageStep
-from ens3.coordinator.models import RUN_STATUSES, IndividualRow, ParamChangeRow, RunRow
+from ens3.coordinator.models import IndividualRow, ParamChangeRow, RunRow
 from ens3.coordinator.queries import GenerationPoint, Ranked, RunSummary, TransferCount
 from ens3.coordinator.records import (
+    RUN_STATUSES,
     EvaluationInfo,
     EvaluationResult,
     FinishedGeneration,

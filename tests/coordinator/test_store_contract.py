@@ -8,6 +8,8 @@ fake the unit tests use cannot drift from the store the runs use.
 from __future__ import annotations
 
 import shutil
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -231,3 +233,13 @@ def test_workers_are_recorded(store: RunStore) -> None:
     store.touch_worker("a", "sim", "box2", NOW + 1)
     assert [(w.id, w.kind, w.host, w.jobs_done) for w in store.workers()] == [
         ("a", "sim", "box2", 0), ("b", "robot", "pi", 0)]
+
+
+def test_the_loop_and_the_fake_need_no_sqlalchemy_or_zenoh() -> None:
+    """DESIGN §1: the ENS³ loop never imports SQLAlchemy or zenoh, and neither does the fake
+    that stands in for the store in its unit tests (checked in a fresh interpreter)."""
+    code = ("import sys, ens3.coordinator.evolution, ens3.coordinator.memory;"
+            "print(sorted(m for m in ('sqlalchemy', 'zenoh') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=60)
+    assert out.stdout.strip() == "[]"
