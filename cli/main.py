@@ -25,7 +25,7 @@ def _register() -> None:
     # order `ens3 --help` lists them.
     import importlib
 
-    for name in ("service", "sim", "analysis", "transfer", "robot"):
+    for name in ("service", "sim", "analysis", "transfer", "robot", "ui"):
         importlib.import_module(f"ens3.cli.{name}")
 
 

@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from datetime import datetime
+from functools import partial
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -283,6 +284,11 @@ def worker(
         stop_workers(procs)
 
 
+# A zenoh query: (selector, payload) → reply payloads. The CLI opens a session per command;
+# the workbench (``ens3 ui --connect``) keeps one open and passes its own.
+Query = Callable[[str, bytes | None], list[bytes]]
+
+
 def _query(connect: list[str], zenoh_config: Path | None, selector: str,
            payload: bytes | None = None, timeout: float = 3.0) -> list[bytes]:
     from ens3.common.zenoh_config import make_config, open_session
@@ -290,15 +296,45 @@ def _query(connect: list[str], zenoh_config: Path | None, selector: str,
     session = open_session(make_config(connect=connect, config_file=zenoh_config))
     try:
         time.sleep(0.3)  # let the link come up before the query goes out
-        out = []
-        for reply in session.get(selector, payload=payload, timeout=timeout):
-            if reply.ok is not None:
-                out.append(bytes(reply.ok.payload.to_bytes()))
-            elif reply.err is not None:
-                raise Ens3Error(reply.err.payload.to_string())
-        return out
+        return session_query(session, selector, payload, timeout)
     finally:
         session.close()
+
+
+def session_query(session: Any, selector: str, payload: bytes | None = None,
+                  timeout: float = 3.0) -> list[bytes]:
+    """Every reply's payload; a reply that is an error becomes an Ens3Error."""
+    out = []
+    for reply in session.get(selector, payload=payload, timeout=timeout):
+        if reply.ok is not None:
+            out.append(bytes(reply.ok.payload.to_bytes()))
+        elif reply.err is not None:
+            raise Ens3Error(reply.err.payload.to_string())
+    return out
+
+
+def status_replies(query: Query, run_key: str | None) -> list[dict[str, Any]]:
+    """The status of the run ``run_key`` (every run if None), one dict per coordinator reply."""
+    return [json.loads(r) for r in query(keys.status(run_key or "*"), None)]
+
+
+def send_changes(query: Query, assignments: list[str], run_key: str | None,
+                 where: str) -> ControlReply:
+    """``ens3 set``: parse KEY=VALUE items, send them over the control key, return the accepted
+    reply; anything else (bad item, no or several runs answering, rejected) is an Ens3Error."""
+    from ens3.coordinator.steering import parse_assignments
+
+    changes = parse_assignments(assignments)
+    payload = encode(ControlRequest(changes=changes))
+    replies = query(keys.control(run_key or "*"), payload)
+    if not replies:
+        raise Ens3Error(f"no coordinator answered on {where}")
+    if len(replies) > 1:
+        raise Ens3Error("several runs answered: name one with --run")
+    reply = decode(ControlReply, replies[0])
+    if not reply.ok:
+        raise Ens3Error(f"rejected, nothing changed: {reply.error}")
+    return reply
 
 
 @app.command()
@@ -309,7 +345,7 @@ def status(
     zenoh_config: ZenohConfig = None,
 ) -> None:
     """Where a live run is: generation, stage, workers, jobs by state, best fitness, parameters."""
-    replies = [json.loads(r) for r in _query(connect, zenoh_config, keys.status(run_key or "*"))]
+    replies = status_replies(partial(_query, connect, zenoh_config), run_key)
     if not replies:
         raise Ens3Error(f"no coordinator answered on {', '.join(connect)}"
                         + (f" for run {run_key}" if run_key else ""))
@@ -343,18 +379,8 @@ def set_params(
     zenoh_config: ZenohConfig = None,
 ) -> None:
     """Change variation, selection or stage parameters of a live run (from the next generation)."""
-    from ens3.coordinator.steering import parse_assignments
-
-    changes = parse_assignments(assignments)
-    payload = encode(ControlRequest(changes=changes))
-    replies = _query(connect, zenoh_config, keys.control(run_key or "*"), payload)
-    if not replies:
-        raise Ens3Error(f"no coordinator answered on {', '.join(connect)}")
-    if len(replies) > 1:
-        raise Ens3Error("several runs answered: name one with --run")
-    reply = decode(ControlReply, replies[0])
-    if not reply.ok:
-        raise Ens3Error(f"rejected, nothing changed: {reply.error}")
+    reply = send_changes(partial(_query, connect, zenoh_config), assignments, run_key,
+                         ", ".join(connect))
     for k, v in reply.applied.items():
         print(f"{k} = {json.dumps(v)}  (from generation {reply.generation})")
 

@@ -1,0 +1,140 @@
+"""The robot, thinking: one episode run server-side, as the browser animates it.
+
+The episode is ``worker.evaluate.evaluate_episode(..., trace=True)`` with the seed
+``common.seeding.cli_episode_seed(seed, episode)`` and the task ``ens3 evaluate`` would use
+(the default task of the network's 8 or 16 inputs, default or given steps): exactly what
+``ens3 replay --trace`` runs, so the fitness shown is the one ``ens3 evaluate`` prints for the
+same network, world and seed. The trace goes to the browser in the ``ens3.trace/1`` form the
+``traces`` table stores (``worker.robot.tracejson``), so stored robot episodes and fresh ones
+are drawn by the same code. The fitness so far is the running sum of the same per-step term
+(``worker.fitness.step_fitness``) over the trace; its last value is the episode's fitness.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from ens3.analysis.lesion import Setting, episode_seeds, study
+from ens3.common.errors import Ens3Error
+from ens3.common.network import Genome, parse_genome
+from ens3.common.robot import RobotConfig
+from ens3.common.seeding import cli_episode_seed
+from ens3.common.task import TaskConfig
+from ens3.common.world import World, builtin_worlds, load_world, parse_world
+from ens3.worker.evaluate import evaluate_episode
+from ens3.worker.fitness import step_fitness
+from ens3.worker.robot.tracejson import trace_from_dict, trace_to_dict
+from ens3.worker.trace import Trace
+
+MAX_SEED = 2**63 - 1
+MAX_STEPS = 20_000  # ten times a paper episode: a bound on what one request may cost
+KINDS = {8: "obstacle", 16: "phototaxis"}
+MAX_NEURONS = 1_000  # eq. (1) is compiled to dense n x n matrices: bound n
+MAX_SYNAPSES = 20_000
+MAX_LESIONS = 100  # synapses a lesion study from a page may take apart (one episode set each)
+
+
+class EpisodeRequest(BaseModel):
+    """What the page sends: a network (stored or edited), a world, a seed. Bounded at the door."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    genome: dict[str, Any]
+    world: str = Field(min_length=1, max_length=200)
+    seed: int = Field(0, ge=0, le=MAX_SEED)
+    episode: int = Field(0, ge=0, le=10_000)
+    steps: int | None = Field(None, ge=1, le=MAX_STEPS)
+    episodes: int = Field(3, ge=1, le=20)  # lesion studies only
+
+
+def checked_genome(data: dict[str, Any]) -> Genome:
+    """A network document from a page, validated like a file and bounded in size."""
+    genome = parse_genome(data, "network")
+    if len(genome.neurons) > MAX_NEURONS or len(genome.synapses) > MAX_SYNAPSES:
+        raise Ens3Error(f"network: {len(genome.neurons)} neurons, {len(genome.synapses)} "
+                        f"synapses; the workbench takes at most {MAX_NEURONS} and {MAX_SYNAPSES}")
+    return genome
+
+
+def task_for(genome: Genome, steps: int | None) -> TaskConfig:
+    """The task ``ens3 evaluate`` runs a network in: by its input count, default constants."""
+    kind = KINDS.get(genome.inputs)
+    if kind is None:
+        raise Ens3Error(f"network has {genome.inputs} inputs; 8 (obstacle) or 16 (phototaxis) "
+                        "fit a task")
+    return TaskConfig(kind=kind, steps=steps or TaskConfig().steps)
+
+
+def world_for(name: str, stored: dict[str, dict[str, Any]]) -> World:
+    """A built-in world, or one of the worlds stored with the runs (by name). No file paths:
+    a page must not make the server read files."""
+    if name in builtin_worlds():
+        return load_world(name)
+    if name in stored:
+        return parse_world(stored[name], f"stored world {name}")
+    raise Ens3Error(f"unknown world {name!r}: built-ins are {', '.join(builtin_worlds())}")
+
+
+def think(req: EpisodeRequest, stored: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """Run one episode with its trace; everything the page animates, as JSON."""
+    genome = checked_genome(req.genome)
+    world = world_for(req.world, stored)
+    task = task_for(genome, req.steps)
+    robot = RobotConfig()
+    result = evaluate_episode(genome, world, robot, task, cli_episode_seed(req.seed, req.episode),
+                              trace=True)
+    assert result.trace is not None
+    return {
+        "fitness": result.fitness, "steps": result.steps, "bumped": result.bumped,
+        "start": result.start, "task": task.kind, "episode_steps": task.steps,
+        "world": world_json(world), "robot": robot_json(robot),
+        "trace": trace_to_dict(result.trace),
+        "fitness_so_far": fitness_so_far(result.trace, task),
+    }
+
+
+def fitness_so_far(trace: Trace, task: TaskConfig) -> list[float]:
+    """The running sum of the episode's per-step fitness terms, step by step (added in the
+    episode loop's order, so the last value equals the episode's fitness)."""
+    term = step_fitness(task)
+    total, out = 0.0, []
+    for (left, right), inputs in zip(trace.outputs.tolist(), trace.inputs, strict=True):
+        total += term(left, right, inputs)
+        out.append(total)
+    return out
+
+
+def stored_episode(record: dict[str, Any]) -> dict[str, Any]:
+    """A trace of the ``traces`` table (see ``queries.stored_trace``), checked and ready to draw."""
+    trace_from_dict(record["trace"])  # one line naming the field if the stored data is bad
+    world = parse_world(record["world"], f"job {record['job_id']} world") if record["world"] \
+        else None
+    return {**record, "world": None if world is None else world_json(world),
+            "robot": robot_json(RobotConfig())}
+
+
+def lesion_table(req: EpisodeRequest, stored: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """``ens3 lesion``: every synapse removed, every self-loop scaled, on the same seeds."""
+    genome = checked_genome(req.genome)
+    if len(genome.synapses) > MAX_LESIONS:
+        raise Ens3Error(f"network has {len(genome.synapses)} synapses; a lesion study here takes "
+                        f"at most {MAX_LESIONS} (`ens3 lesion` takes any)")
+    task = task_for(genome, req.steps)
+    setting = Setting(world_for(req.world, stored), RobotConfig(), task,
+                      episode_seeds(req.seed, req.episodes))
+    intact, rows = study(genome, setting)
+    return {"intact": {"fitness": intact.fitness, "episodes": intact.episodes,
+                       "bumped": intact.bumped},
+            "rows": [r.__dict__ for r in rows]}
+
+
+def world_json(world: World) -> dict[str, Any]:
+    return world.model_dump(mode="json", by_alias=True)
+
+
+def robot_json(robot: RobotConfig) -> dict[str, Any]:
+    """What the arena view draws: body, wheels, IR sensor places and rays, light reach."""
+    return {"radius": robot.radius, "wheel_base": robot.wheel_base,
+            "ir_layout": robot.ir_layout, "ir_rays": robot.ir_rays, "ir_range": robot.ir_range,
+            "ir_max": robot.ir_max, "light_range": robot.light_range}

@@ -1,0 +1,157 @@
+// The individual page: the network editor, the robot thinking, ancestry and lesions.
+import {EpisodeView} from "./episode.js";
+import {NetEditor} from "./netsvg.js";
+import {api, el, fmt, pathIds, showError, table} from "./util.js";
+
+const {db, run, number} = pathIds();
+const $ = (id) => document.getElementById(id);
+let editor, data, edited = false;
+
+function markEdited() {
+  edited = JSON.stringify(editor.genome) !== JSON.stringify(data.view.genome);
+  $("edit-state").className = edited ? "" : "muted";
+  $("edit-state").textContent = edited ? "edited (not saved)" : "unchanged (as stored)";
+}
+
+function numberFrom(input, what) {
+  const v = Number(input.value);
+  if (input.value.trim() === "" || !Number.isFinite(v)) throw new Error(`ens3: error: ${what}: ${JSON.stringify(input.value)} is not a number`);
+  return v;
+}
+
+function panelError(err) {
+  $("selection").append(el("p", {class: "error"}, err.message));
+}
+
+function showSelection(sel) {
+  const panel = $("selection");
+  panel.className = "";
+  if (!sel) { panel.replaceChildren("nothing selected"); return; }
+  if (sel.kind === "synapse") {
+    const s = editor.synapse(sel.edge), input = el("input", {type: "number", step: "0.01",
+      id: "weight", value: s.weight});
+    panel.replaceChildren(el("b", {}, `synapse ${s.source}->${s.target}`),
+      el("label", {}, "weight ", input),
+      el("div", {class: "controls"},
+        el("button", {id: "set-weight", onclick: () => {
+          try { editor.setWeight(sel.edge, numberFrom(input, "weight")); markEdited(); showSelection(sel); }
+          catch (err) { panelError(err); } }}, "set weight"),
+        el("button", {id: "delete-synapse", onclick: () => {
+          editor.deleteSynapse(sel.edge); markEdited(); showSelection(null); }}, "delete synapse")));
+  } else {
+    const n = editor.genome.neurons.find((x) => x.id === sel.id);
+    const input = el("input", {type: "number", step: "0.01", id: "bias", value: n.bias ?? 0});
+    panel.replaceChildren(el("b", {}, `neuron ${n.id}`), el("label", {}, "bias ", input),
+      el("button", {id: "set-bias", onclick: () => {
+        try { editor.setBias(sel.id, numberFrom(input, "bias")); markEdited(); showSelection(sel); }
+        catch (err) { panelError(err); } }}, "set bias"));
+  }
+}
+
+function setupAdd(genome) {
+  const ids = Object.keys(data.view.places).map(Number).sort((a, b) => a - b);
+  $("add-source").replaceChildren(...ids.map((i) => el("option", {value: i}, String(i))));
+  $("add-target").replaceChildren(...ids.filter((i) => i >= genome.inputs)
+    .map((i) => el("option", {value: i}, String(i))));
+  $("add").addEventListener("click", () => {
+    try {
+      editor.addSynapse(Number($("add-source").value), Number($("add-target").value),
+                        numberFrom($("add-weight"), "weight"));
+      markEdited();
+      showSelection(editor.selected);
+    } catch (err) { showSelection(null); panelError(err); }
+  });
+}
+
+function setupSave() {
+  $("save-name").value = `run${run}-${number}-edited.json`;
+  $("save").addEventListener("click", async () => {
+    const out = $("save-result");
+    try {
+      const reply = await api("/api/networks", {genome: editor.genome, name: $("save-name").value});
+      out.replaceChildren(el("p", {class: "ok", id: "saved-path"}, `saved: ${reply.path}`));
+    } catch (err) { out.replaceChildren(el("p", {class: "error"}, err.message)); }
+  });
+  $("download").addEventListener("click", async () => {
+    try {
+      const reply = await api("/api/networks/validate", {genome: editor.genome, name: "x"});
+      const blob = new Blob([JSON.stringify(reply.genome, null, 1) + "\n"], {type: "application/json"});
+      const a = el("a", {href: URL.createObjectURL(blob), download: $("save-name").value});
+      a.click();
+      URL.revokeObjectURL(a.href);
+    } catch (err) { $("save-result").replaceChildren(el("p", {class: "error"}, err.message)); }
+  });
+  $("reset").addEventListener("click", () => { editor.reset(); markEdited(); showSelection(null); });
+}
+
+function worldOptions(select, worlds, preferred) {
+  select.replaceChildren(...worlds.map((w) => el("option", {value: w, selected: w === preferred}, w)));
+}
+
+async function think(event) {
+  event.preventDefault();
+  const out = $("think-result");
+  out.className = "muted";
+  out.textContent = "running…";
+  const genome = $("think-net").value === "edited" ? editor.genome : data.view.genome;
+  const steps = $("think-steps").value.trim();
+  try {
+    const body = {genome, world: $("think-world").value,
+                  seed: numberFrom($("think-seed"), "seed"),
+                  episode: numberFrom($("think-episode"), "episode")};
+    if (steps) body.steps = numberFrom($("think-steps"), "steps");
+    const episode = await api("/api/episode", body);
+    new EpisodeView($("episode"), episode);
+    out.className = "";
+    out.textContent = `fitness ${episode.fitness.toFixed(2)}`;
+    $("think-cli").textContent = `ens3 evaluate NET --world ${body.world} --seed ${body.seed}` +
+      (body.steps ? ` --steps ${body.steps}` : "") + (body.episode ? ` (episode ${body.episode})` : "");
+    document.body.dataset.episodes = String(Number(document.body.dataset.episodes || 0) + 1);
+  } catch (err) { out.className = "error"; out.textContent = err.message; }
+}
+
+async function lesion(event) {
+  event.preventDefault();
+  const out = $("lesions");
+  out.replaceChildren(el("p", {class: "muted"}, "running every lesion…"));
+  try {
+    const reply = await api("/api/lesion", {genome: editor.genome, world: $("lesion-world").value,
+      seed: numberFrom($("lesion-seed"), "seed"),
+      episodes: numberFrom($("lesion-episodes"), "episodes")});
+    out.replaceChildren(el("p", {}, `intact: fitness ${fmt(reply.intact.fitness)}, bumped ${reply.intact.bumped}`),
+      table(["lesion", "weight", "new", "fitness", "Δ", "bumped"], reply.rows.map((r) =>
+        [r.lesion, Number(r.weight.toFixed(3)), r.new_weight === null ? "removed" : Number(r.new_weight.toFixed(3)),
+         Number(r.fitness.toFixed(2)), Number(r.delta.toFixed(2)), r.bumped]), {id: "lesion-table"}));
+  } catch (err) { showError(out, err); }
+}
+
+function showAncestry(line) {
+  $("ancestry").replaceChildren(table(["individual", "parent", "born", "lived", "best", "hidden",
+    "synapses", "mutations"], line.map((s) => [
+      el("a", {href: `/runs/${db}/${run}/individuals/${s.number}`}, String(s.number)),
+      s.parent_number ?? "—", s.birth_generation,
+      s.first_generation === null ? "—" : `${s.first_generation}–${s.last_generation}`,
+      s.best_fitness === null ? "—" : Number(s.best_fitness.toFixed(2)), s.hidden, s.synapses,
+      s.mutations.join(", ") || "—"]), {id: "ancestry-table"}));
+}
+
+try {
+  data = await api(`/api/runs/${db}/${run}/individuals/${number}`);
+  $("title").textContent = `individual ${number} of ${data.run.name} (run ${run})`;
+  $("run-link").href = `/runs/${db}/${run}`;
+  document.title = `ens3 — individual ${number}`;
+  $("net").classList.remove("muted");
+  editor = new NetEditor($("net"), data.view, showSelection);
+  setupAdd(data.view.genome);
+  setupSave();
+  const world = data.run.world && data.worlds.includes(data.run.world) ? data.run.world : data.worlds[0];
+  worldOptions($("think-world"), data.worlds, world);
+  worldOptions($("lesion-world"), data.worlds, world);
+  $("think-form").addEventListener("submit", think);
+  $("lesion-form").addEventListener("submit", lesion);
+  showAncestry(data.ancestry);
+  $("traces").replaceChildren(data.traces.length ? table(["job", "steps", "fitness"],
+    data.traces.map((t) => [el("a", {href: `/runs/${db}/${run}/traces/${t.job_id}`}, String(t.job_id)),
+      t.steps ?? "—", fmt(t.fitness)])) : el("p", {class: "muted"}, "none stored"));
+  document.body.dataset.ready = "1";
+} catch (err) { showError($("net"), err); }
