@@ -223,7 +223,7 @@ async def steer(request: Request, bench: Workbench) -> Any:
         raise Ens3Error("not connected: start the workbench with `ens3 ui DB --connect "
                         "ENDPOINT` to steer a live run")
     key = (await run_in_threadpool(store.run, run_id)).experiment.get("key")
-    return await run_in_threadpool(bench.live.steer, key, req.assignments)
+    return await run_in_threadpool(bench.live.steer, str(key or ""), req.assignments)
 
 
 async def events(request: Request) -> Response:

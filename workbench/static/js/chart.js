@@ -46,11 +46,15 @@ export class Chart {
     const sx = (x) => M.left + (x - x0) / (x1 - x0) * (W - M.left - M.right);
     const sy = (y) => H - M.bottom - (y - y0) / (y1 - y0) * (H - M.top - M.bottom);
     this.axes(sx, sy, x0, x1, y0, y1);
+    const stacked = new Map();  // markers at one generation: labels one under the other
     for (const m of this.marks) {
       if (m.x < x0 || m.x > x1) continue;
+      const k = stacked.get(m.x) || 0;
+      stacked.set(m.x, k + 1);
       root.append(svg("line", {x1: sx(m.x), x2: sx(m.x), y1: M.top, y2: H - M.bottom,
                                stroke: m.color, "stroke-dasharray": m.dash, "stroke-width": 1.2}));
-      root.append(text(sx(m.x) + 3, M.top + 10, m.label, {fill: m.color, class: "chart-mark"}));
+      root.append(text(sx(m.x) + 3, M.top + 10 + 11 * k, m.label,
+                       {fill: m.color, class: "chart-mark"}));
     }
     this.series.forEach((s, k) => {
       const line = pts.filter((p) => Number.isFinite(p[s.index]))

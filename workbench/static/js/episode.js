@@ -11,6 +11,7 @@ const ROW = 11, LABEL = 64;
 export class EpisodeView {
   constructor(container, data) {
     this.data = data;
+    this.container = container;
     this.trace = data.trace;
     this.T = this.trace.steps;
     this.t = 0;
@@ -22,7 +23,7 @@ export class EpisodeView {
     this.slider = el("input", {type: "range", min: 0, max: Math.max(0, this.T - 1), value: 0,
                                id: "scrub", oninput: (e) => this.seek(Number(e.target.value))});
     this.playButton = el("button", {id: "play", onclick: () => this.toggle()}, "▶ play");
-    const speed = el("select", {onchange: (e) => { this.speed = Number(e.target.value); }},
+    const speed = el("select", {id: "speed", onchange: (e) => { this.speed = Number(e.target.value); }},
       [10, 50, 200, 1000].map((v) => el("option", {value: v, selected: v === 50}, `${v} steps/s`)));
     this.readout = el("span", {id: "step-readout", class: "big"});
     this.values = el("div", {id: "values", class: "muted"});
@@ -57,7 +58,11 @@ export class EpisodeView {
       const steps = Math.floor(carry);
       carry -= steps;
       if (steps) this.seek(Math.min(this.T - 1, this.t + steps));
-      if (this.t >= this.T - 1) { this.toggle(); return; }
+      if (this.t >= this.T - 1) {
+        this.toggle();
+        this.container.dataset.played = String(Number(this.container.dataset.played || 0) + 1);
+        return;
+      }
       requestAnimationFrame(tick);
     };
     requestAnimationFrame(tick);
