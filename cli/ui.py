@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import socket
+from contextlib import ExitStack, closing
 from pathlib import Path
 from typing import Annotated
 
@@ -34,20 +35,17 @@ def ui(
     from ens3.workbench.app import Workbench, create_app
     from ens3.workbench.live import Live
 
-    listener = _listen(host, port)
-    stores = [Store.open(db, readonly=True) for db in dbs or []]
-    live = Live(connect, zenoh_config) if connect else None
-    bench = Workbench(stores, save_dir, live)
-    shown = f"[{host}]" if ":" in host else host
-    print(f"workbench: http://{shown}:{listener.getsockname()[1]}/ — {len(stores)} "
-          f"database(s){', live from ' + ', '.join(connect) if connect else ''}; Ctrl-C stops it",
-          flush=True)
-    config = uvicorn.Config(create_app(bench), log_level="warning", timeout_graceful_shutdown=2)
-    try:
+    with ExitStack() as stack:
+        listener = stack.enter_context(_listen(host, port))
+        stores = [stack.enter_context(Store.open(db, readonly=True)) for db in dbs or []]
+        live = stack.enter_context(closing(Live(connect, zenoh_config))) if connect else None
+        shown = f"[{host}]" if ":" in host else host
+        print(f"workbench: http://{shown}:{listener.getsockname()[1]}/ — {len(stores)} "
+              f"database(s){', live from ' + ', '.join(connect) if connect else ''}; "
+              "Ctrl-C stops it", flush=True)
+        app = create_app(Workbench(stores, save_dir, live))
+        config = uvicorn.Config(app, log_level="warning", timeout_graceful_shutdown=2)
         uvicorn.Server(config).run(sockets=[listener])
-    finally:
-        bench.close()
-        listener.close()
 
 
 def _listen(host: str, port: int) -> socket.socket:

@@ -14,7 +14,7 @@ import asyncio
 import json
 import math
 from collections.abc import AsyncIterator, Awaitable, Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -45,12 +45,12 @@ class NotFound(Ens3Error):
 
 @dataclass
 class Workbench:
-    """What the app serves: the open databases, where edits go, the live connection."""
+    """What the app serves: the open databases, where edits go, the live connection (their
+    owner, ``ens3 ui``, closes them)."""
 
     stores: list[Store]
     save_dir: Path
     live: Live | None = None
-    started: list[asyncio.Task[Any]] = field(default_factory=list)
 
     def store(self, db: int) -> Store:
         if not 0 <= db < len(self.stores):
@@ -67,12 +67,6 @@ class Workbench:
                     if isinstance(w, dict) and isinstance(w.get("name"), str):
                         out.setdefault(w["name"], w)
         return out
-
-    def close(self) -> None:
-        for store in self.stores:
-            store.close()
-        if self.live is not None:
-            self.live.close()
 
 
 class SteerRequest(BaseModel):

@@ -31,8 +31,6 @@ from ens3.worker.trace import Trace
 MAX_SEED = 2**63 - 1
 MAX_STEPS = 20_000  # ten times a paper episode: a bound on what one request may cost
 KINDS = {8: "obstacle", 16: "phototaxis"}
-MAX_NEURONS = 1_000  # eq. (1) is compiled to dense n x n matrices: bound n
-MAX_SYNAPSES = 20_000
 MAX_LESIONS = 100  # synapses a lesion study from a page may take apart (one episode set each)
 
 
@@ -49,12 +47,8 @@ class EpisodeRequest(BaseModel):
 
 
 def checked_genome(data: dict[str, Any]) -> Genome:
-    """A network document from a page, validated like a file and bounded in size."""
-    genome = parse_genome(data, "network")
-    if len(genome.neurons) > MAX_NEURONS or len(genome.synapses) > MAX_SYNAPSES:
-        raise Ens3Error(f"network: {len(genome.neurons)} neurons, {len(genome.synapses)} "
-                        f"synapses; the workbench takes at most {MAX_NEURONS} and {MAX_SYNAPSES}")
-    return genome
+    """A network document from a page, validated (and bounded, ``common.limits``) like a file."""
+    return parse_genome(data, "network")
 
 
 def task_for(genome: Genome, steps: int | None) -> TaskConfig:

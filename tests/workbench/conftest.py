@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -47,6 +48,7 @@ class Live:
     endpoint: str  # the coordinator's zenoh endpoint
     db: Path  # the run being written (database 0 of the workbench)
     finished: Path  # the finished run with a stored trace (database 1)
+    finished_digest: str  # its hash before the workbench opened it
     trace_job: int
     save_dir: Path
 
@@ -81,11 +83,21 @@ def finished_db(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int]:
     return db, add_stored_trace(db)
 
 
+def digest(db: Path) -> str:
+    """A hash of the database file and its WAL, if any (what 'untouched' means)."""
+    h = hashlib.sha256()
+    for p in (db, db.with_name(db.name + "-wal")):
+        if p.exists():
+            h.update(p.read_bytes())
+    return h.hexdigest()
+
+
 @pytest.fixture(scope="session")
 def live(tmp_path_factory: pytest.TempPathFactory,
          finished_db: tuple[Path, int]) -> Iterator[Live]:
     tmp = tmp_path_factory.mktemp("live")
     db, port = tmp / "live.sqlite", free_port()
+    before = digest(finished_db[0])
     endpoint = f"tcp/127.0.0.1:{port}"
     run = start("run", str(TINY), "--workers", "1", "--port", str(port), "--db", str(db),
                 "--generations", "1000", log=tmp / "run.log")
@@ -97,7 +109,7 @@ def live(tmp_path_factory: pytest.TempPathFactory,
                    endpoint, "--save-dir", str(tmp / "networks"), log=tmp / "ui.log")
         url = f"http://127.0.0.1:{ui_port}"
         wait_for(lambda: _answers(url), timeout=60, every=0.2)
-        yield Live(url, endpoint, db, finished_db[0], finished_db[1], tmp / "networks")
+        yield Live(url, endpoint, db, finished_db[0], before, finished_db[1], tmp / "networks")
     finally:
         if ui is not None:
             stop(ui)

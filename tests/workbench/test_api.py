@@ -1,0 +1,135 @@
+"""The workbench's JSON endpoints over HTTP, against the real `ens3 ui` of the browser tests:
+what they answer, and how they refuse bad input (one line, the CLI's `ens3: error: …`)."""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+from ens3.common.network import Genome
+from ens3.common.robot import RobotConfig
+from ens3.common.seeding import cli_episode_seed
+from ens3.common.task import TaskConfig
+from ens3.common.world import load_world
+from ens3.worker.evaluate import evaluate_episode
+from tests.integration.helpers import query
+from tests.workbench.conftest import Live, digest, get_json, post_json
+
+
+def _stored(live: Live) -> dict[str, Any]:
+    """The genome of the finished run's champion, as the individual page gets it."""
+    best = query(live.finished, "SELECT number FROM members WHERE fitness IS NOT NULL "
+                                "ORDER BY fitness DESC LIMIT 1")[0][0]
+    status, data = get_json(live.url + f"/api/runs/1/1/individuals/{best}")
+    assert status == 200
+    return dict(data["genome"])
+
+
+def test_the_runs_list_names_every_run_with_its_progress(live: Live) -> None:
+    """Both databases, each run with status, generation, best fitness and current world."""
+    status, data = get_json(live.url + "/api/runs")
+    assert status == 200 and data["live"] is True
+    live_run, finished = (db["runs"][0] for db in data["databases"])
+    assert live_run["status"] == "running" and live_run["world"] in ("open_arena", "simple")
+    assert finished["status"] == "finished" and finished["generation"] == 3
+    best = query(live.finished, "SELECT MAX(fitness) FROM members")[0][0]
+    assert finished["best"] == best and finished["world"] == "simple"
+
+
+def test_a_thought_episode_is_the_episode_ens3_evaluate_runs(live: Live) -> None:
+    """/api/episode runs the replay loop with cli_episode_seed(seed, episode): the same fitness
+    as evaluate_episode in this process; the fitness so far ends at it; the trace has a row
+    per step."""
+    genome = _stored(live)
+    status, data = post_json(live.url + "/api/episode",
+                             {"genome": genome, "world": "simple", "seed": 4, "episode": 1,
+                              "steps": 300})
+    assert status == 200, data
+    expected = evaluate_episode(Genome.model_validate(genome), load_world("simple"),
+                                RobotConfig(), TaskConfig(kind="obstacle", steps=300),
+                                cli_episode_seed(4, 1))
+    assert data["fitness"] == expected.fitness and data["steps"] == expected.steps
+    assert data["fitness_so_far"][-1] == expected.fitness
+    assert len(data["trace"]["pose"]) == len(data["fitness_so_far"]) == expected.steps
+
+
+def test_bad_requests_are_one_line_errors(live: Live) -> None:
+    """A world given as a path, an out-of-range seed, a NaN weight, a network that is not
+    one, a missing database or run: 400/404 with one `ens3: error:` line naming the problem."""
+    genome = _stored(live)
+    cases = [
+        ({"genome": genome, "world": "/etc/passwd"}, "unknown world '/etc/passwd'"),
+        ({"genome": genome, "world": "simple", "seed": 2**64}, "seed"),
+        ({"genome": genome, "world": "simple", "steps": 10**9}, "steps"),
+        ({"genome": {**genome, "inputs": 0}, "world": "simple"}, "inputs"),
+        ({"genome": genome, "world": "simple", "extra": 1}, "extra"),
+    ]
+    for body, words in cases:
+        status, data = post_json(live.url + "/api/episode", body)
+        assert status == 400 and data["error"].startswith("ens3: error: "), data
+        assert words in data["error"] and "\n" not in data["error"]
+    raw = json.dumps({"genome": genome, "world": "simple"}).replace(
+        str(genome["synapses"][0]["weight"]), "NaN").encode()
+    status, data = post_json(live.url + "/api/episode", None, raw=raw)
+    assert status == 400 and "ens3: error: " in data["error"]
+    status, data = post_json(live.url + "/api/episode", None, raw=b"x" * (5 * 1024 * 1024))
+    assert status == 400 and "over" in data["error"]
+    for path in ("/api/runs/7/1", "/api/runs/0/99", "/api/runs/1/1/individuals/99999",
+                 "/api/runs/1/1/traces/99999"):
+        status, data = get_json(live.url + path)
+        assert status == 404 and data["error"].startswith("ens3: error: "), path
+
+
+def test_networks_are_saved_as_new_files_only(live: Live) -> None:
+    """A save writes a new ens3.network/1 file in --save-dir; the same name again, a name
+    leaving the folder, or an invalid network is refused and writes nothing."""
+    genome = _stored(live)
+    status, data = post_json(live.url + "/api/networks", {"genome": genome, "name": "kept"})
+    assert status == 200
+    saved = live.save_dir / "kept.json"
+    assert data["path"] == str(saved.resolve()) and json.loads(saved.read_text()) == genome
+    for name in ("kept", "../escape.json", "a/b.json", ".hidden"):
+        status, data = post_json(live.url + "/api/networks", {"genome": genome, "name": name})
+        assert status == 400 and data["error"].startswith("ens3: error: "), name
+    bad = {**genome, "synapses": [{"source": 9, "target": 0, "weight": 1.0}]}
+    status, data = post_json(live.url + "/api/networks", {"genome": bad, "name": "bad"})
+    assert status == 400 and "targets input 0" in data["error"]
+    assert sorted(p.name for p in live.save_dir.iterdir() if p.name.startswith(("kept", "bad",
+                                                                                "escape"))) \
+        == ["kept.json"]
+
+
+def test_a_stored_robot_episode_reads_back_as_stored(live: Live) -> None:
+    """The traces endpoint returns the stored ens3.trace/1 data, its world and its result."""
+    status, data = get_json(live.url + f"/api/runs/1/1/traces/{live.trace_job}")
+    assert status == 200
+    stored = json.loads(query(live.finished, "SELECT data FROM traces WHERE job_id = ?",
+                              live.trace_job)[0][0])
+    fitness = query(live.finished, "SELECT fitness FROM evaluations WHERE job_id = ?",
+                    live.trace_job)[0][0]
+    assert data["trace"] == stored and data["fitness"] == fitness
+    assert data["world"]["name"] == "simple" and data["target"] == "robot"
+
+
+def test_a_lesion_table_from_the_page(live: Live) -> None:
+    """Every synapse removed (self-loops scaled by 0, 0.5, 1.5), on the same seeds; a row
+    per lesion with its change in fitness."""
+    genome = _stored(live)
+    status, data = post_json(live.url + "/api/lesion", {"genome": genome, "world": "simple",
+                                                        "seed": 1, "episodes": 1, "steps": 100})
+    assert status == 200, data
+    loops = sum(s["source"] == s["target"] for s in genome["synapses"])
+    assert len(data["rows"]) == len(genome["synapses"]) + 2 * loops
+    assert all(math.isclose(r["fitness"] - data["intact"]["fitness"], r["delta"])
+               for r in data["rows"])
+
+
+def test_steering_needs_assignments_and_the_databases_stay_untouched(live: Live) -> None:
+    """An empty steering request is refused; after everything the tests asked, the finished
+    database is byte for byte what it was (the workbench only reads)."""
+    status, data = post_json(live.url + "/api/runs/0/1/steer", {"assignments": []})
+    assert status == 400 and data["error"].startswith("ens3: error: ")
+    status, data = post_json(live.url + "/api/runs/0/1/steer", {"assignments": ["nokey"]})
+    assert status == 400 and data["error"] == "ens3: error: 'nokey': expected KEY=VALUE"
+    assert digest(live.finished) == live.finished_digest
