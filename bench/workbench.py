@@ -1,0 +1,178 @@
+"""How fast the workbench's pages load on a 1,000,000-individual database.
+
+    .venv/bin/python bench/workbench.py [--individuals 1000000] [--generations 10000] [--repeat 7]
+
+Builds the synthetic lineage database of ``bench/lineage.py`` (its ``build``: 10,000
+generations of 100, one line of descent 10,000 deep) and, as the baseline, the same generator
+at 1 % of the size (10,000 individuals, 100 generations); serves both read-only from one
+workbench (the app of ``ens3 ui``, under uvicorn on a loopback port, in this process); then
+times, best and median of several loads:
+
+* over HTTP: the runs list (``/api/runs``: both files), a run page (its HTML and the JSON it
+  loads: all 10,000 curve points, the population, stages, changes), the individual page of the
+  deepest individual (its genome and its 10,000-step ancestry with fitness);
+* in headless Chromium, when there is one: the runs list and the run page, from navigation to
+  the page saying it is ready (tables filled, curves drawn).
+
+The goal (issue 12) is < 1 s for the runs list and a run page on the big file; it is printed,
+never asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import socket
+import statistics
+import sys
+import tempfile
+import threading
+import time
+import urllib.request
+from collections.abc import Callable, Iterator
+from contextlib import ExitStack, contextmanager
+from pathlib import Path
+from typing import Any
+
+import uvicorn
+
+from ens3.coordinator.store import Store
+from ens3.workbench.app import Workbench, create_app
+
+CHROMIUM = Path("/usr/bin/chromium")
+ARGS = ["--no-sandbox", "--headless", "--disable-gpu", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+def _lineage_bench() -> Any:
+    """bench/lineage.py as a module (bench/ is not a package)."""
+    spec = importlib.util.spec_from_file_location("lineage_bench",
+                                                  Path(__file__).with_name("lineage.py"))
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@contextmanager
+def serving(dbs: list[Path]) -> Iterator[str]:
+    """The workbench app over ``dbs`` on a free loopback port; its base URL."""
+    with ExitStack() as stack:
+        stores = [stack.enter_context(Store.open(db, readonly=True)) for db in dbs]
+        sock = stack.enter_context(socket.socket())
+        sock.bind(("127.0.0.1", 0))
+        sock.listen(64)
+        server = uvicorn.Server(uvicorn.Config(create_app(Workbench(stores, Path("."))),
+                                               log_level="warning"))
+        thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
+        thread.start()
+        while not server.started:
+            time.sleep(0.05)
+        try:
+            yield f"http://127.0.0.1:{sock.getsockname()[1]}"
+        finally:
+            server.should_exit = True
+            thread.join(10)
+
+
+def timed(fn: Callable[[], Any], repeat: int) -> tuple[float, float]:
+    """(best, median) wall time in ms over ``repeat`` calls after one warm-up."""
+    fn()
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) * 1000)
+    return min(times), statistics.median(times)
+
+
+def fetch(*urls: str) -> Callable[[], int]:
+    def load() -> int:
+        size = 0
+        for url in urls:
+            with urllib.request.urlopen(url, timeout=60) as r:
+                size += len(r.read())
+        return size
+    return load
+
+
+def http_rows(url: str, big: int, small: int, deepest: dict[int, int],
+              repeat: int) -> list[tuple[str, tuple[float, float], tuple[float, float]]]:
+    """(what, big file's times, baseline file's times) for each HTTP load."""
+    def page(db: int) -> Callable[[], int]:
+        return fetch(f"{url}/runs/{db}/1", f"{url}/api/runs/{db}/1")
+
+    def individual(db: int) -> Callable[[], int]:
+        return fetch(f"{url}/runs/{db}/1/individuals/{deepest[db]}",
+                     f"{url}/api/runs/{db}/1/individuals/{deepest[db]}")
+
+    runs = timed(fetch(f"{url}/api/runs"), repeat)
+    return [("runs list (both files: one request)", runs, runs),
+            ("run page: HTML + its JSON", timed(page(big), repeat), timed(page(small), repeat)),
+            ("individual page of the deepest: HTML + JSON", timed(individual(big), repeat),
+             timed(individual(small), repeat))]
+
+
+def browser_rows(url: str, big: int, small: int,
+                 repeat: int) -> list[tuple[str, tuple[float, float], tuple[float, float]]]:
+    """The same pages in headless Chromium, from navigation to ``body[data-ready]``."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
+        page = browser.new_page(viewport={"width": 1400, "height": 1000})
+
+        def load(path: str) -> Callable[[], None]:
+            def go() -> None:
+                page.goto(url + path)
+                page.wait_for_selector("body[data-ready]", timeout=60_000)
+            return go
+
+        runs = timed(load("/"), repeat)
+        rows = [("browser: runs list, until ready", runs, runs),
+                ("browser: run page, until drawn", timed(load(f"/runs/{big}/1"), repeat),
+                 timed(load(f"/runs/{small}/1"), repeat))]
+        browser.close()
+    return rows
+
+
+def report(rows: list[tuple[str, tuple[float, float], tuple[float, float]]]) -> None:
+    print(f"  {'load':46s} {'1M best':>9s} {'median':>8s} {'10k best':>9s} {'median':>8s} "
+          f"{'ratio':>6s}")
+    for what, (b, bm), (s, sm) in rows:
+        print(f"  {what:46s} {b:9.1f} {bm:8.1f} {s:9.1f} {sm:8.1f} {b / s:6.1f}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--individuals", type=int, default=1_000_000)
+    ap.add_argument("--generations", type=int, default=10_000)
+    ap.add_argument("--repeat", type=int, default=7)
+    args = ap.parse_args()
+    lineage = _lineage_bench()
+    with tempfile.TemporaryDirectory() as tmp:
+        big, small = Path(tmp) / "big.sqlite", Path(tmp) / "small.sqlite"
+        t0 = time.perf_counter()
+        lineage.build(big, args.individuals, args.generations)
+        lineage.build(small, args.individuals // 100, args.generations // 100)
+        print(f"built in {time.perf_counter() - t0:.1f} s: {args.individuals} individuals "
+              f"({big.stat().st_size / 1e6:.0f} MB) and {args.individuals // 100} (baseline)")
+        per_gen = args.individuals // args.generations
+        deepest = {0: (args.generations - 1) * per_gen,
+                   1: (args.generations // 100 - 1) * per_gen}
+        with serving([big, small]) as url:
+            rows = http_rows(url, 0, 1, deepest, args.repeat)
+            if CHROMIUM.exists():
+                rows += browser_rows(url, 0, 1, args.repeat)
+            else:
+                print("no /usr/bin/chromium: browser loads not measured", file=sys.stderr)
+    print("times in ms; ratio = 1M file / 10k file")
+    report(rows)
+    for what, (best, _), _ in rows:
+        if what.startswith(("runs list", "run page", "browser")):
+            verdict = "met" if best < 1000 else "MISSED"
+            print(f"goal: {what} < 1 s on 1,000,000 individuals: {verdict} ({best:.0f} ms)")
+
+
+if __name__ == "__main__":
+    main()
