@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from ens3.analysis.lesion import Setting, episode_seeds, study
@@ -89,14 +90,12 @@ def think(req: EpisodeRequest, stored: dict[str, dict[str, Any]]) -> dict[str, A
 
 
 def fitness_so_far(trace: Trace, task: TaskConfig) -> list[float]:
-    """The running sum of the episode's per-step fitness terms, step by step (added in the
-    episode loop's order, so the last value equals the episode's fitness)."""
+    """The running sum of the episode's per-step fitness terms, step by step: the loop's own
+    term function on the trace's outputs and inputs, summed in step order as the loop sums
+    them (``cumsum`` adds sequentially), so the last value equals the episode's fitness."""
     term = step_fitness(task)
-    total, out = 0.0, []
-    for (left, right), inputs in zip(trace.outputs.tolist(), trace.inputs, strict=True):
-        total += term(left, right, inputs)
-        out.append(total)
-    return out
+    terms = term(trace.outputs[:, 0], trace.outputs[:, 1], trace.inputs)
+    return [float(v) for v in np.cumsum(terms)]
 
 
 def stored_episode(record: dict[str, Any]) -> dict[str, Any]:

@@ -1,0 +1,56 @@
+"""The robot thinking, in-process: the episode of `ens3 replay --trace`, its fitness so far."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ens3.common.errors import Ens3Error
+from ens3.common.network import Genome
+from ens3.common.robot import RobotConfig
+from ens3.common.seeding import cli_episode_seed
+from ens3.common.task import TaskConfig
+from ens3.common.world import load_world
+from ens3.worker.evaluate import evaluate_episode
+from ens3.workbench.episodes import EpisodeRequest, think, world_for
+
+
+def _random_genome(inputs: int, seed: int) -> dict[str, object]:
+    """A dense random network over ``inputs`` inputs, two motors and one hidden neuron."""
+    rng = np.random.default_rng(seed)
+    ids = [inputs, inputs + 1, inputs + 2]
+    synapses = [{"source": s, "target": t, "weight": float(rng.normal(0, 0.8))}
+                for s in range(inputs + 3) for t in ids if rng.random() < 0.5]
+    return {"format": "ens3.network/1", "inputs": inputs, "outputs": 2,
+            "neurons": [{"id": i, "bias": float(rng.normal(0, 0.2))} for i in ids],
+            "synapses": synapses}
+
+
+@pytest.mark.parametrize(("inputs", "world", "kind"), [(8, "simple", "obstacle"),
+                                                       (16, "light_open", "phototaxis")])
+def test_the_fitness_so_far_ends_at_the_fitness_of_ens3_evaluate(inputs: int, world: str,
+                                                                 kind: str) -> None:
+    """For both tasks: the episode is evaluate_episode's with cli_episode_seed(seed, episode)
+    and the default task of the network's inputs; the running sum of the step terms ends
+    exactly at its fitness and never skips a step."""
+    genome = _random_genome(inputs, 7)
+    data = think(EpisodeRequest(genome=genome, world=world, seed=9, episode=2, steps=400), {})
+    expected = evaluate_episode(Genome.model_validate(genome), load_world(world), RobotConfig(),
+                                TaskConfig(kind=kind, steps=400), cli_episode_seed(9, 2),
+                                trace=True)
+    assert data["task"] == kind
+    assert (data["fitness"], data["steps"], data["bumped"]) \
+        == (expected.fitness, expected.steps, expected.bumped)
+    assert len(data["fitness_so_far"]) == data["steps"] == data["trace"]["steps"]
+    assert data["fitness_so_far"][-1] == expected.fitness
+    assert expected.fitness != 0.0
+
+
+def test_worlds_are_built_ins_or_stored_never_paths() -> None:
+    """A page may name a built-in world or one stored with a run; a path is an unknown world."""
+    assert world_for("simple", {}).name == "simple"
+    stored = load_world("open_arena").model_dump(mode="json", by_alias=True)
+    stored["name"] = "lab"
+    assert world_for("lab", {"lab": stored}).name == "lab"
+    with pytest.raises(Ens3Error, match="unknown world 'experiments/x.toml'"):
+        world_for("experiments/x.toml", {})
