@@ -177,7 +177,8 @@ def test_an_edited_weight_saves_and_evaluates_to_the_fitness_shown(live: Live, p
 
 
 def test_a_deleted_synapse_is_missing_from_the_saved_file(live: Live, page: Any) -> None:
-    """Delete one synapse in the editor and save: the file lacks exactly that synapse."""
+    """Delete one synapse in the editor and save: the file lacks exactly that synapse; the
+    download holds the same network."""
     number = _best(live.db)
     _open(page, live.url + f"/runs/0/1/individuals/{number}")
     edges = _edges(page)
@@ -188,6 +189,9 @@ def test_a_deleted_synapse_is_missing_from_the_saved_file(live: Live, page: Any)
     saved = _save(page, f"deleted-{number}")
     kept = [f"{s['source']}->{s['target']}" for s in json.loads(saved.read_text())["synapses"]]
     assert sorted(kept) == sorted(e for e in edges if e != gone)
+    with page.expect_download() as download:
+        page.click("#download")
+    assert json.loads(Path(download.value.path()).read_text()) == json.loads(saved.read_text())
     assert page.errors == []
 
 

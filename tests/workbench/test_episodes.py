@@ -11,8 +11,8 @@ from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
 from ens3.common.task import TaskConfig
 from ens3.common.world import load_world
-from ens3.worker.evaluate import evaluate_episode
 from ens3.workbench.episodes import EpisodeRequest, think, world_for
+from ens3.worker.evaluate import evaluate_episode
 
 
 def _random_genome(inputs: int, seed: int) -> dict[str, object]:
@@ -52,5 +52,5 @@ def test_worlds_are_built_ins_or_stored_never_paths() -> None:
     stored = load_world("open_arena").model_dump(mode="json", by_alias=True)
     stored["name"] = "lab"
     assert world_for("lab", {"lab": stored}).name == "lab"
-    with pytest.raises(Ens3Error, match="unknown world 'experiments/x.toml'"):
+    with pytest.raises(Ens3Error, match=r"unknown world 'experiments/x\.toml'"):
         world_for("experiments/x.toml", {})
