@@ -9,11 +9,9 @@ from typing import Annotated
 
 import typer
 
-from ens3.cli.main import app
 from ens3.common.errors import Ens3Error
 
 
-@app.command()
 def ui(
     dbs: Annotated[list[Path] | None, typer.Argument(metavar="[DB]...", help="run databases")]
     = None,
@@ -61,3 +59,8 @@ def _listen(host: str, port: int) -> socket.socket:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
         raise Ens3Error(f"--host/--port: cannot listen on {host}:{port}: {reason}") from None
     return sock
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``ens3 ui`` to ``app``."""
+    app.command()(ui)

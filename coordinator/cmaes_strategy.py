@@ -24,7 +24,7 @@ import numpy as np
 
 from ens3.common.experiment import Experiment
 from ens3.common.network import Genome
-from ens3.coordinator.records import Member, NewMember
+from ens3.coordinator.records import MemberInfo, NewMember
 from ens3.coordinator.strategy import Batch, new_individual
 
 if TYPE_CHECKING:
@@ -98,7 +98,7 @@ class CmaesStrategy:
         return Batch(inds, [NewMember(i.number, role) for i in inds]), state
 
     def tell(
-        self, state: CmaesState, generation: int, members: Sequence[Member],
+        self, state: CmaesState, generation: int, members: Sequence[MemberInfo],
         fitness: dict[int, float],
     ) -> CmaesState:
         lam = self.exp.cmaes.popsize

@@ -18,7 +18,7 @@ import numpy as np
 from ens3.common.experiment import Experiment
 from ens3.common.network import Genome
 from ens3.coordinator.modules import initial_population
-from ens3.coordinator.records import Member, NewIndividual, NewMember
+from ens3.coordinator.records import MemberInfo, NewIndividual, NewMember
 from ens3.coordinator.selection import select
 from ens3.coordinator.strategy import Batch, new_individual
 from ens3.coordinator.variation import mutate
@@ -31,7 +31,7 @@ if TYPE_CHECKING:
 class Told:
     """The ENS³ state: the last scored generation."""
 
-    members: Sequence[Member]
+    members: Sequence[MemberInfo]
     fitness: dict[int, float]
 
 
@@ -60,14 +60,14 @@ class Ens3Strategy:
         return Batch(children, roster), state
 
     def tell(
-        self, state: Told | None, generation: int, members: Sequence[Member],
+        self, state: Told | None, generation: int, members: Sequence[MemberInfo],
         fitness: dict[int, float],
     ) -> Told:
         return Told(members, fitness)
 
 
 def breed(
-    members: Sequence[Member],
+    members: Sequence[MemberInfo],
     fitness: dict[int, float],
     params: LiveParams,
     rng: np.random.Generator,

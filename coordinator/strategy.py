@@ -31,7 +31,7 @@ import numpy as np
 
 from ens3.common.experiment import Experiment
 from ens3.common.network import Genome
-from ens3.coordinator.records import Member, NewIndividual, NewMember
+from ens3.coordinator.records import MemberInfo, NewIndividual, NewMember
 
 if TYPE_CHECKING:
     from ens3.coordinator.evolution import LiveParams
@@ -66,7 +66,7 @@ class Strategy(Protocol):
         ...
 
     def tell(
-        self, state: Any, generation: int, members: Sequence[Member], fitness: dict[int, float]
+        self, state: Any, generation: int, members: Sequence[MemberInfo], fitness: dict[int, float]
     ) -> Any: ...
 
 

@@ -1,10 +1,11 @@
 """Read-only queries behind the workbench's pages, over stores opened with ``readonly=True``.
 
-Each function is one deferred read transaction (one snapshot) and returns plain JSON-ready
-dicts and lists, so the web layer only serialises them. What the store and the lineage module
-already answer (a run, its parameter changes, an ancestry with fitness, a stored trace) is
-asked of them; the rest is a few SQL statements sized for a 1,000,000-individual file: every
-one reads through an index, and nothing loads a whole run's members or genomes.
+Each function returns plain JSON-ready dicts and lists, so the web layer only serialises them.
+What the store's public read API answers (runs and their summaries, the last completed
+generation, parameter changes, an individual, its line of descent with fitness, a stored
+trace) is asked of it; the rest is a few SQL statements of the pages' own, each one read
+transaction, sized for a 1,000,000-individual file: every one reads through an index, and
+nothing loads a whole run's members or genomes.
 """
 
 from __future__ import annotations
@@ -19,7 +20,6 @@ from sqlalchemy import text
 from sqlalchemy.orm import Session
 
 from ens3.common.errors import Ens3Error
-from ens3.coordinator import lineage
 from ens3.coordinator.store import Store
 
 # A curve point: generation, stage, best, mean, best hidden, best synapses, mean hidden, mean
@@ -73,7 +73,7 @@ def reading(store: Store) -> Iterator[Session]:
 
 def runs_list(store: Store) -> list[dict[str, Any]]:
     """Every run in the file: status, generations, best fitness and the current world."""
-    out = [asdict(r) for r in lineage.run_summaries(store)]
+    out = [asdict(r) for r in store.run_summaries()]
     with reading(store) as s:
         for run in out:
             last = s.execute(_LAST_GENERATION, {"run_id": run["id"]}).first()
@@ -132,7 +132,7 @@ def curve(store: Store, run_id: int, after: int = -1) -> list[list[Any]]:
 def population(store: Store, run_id: int) -> dict[str, Any]:
     """The newest completed generation's members (fitness, size, parent, role), best first;
     before any generation completes, the roster of generation 0 (no fitness yet)."""
-    generation = lineage.last_completed(store, run_id)
+    generation = store.last_completed(run_id)
     if generation is None:
         generation = 0
     with reading(store) as s:
@@ -165,7 +165,7 @@ def individual(store: Store, run_id: int, number: int) -> dict[str, Any]:
     found = store.individual(run_id, number)
     if found is None:
         raise Ens3Error(f"{store.path}: run {run_id} has no individual {number}")
-    line = lineage.lineage(store, run_id, number)
+    line = store.lineage(run_id, number)
     return {
         "number": found.number, "genome": found.genome, "parent": found.parent_number,
         "born": found.birth_generation, "mutations": found.mutations,

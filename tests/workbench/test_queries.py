@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ens3.coordinator import lineage
 from ens3.coordinator.store import Store
 from ens3.workbench import queries
 
@@ -16,7 +15,7 @@ def test_the_run_page_data_match_the_store(finished_db: tuple[Path, int]) -> Non
     db, job = finished_db
     with Store.open(db, readonly=True) as store:
         data = queries.run_overview(store, 1)
-        history = lineage.history(store, 1)
+        history = store.history(1)
         members = store.members(1, 3)
     f = data["fields"]
     assert [r[f.index("generation")] for r in data["curve"]] == [0, 1, 2, 3]
