@@ -4,18 +4,21 @@
   zenoh config (only ``tls/``/``quic/`` endpoints, mutual TLS: ``ens3 deploy init`` makes
   one); ``--insecure`` overrides that, and says so loudly.
 * ``ens3 run`` with local workers listens on loopback with a fresh per-run secret (zenoh
-  user/password authentication), so another user of the same machine cannot join the run:
-  the secret lives in a 0700 directory only the run's processes read, removed at the end.
+  user/password authentication), so another user of the same machine cannot join the run.
+  The secret is written to this user's private directory (``secret_dir``, 0700) under the
+  run's port and removed when the run ends; ``ens3 status``/``set``/``ui`` of the same user
+  connecting to that loopback port find it (``make_config``), nobody else can read it.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import secrets
 import shutil
 import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -63,10 +66,33 @@ def check_exposure(listen: list[str], config_file: str | Path | None, insecure: 
           "forge results", file=sys.stderr, flush=True)
 
 
+def secret_dir() -> Path:
+    """This user's private directory for run secrets ($XDG_RUNTIME_DIR, else ~/.cache)."""
+    base = os.environ.get("XDG_RUNTIME_DIR") or str(Path.home() / ".cache")
+    path = Path(base) / "ens3"
+    path.mkdir(mode=0o700, parents=True, exist_ok=True)
+    os.chmod(path, 0o700)
+    return path
+
+
+def secret_for(endpoints: Sequence[str]) -> Path | None:
+    """The client config holding the secret of a local run on one of these loopback
+    endpoints, if this user started one."""
+    for e in endpoints:
+        if e.startswith("tcp/") and is_loopback(e):
+            path = secret_dir() / f"run-{e.rsplit(':', 1)[-1]}.json5"
+            if path.is_file():
+                return path
+    return None
+
+
 @contextmanager
-def local_run_configs() -> Iterator[tuple[Path, Path]]:
-    """(coordinator config, worker config) for one local run: loopback only, a fresh secret."""
+def local_run_configs(listen: Sequence[str]) -> Iterator[tuple[Path, Path]]:
+    """(coordinator config, client config) for one local run on ``listen`` (loopback): a
+    fresh secret; the client config is where ``secret_for`` finds it until the run ends."""
     private = Path(tempfile.mkdtemp(prefix="ens3-run-"))  # 0700
+    ports = [e.rsplit(":", 1)[-1] for e in listen]
+    clients = [secret_dir() / f"run-{p}.json5" for p in ports]
     try:
         password = secrets.token_urlsafe(24)
         dictionary = private / "users.txt"
@@ -75,9 +101,13 @@ def local_run_configs() -> Iterator[tuple[Path, Path]]:
         login = {"user": "ens3", "password": password}
         _write(coord, json.dumps(_config({**login, "dictionary_file": str(dictionary)})))
         _write(worker, json.dumps(_config(login)))
+        for c in clients:
+            _write(c, json.dumps(_config(login)))
         yield coord, worker
     finally:
         shutil.rmtree(private, ignore_errors=True)
+        for c in clients:
+            c.unlink(missing_ok=True)
 
 
 def _config(usrpwd: dict[str, str]) -> dict[str, Any]:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import zenoh
 
+from ens3.common import limits
 from ens3.common.errors import Ens3Error
 
 _RUST_LOCATION = re.compile(r"\s*at \S+\.rs:\d+\.?|Json5Err\(Message \{ msg: |, location: .*$")
@@ -26,6 +27,10 @@ def make_config(
     config_file: str | Path | None = None,
 ) -> zenoh.Config:
     """A zenoh.Config for ens3; endpoint strings like ``tcp/127.0.0.1:7447``."""
+    if config_file is None and connect and not listen:
+        from ens3.common.exposure import secret_for  # a local `ens3 run` of this user
+
+        config_file = secret_for(connect)
     if config_file is not None:
         try:
             config = zenoh.Config.from_file(str(config_file))
@@ -39,6 +44,9 @@ def make_config(
         # worker and serve it jobs. Listen only where asked to.
         config.insert_json5("listen/endpoints", "[]")
     try:
+        # No payload beyond what decoding accepts (common.limits) even enters the process.
+        config.insert_json5("transport/link/rx/max_message_size",
+                            str(limits.MAX_MESSAGE_BYTES + 64 * 1024))
         if listen:
             config.insert_json5("listen/endpoints", json.dumps(listen))
         if connect:

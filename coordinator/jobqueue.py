@@ -238,16 +238,18 @@ def fail(
 
 def _requeue(
     s: Session, where: ColumnElement[bool], error: ColumnElement[Any] | str,
-    max_attempts: int | None,
+    max_attempts: int | None, refund: bool = False,
 ) -> int:
-    """Leased jobs matching ``where`` → pending, or quarantined once out of attempts."""
+    """Leased jobs matching ``where`` → pending, or quarantined once out of attempts;
+    ``refund``: the lease did not count (it ended through no fault of the job)."""
     state: Any = "pending"
     if max_attempts is not None:
         state = case((JobRow.attempts >= max_attempts, "quarantined"), else_="pending")
-    stmt = (
-        update(JobRow).where(JobRow.state == "leased", where)
-        .values(state=state, last_error=error, lease_owner=None, lease_deadline=None)
-    )
+    values: dict[str, Any] = {"state": state, "last_error": error, "lease_owner": None,
+                              "lease_deadline": None}
+    if refund:
+        values["attempts"] = case((JobRow.attempts > 0, JobRow.attempts - 1), else_=0)
+    stmt = update(JobRow).where(JobRow.state == "leased", where).values(values)
     result = s.execute(stmt, execution_options={"synchronize_session": False})
     return int(cast(CursorResult[Any], result).rowcount)
 
@@ -259,8 +261,10 @@ def release_worker(s: Session, worker_id: str, max_attempts: int | None) -> int:
 
 
 def release_run(s: Session, run_id: int) -> int:
-    """A restarted coordinator gives back every lease of its run; how many."""
-    return _requeue(s, JobRow.run_id == run_id, "the coordinator restarted", None)
+    """A restarted coordinator gives back every lease of its run; how many. Those leases do
+    not use up an attempt: a coordinator killed ten times must not quarantine the jobs that
+    happened to be out each time (issue 9's chaos benchmark)."""
+    return _requeue(s, JobRow.run_id == run_id, "the coordinator restarted", None, refund=True)
 
 
 def reap_expired(s: Session, now: float, max_attempts: int) -> int:

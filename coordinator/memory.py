@@ -246,6 +246,9 @@ class MemoryStore:
                                    max_attempts)
 
     def release_run(self, run_id: int) -> int:
+        hit = [j for j in self._jobs.values() if j.state == "leased" and j.spec.run_id == run_id]
+        for job in hit:  # a restart's lease does not use up an attempt (as jobqueue.release_run)
+            job.attempts = max(0, job.attempts - 1)
         return self._requeue_where(lambda j: j.spec.run_id == run_id,
                                    "the coordinator restarted", None)
 

@@ -296,7 +296,7 @@ def _transport(stack: ExitStack, t: Transport) -> zenoh.Session | None:
         if config_file is None:  # a per-run secret: no other local user can join (issue 9)
             from ens3.common.exposure import local_run_configs
 
-            config_file, worker_config = stack.enter_context(local_run_configs())
+            config_file, worker_config = stack.enter_context(local_run_configs(t.listen))
         stack.callback(stop_workers, spawn_workers(list(t.listen), worker_config,
                                                    t.local_workers, t.worker_batch))
     session = open_session(make_config(listen=list(t.listen), connect=list(t.connect),

@@ -14,7 +14,7 @@ from ens3.common.deployment import init as deployment_init
 from ens3.common.errors import Ens3Error
 from ens3.common.exposure import check_exposure
 from ens3.common.zenoh_config import make_config, open_session
-from tests.integration.helpers import TINY, count, free_port, start, stop, wait_for
+from tests.integration.helpers import TINY, count, ens3, free_port, start, stop, wait_for
 
 pytestmark = pytest.mark.slow
 
@@ -37,14 +37,18 @@ def test_listening_off_loopback_needs_tls_and_mutual_auth(
     assert "WARNING: --insecure" in capsys.readouterr().err
 
 
-def test_a_local_run_cannot_be_joined_without_its_secret(tmp_path: Path) -> None:
-    """`ens3 run` listens on loopback with a per-run secret: a zenoh session of another user
-    on the same machine, on the same port, gets no status and no job; the run completes."""
+def test_a_local_run_cannot_be_joined_without_its_secret(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """`ens3 run` listens on loopback with a per-run secret: the same user's `ens3 status`
+    finds it and is answered; another user (who cannot read this user's secret directory)
+    gets no status and no job on the same port; the run completes."""
     db, port = tmp_path / "r.sqlite", free_port()
     run = start("run", str(TINY), "-n", "1", "--db", str(db), "--port", str(port),
-                log=tmp_path / "run.log")
+                "--generations", "12", log=tmp_path / "run.log")
     try:
         wait_for(lambda: count(db, "SELECT count(*) FROM jobs") > 0)
+        mine = ens3("status", "--connect", f"tcp/127.0.0.1:{port}", check=False)
+        monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path / "another-user"))
         s = open_session(make_config(connect=[f"tcp/127.0.0.1:{port}"]))
         try:
             time.sleep(1.0)
@@ -56,4 +60,5 @@ def test_a_local_run_cannot_be_joined_without_its_secret(tmp_path: Path) -> None
     finally:
         stop(run)
     assert answers == [] and leases == []
-    assert count(db, "SELECT count(*) FROM generations WHERE completed_at IS NOT NULL") == 4
+    assert mine.returncode == 0 and "generation" in mine.stdout, mine.stderr
+    assert count(db, "SELECT count(*) FROM generations WHERE completed_at IS NOT NULL") == 12

@@ -1,0 +1,321 @@
+"""Chaos benchmark: one run under worker SIGKILLs, coordinator SIGKILLs + --resume, and a
+stream of hostile messages — against the same run undisturbed (``ens3 run --inline``).
+
+In one run of the tiny experiment (tests/integration/tiny.toml, ``--generations G``):
+
+* two sim workers, one SIGKILLed (whole process group) at a random moment every 1.5–3.5 s
+  and started again (``--worker-kills`` wanted);
+* the coordinator SIGKILLed at a random moment every 3–6 s once its run is stored, and
+  restarted with ``--resume``, ``--coordinator-kills`` times;
+* a hostile peer sending at least ``--hostile`` messages: malformed JSON, wrong schema, NaN,
+  2^63 ids, impossible fitness with a real lease token, made-up and missing tokens, another
+  job's token, lease-then-error, oversize payloads, and replays of valid submits it made
+  earlier (it evaluates a few jobs honestly with the real simulator to have some).
+
+It prints the lineage hash of both runs, evaluations lost and duplicated, how the hostile
+messages were answered, and the coordinator's peak memory (VmHWM, the largest of its lives).
+
+    python bench/chaos.py [--generations 60] [--worker-kills 20] [--coordinator-kills 10]
+                          [--hostile 10000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import random
+import signal
+import sqlite3
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections import Counter
+from contextlib import closing
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from ens3.common import keys
+from ens3.common.messages import (
+    LeasedJob,
+    LeaseReply,
+    LeaseRequest,
+    Result,
+    SubmitReply,
+    SubmitRequest,
+    decode,
+    encode,
+)
+from ens3.common.zenoh_config import make_config, open_session
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ROOT / "tests" / "integration" / "tiny.toml"
+ENS3 = [sys.executable, "-m", "ens3"]
+WANTED: dict[str, int] = {}
+
+
+def env() -> dict[str, str]:
+    e = dict(os.environ)
+    e["PYTHONPATH"] = str(ROOT)
+    return e
+
+
+def spawn(args: list[str], log: Path) -> subprocess.Popen[bytes]:
+    with open(log, "ab") as sink:
+        return subprocess.Popen([*ENS3, *args], stdout=sink, stderr=subprocess.STDOUT,
+                                env=env(), start_new_session=True)
+
+
+def kill(p: subprocess.Popen[bytes]) -> None:
+    if p.poll() is None:
+        os.killpg(p.pid, signal.SIGKILL)
+    p.wait()
+
+
+def peak_kb(pid: int) -> int:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return 0
+
+
+def query(db: Path, sql: str) -> list[tuple[Any, ...]]:
+    if not db.exists():
+        return []
+    try:
+        with closing(sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=10)) as con:
+            return con.execute(sql).fetchall()
+    except sqlite3.OperationalError:
+        return []
+
+
+def lineage_hash(db: Path) -> str:
+    parts = [query(db, "SELECT generation, stage, world, stats FROM generations "
+                       "ORDER BY generation"),
+             query(db, "SELECT generation, number, role, fitness FROM members "
+                       "ORDER BY generation, number"),
+             query(db, "SELECT number, parent_number, birth_generation, mutations, genome "
+                       "FROM individuals ORDER BY number"),
+             query(db, "SELECT generation, number, episode, fitness, steps, bumped "
+                       "FROM evaluations ORDER BY generation, number, episode")]
+    return hashlib.sha256(json.dumps(parts, default=str).encode()).hexdigest()[:16]
+
+
+def run_key(db: Path) -> str | None:
+    rows = query(db, "SELECT experiment FROM runs")
+    return str(json.loads(rows[0][0])["key"]) if rows else None
+
+
+def started_run(db: Path) -> bool:
+    """The run and its first generation are stored: a SIGKILL now leaves a resumable run."""
+    return bool(query(db, "SELECT count(*) FROM generations") and
+                query(db, "SELECT count(*) FROM generations")[0][0])
+
+
+def finished(db: Path) -> bool:
+    return query(db, "SELECT status FROM runs") == [("finished",)]
+
+
+class Hostile(threading.Thread):
+    """A peer that sends every kind of bad message it can, and tallies the answers."""
+
+    def __init__(self, endpoint: str, db: Path, total: int, stop: threading.Event):
+        super().__init__(daemon=True)
+        self.endpoint, self.db, self.total, self.stop = endpoint, db, total, stop
+        self.sent = 0
+        self.answers: Counter[str] = Counter()
+        self.replays: list[bytes] = []
+
+    def ask(self, s: zenoh.Session, key: str, payload: bytes) -> str:
+        self.sent += 1
+        try:
+            for reply in s.get(key, payload=payload, timeout=1.0):
+                if reply.ok is None:
+                    return "error reply"
+                body = bytes(reply.ok.payload.to_bytes())
+                if key.endswith("/submit"):
+                    return "submit: " + ",".join(sorted(set(decode(SubmitReply, body).outcomes)))
+                return "ok reply"
+        except zenoh.ZError:
+            return "zenoh error"
+        time.sleep(0.1)  # the coordinator is down: wait for it rather than spend the budget
+        return "no reply (coordinator down)"
+
+    def lease(self, s: zenoh.Session, run: str, worker: str, n: int) -> list[LeasedJob]:
+        self.sent += 1
+        try:
+            for reply in s.get(keys.lease(run), timeout=1.0,
+                               payload=encode(LeaseRequest(worker_id=worker, max_jobs=n))):
+                if reply.ok is not None:
+                    return decode(LeaseReply, bytes(reply.ok.payload.to_bytes())).jobs
+        except zenoh.ZError:
+            pass
+        return []
+
+    def run(self) -> None:
+        s = open_session(make_config(connect=[self.endpoint]))
+        try:
+            while self.sent < self.total and not self.stop.is_set():
+                run = run_key(self.db)
+                if run is None:
+                    time.sleep(0.1)
+                    continue
+                self.round(s, run)
+        finally:
+            s.close()
+
+    def round(self, s: zenoh.Session, run: str) -> None:
+        """One of each kind of attack (about 20 messages)."""
+        who = f"evil-{self.sent // 200}"  # a new name now and then: a quarantined one is refused
+        sub = keys.submit(run)
+        for body in (b"{not json", b'{"schema": 99}', b"",
+                     b'{"schema":1,"worker_id":"e","results":[{"job_id":1,"fitness":NaN}]}',
+                     b'{"schema":1,"worker_id":"e","results":[{"job_id":%d}]}' % 2**63,
+                     b'{"schema":1,"worker_id":"e","results":[{"job_id":1,"steps":%d}]}'
+                     % 2**63, b"[" * 5000 + b"]" * 5000):
+            self.answers[self.ask(s, sub, body)] += 1
+        self.answers[self.ask(s, keys.lease(run), b'{"schema":1,"worker_id":""}')] += 1
+        self.answers[self.ask(s, keys.control(run), b'{"schema":1,"changes":{"task.k1":"NaN"}}')] += 1
+        for r in (Result(job_id=1, fitness=1.0, steps=1),
+                  Result(job_id=2, fitness=1.0, steps=1, token="ab" * 16)):
+            self.answers[self.ask(s, sub, encode(SubmitRequest(worker_id=who, results=[r])))] += 1
+        if self.sent % 2000 < 20:
+            big = b'{"schema":1,"worker_id":"e","results":[{"job_id":1,"error":"' + b"x" * 9_000_000
+            self.answers[self.ask(s, sub, big + b'"}]}')] += 1
+        jobs = self.lease(s, run, who, 2)
+        if len(jobs) == 2:
+            a, b = jobs
+            forged = [Result(job_id=a.job_id, fitness=1e308, steps=a.spec.steps, token=a.token),
+                      Result(job_id=a.job_id, fitness=1.0, steps=a.spec.steps + 1,
+                             token=a.token),
+                      Result(job_id=b.job_id, fitness=1.0, steps=1, token=a.token)]
+            for r in forged:
+                self.answers[self.ask(s, sub, encode(SubmitRequest(worker_id=who,
+                                                                   results=[r])))] += 1
+            if len(self.replays) < 5:  # an honest result, to replay for ever after
+                from ens3.worker.job import run_jobs
+
+                results = run_jobs([(b.job_id, b.spec)])
+                valid = encode(SubmitRequest(worker_id=who, results=[
+                    results[0].model_copy(update={"token": b.token})]))
+                self.answers["honest: " + self.ask(s, sub, valid)] += 1
+                self.replays.append(valid)
+            else:
+                err = Result(job_id=b.job_id, error="boom", token=b.token)  # lease-then-error
+                self.answers[self.ask(s, sub, encode(SubmitRequest(worker_id=who,
+                                                                   results=[err])))] += 1
+        for old in self.replays:
+            self.answers["replay: " + self.ask(s, sub, old)] += 1
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--generations", type=int, default=60)
+    ap.add_argument("--worker-kills", type=int, default=20)
+    ap.add_argument("--coordinator-kills", type=int, default=10)
+    ap.add_argument("--hostile", type=int, default=10_000)
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args()
+    WANTED.update(worker=args.worker_kills, coordinator=args.coordinator_kills)
+    rng = random.Random(args.seed)
+    gens = str(args.generations)
+    with tempfile.TemporaryDirectory(prefix="ens3-chaos-") as tmp:
+        t = Path(tmp)
+        ref = t / "ref.sqlite"
+        started = time.monotonic()
+        subprocess.run([*ENS3, "run", str(TINY), "--inline", "--db", str(ref),
+                        "--generations", gens], env=env(), check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        undisturbed_s = time.monotonic() - started
+        db, log = t / "chaos.sqlite", t / "chaos.log"
+        with __import__("socket").socket() as sock:
+            sock.bind(("127.0.0.1", 0))
+            endpoint = f"tcp/127.0.0.1:{sock.getsockname()[1]}"
+        listen = ["--listen", endpoint]
+        started = time.monotonic()
+        coord = spawn(["coordinator", str(TINY), "--db", str(db), "--generations", gens,
+                       *listen], log)
+        workers = [spawn(["worker", "--connect", endpoint], log) for _ in range(2)]
+        stop = threading.Event()
+        hostile = Hostile(endpoint, db, args.hostile, stop)
+        hostile.start()
+        kills = Counter[str]()
+        peak = 0
+        next_worker = time.monotonic() + rng.uniform(1.5, 3.5)
+        next_coord = time.monotonic() + rng.uniform(3.0, 6.0)
+        deadline = time.monotonic() + 900
+        try:
+            while True:
+                peak = max(peak, peak_kb(coord.pid))
+                now = time.monotonic()
+                if coord.poll() is not None:
+                    if finished(db):
+                        break
+                    if now > deadline:
+                        raise SystemExit("the chaos run did not finish in 15 minutes; its log:\n"
+                                         + log.read_text()[-3000:])
+                    coord = spawn(["coordinator", "--resume", str(db), *listen], log)
+                if now >= next_worker:
+                    i = rng.randrange(len(workers))
+                    kill(workers[i])
+                    kills["worker"] += 1
+                    workers[i] = spawn(["worker", "--connect", endpoint], log)
+                    next_worker = now + rng.uniform(1.5, 3.5)
+                if now >= next_coord and coord.poll() is None and started_run(db):
+                    peak = max(peak, peak_kb(coord.pid))
+                    kill(coord)
+                    kills["coordinator"] += 1
+                    if kills["coordinator"] < args.coordinator_kills:
+                        next_coord = now + rng.uniform(3.0, 6.0)
+                    else:
+                        next_coord = float("inf")
+                time.sleep(0.05)
+        finally:
+            stop.set()
+            for p in (*workers, coord):
+                kill(p)
+            hostile.join(30)
+        chaos_s = time.monotonic() - started
+        if not finished(db):
+            raise SystemExit(f"the chaos run did not finish; its log:\n{log.read_text()[-3000:]}")
+        report(ref, db, kills, hostile, peak, undisturbed_s, chaos_s)
+
+
+def report(ref: Path, db: Path, kills: Counter[str], hostile: Hostile, peak_kb: int,
+           undisturbed_s: float, chaos_s: float) -> None:
+    expected = query(ref, "SELECT count(*) FROM evaluations")[0][0]
+    got, distinct = query(db, "SELECT count(*), count(DISTINCT job_id) FROM evaluations")[0]
+    slots = query(db, "SELECT count(*) FROM (SELECT DISTINCT generation, number, episode "
+                      "FROM evaluations)")[0][0]
+    evil = query(db, "SELECT count(*) FROM evaluations WHERE worker_id LIKE 'evil-%'")[0][0]
+    quarantined = query(db, "SELECT count(*) FROM jobs WHERE state = 'quarantined'")[0][0]
+    same = lineage_hash(ref) == lineage_hash(db)
+    if kills["worker"] < WANTED["worker"] or kills["coordinator"] < WANTED["coordinator"]:
+        print(f"note: the run ended after {dict(kills)} kills, fewer than asked "
+              f"({WANTED}): give more --generations")
+    print(f"{'':28}{'undisturbed':>14}{'chaos':>14}")
+    print(f"{'lineage hash':28}{lineage_hash(ref):>14}{lineage_hash(db):>14}"
+          f"   {'IDENTICAL' if same else 'DIFFERENT'}")
+    print(f"{'evaluations':28}{expected:>14}{got:>14}")
+    print(f"{'wall time, s':28}{undisturbed_s:>14.1f}{chaos_s:>14.1f}")
+    print(f"worker SIGKILLs {kills['worker']}, coordinator SIGKILLs + --resume "
+          f"{kills['coordinator']}, hostile messages {hostile.sent}")
+    print(f"evaluations lost {expected - slots}, duplicated {got - distinct}, "
+          f"quarantined jobs {quarantined}, accepted from the hostile peer {evil} "
+          f"(its honest results only)")
+    print("hostile messages answered:")
+    for what, n in hostile.answers.most_common():
+        print(f"  {n:>7}  {what}")
+    print(f"coordinator peak memory (VmHWM, largest of its lives): {peak_kb / 1024:.0f} MiB")
+
+
+if __name__ == "__main__":
+    main()
