@@ -60,6 +60,27 @@ _TRACES = text("""
       FROM traces t LEFT JOIN evaluations e ON e.job_id = t.job_id
      WHERE t.run_id = :run_id ORDER BY t.job_id""")
 
+# An individual's nearest ``:limit`` ancestors (itself first) with the generations they lived
+# and their best fitness; the store's ``lineage`` walks the whole line, which on a run 10,000
+# generations deep costs a second or more — a page shows the near end (`ens3 lineage` all).
+ANCESTRY_SHOWN = 200
+_ANCESTRY = text("""
+    WITH RECURSIVE line(depth, number, parent_number, birth_generation, mutations, hidden,
+                        synapses) AS (
+        SELECT 0, number, parent_number, birth_generation, mutations, hidden, synapses
+          FROM individuals WHERE run_id = :run_id AND number = :number
+        UNION ALL
+        SELECT line.depth + 1, i.number, i.parent_number, i.birth_generation, i.mutations,
+               i.hidden, i.synapses
+          FROM line JOIN individuals i ON i.run_id = :run_id AND i.number = line.parent_number
+         WHERE line.depth + 1 < :limit)
+    SELECT line.number, line.parent_number, line.birth_generation, line.mutations, line.hidden,
+           line.synapses, MIN(m.generation), MAX(m.generation), MAX(m.fitness)
+      FROM line LEFT JOIN members m ON m.run_id = :run_id AND m.number = line.number
+     GROUP BY line.depth ORDER BY line.depth""")
+_ANCESTRY_FIELDS = ["number", "parent_number", "birth_generation", "mutations", "hidden",
+                    "synapses", "first_generation", "last_generation", "best_fitness"]
+
 _JOB_WORLD = text("SELECT run_id, number, json_extract(payload, '$.world') FROM jobs WHERE id = :id")
 _EVALUATION = text("SELECT fitness, steps, bumped, target FROM evaluations WHERE job_id = :id")
 
@@ -165,14 +186,27 @@ def individual(store: Store, run_id: int, number: int) -> dict[str, Any]:
     found = store.individual(run_id, number)
     if found is None:
         raise Ens3Error(f"{store.path}: run {run_id} has no individual {number}")
-    line = store.lineage(run_id, number)
     return {
         "number": found.number, "genome": found.genome, "parent": found.parent_number,
         "born": found.birth_generation, "mutations": found.mutations,
         "hidden": found.hidden, "synapses": found.synapses,
-        "ancestry": [asdict(step) for step in line],
+        **ancestry(store, run_id, number),
         "traces": [t for t in traces(store, run_id) if t["number"] == number],
     }
+
+
+def ancestry(store: Store, run_id: int, number: int,
+             limit: int = ANCESTRY_SHOWN) -> dict[str, Any]:
+    """``{"ancestry": [the individual, its parent, … at most ``limit``], "ancestry_more":
+    whether the line goes on beyond them}``."""
+    params = {"run_id": run_id, "number": number, "limit": limit}
+    with reading(store) as s:
+        rows = s.execute(_ANCESTRY, params).all()
+    steps = [dict(zip(_ANCESTRY_FIELDS, r, strict=True)) for r in rows]
+    for step in steps:
+        step["mutations"] = json.loads(step["mutations"])
+    return {"ancestry": steps,
+            "ancestry_more": bool(steps) and steps[-1]["parent_number"] is not None}
 
 
 def stored_trace(store: Store, run_id: int, job_id: int) -> dict[str, Any]:

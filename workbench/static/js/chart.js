@@ -28,7 +28,7 @@ export class Chart {
     container.append(this.root);
   }
 
-  add(points) { this.points.push(...points); this.draw(); }
+  add(points) { this.points = this.points.concat(points); this.draw(); }
 
   /** markers: [{x, label, color, dash}] */
   setMarkers(markers) { this.marks = markers; this.draw(); }
@@ -38,11 +38,19 @@ export class Chart {
     root.replaceChildren();
     root.setAttribute("data-points", pts.length);
     root.append(text(M.left, 16, this.title, {class: "chart-title"}));
-    const xs = pts.map((p) => p[0]);
-    const ys = pts.flatMap((p) => this.series.map((s) => p[s.index])).filter(Number.isFinite);
-    const x0 = xs.length ? Math.min(...xs) : 0, x1 = xs.length ? Math.max(...xs, x0 + 1) : 1;
-    let y0 = ys.length ? Math.min(0, ...ys) : 0, y1 = ys.length ? Math.max(...ys) : 1;
-    if (y1 <= y0) y1 = y0 + 1;
+    // loops, not Math.min(...array): a million generations would overflow the call stack
+    let x0 = Infinity, x1 = -Infinity, y0 = 0, y1 = -Infinity;
+    for (const p of pts) {
+      x0 = Math.min(x0, p[0]);
+      x1 = Math.max(x1, p[0]);
+      for (const s of this.series) {
+        const y = p[s.index];
+        if (Number.isFinite(y)) { y0 = Math.min(y0, y); y1 = Math.max(y1, y); }
+      }
+    }
+    if (!pts.length) { x0 = 0; x1 = 1; }
+    if (x1 <= x0) x1 = x0 + 1;
+    if (!(y1 > y0)) y1 = y0 + 1;
     const sx = (x) => M.left + (x - x0) / (x1 - x0) * (W - M.left - M.right);
     const sy = (y) => H - M.bottom - (y - y0) / (y1 - y0) * (H - M.top - M.bottom);
     this.axes(sx, sy, x0, x1, y0, y1);
@@ -57,8 +65,9 @@ export class Chart {
                        {fill: m.color, class: "chart-mark"}));
     }
     this.series.forEach((s, k) => {
-      const line = pts.filter((p) => Number.isFinite(p[s.index]))
-        .map((p) => `${sx(p[0]).toFixed(1)},${sy(p[s.index]).toFixed(1)}`).join(" ");
+      const line = thin(pts.filter((p) => Number.isFinite(p[s.index]))
+        .map((p) => [sx(p[0]), sy(p[s.index])]))
+        .map(([x, y]) => `${x.toFixed(1)},${y.toFixed(1)}`).join(" ");
       root.append(svg("polyline", {points: line, fill: "none", stroke: s.color,
                                    "stroke-width": 1.6, "stroke-dasharray": s.dash || "",
                                    class: "series"}));
@@ -84,6 +93,28 @@ export class Chart {
     }
     root.append(text(W / 2, H - 2, "generation", {"text-anchor": "middle", class: "tick"}));
   }
+}
+
+/** Screen points of a line, at most first, lowest, highest and last per pixel column: the
+ * same picture as every point, with a few thousand vertices however long the run. */
+function thin(xy) {
+  if (xy.length < 2000) return xy;
+  const out = [];
+  let column = null, bucket = [];
+  const flush = () => {
+    if (!bucket.length) return;
+    const lo = bucket.reduce((a, b) => (b[1] < a[1] ? b : a));
+    const hi = bucket.reduce((a, b) => (b[1] > a[1] ? b : a));
+    const keep = [bucket[0], lo, hi, bucket[bucket.length - 1]].sort((a, b) => a[0] - b[0]);
+    out.push(...keep.filter((p, i) => i === 0 || p !== keep[i - 1]));
+  };
+  for (const p of xy) {
+    const c = Math.floor(p[0]);
+    if (c !== column) { flush(); column = c; bucket = []; }
+    bucket.push(p);
+  }
+  flush();
+  return out;
 }
 
 function text(x, y, content, attrs = {}) {

@@ -175,7 +175,7 @@ export class EpisodeView {
       }
     });
     if (fit) {
-      const top = rows.length * ROW + 4, h = 34, hi = Math.max(1e-9, ...fit.map(Math.abs));
+      const top = rows.length * ROW + 4, h = 34, hi = fit.reduce((m, v) => Math.max(m, Math.abs(v)), 1e-9);
       g.fillStyle = "#333";
       g.fillText("fitness", 2, top + 20);
       g.strokeStyle = "#2c7a3f";

@@ -125,8 +125,10 @@ async function lesion(event) {
   } catch (err) { showError(out, err); }
 }
 
-function showAncestry(line) {
-  $("ancestry").replaceChildren(table(["individual", "parent", "born", "lived", "best", "hidden",
+function showAncestry(line, more) {
+  $("ancestry").replaceChildren(more ? el("p", {class: "muted"},
+    `the nearest ${line.length} individuals of the line; \`ens3 lineage DB ${number}\` shows all`) : "",
+  table(["individual", "parent", "born", "lived", "best", "hidden",
     "synapses", "mutations"], line.map((s) => [
       el("a", {href: `/runs/${db}/${run}/individuals/${s.number}`}, String(s.number)),
       s.parent_number ?? "—", s.birth_generation,
@@ -149,7 +151,7 @@ try {
   worldOptions($("lesion-world"), data.worlds, world);
   $("think-form").addEventListener("submit", think);
   $("lesion-form").addEventListener("submit", lesion);
-  showAncestry(data.ancestry);
+  showAncestry(data.ancestry, data.ancestry_more);
   $("traces").replaceChildren(data.traces.length ? table(["job", "steps", "fitness"],
     data.traces.map((t) => [el("a", {href: `/runs/${db}/${run}/traces/${t.job_id}`}, String(t.job_id)),
       t.steps ?? "—", fmt(t.fitness)])) : el("p", {class: "muted"}, "none stored"));

@@ -55,7 +55,7 @@ export class NetEditor {
   draw() {
     const root = this.root, places = this.view.places;
     root.replaceChildren(this.defs());
-    const scale = Math.max(1e-9, ...this.genome.synapses.map((s) => Math.abs(s.weight)));
+    const scale = this.genome.synapses.reduce((m, s) => Math.max(m, Math.abs(s.weight)), 1e-9);
     const pairs = new Set(this.genome.synapses.map((s) => `${s.source}->${s.target}`));
     const centre = (this.genome.inputs - 1) / 2;
     for (const s of this.genome.synapses) {
