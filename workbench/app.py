@@ -237,6 +237,17 @@ async def events(request: Request) -> Response:
 
 async def _stream(request: Request, bench: Workbench, store: Store, run_id: int,
                   after: int) -> AsyncIterator[str]:
+    """The event stream; a database that fails under it (a storage fault, a file replaced)
+    ends the stream with one ``fault`` event carrying the line, not a traceback."""
+    try:
+        async for event in _events(request, bench, store, run_id, after):
+            yield event
+    except Ens3Error as exc:
+        yield _event("fault", {"error": f"ens3: error: {exc}"})
+
+
+async def _events(request: Request, bench: Workbench, store: Store, run_id: int,
+                  after: int) -> AsyncIterator[str]:
     seen: tuple[Any, ...] | None = None
     key = (await run_in_threadpool(store.run, run_id)).experiment.get("key")
     next_status = 0.0

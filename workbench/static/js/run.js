@@ -142,6 +142,10 @@ function listen(after) {
     document.body.dataset.updates = String(Number(document.body.dataset.updates || 0) + 1);
   });
   source.addEventListener("status", (e) => showStatus(JSON.parse(e.data)));
+  source.addEventListener("fault", (e) => {  // the database failed under the server
+    source.close();
+    showError($("summary"), new Error(JSON.parse(e.data).error));
+  });
 }
 
 try {
