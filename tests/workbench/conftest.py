@@ -177,11 +177,12 @@ def page(browser: Any) -> Iterator[Any]:
         context.close()
 
 
-def screenshot(element: Any, name: str) -> bytes:
-    """A PNG of ``element``; also saved as ``$ENS3_SCREENSHOTS/name`` if that is set."""
+def screenshot(element: Any, name: str | None = None) -> bytes:
+    """A PNG of ``element``; with a ``name``, also saved as ``$ENS3_SCREENSHOTS/name`` if that
+    is set (the README's live-run picture)."""
     png = bytes(element.screenshot())
     folder = os.environ.get(SCREENSHOTS)
-    if folder:
+    if folder and name:
         Path(folder).mkdir(parents=True, exist_ok=True)
         (Path(folder) / name).write_bytes(png)
     return png

@@ -2,7 +2,8 @@
 
     .venv/bin/python -m tests.workbench.screenshots runs/obstacle_avoidance-….sqlite docs/figures
 
-Starts `ens3 ui DB` (a real process), opens the run page and the page of the run's champion in
+Starts `ens3 ui DB` (a real process), opens the run page and the page of the run's champion
+(``DB:best``, the best of the last completed generation) in
 Debian's headless chromium, runs the champion in `challenging` (seed 1) and stops the
 animation half way, then writes workbench-makerun.png (the run page) and
 workbench-champion.png (network, robot thinking) to the folder. The browser tests write the
@@ -28,9 +29,10 @@ def main() -> None:
     ap.add_argument("--world", default="challenging")
     ap.add_argument("--seed", default="1")
     args = ap.parse_args()
-    with Store.open(args.db, readonly=True) as store:
-        best = store.best(1)
-    assert best is not None, "the run has no scored member"
+    with Store.open(args.db, readonly=True) as store:  # `DB:best`: the last generation's best
+        last = store.last_completed(1)
+        assert last is not None, "the run has no completed generation"
+        champion = store.ranked(1, last, 1)[0].number
     port = free_port()
     ui = start("ui", str(args.db), "--port", str(port), "--save-dir", "/tmp")
     url = f"http://127.0.0.1:{port}"
@@ -42,7 +44,7 @@ def main() -> None:
             page.goto(f"{url}/runs/0/1")
             page.wait_for_selector("body[data-ready]")
             page.locator("main").screenshot(path=args.out / "workbench-makerun.png")
-            page.goto(f"{url}/runs/0/1/individuals/{best[1].number}")
+            page.goto(f"{url}/runs/0/1/individuals/{champion}")
             page.wait_for_selector("body[data-ready]")
             page.select_option("#think-world", args.world)
             page.fill("#think-seed", args.seed)
@@ -56,7 +58,7 @@ def main() -> None:
             clip = {"x": top["x"], "y": top["y"], "width": top["width"],
                     "height": bottom["y"] + bottom["height"] - top["y"]}
             page.screenshot(path=args.out / "workbench-champion.png", clip=clip, full_page=True)
-            print(f"champion {best[1].number}: fitness "
+            print(f"champion {champion}: fitness "
                   f"{page.get_attribute('#episode-fitness', 'data-fitness')} in {args.world}")
             browser.close()
     finally:

@@ -170,9 +170,8 @@ def test_an_edited_weight_saves_and_evaluates_to_the_fitness_shown(live: Live, p
     page.click("#play")
     page.wait_for_selector("#episode[data-played]", timeout=30_000)
     assert page.input_value("#scrub") == page.get_attribute("#scrub", "max")
-    _not_blank(screenshot(page.locator("#arena"), "workbench-arena.png"), "arena")
-    _not_blank(screenshot(page.locator("#net-svg"), "workbench-network.png"), "network")
-    screenshot(page.locator("main"), "workbench-individual.png")
+    _not_blank(screenshot(page.locator("#arena")), "arena")
+    _not_blank(screenshot(page.locator("#net-svg")), "network")
     assert page.errors == []
 
 
@@ -200,6 +199,6 @@ def test_screenshots_of_the_run_page(live: Live, page: Any) -> None:
     _open(page, live.url + "/runs/0/1")
     page.wait_for_function("Number(document.querySelector('#fitness-svg').dataset.points) > 2",
                            timeout=60_000)
-    _not_blank(screenshot(page.locator("#fitness-svg"), "workbench-curves.png"), "curves")
+    _not_blank(screenshot(page.locator("#fitness-svg")), "curves")
     screenshot(page.locator("main"), "workbench-run.png")
     assert page.errors == []

@@ -64,18 +64,26 @@ export class Chart {
       root.append(text(sx(m.x) + 3, M.top + 10 + 11 * k, m.label,
                        {fill: m.color, class: "chart-mark"}));
     }
-    this.series.forEach((s, k) => {
+    for (const s of this.series) {
       const line = thin(pts.filter((p) => Number.isFinite(p[s.index]))
         .map((p) => [sx(p[0]), sy(p[s.index])]))
         .map(([x, y]) => `${x.toFixed(1)},${y.toFixed(1)}`).join(" ");
       root.append(svg("polyline", {points: line, fill: "none", stroke: s.color,
                                    "stroke-width": 1.6, "stroke-dasharray": s.dash || "",
                                    class: "series"}));
-      const lx = W - M.right - 150, ly = M.top + 4 + 14 * k;
-      root.append(svg("line", {x1: lx, x2: lx + 18, y1: ly, y2: ly, stroke: s.color,
-                               "stroke-width": 2, "stroke-dasharray": s.dash || ""}));
-      root.append(text(lx + 22, ly + 4, s.label, {class: "chart-legend"}));
-    });
+    }
+    this.legend();
+  }
+
+  /** In the top margin, beside the title: it never hides a curve. */
+  legend() {
+    let x = M.left + 7 * this.title.length + 16;
+    for (const s of this.series) {
+      this.root.append(svg("line", {x1: x, x2: x + 18, y1: 12, y2: 12, stroke: s.color,
+                                    "stroke-width": 2, "stroke-dasharray": s.dash || ""}));
+      this.root.append(text(x + 22, 16, s.label, {class: "chart-legend"}));
+      x += 30 + 5.6 * s.label.length;
+    }
   }
 
   axes(sx, sy, x0, x1, y0, y1) {
