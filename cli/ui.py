@@ -13,7 +13,7 @@ from ens3.common.errors import Ens3Error
 
 
 def ui(
-    dbs: Annotated[list[Path] | None, typer.Argument(metavar="[DB]...", help="run databases")]
+    dbs: Annotated[list[Path] | None, typer.Argument(metavar="DB", help="run databases")]
     = None,
     port: Annotated[int, typer.Option(min=0, max=65535, help="port (0: any free one)")] = 8080,
     host: Annotated[str, typer.Option(help="address to listen on (others reach it only if "
