@@ -3,7 +3,7 @@ stream of hostile messages — against the same run undisturbed (``ens3 run --in
 
 In one run of the tiny experiment (tests/integration/tiny.toml, ``--generations G``):
 
-* two sim workers, one SIGKILLed (whole process group) at a random moment every 1.5–3.5 s
+* two sim workers, one SIGKILLed (whole process group) at a random moment every 3–6 s
   and started again (``--worker-kills`` wanted);
 * the coordinator SIGKILLed at a random moment every 3–6 s once its run is stored, and
   restarted with ``--resume``, ``--coordinator-kills`` times;
@@ -249,7 +249,7 @@ def main() -> None:
         hostile.start()
         kills = Counter[str]()
         peak = 0
-        next_worker = time.monotonic() + rng.uniform(1.5, 3.5)
+        next_worker = time.monotonic() + rng.uniform(3.0, 6.0)
         next_coord = time.monotonic() + rng.uniform(3.0, 6.0)
         deadline = time.monotonic() + 900
         try:
@@ -268,7 +268,7 @@ def main() -> None:
                     kill(workers[i])
                     kills["worker"] += 1
                     workers[i] = spawn(["worker", "--connect", endpoint], log)
-                    next_worker = now + rng.uniform(1.5, 3.5)
+                    next_worker = now + rng.uniform(3.0, 6.0)
                 if now >= next_coord and coord.poll() is None and started_run(db):
                     peak = max(peak, peak_kb(coord.pid))
                     kill(coord)

@@ -166,7 +166,7 @@ class ZenohDispatcher:
                                 lease_s, now, self.run_id)
         self.counters["leased"] += len(jobs)
         leased = [LeasedJob(job_id=j.id, deadline=j.deadline, target=j.target, spec=j.payload,
-                            token=self.book.issue(j.id, req.worker_id, j.payload))
+                            token=self.book.issue(j.id, req.worker_id, j.payload, j.target))
                   for j in jobs]
         return encode(LeaseReply(run=self.key, jobs=leased))
 
@@ -207,7 +207,7 @@ class ZenohDispatcher:
         """An error result, counted against the worker (``LeaseBook.failed``)."""
         kind = self.workers.get(worker_id, r.target)
         able = sum(1 for k in self.workers.values() if k == kind)
-        quarantine = self.book.failed(r.job_id, worker_id, able)
+        quarantine = self.book.failed(r.job_id, worker_id, able, r.target)
         # The store quarantines when attempts reach the bound it is given: 1 (always) or never.
         state = self.store.fail(r.job_id, worker_id, r.error or "", now,
                                 1 if quarantine else limits.MAX_ID)

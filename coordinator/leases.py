@@ -46,9 +46,12 @@ class LeaseBook:
     _done: OrderedDict[int, str] = field(default_factory=OrderedDict)  # job → accepted token
     strikes: Counter[str] = field(default_factory=Counter)
     quarantined: set[str] = field(default_factory=set)
+    seen: dict[str, set[str]] = field(default_factory=dict)  # target → workers that leased
 
-    def issue(self, job_id: int, worker: str, payload: dict[str, Any]) -> str:
+    def issue(self, job_id: int, worker: str, payload: dict[str, Any],
+              target: str = "sim") -> str:
         """A new lease of ``job_id``: its token (any older lease's token stops working)."""
+        self.seen.setdefault(target, set()).add(worker)
         token = secrets.token_hex(16)
         steps = int(payload.get("steps", 0))
         self._leases[job_id] = _Lease(token, worker, steps, dict(payload.get("task", {})))
@@ -84,13 +87,16 @@ class LeaseBook:
                 newly.append(w)
         return newly
 
-    def failed(self, job_id: int, worker: str, able: int) -> bool:
+    def failed(self, job_id: int, worker: str, able: int, target: str = "sim") -> bool:
         """``worker`` reported an error for the job; True if the job should be quarantined.
-        ``able``: how many workers alive now could run the job."""
+        ``able``: how many workers alive now could run the job. Workers that have leased
+        ``target`` jobs from us count too, so a liar cannot quarantine jobs in the moments
+        when the honest workers are restarting."""
         self._leases.pop(job_id, None)
         failures = self._failures.setdefault(job_id, [])
         failures.append(worker)
         distinct = len(set(failures))
+        able = max(able, len(self.seen.get(target, ())))
         return len(failures) >= self.max_attempts and distinct >= min(self.max_attempts,
                                                                       max(1, able))
 

@@ -98,5 +98,8 @@ def test_lease_book_tokens_and_blame() -> None:
     assert book.accepted(2, "b") == ["liar"]
     assert "liar" in book.quarantined
     for _ in range(2):
-        assert not book.failed(3, "lone", able=1)
-    assert book.failed(3, "lone", able=1)  # third failure on the only worker there is
+        assert not book.failed(3, "lone", able=1, target="robot")
+    assert book.failed(3, "lone", able=1, target="robot")  # the only robot-worker there is
+    for _ in range(3):  # a liar alone while the honest workers restart: no quarantine
+        book.issue(4, "liar", payload)
+        assert not book.failed(4, "liar", able=0)
