@@ -105,15 +105,22 @@ def compare(
     = False,
     retest: Annotated[bool, typer.Option(help="re-test champions in the held-out worlds")]
     = True,
+    threshold: Annotated[float | None, typer.Option(
+        help="best fitness that counts as solved (default: the campaign file's)")] = None,
 ) -> None:
     """Compare a campaign's arms: curves, budget to threshold, held-out re-tests, U tests."""
     import json
+    import math
 
     from ens3.analysis.compare import load_runs, summarise
     from ens3.analysis.compare import retest as run_retest
     from ens3.analysis.comparereport import champions_figure, curves_figure, report_markdown
 
     runs, tag, records = load_runs(db)
+    if threshold is not None:
+        if not math.isfinite(threshold):
+            raise Ens3Error(f"--threshold: must be a finite number, got {threshold}")
+        tag = {**tag, "threshold": threshold}
     if out.exists() and not out.is_dir():
         raise Ens3Error(f"{out}: exists and is not a directory")
     out.mkdir(parents=True, exist_ok=True)

@@ -48,7 +48,9 @@ class RobotConfig(BaseModel):
     ir_noise_sd: float = Field(20.0, ge=0)
     ir_max: float = 1023.0
     light_dark: float = Field(500.0, description="ambient reading in the dark")
-    light_range: float = Field(250.0, gt=0, description="lamps farther than this are not seen, mm")
+    light_range: float = Field(300.0, gt=0, description="lamps farther than this are not seen, mm")
+    light_ref: float = Field(100.0, gt=0, description="a lamp this far straight ahead gives "
+                             "1 − 1/e of the full drop (before the range taper), mm")
     light_fov: float = Field(60.0, gt=0, description="half-angle of a light sensor's view, deg")
     light_gain: float = 450.0
     light_floor: float = 50.0

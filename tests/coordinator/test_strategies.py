@@ -3,19 +3,26 @@
 from __future__ import annotations
 
 import random
+from pathlib import Path
 
 import neat
 import numpy as np
 import pytest
 
 from ens3.common.errors import Ens3Error
-from ens3.common.network import Network
+from ens3.common.network import Network, load_genome
 from ens3.common.seeding import breeding_rng
 from ens3.coordinator.cmaes_strategy import CmaesStrategy, synapse_pairs
-from ens3.coordinator.evolution import LiveParams
+from ens3.coordinator.evolution import Evolution, LiveParams
 from ens3.coordinator.memory import MemoryStore
 from ens3.coordinator.neat_strategy import NeatStrategy, neat_config, to_genome
-from tests.coordinator.test_evolution import experiment, lineage, run_to_end
+from tests.coordinator.test_evolution import (
+    WORLDS,
+    FakeDispatcher,
+    experiment,
+    lineage,
+    run_to_end,
+)
 
 PEERS = {
     "neat": {"algorithm": "neat", "neat": {"pop_size": 10}},
@@ -107,3 +114,36 @@ def test_cmaes_network_is_fully_recurrent_at_the_outputs() -> None:
     batch, _ = strategy.ask(strategy.init(p), 0, p, breeding_rng(1, 0), 0)
     assert len(batch.individuals) == 8
     assert all(i.synapses == 20 and i.hidden == 0 for i in batch.individuals)
+
+
+MODULE_A = Path(__file__).resolve().parents[2] / "experiments" / "modular" / "module_a.json"
+
+
+@pytest.mark.parametrize("mode", ["restricted", "semi-restricted", "free"])
+def test_module_expansion_runs_end_to_end_through_the_loop(mode: str) -> None:
+    """The shipped module A seeds a 16-input phototaxis run: every individual of every
+    generation keeps A's synapses (restricted: with A's weights; semi-restricted: the
+    structure), while free runs may lose or change them; light inputs get connected."""
+    module = load_genome(MODULE_A)
+    exp = experiment(task={"kind": "phototaxis", "steps": 10}, generations=8,
+                     module={"network": str(MODULE_A), "mode": mode},
+                     variation={"insert_synapse": 0.05, "weight_change": 0.5,
+                                "delete_synapse": 0.3})
+    store = MemoryStore()
+    run_id = store.create_run(LiveParams.initial(exp).to_dict())
+    evo = Evolution(store, FakeDispatcher(store), run_id, exp, WORLDS,
+                    lambda: LiveParams.from_dict(store.params(run_id)), module)
+    evo.run()
+    new = lambda i: i + 8 if i >= 8 else i  # noqa: E731  # outputs 8, 9 -> 16, 17
+    a = {(new(s.source), new(s.target)): s.weight for s in module.synapses}
+    kept_weights = kept_structure = True
+    grew = False
+    for g in range(8):
+        for m in store.members(run_id, g):
+            syn = {(s["source"], s["target"]): s["weight"] for s in m.genome["synapses"]}
+            kept_structure &= set(a) <= set(syn)
+            kept_weights &= all(syn.get(k) == w for k, w in a.items())
+            grew |= any(k[0] >= 8 for k in syn)  # a light input got connected
+    assert m.genome["inputs"] == 16 and grew
+    assert kept_structure == (mode != "free")
+    assert kept_weights == (mode == "restricted")

@@ -167,6 +167,7 @@ def test_light_reading_matches_the_model_at_a_turned_pose() -> None:
     # sensor 2 sits at (400 − 5.5, 424.5) looking along +y
     d = math.hypot(5.5, 500 - 424.5)
     angle = math.atan2(5.5, 500 - 424.5)
-    want = 500 - math.cos(1.5 * angle) * (250 - d) / 250 * 450
+    e = math.cos(1.5 * angle) * (100 / d) ** 2 * (1 - (d / 300) ** 2)
+    want = 500 - 450 * (1 - math.exp(-e))
     assert light[2] == pytest.approx(want)
     assert light[2] == pytest.approx(light[3])  # sensor 3 is its mirror image

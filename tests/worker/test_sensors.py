@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from ens3.common.robot import RobotConfig
-from ens3.worker.sim.sensors import IRModel, LightModel, SensorLayout, bearing
+from ens3.worker.sim.sensors import IRModel, LightModel, SensorLayout, bearing, lamp_response
 
 ROBOT = RobotConfig()
 IR = IRModel(ROBOT)
@@ -73,24 +73,45 @@ def test_rays_to_world_matches_rotation() -> None:
 LIGHT = LightModel(ROBOT)
 
 
+def response(d: float, deg: float) -> float:
+    """The documented lamp response, written out: 450·(1 − exp(−E)),
+    E = cos(1.5·angle)·(100/d)²·(1 − (d/300)²)."""
+    e = math.cos(1.5 * math.radians(deg)) * (100 / max(d, 1.0)) ** 2 * (1 - (d / 300) ** 2)
+    return 450 * (1 - math.exp(-e))
+
+
 @pytest.mark.parametrize(("d", "deg"), [(0.0, 0.0), (100.0, 0.0), (100.0, 30.0), (200.0, -45.0)])
 def test_light_drop_formula(d: float, deg: float) -> None:
-    """A visible lamp lowers 500 by cos(1.5·angle)·(250 − d)/250·450, floored at 50."""
-    want = max(50.0, 500.0 - math.cos(1.5 * math.radians(deg)) * (250 - d) / 250 * 450)
+    """A visible lamp lowers 500 by the saturating inverse-square response, floored at 50."""
+    want = max(50.0, 500.0 - response(d, deg))
     assert LIGHT.reading(LIGHT.drop(d, math.radians(deg)), 1.0) == pytest.approx(want)
+
+
+def test_light_is_bright_only_near_a_lamp_and_saturates() -> None:
+    """Head-on: full drop (reading 50) at the lamp, most of it at 50 mm, 59 % at 100 mm, about
+    the noise (5 %) at 250 mm; nothing at the range; arrays give the same numbers as floats."""
+    assert LIGHT.reading(LIGHT.drop(0.0, 0.0), 1.0) == 50.0
+    assert LIGHT.drop(50.0, 0.0) / 450 > 0.97
+    assert LIGHT.drop(100.0, 0.0) / 450 == pytest.approx(0.589, abs=1e-3)
+    assert LIGHT.drop(250.0, 0.0) / 450 < 0.05
+    assert LIGHT.drop(299.9, 0.0) == pytest.approx(0.0, abs=0.5)
+    d, a = np.array([30.0, 100.0, 200.0]), np.radians([0.0, 20.0, -40.0])
+    want = [LIGHT.drop(x, y) for x, y in zip(d, a, strict=True)]
+    assert np.allclose(lamp_response(d, a, LIGHT), want)
 
 
 def test_light_noise_floor_and_sum() -> None:
     """Noise multiplies the reading; drops of two lamps add; the floor is 50."""
     assert LIGHT.reading(0.0, 1.04) == pytest.approx(520.0)
-    assert LIGHT.reading(LIGHT.drop(100.0, 0.0), 1.05) == pytest.approx(1.05 * (500 - 270))
+    assert LIGHT.reading(LIGHT.drop(100.0, 0.0), 1.05) == pytest.approx(
+        1.05 * (500 - response(100.0, 0.0)))
     assert LIGHT.reading(2 * LIGHT.drop(0.0, 0.0), 1.0) == 50.0
 
 
 def test_light_range_and_field_of_view() -> None:
-    """A lamp is seen only within 250 mm and ±60° of the sensor's heading."""
-    assert LIGHT.sees(100.0, math.radians(59.0)) and LIGHT.sees(249.0, 0.0)
-    assert not LIGHT.sees(100.0, math.radians(61.0)) and not LIGHT.sees(251.0, 0.0)
+    """A lamp is seen only within 300 mm and ±60° of the sensor's heading."""
+    assert LIGHT.sees(100.0, math.radians(59.0)) and LIGHT.sees(299.0, 0.0)
+    assert not LIGHT.sees(100.0, math.radians(61.0)) and not LIGHT.sees(301.0, 0.0)
     assert LIGHT.drop(100.0, math.radians(60.0)) == pytest.approx(0.0, abs=1e-9)
 
 

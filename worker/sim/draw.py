@@ -28,7 +28,7 @@ _STATIC = "#8c8c8c"
 _MOVABLE = "#d9a441"
 _LAMP = "#f2c200"
 _LEFT, _RIGHT = "#1f77b4", "#d62728"
-LAMP_RANGE = 250.0  # mm: the default light_range of RobotConfig, drawn as a pale disc
+LAMP_RANGE = 300.0  # mm: the default light_range of RobotConfig, drawn as a pale disc
 
 
 def draw_world(ax: Axes, world: World, show_starts: bool = True) -> None:

@@ -8,10 +8,15 @@
   same distance. (A mean over the rays would make such a wall end read a third as strong —
   robots then drove into wall ends they could not see — and Enki's centre-minus-sides
   kernel can even go negative.) Then Gaussian noise (sd 20) and a clamp to ``0..1023``.
-* Ambient light — 500 is dark; each lamp that a sensor sees (within ``light_range`` and
-  ``±light_fov`` of its heading, not occluded) lowers the reading by
-  ``cos(angle·90°/fov)·(range − d)/range·gain`` (= ``cos(1.5·angle)`` for fov = 60°), floor 50,
-  then ×U[0.95, 1.05] noise. Occlusion is decided by the simulator (a segment query).
+* Ambient light — the Khepera's ambient sensors (TSL-type photodiodes) read 500 in the dark
+  and fall towards 50 next to a lamp. Each lamp that a sensor sees (within ``light_range`` and
+  ``±light_fov`` of its heading, not occluded) lowers the reading by :func:`lamp_response`:
+  an irradiance ``E = cos(angle·90°/fov) · (ref/d)² · (1 − (d/range)²)`` — Lambert's cosine
+  for the angle, the inverse square for the distance (``ref`` = ``light_ref`` = 100 mm), a
+  taper to 0 at the range — saturating as ``gain·(1 − e^−E)``. So a lamp is bright only close
+  by (head-on: 59 % of the full drop at 100 mm, 98 % at 50 mm, 5 % at 250 mm, about the
+  noise): the light does not fill the arena, and the sensor saturates near the lamp. The
+  drops add, floor 50, then ×U[0.95, 1.05] noise. Occlusion is decided by the simulator.
 
 Both are plain Python floats, not numpy: for 8 sensors numpy's per-call overhead costs more
 than the arithmetic, and this runs every control step.
@@ -21,6 +26,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -106,6 +112,7 @@ class LightModel:
         self.range = robot.light_range
         self.fov = math.radians(robot.light_fov)
         self.scale = 0.5 * math.pi / self.fov  # 1.5 for a ±60° view: cos reaches 0 at its edge
+        self.ref = robot.light_ref
         self.gain, self.dark, self.floor = robot.light_gain, robot.light_dark, robot.light_floor
 
     def sees(self, distance: float, bearing: float) -> bool:
@@ -113,12 +120,25 @@ class LightModel:
         return distance < self.range and abs(bearing) < self.fov
 
     def drop(self, distance: float, bearing: float) -> float:
-        """How much one visible lamp lowers the reading: cos(1.5·angle)·(range − d)/range·gain."""
-        return math.cos(self.scale * bearing) * (self.range - distance) / self.range * self.gain
+        """How much one visible lamp lowers the reading (:func:`lamp_response`)."""
+        return float(lamp_response(distance, bearing, self))
 
     def reading(self, total_drop: float, noise: float) -> float:
         """The raw reading from the summed drops of the visible lamps, floored, times noise."""
         return max(self.floor, self.dark - total_drop) * noise
+
+
+def lamp_response(distance: Any, angle: Any, light: LightModel) -> Any:
+    """The drop one visible lamp causes at ``distance`` mm and ``angle`` rad off the sensor's
+    heading: ``gain·(1 − exp(−E))``, ``E = cos(scale·angle)·(ref/d)²·(1 − (d/range)²)``, d at
+    least 1 mm. Elementwise: floats in, a float out (math, cheap per step); arrays in, an
+    array out (numpy)."""
+    xp: Any = math if isinstance(distance, float | int) and isinstance(angle, float | int) \
+        else np
+    d = xp.maximum(distance, 1.0) if xp is np else max(distance, 1.0)
+    taper = 1.0 - (d / light.range) ** 2
+    e = xp.cos(light.scale * angle) * (light.ref / d) ** 2 * taper
+    return light.gain * (1.0 - xp.exp(-e))
 
 
 def bearing(dx: float, dy: float, heading: float) -> float:
