@@ -119,6 +119,9 @@ class StartRegion(BaseModel):
     x: Range
     y: Range
     theta: Range = (-180.0, 180.0)
+    min_lamp_distance: float = Field(
+        0.0, ge=0, le=L.MAX_COORDINATE_MM,
+        description="starts at least this far from every lamp, mm (0: anywhere): begin in the dark")
 
     @model_validator(mode="after")
     def _ordered(self) -> StartRegion:
@@ -181,9 +184,14 @@ class World(BaseModel):
         hi = np.array([region.x[1], region.y[1], region.theta[1]])
         for _ in range(_MAX_TRIES):
             x, y, theta = (float(v) for v in rng.uniform(lo, hi))
-            if self.clearance(x, y)[0] >= START_CLEARANCE:
+            if self.clearance(x, y)[0] >= START_CLEARANCE and self._dark(x, y, region):
                 return x, y, math.radians(theta)
         raise Ens3Error(f"world {self.name}: start_region: no free start found")
+
+    def _dark(self, x: float, y: float, region: StartRegion) -> bool:
+        """Far enough from every lamp (``start_region.min_lamp_distance``)?"""
+        d = region.min_lamp_distance
+        return all(math.hypot(x - lx, y - ly) >= d for lx, ly in (p.position for p in self.lights))
 
     def check_start(self, x: float, y: float) -> None:
         """Raise ``ValueError`` if a robot centred at ``(x, y)`` would overlap or nearly touch anything."""

@@ -150,3 +150,25 @@ def test_box_corners_turn_counter_clockwise() -> None:
     xs, ys = zip(*world.boxes[0].corners(), strict=True)
     assert max(xs) - min(xs) == pytest.approx(20)
     assert max(ys) - min(ys) == pytest.approx(100)
+
+
+def test_start_region_can_keep_starts_in_the_dark() -> None:
+    """min_lamp_distance: every drawn start is at least that far from every lamp; 0 (the
+    default) draws exactly as before."""
+    import numpy as np
+
+    from ens3.common.world import World
+
+    base = {"name": "d", "arena": {"width": 1000, "height": 1000},
+            "lights": [{"position": [300, 300]}, {"position": [700, 700]}]}
+    dark = World.model_validate({**base, "start_region": {"x": [50, 950], "y": [50, 950],
+                                                          "min_lamp_distance": 350}})
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        x, y, _ = dark.sample_start(rng)
+        assert min(np.hypot(x - 300, y - 300), np.hypot(x - 700, y - 700)) >= 350
+    anywhere = World.model_validate({**base, "start_region": {"x": [50, 950], "y": [50, 950]}})
+    zero = World.model_validate({**base, "start_region": {"x": [50, 950], "y": [50, 950],
+                                                          "min_lamp_distance": 0}})
+    assert [anywhere.sample_start(np.random.default_rng(k)) for k in range(5)] == \
+        [zero.sample_start(np.random.default_rng(k)) for k in range(5)]
