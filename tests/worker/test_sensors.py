@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from ens3.common.robot import RobotConfig
-from ens3.worker.sim.sensors import IRModel, LightModel, SensorLayout, bearing, lamp_response
+from ens3.worker.sim.sensors import IRModel, LightModel, SensorLayout, bearing, lamp_drop
 
 ROBOT = RobotConfig()
 IR = IRModel(ROBOT)
@@ -97,7 +97,7 @@ def test_light_is_bright_only_near_a_lamp_and_saturates() -> None:
     assert LIGHT.drop(299.9, 0.0) == pytest.approx(0.0, abs=0.5)
     d, a = np.array([30.0, 100.0, 200.0]), np.radians([0.0, 20.0, -40.0])
     want = [LIGHT.drop(x, y) for x, y in zip(d, a, strict=True)]
-    assert np.allclose(lamp_response(d, a, LIGHT), want)
+    assert np.allclose(lamp_drop(d, a, LIGHT), want)
 
 
 def test_light_noise_floor_and_sum() -> None:
