@@ -69,7 +69,8 @@ def test_a_replay_that_disagrees_with_the_store_is_an_error() -> None:
     """Resuming a run whose stored generations another algorithm made refuses, loudly."""
     neat_exp = experiment(**PEERS["neat"])
     store = MemoryStore()
-    run_id = store.create_run(neat_exp.name, {}, neat_exp.seed, "test", LiveParams.initial(neat_exp).to_dict())
+    params = LiveParams.initial(neat_exp).to_dict()
+    run_id = store.create_run(neat_exp.name, {}, neat_exp.seed, "test", params)
     with pytest.raises(KeyboardInterrupt):
         run_to_end(neat_exp, store, run_id, crash_after=2)
     with pytest.raises(Ens3Error, match="replaying cmaes"):
@@ -130,9 +131,9 @@ def test_module_expansion_runs_end_to_end_through_the_loop(mode: str) -> None:
                      variation={"insert_synapse": 0.05, "weight_change": 0.5,
                                 "delete_synapse": 0.3})
     store = MemoryStore()
-    run_id = store.create_run(LiveParams.initial(exp).to_dict())
+    run_id = store.create_run(exp.name, {}, exp.seed, "test", LiveParams.initial(exp).to_dict())
     evo = Evolution(store, FakeDispatcher(store), run_id, exp, WORLDS,
-                    lambda: LiveParams.from_dict(store.params(run_id)), module)
+                    lambda: LiveParams.from_dict(store.run(run_id).params), module)
     evo.run()
     new = lambda i: i + 8 if i >= 8 else i  # noqa: E731  # outputs 8, 9 -> 16, 17
     a = {(new(s.source), new(s.target)): s.weight for s in module.synapses}
