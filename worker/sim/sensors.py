@@ -139,7 +139,9 @@ def lamp_drop(distance: np.ndarray | float, angle: np.ndarray | float,
     d = np.maximum(np.asarray(distance, dtype=float), 1.0)
     e = np.cos(light.scale * np.asarray(angle)) * (light.ref / d) ** 2 \
         * (1.0 - (d / light.range) ** 2)
-    return light.gain * (1.0 - np.exp(-e))
+    # E ≥ 0 wherever the lamp is visible; the batch computes every lamp and masks later, so
+    # clip the invisible ones (out of view: cos < 0) before exp(−E) could overflow.
+    return light.gain * (1.0 - np.exp(-np.maximum(e, 0.0)))
 
 
 def bearing(dx: np.ndarray | float, dy: np.ndarray | float,
