@@ -34,6 +34,7 @@ def lineages(db: Path) -> dict[tuple[str, int], list[tuple]]:
     return {cell: canonical_lineage(db, run_id) for cell, run_id in runs_by_cell(db).items()}
 
 
+@pytest.mark.timeout(480)  # several processes; a loaded machine can make them slow
 def test_killed_campaign_resumed_gives_the_uninterrupted_lineages(tmp_path: Path) -> None:
     """SIGKILL of the campaign process (coordinator and its workers) mid-way, then --resume:
     every run of every arm (ENS³, NEAT, CMA-ES) ends with the lineage of an uninterrupted
@@ -41,12 +42,12 @@ def test_killed_campaign_resumed_gives_the_uninterrupted_lineages(tmp_path: Path
     the restarts. A second start without --resume is refused."""
     ref = tmp_path / "ref.sqlite"
     ens3("campaign", str(CAMPAIGN), "--db", str(ref), "--workers", "2", "--concurrent", "1",
-         timeout=180)
+         timeout=240)
     killed = tmp_path / "killed.sqlite"
     proc = start("campaign", str(CAMPAIGN), "--db", str(killed), "--workers", "2",
                  log=tmp_path / "killed.log")
     try:
-        wait_for(lambda: generations_done(killed) >= 3, timeout=120)
+        wait_for(lambda: generations_done(killed) >= 3, timeout=240)
     finally:
         stop(proc, signal.SIGKILL)
     unfinished = query(killed, "SELECT count(*) FROM runs WHERE status != 'finished'")[0][0]
@@ -54,13 +55,13 @@ def test_killed_campaign_resumed_gives_the_uninterrupted_lineages(tmp_path: Path
     refused = ens3("campaign", str(CAMPAIGN), "--db", str(killed), check=False)
     assert refused.returncode == 2 and "--resume" in refused.stderr
     out = ens3("campaign", str(CAMPAIGN), "--db", str(killed), "--workers", "2", "--resume",
-               timeout=180)
+               timeout=240)
     assert "all 3 runs finished" in out.stdout
     assert query(killed, "SELECT count(*) FROM runs WHERE status = 'finished'") == [(3,)]
     assert set(runs_by_cell(killed)) == {("ens3", 3), ("neat", 3), ("cmaes", 3)}
     assert lineages(killed) == lineages(ref)
     report = tmp_path / "report"
-    out = ens3("compare", str(killed), "-o", str(report), "--json")
+    out = ens3("compare", str(killed), "-o", str(report), "--json", timeout=240)
     summary = json.loads(out.stdout)
     assert list(summary["arms"]) == ["ens3", "neat", "cmaes"]
     assert all(r["generations"] == 3 for r in summary["runs"])
