@@ -125,13 +125,14 @@ def verdicts(summary: dict[str, Any]) -> list[str]:
                    if v[m]["median"] is not None}
         if not medians:
             continue
-        pick = max if higher_better else min
-        lead = pick(medians, key=lambda a: medians[a])
+        top = (max if higher_better else min)(medians.values())
+        leads = [a for a, v in medians.items() if v == top]
+        lead = leads[0] if len(leads) == 1 else f"a tie of {', '.join(leads)}"
         clauses = [_clause(pair, t, summary, m, higher_better)
                    for pair, t in summary["tests"][m].items() if t is not None]
         direction = "higher" if higher_better else "lower"
         out.append(f"**{what}** ({direction} is better) — best median: {lead} "
-                   f"({_num(medians[lead])}). " + "; ".join(clauses) + ".")
+                   f"({_num(top)}). " + "; ".join(clauses) + ".")
     return out
 
 
