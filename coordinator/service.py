@@ -290,11 +290,17 @@ def _transport(stack: ExitStack, t: Transport) -> zenoh.Session | None:
     from ens3.common.zenoh_config import make_config, open_session
     from ens3.worker.pool import spawn_workers, stop_workers
 
+    config_file = t.config_file
     if t.local_workers:
-        stack.callback(stop_workers, spawn_workers(list(t.listen), None, t.local_workers,
-                                                   t.worker_batch))
+        worker_config = None
+        if config_file is None:  # a per-run secret: no other local user can join (issue 9)
+            from ens3.common.exposure import local_run_configs
+
+            config_file, worker_config = stack.enter_context(local_run_configs(t.listen))
+        stack.callback(stop_workers, spawn_workers(list(t.listen), worker_config,
+                                                   t.local_workers, t.worker_batch))
     session = open_session(make_config(listen=list(t.listen), connect=list(t.connect),
-                                       config_file=t.config_file))
+                                       config_file=config_file))
     stack.callback(session.close)
     return session
 
