@@ -11,10 +11,15 @@ and work elementwise, so a robot's readings do not depend on which robots share 
   same distance. (A mean over the rays would make such a wall end read a third as strong —
   robots then drove into wall ends they could not see — and Enki's centre-minus-sides
   kernel can even go negative.) Then Gaussian noise (sd 20) and a clamp to ``0..1023``.
-* Ambient light — 500 is dark; each lamp that a sensor sees (``lamp_visible``: within
-  ``light_range`` and ``±light_fov`` of its heading; and not occluded, which the simulator
-  decides) lowers the reading by ``lamp_drop`` = ``cos(angle·90°/fov)·(range − d)/range·gain``
-  (= ``cos(1.5·angle)`` for fov = 60°); the drops add, floor 50, then ×U[0.95, 1.05] noise.
+* Ambient light — the Khepera's ambient sensors read 500 in the dark and fall towards 50 next
+  to a lamp. Each lamp that a sensor sees (``lamp_visible``: within ``light_range`` and
+  ``±light_fov`` of its heading; and not occluded, which the simulator decides) lowers the
+  reading by ``lamp_drop``: an irradiance ``E = cos(angle·90°/fov)·(ref/d)²·(1 − (d/range)²)``
+  — Lambert's cosine for the angle, the inverse square for the distance (``ref`` =
+  ``light_ref`` = 100 mm), a taper to 0 at the range — saturating as ``gain·(1 − e^−E)``.
+  So a lamp is bright only close by (head-on: 59 % of the full drop at 100 mm, 98 % at 50 mm,
+  5 % at 250 mm, about the noise): the light does not fill the arena, and the sensor
+  saturates near a lamp. The drops add, floor 50, then ×U[0.95, 1.05] noise.
   ``lamp_visible`` and ``lamp_drop`` are the whole lamp response: change them to change it.
 """
 
@@ -103,6 +108,7 @@ class LightModel:
         self.range = robot.light_range
         self.fov = math.radians(robot.light_fov)
         self.scale = 0.5 * math.pi / self.fov  # 1.5 for a ±60° view: cos reaches 0 at its edge
+        self.ref = robot.light_ref
         self.gain, self.dark, self.floor = robot.light_gain, robot.light_dark, robot.light_floor
 
     def sees(self, distance: np.ndarray | float, angle: np.ndarray | float) -> np.ndarray:
@@ -128,9 +134,14 @@ def lamp_visible(distance: np.ndarray | float, angle: np.ndarray | float,
 def lamp_drop(distance: np.ndarray | float, angle: np.ndarray | float,
               light: LightModel) -> np.ndarray:
     """The lamp response: how much one visible, unoccluded lamp lowers the reading,
-    ``cos(scale·angle)·(range − d)/range·gain``."""
-    return np.cos(light.scale * np.asarray(angle)) * (light.range - distance) / light.range \
-        * light.gain
+    ``gain·(1 − exp(−E))``, ``E = cos(scale·angle)·(ref/d)²·(1 − (d/range)²)``, d at least
+    1 mm (a lamp closer than that saturates the sensor as fully)."""
+    d = np.maximum(np.asarray(distance, dtype=float), 1.0)
+    e = np.cos(light.scale * np.asarray(angle)) * (light.ref / d) ** 2 \
+        * (1.0 - (d / light.range) ** 2)
+    # E ≥ 0 wherever the lamp is visible; the batch computes every lamp and masks later, so
+    # clip the invisible ones (out of view: cos < 0) before exp(−E) could overflow.
+    return light.gain * (1.0 - np.exp(-np.maximum(e, 0.0)))
 
 
 def bearing(dx: np.ndarray | float, dy: np.ndarray | float,
