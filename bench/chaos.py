@@ -3,7 +3,7 @@ stream of hostile messages — against the same run undisturbed (``ens3 run --in
 
 In one run of the tiny experiment (tests/integration/tiny.toml, ``--generations G``):
 
-* two sim workers, one SIGKILLed (whole process group) at a random moment every 3–6 s
+* two sim workers, one SIGKILLed (whole process group) at a random moment every 1.5–3 s
   and started again (``--worker-kills`` wanted);
 * the coordinator SIGKILLed at a random moment every 3–6 s once its run is stored, and
   restarted with ``--resume``, ``--coordinator-kills`` times;
@@ -15,7 +15,7 @@ In one run of the tiny experiment (tests/integration/tiny.toml, ``--generations 
 It prints the lineage hash of both runs, evaluations lost and duplicated, how the hostile
 messages were answered, and the coordinator's peak memory (VmHWM, the largest of its lives).
 
-    python bench/chaos.py [--generations 60] [--worker-kills 20] [--coordinator-kills 10]
+    python bench/chaos.py [--generations 240] [--worker-kills 20] [--coordinator-kills 10]
                           [--hostile 10000]
 """
 
@@ -218,7 +218,7 @@ class Hostile(threading.Thread):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--generations", type=int, default=60)
+    ap.add_argument("--generations", type=int, default=240)
     ap.add_argument("--worker-kills", type=int, default=20)
     ap.add_argument("--coordinator-kills", type=int, default=10)
     ap.add_argument("--hostile", type=int, default=10_000)
@@ -249,7 +249,7 @@ def main() -> None:
         hostile.start()
         kills = Counter[str]()
         peak = 0
-        next_worker = time.monotonic() + rng.uniform(3.0, 6.0)
+        next_worker = time.monotonic() + rng.uniform(1.5, 3.0)
         next_coord = time.monotonic() + rng.uniform(3.0, 6.0)
         deadline = time.monotonic() + 900
         try:
@@ -268,7 +268,7 @@ def main() -> None:
                     kill(workers[i])
                     kills["worker"] += 1
                     workers[i] = spawn(["worker", "--connect", endpoint], log)
-                    next_worker = now + rng.uniform(3.0, 6.0)
+                    next_worker = now + rng.uniform(1.5, 3.0)
                 if now >= next_coord and coord.poll() is None and started_run(db):
                     peak = max(peak, peak_kb(coord.pid))
                     kill(coord)
