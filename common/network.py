@@ -202,13 +202,14 @@ class Network:
 class NetworkBatch:
     """Eq. (1) for K networks at once, padded to the largest: one step is a few array ops.
 
-    ``w`` is (K, n + m, n): column block ``[:n]`` holds ``w[k, i, j]`` transposed (source j
-    first), ``[n:]`` the input weights, so one elementwise product gives every term
-    ``w_ij·tanh(a_j)`` and ``w'_ik·I_k`` of every neuron of every network. The sum over the
-    sources runs in a fixed order (source 0, 1, …, inputs last) starting from +0.0, one array
-    add per source. That makes each network's result bit-identical whatever the batch holds:
-    a padded source adds an exact 0 (and a sum started at +0.0 never becomes −0.0), whereas
-    a BLAS or pairwise-sum reduction would group the terms differently for different n.
+    ``w`` is (K, 1 + n + m, n): row 0 is a zero source (see below), rows ``1..n`` hold
+    ``w[k, i, j]`` transposed (source j first), the last m the input weights, so one
+    elementwise product gives every term ``w_ij·tanh(a_j)`` and ``w'_ik·I_k`` of every neuron
+    of every network. The terms are summed by ``np.add.accumulate`` over the sources — a
+    strictly sequential sum (source 0, 1, …, inputs last) starting from the zero source's +0.0.
+    That makes each network's result bit-identical whatever the batch holds: a padded source
+    adds an exact 0 (and a sum started at +0.0 never becomes −0.0), whereas a BLAS or
+    pairwise-sum reduction would group the terms differently for different n.
     """
 
     def __init__(self, nets: list[Network]):
@@ -222,29 +223,26 @@ class NetworkBatch:
         n = int(self.sizes.max())
         self.n, self.m = n, m
         k = len(nets)
-        self.w = np.zeros((k, n + m, n))
+        self.w = np.zeros((k, 1 + n + m, n))
         self.bias = np.zeros((k, n))
         for i, net in enumerate(nets):
             size = len(net.neuron_ids)
-            self.w[i, :size, :size] = net.w.T
-            self.w[i, n:, :size] = net.w_in.T
+            self.w[i, 1 : 1 + size, :size] = net.w.T
+            self.w[i, 1 + n :, :size] = net.w_in.T
             self.bias[i, :size] = net.bias
         self.activity = np.zeros((k, n))
-        self._x = np.zeros((k, n + m))
+        self._x = np.zeros((k, 1 + n + m, 1))  # [0, tanh(a), inputs]; slot 0 stays +0.0
 
     def __len__(self) -> int:
         return len(self.nets)
 
     def step(self, inputs: np.ndarray) -> np.ndarray:
         """One update of eq. (1) for every network; returns ``tanh`` of outputs 0 and 1 (K, 2)."""
-        x = self._x
-        np.tanh(self.activity, out=x[:, : self.n])
-        x[:, self.n :] = inputs
-        terms = self.w * x[:, :, None]  # (K, n + m, n): source × target
-        a = np.zeros_like(self.activity)
-        for j in range(self.n + self.m):
-            a += terms[:, j]
-        a += self.bias
+        x, n = self._x, self.n
+        np.tanh(self.activity, out=x[:, 1 : 1 + n, 0])
+        x[:, 1 + n :, 0] = inputs
+        terms = self.w * x  # (K, 1 + n + m, n): source × target
+        a = np.add.accumulate(terms, axis=1)[:, -1] + self.bias
         self.activity = a
         return np.tanh(a[:, :2])
 

@@ -31,28 +31,23 @@ import numpy as np
 
 from ens3.common.world import Box, Cylinder, World
 
-_RAD = np.float64
-
 
 @dataclass
 class Primitives:
-    """Segments (``sa``, ``sb``: (S, 2), unit normals ``sn``, radii ``sr``) and discs (``dc``:
-    (D, 2), radii ``dr``). Movable shapes come last in each kind (``moving_*`` index them)."""
+    """Segments and discs as column tables: ``seg`` is (7, S) — rows a_x, a_y, b_x, b_y, the
+    unit normal n_x, n_y, and the radius r — and ``disc`` is (3, D): c_x, c_y, r. Indexing a
+    table's columns (``seg[:, idx]``) gathers every component at once, contiguous."""
 
-    sa: np.ndarray
-    sb: np.ndarray
-    sn: np.ndarray
-    sr: np.ndarray
-    dc: np.ndarray
-    dr: np.ndarray
+    seg: np.ndarray
+    disc: np.ndarray
 
     @property
     def segments(self) -> int:
-        return len(self.sr)
+        return int(self.seg.shape[1])
 
     @property
     def discs(self) -> int:
-        return len(self.dr)
+        return int(self.disc.shape[1])
 
 
 def world_primitives(world: World, include_movable: bool = True) -> Primitives:
@@ -61,7 +56,7 @@ def world_primitives(world: World, include_movable: bool = True) -> Primitives:
     corners = [(0.0, 0.0), (a.width, 0.0), (a.width, a.height), (0.0, a.height)]
     segs: list[tuple[tuple[float, float], tuple[float, float], float]] = [
         (p, q, 0.0) for p, q in zip(corners, corners[1:] + corners[:1], strict=True)]
-    discs: list[tuple[tuple[float, float], float]] = []
+    discs: list[tuple[float, float, float]] = []
     half = world.wall_thickness / 2
     segs += [(w.start, w.end, half) for w in world.walls]
     items: list[Box | Cylinder] = [*world.boxes, *world.cylinders]
@@ -69,18 +64,28 @@ def world_primitives(world: World, include_movable: bool = True) -> Primitives:
         if item.movable and not include_movable:
             continue
         if isinstance(item, Cylinder):
-            discs.append((item.center, item.radius))
+            discs.append((*item.center, item.radius))
         else:
             c = item.corners()
             segs += [(c[i], c[(i + 1) % 4], 0.0) for i in range(4)]
-    sa = np.array([s[0] for s in segs], dtype=_RAD)
-    sb = np.array([s[1] for s in segs], dtype=_RAD)
-    return Primitives(sa=sa, sb=sb, sn=_normals(sa, sb), sr=np.array([s[2] for s in segs]),
-                      dc=np.array([d[0] for d in discs], dtype=_RAD).reshape(-1, 2),
-                      dr=np.array([d[1] for d in discs], dtype=_RAD))
+    return Primitives(seg=segment_table([s[0] for s in segs], [s[1] for s in segs],
+                                        [s[2] for s in segs]),
+                      disc=np.array(discs, dtype=float).reshape(-1, 3).T.copy())
 
 
-def moved_box(center: tuple[float, float], size: tuple[float, float], angle: float) -> np.ndarray:
+def segment_table(starts: object, ends: object, radii: object) -> np.ndarray:
+    """(7, S) from start points (S, 2), end points (S, 2) and radii (S,)."""
+    a = np.asarray(starts, dtype=float).reshape(-1, 2)
+    b = np.asarray(ends, dtype=float).reshape(-1, 2)
+    d = b - a
+    length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+    # chipmunk's normal: the right-hand perpendicular of the unit direction
+    nx, ny = d[:, 1] / length, -d[:, 0] / length
+    return np.array([a[:, 0], a[:, 1], b[:, 0], b[:, 1], nx, ny,
+                     np.broadcast_to(np.asarray(radii, dtype=float), nx.shape)]).reshape(7, -1)
+
+
+def box_corners(center: tuple[float, float], size: tuple[float, float], angle: float) -> np.ndarray:
     """The four corners (4, 2) of a box at a pose (angle in radians), counter-clockwise."""
     c, s = math.cos(angle), math.sin(angle)
     hw, hh = size[0] / 2, size[1] / 2
@@ -89,76 +94,72 @@ def moved_box(center: tuple[float, float], size: tuple[float, float], angle: flo
                             center[1] + s * local[:, 0] + c * local[:, 1]))
 
 
-def _normals(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """chipmunk's segment normal: the right-hand perpendicular of the unit direction."""
-    d = b - a
-    length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).reshape(-1, 1)
-    u = d / length
-    return np.column_stack((u[:, 1], -u[:, 0])).reshape(-1, 2)
-
-
-def segment_distance(px: np.ndarray, py: np.ndarray, a: np.ndarray, b: np.ndarray,
-                     r: np.ndarray) -> np.ndarray:
-    """Distance from points ``(px, py)`` to capsules ``a → b`` of radius ``r`` (broadcast)."""
-    ax, ay, bx, by = a[..., 0], a[..., 1], b[..., 0], b[..., 1]
+def segment_distance(px: np.ndarray, py: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    """Distance from points ``(px, py)`` to capsules (``seg`` rows broadcast against them)."""
+    ax, ay, bx, by, r = seg[0], seg[1], seg[2], seg[3], seg[6]
     dx, dy = ax - bx, ay - by
-    t = (dx * (px - bx) + dy * (py - by)) / (dx * dx + dy * dy)
+    qx, qy = px - bx, py - by
+    t = (dx * qx + dy * qy) / (dx * dx + dy * dy)
     np.clip(t, 0.0, 1.0, out=t)
-    ex, ey = px - (bx + dx * t), py - (by + dy * t)
+    ex, ey = qx - dx * t, qy - dy * t
     return np.sqrt(ex * ex + ey * ey) - r
 
 
-def disc_distance(px: np.ndarray, py: np.ndarray, c: np.ndarray, r: np.ndarray) -> np.ndarray:
+def disc_distance(px: np.ndarray, py: np.ndarray, disc: np.ndarray) -> np.ndarray:
     """Distance from points to disc edges (negative inside)."""
-    ex, ey = px - c[..., 0], py - c[..., 1]
-    return np.sqrt(ex * ex + ey * ey) - r
+    ex, ey = px - disc[0], py - disc[1]
+    return np.sqrt(ex * ex + ey * ey) - disc[2]
 
 
 def ray_segment(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray,
-                sa: np.ndarray, sb: np.ndarray, sn: np.ndarray, sr: np.ndarray) -> np.ndarray:
+                seg: np.ndarray) -> np.ndarray:
     """Fraction (0..1) along each ray ``a → b`` to the first hit on a capsule; inf for a miss.
 
-    chipmunk's ``cpSegmentShapeSegmentQuery``: if the ray's line passes between the ends of
-    the side facing it, the hit on that side (or none); otherwise the nearer round end.
+    chipmunk's ``cpSegmentShapeSegmentQuery``, branch for branch: if the ray's line crosses
+    the capsule's side facing the ray start between its ends, the hit on that side (or none);
+    otherwise the nearer round end. The crossing is solved as two cross products (fewer array
+    operations than chipmunk's dot products, the same point to rounding). Fastest with every
+    argument the same shape (numpy's broadcasting loops are several times slower).
     """
-    nx, ny = sn[..., 0], sn[..., 1]
-    d = (sa[..., 0] - ax) * nx + (sa[..., 1] - ay) * ny
-    flip = np.where(d > 0.0, -1.0, 1.0)
-    ox, oy = flip * nx * sr - ax, flip * ny * sr - ay  # move the side towards the ray by r
+    nx, ny, sr = seg[4], seg[5], seg[6]
+    ux, uy = seg[0] - ax, seg[1] - ay  # segment start relative to the ray start
+    off = np.where(ux * nx + uy * ny > 0.0, -sr, sr)  # the side facing the ray start
+    px, py = ux + nx * off, uy + ny * off
+    ex, ey = seg[2] - seg[0], seg[3] - seg[1]
     dx, dy = bx - ax, by - ay
-    cross_a = dx * (sa[..., 1] + oy) - dy * (sa[..., 0] + ox)
-    cross_b = dx * (sb[..., 1] + oy) - dy * (sb[..., 0] + ox)
-    d_offset = d + flip * sr
-    ad = -d_offset
-    bd = dx * nx + dy * ny - d_offset
-    side = cross_a * cross_b <= 0.0
-    hit = side & (ad * bd < 0.0)
-    t = np.where(hit, ad / np.where(hit, ad - bd, 1.0), np.inf)
+    with np.errstate(divide="ignore", invalid="ignore"):  # parallel: no crossing
+        inv = 1.0 / (dx * ey - dy * ex)
+        s = (px * dy - py * dx) * inv  # where along the side the line crosses it
+        t = (px * ey - py * ex) * inv  # where along the ray
+    side = (s >= 0.0) & (s <= 1.0)
+    t = np.where(side & (t > 0.0) & (t < 1.0), t, np.inf)
     rounded = ~side & (sr != 0.0)
     if rounded.any():  # the round ends, only where they count (a small share of the rays)
-        shape = np.broadcast_shapes(ax.shape, sa.shape[:-1])
         pick = np.nonzero(rounded)
-        a_x, a_y = np.broadcast_to(ax, shape)[pick], np.broadcast_to(ay, shape)[pick]
-        b_x, b_y = np.broadcast_to(bx, shape)[pick], np.broadcast_to(by, shape)[pick]
-        r = np.broadcast_to(sr, shape)[pick]
-        ends = np.minimum(
-            ray_disc(a_x, a_y, b_x, b_y, np.broadcast_to(sa, (*shape, 2))[pick], r),
-            ray_disc(a_x, a_y, b_x, b_y, np.broadcast_to(sb, (*shape, 2))[pick], r))
-        t[pick] = ends
+        shape = t.shape
+        each = [np.broadcast_to(v, shape)[pick] for v in (ax, ay, bx, by, seg[0], seg[1],
+                                                            seg[2], seg[3], sr)]
+        a_x, a_y, b_x, b_y, s_ax, s_ay, s_bx, s_by, r = each
+        two = lambda u: np.concatenate((u, u))  # noqa: E731
+        ends = np.array([np.concatenate((s_ax, s_bx)), np.concatenate((s_ay, s_by)), two(r)])
+        both = ray_disc(two(a_x), two(a_y), two(b_x), two(b_y), ends)
+        t[pick] = np.minimum(both[: len(r)], both[len(r):])
     return t
 
 
 def ray_disc(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray,
-             c: np.ndarray, r: np.ndarray) -> np.ndarray:
+             disc: np.ndarray) -> np.ndarray:
     """Fraction (0..1) along each ray to the first crossing of a circle; inf for a miss.
 
     chipmunk's ``CircleSegmentQuery`` (query radius 0).
     """
-    dax, day = ax - c[..., 0], ay - c[..., 1]
-    dbx, dby = bx - c[..., 0], by - c[..., 1]
+    dax, day = ax - disc[0], ay - disc[1]
+    dbx, dby = bx - disc[0], by - disc[1]
+    r = disc[2]
     aa, ab, bb = dax * dax + day * day, dax * dbx + day * dby, dbx * dbx + dby * dby
     qa = aa - 2.0 * ab + bb
     qb = ab - aa
     det = qb * qb - qa * (aa - r * r)
-    t = (-qb - np.sqrt(np.maximum(det, 0.0))) / np.where(qa > 0.0, qa, 1.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = (-qb - np.sqrt(det)) / qa
     return np.where((det >= 0.0) & (qa > 0.0) & (t >= 0.0) & (t <= 1.0), t, np.inf)

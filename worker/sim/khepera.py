@@ -29,11 +29,12 @@ from ens3.common.world import Box, Cylinder, World
 from ens3.worker.body import Pose
 from ens3.worker.sim.geometry import (
     Primitives,
+    box_corners,
     disc_distance,
-    moved_box,
     ray_disc,
     ray_segment,
     segment_distance,
+    segment_table,
     world_primitives,
 )
 from ens3.worker.sim.physics import Drive, add_robot, build_space
@@ -90,6 +91,8 @@ class SimBodies:
         poses = [s if s is not None else w.sample_start(g)
                  for w, g, s in zip(worlds, self.rngs, starts or [None] * k, strict=True)]
         self._layout = SensorLayout(robot)
+        half = len(self._layout.rays) // 2  # the sensors, then every ray's end
+        self._sense_points = np.vstack((self._layout.positions, self._layout.rays[half:]))
         self._ir, self._light = IRModel(robot), LightModel(robot)
         n, (lo, hi), sd, ln = self._layout.count, robot.wheel_noise, robot.ir_noise_sd, \
             robot.light_noise
@@ -114,15 +117,7 @@ class SimBodies:
     def read_proximity(self) -> np.ndarray:
         """(K, 8) raw IR readings, 0..1023."""
         noise = self._ir_noise.row(self.rngs)
-        near = self._near(self._layout.reach)
-        fractions = np.full((len(self), len(self._layout.rays) // 2), np.inf)
-        if near[0][0].size or near[1][0].size:
-            rays = self._layout.rays
-            h = len(rays) // 2
-            sx, sy = to_world(rays[:h], self.x, self.y, self.angle)
-            ex, ey = to_world(rays[h:], self.x, self.y, self.angle)
-            fractions = self._cast(near, sx, sy, ex, ey, fractions)
-        return self._ir.readings(fractions, noise)
+        return self._ir.from_nearest(self._cast(), noise)
 
     def read_light(self) -> np.ndarray:
         """(K, 8) raw ambient-light readings (500 dark, lower is brighter)."""
@@ -233,14 +228,14 @@ class SimBodies:
         if self._dist is None:
             s, m = self._scenes, self._moving
             px, py = self.x[:, None], self.y[:, None]
-            seg = segment_distance(px, py, s.prims.sa, s.prims.sb, s.prims.sr)
-            disc = disc_distance(px, py, s.prims.dc, s.prims.dr)
-            if len(s.worlds) > 1:  # another world's primitives are out of reach
-                seg[s.seg_owner[None, :] != self.scene[:, None]] = np.inf
-                disc[s.disc_owner[None, :] != self.scene[:, None]] = np.inf
+            seg = segment_distance(px, py, s.prims.seg)
+            disc = disc_distance(px, py, s.prims.disc)
+            own = s.owned(self.scene)
+            if own is not None:  # another world's primitives are out of reach
+                seg, disc = np.where(own[0], seg, np.inf), np.where(own[1], disc, np.inf)
             if m.any:
-                seg = np.hstack((seg, segment_distance(px, py, m.sa, m.sb, m.sr)))
-                disc = np.hstack((disc, disc_distance(px, py, m.dc, m.dr)))
+                seg = np.hstack((seg, segment_distance(px, py, m.seg)))
+                disc = np.hstack((disc, disc_distance(px, py, m.disc)))
             self._dist = (seg, disc)
         return self._dist
 
@@ -249,60 +244,58 @@ class SimBodies:
         near = seg.min(axis=1)
         return np.minimum(near, disc.min(axis=1)) if disc.shape[1] else near
 
-    def _near(self, reach: float) -> tuple[Pairs, Pairs]:
-        """(row, primitive) index pairs within ``reach``: segments, discs."""
+    def _table(self, kind: str, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """The primitives of these (row, primitive) pairs as one table (7 or 3, P)."""
+        static, moving = ((self._scenes.prims.seg, self._moving.seg) if kind == "segment"
+                          else (self._scenes.prims.disc, self._moving.disc))
+        n = static.shape[1]
+        if not self._moving.any:
+            return static[:, cols]
+        mine = cols >= n
+        out = np.empty((static.shape[0], len(cols)))
+        out[:, ~mine] = static[:, cols[~mine]]
+        out[:, mine] = moving[:, rows[mine], cols[mine] - n]
+        return out
+
+    def _cast(self) -> np.ndarray:
+        """(K, 8): per robot and sensor, the first hit of its rays (fraction of the range, inf
+        for none). Two culls: the primitives within IR reach of the robot's centre (from the
+        distances ``touching`` needs anyway), then the sensors within IR range of those. The
+        rays are then flat arrays of one shape (numpy's fast loops)."""
+        layout = self._layout
+        k, n = len(self), layout.count
+        out = np.full((k, n), np.inf)
         seg, disc = self._distances()
-        s_row, s_col = np.nonzero(seg < reach + _MARGIN)
-        d_row, d_col = np.nonzero(disc < reach + _MARGIN)
-        return (s_row, s_col), (d_row, d_col)
-
-    def _segment_arrays(self, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, ...]:
-        """sa, sb, sn, sr of these (row, segment) pairs, each with a trailing axis for rays."""
-        p, m = self._scenes.prims, self._moving
-        n_static = p.segments
-        static = cols < n_static
-        if static.all():
-            c = cols
-            return p.sa[c][:, None], p.sb[c][:, None], p.sn[c][:, None], p.sr[c][:, None]
-        out = []
-        for st, mv in ((p.sa, m.sa), (p.sb, m.sb), (p.sn, m.sn), (p.sr, m.sr)):
-            v = np.empty((len(cols), *st.shape[1:]))
-            v[static] = st[cols[static]]
-            v[~static] = mv[rows[~static], cols[~static] - n_static]
-            out.append(v[:, None])
-        return tuple(out)
-
-    def _disc_arrays(self, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        p, m = self._scenes.prims, self._moving
-        static = cols < p.discs
-        if static.all():
-            return p.dc[cols][:, None], p.dr[cols][:, None]
-        c, r = np.empty((len(cols), 2)), np.empty(len(cols))
-        c[static], r[static] = p.dc[cols[static]], p.dr[cols[static]]
-        c[~static] = m.dc[rows[~static], cols[~static] - p.discs]
-        r[~static] = m.dr[rows[~static], cols[~static] - p.discs]
-        return c[:, None], r[:, None]
-
-    def _cast(self, near: tuple[Pairs, Pairs],
-              sx: np.ndarray, sy: np.ndarray, ex: np.ndarray, ey: np.ndarray,
-              out: np.ndarray) -> np.ndarray:
-        """Per robot and ray, the first hit's fraction over the nearby primitives."""
-        (srow, scol), (drow, dcol) = near
-        rows, hits = [], []
-        if srow.size:
-            sa, sb, sn, sr = self._segment_arrays(srow, scol)
-            hits.append(ray_segment(sx[srow], sy[srow], ex[srow], ey[srow], sa, sb, sn, sr))
-            rows.append(srow)
-        if drow.size:
-            dc, dr = self._disc_arrays(drow, dcol)
-            hits.append(ray_disc(sx[drow], sy[drow], ex[drow], ey[drow], dc, dr))
-            rows.append(drow)
-        row = np.concatenate(rows)
-        alpha = np.concatenate(hits)
-        order = np.argsort(row, kind="stable")
-        row, alpha = row[order], alpha[order]
-        first = np.flatnonzero(np.concatenate(([True], row[1:] != row[:-1])))
-        out[row[first]] = np.minimum.reduceat(alpha, first, axis=0)
+        s_rows, s_cols = np.nonzero(seg < layout.reach + _MARGIN)
+        d_rows, d_cols = np.nonzero(disc < layout.reach + _MARGIN)
+        pairs = [("segment", s_rows, s_cols), ("disc", d_rows, d_cols)]
+        if not any(rows.size for _, rows, _ in pairs):
+            return out
+        pts_x, pts_y = to_world(self._sense_points, self.x, self.y, self.angle)
+        px, py = pts_x[:, :n], pts_y[:, :n]  # (K, 8) the sensors: every ray's start
+        ex = pts_x[:, n:].reshape(k, n, -1)  # (K, 8, rays) the rays' ends
+        ey = pts_y[:, n:].reshape(k, n, -1)
+        rays = ex.shape[2]
+        reach = self._ir.range_mm + _MARGIN
+        keys, hits = [], []
+        for kind, rows, cols in pairs:
+            if not rows.size:
+                continue
+            table = self._table(kind, rows, cols)  # (7 or 3, P)
+            distance = segment_distance if kind == "segment" else disc_distance
+            pair, sensor = np.nonzero(distance(px[rows], py[rows], table[:, :, None]) < reach)
+            if not pair.size:
+                continue
+            row = rows[pair]
+            each = np.repeat(pair, rays)  # one entry per ray
+            start = np.repeat(row * n + sensor, rays)
+            ray = ray_segment if kind == "segment" else ray_disc
+            alpha = ray(px.reshape(-1)[start], py.reshape(-1)[start], ex[row, sensor].reshape(-1),
+                        ey[row, sensor].reshape(-1), table[:, each])
+            hits.append(alpha.reshape(-1, rays).min(axis=1))
+            keys.append(row * n + sensor)
+        if keys:
+            np.minimum.at(out.reshape(-1), np.concatenate(keys), np.concatenate(hits))
         return out
 
     def _occluded(self, seen: tuple[np.ndarray, ...], sx: np.ndarray, sy: np.ndarray,
@@ -314,17 +307,12 @@ class SimBodies:
         ax, ay = sx[row, sensor], sy[row, sensor]
         bx, by = lamps[row, lamp, 0], lamps[row, lamp, 1]
         blocked = np.zeros(len(row), dtype=bool)
-        for dist, kind in ((seg, "segment"), (disc, "disc")):
+        for kind, dist in (("segment", seg), ("disc", disc)):
             t, c = np.nonzero(dist[row] < reach)  # t: index into seen, c: primitive
             if not t.size:
                 continue
-            r = row[t]
-            if kind == "segment":
-                sa, sb, sn, sr = (v[:, 0] for v in self._segment_arrays(r, c))
-                alpha = ray_segment(ax[t], ay[t], bx[t], by[t], sa, sb, sn, sr)
-            else:
-                dc, dr = (v[:, 0] for v in self._disc_arrays(r, c))
-                alpha = ray_disc(ax[t], ay[t], bx[t], by[t], dc, dr)
+            ray = ray_segment if kind == "segment" else ray_disc
+            alpha = ray(ax[t], ay[t], bx[t], by[t], self._table(kind, row[t], c))
             blocked[t[np.isfinite(alpha)]] = True
         return blocked
 
@@ -337,12 +325,11 @@ class _Scenes:
         self.of = [keys.setdefault(w.model_dump_json(), len(keys)) for w in worlds]
         self.worlds = [worlds[self.of.index(i)] for i in range(len(keys))]
         parts = [world_primitives(w, include_movable=False) for w in self.worlds]
-        cat = np.concatenate
-        self.prims = Primitives(sa=cat([p.sa for p in parts]), sb=cat([p.sb for p in parts]),
-                                sn=cat([p.sn for p in parts]), sr=cat([p.sr for p in parts]),
-                                dc=cat([p.dc for p in parts]), dr=cat([p.dr for p in parts]))
+        self.prims = Primitives(seg=np.concatenate([p.seg for p in parts], axis=1),
+                                disc=np.concatenate([p.disc for p in parts], axis=1))
         self.seg_owner = np.repeat(np.arange(len(parts)), [p.segments for p in parts])
         self.disc_owner = np.repeat(np.arange(len(parts)), [p.discs for p in parts])
+        self._owned: tuple[np.ndarray, tuple[np.ndarray, np.ndarray]] | None = None
         most = max(len(w.lights) for w in self.worlds)
         self.lamps = np.full((len(parts), max(most, 1), 2), _FAR)
         self.lamp_valid = np.zeros((len(parts), max(most, 1)), dtype=bool)
@@ -350,19 +337,26 @@ class _Scenes:
             for j, lamp in enumerate(w.lights):
                 self.lamps[i, j], self.lamp_valid[i, j] = lamp.position, True
 
+    def owned(self, scene: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Which primitives belong to each row's world: (K, S), (K, D); None with one world."""
+        if len(self.worlds) == 1:
+            return None
+        if self._owned is None or not np.array_equal(self._owned[0], scene):
+            own = (self.seg_owner[None, :] == scene[:, None],
+                   self.disc_owner[None, :] == scene[:, None])
+            self._owned = (scene.copy(), own)
+        return self._owned[1]
+
 
 class _Moving:
-    """Each row's movable obstacles as primitives (K, M, ...), padded far away; kept current."""
+    """Each row's movable obstacles as primitive tables (7, K, M) and (3, K, M'), padded with
+    primitives far away; ``update`` moves them to the bodies' current poses."""
 
     def __init__(self, boxes: int, cylinders: int, k: int):
         self.any = boxes + cylinders > 0
-        ms = 4 * boxes
-        self.sa = np.full((k, ms, 2), _FAR)
-        self.sb = self.sa + np.array([1.0, 0.0])
-        self.sn = np.zeros((k, ms, 2)) + np.array([0.0, -1.0])
-        self.sr = np.zeros((k, ms))
-        self.dc = np.full((k, cylinders, 2), _FAR)
-        self.dr = np.zeros((k, cylinders))
+        far = segment_table([(_FAR, _FAR)], [(_FAR + 1.0, _FAR)], [0.0])  # (7, 1)
+        self.seg = np.repeat(np.repeat(far[:, :, None], k, axis=1), 4 * boxes, axis=2)
+        self.disc = np.zeros((3, k, cylinders)) + np.array([_FAR, _FAR, 0.0])[:, None, None]
 
     @classmethod
     def of(cls, movers: list[list[Mover]]) -> _Moving:
@@ -376,23 +370,17 @@ class _Moving:
             for body, item in items:
                 p, angle = body.position, body.angle
                 if isinstance(item, Cylinder):
-                    self.dc[row, nc], self.dr[row, nc] = (p.x, p.y), item.radius
+                    self.disc[:, row, nc] = (p.x, p.y, item.radius)
                     nc += 1
                 else:
-                    c = moved_box((p.x, p.y), item.size, angle)
-                    nxt = np.roll(c, -1, axis=0)
-                    s = slice(4 * nb, 4 * nb + 4)
-                    self.sa[row, s], self.sb[row, s] = c, nxt
-                    d = nxt - c
-                    u = d / np.sqrt((d * d).sum(axis=1))[:, None]
-                    self.sn[row, s] = np.column_stack((u[:, 1], -u[:, 0]))
+                    c = box_corners((p.x, p.y), item.size, angle)
+                    self.seg[:, row, 4 * nb : 4 * nb + 4] = segment_table(
+                        c, np.roll(c, -1, axis=0), np.zeros(4))
                     nb += 1
 
     def keep(self, rows: np.ndarray) -> _Moving:
         out = _Moving.__new__(_Moving)
-        out.any = self.any
-        for name in ("sa", "sb", "sn", "sr", "dc", "dr"):
-            setattr(out, name, getattr(self, name)[rows])
+        out.any, out.seg, out.disc = self.any, self.seg[:, rows], self.disc[:, rows]
         return out
 
 

@@ -90,7 +90,10 @@ class IRModel:
         """
         fractions = np.asarray(ray_fractions, dtype=float)
         noise = np.asarray(noise, dtype=float)
-        nearest = fractions.reshape(*noise.shape, self.rays).min(axis=-1)
+        return self.from_nearest(fractions.reshape(*noise.shape, self.rays).min(axis=-1), noise)
+
+    def from_nearest(self, nearest: np.ndarray, noise: np.ndarray) -> np.ndarray:
+        """Raw readings from each sensor's nearest hit (fraction of the range, inf: none)."""
         x = nearest * (self.range_mm / 10.0)
         v = self.numerator / (x * (x - 2.0 * self.x0) + self.c) + noise
         return np.clip(v, 0.0, self.max)

@@ -1,0 +1,116 @@
+"""Lockstep batches vs. the old one-episode loop: robot-steps per second per core, same episodes.
+
+For each task the same N episodes (same networks, worlds, seeds) run
+
+* through the old one-episode loop (``bench/baseline_loop.py``: scalar sensors, chipmunk ray
+  casts, BLAS mat-vecs — what ens3 ran before lockstep batches), and
+* through the lockstep loop (``ens3.worker.evaluate.evaluate_episodes``) cut into batches of
+  K = 1, 8, 32, 128.
+
+Tasks: obstacle avoidance in ``challenging`` (the hand-made Braitenberg avoider) and
+phototaxis in ``light_obstacles`` (a hand-made lamp seeker). Times are CPU time of this
+process (``time.process_time``), each variant the best of R rounds, variants interleaved
+within a round: on a shared machine every variant sees the same load. ``ratio`` is lockstep
+robot-steps/s over the old loop's. ``memory/episode`` is the peak of numpy's allocations
+(tracemalloc) during one batch, over K (pymunk's own C allocations are not counted).
+``max |Δ fitness|`` compares each episode's lockstep fitness with the old loop's (they differ
+in the last bits: see docs/lockstep.md).
+
+    .venv/bin/python bench/batch_speed.py [--episodes N] [--steps T] [--repeat R]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import tracemalloc
+from collections.abc import Callable
+
+import baseline_loop
+
+from ens3.common.network import Genome, load_genome
+from ens3.common.robot import RobotConfig
+from ens3.common.seeding import cli_episode_seed
+from ens3.common.task import TaskConfig
+from ens3.common.world import World, load_world
+from ens3.worker.evaluate import evaluate_episodes
+
+ROBOT = RobotConfig()
+SIZES = (1, 8, 32, 128)
+
+
+def lamp_seeker() -> Genome:
+    """Turn toward the brighter side, slow down in bright light (16 inputs)."""
+    synapses = []
+    for i in range(6):
+        left = i < 3
+        synapses.append({"source": 8 + i, "target": 16, "weight": (1.0 if left else -1.0) + 0.4})
+        synapses.append({"source": 8 + i, "target": 17, "weight": (-1.0 if left else 1.0) + 0.4})
+    synapses += [{"source": 2, "target": 16, "weight": -1.5}, {"source": 3, "target": 17, "weight": -1.5}]
+    return Genome.model_validate({"inputs": 16, "outputs": 2, "synapses": synapses,
+                                  "neurons": [{"id": 16, "bias": 0.5}, {"id": 17, "bias": 0.5}]})
+
+
+def old_loop(genome: Genome, world: World, task: TaskConfig, seeds: list[int]) -> tuple[int, float, list[float]]:
+    t0 = time.process_time()
+    runs = [baseline_loop.evaluate_episode(genome, world, ROBOT, task, s) for s in seeds]
+    return sum(r[1] for r in runs), time.process_time() - t0, [r[0] for r in runs]
+
+
+def lockstep(k: int) -> Callable[[Genome, World, TaskConfig, list[int]], tuple[int, float, list[float]]]:
+    def run(genome: Genome, world: World, task: TaskConfig, seeds: list[int]) -> tuple[int, float, list[float]]:
+        t0 = time.process_time()
+        out = []
+        for i in range(0, len(seeds), k):
+            cut = seeds[i:i + k]
+            out += evaluate_episodes([genome] * len(cut), [world] * len(cut), ROBOT, task, cut)
+        return sum(r.steps for r in out), time.process_time() - t0, [r.fitness for r in out]
+    return run
+
+
+def memory_per_episode(genome: Genome, world: World, task: TaskConfig, seeds: list[int]) -> float:
+    tracemalloc.start()
+    evaluate_episodes([genome] * len(seeds), [world] * len(seeds), ROBOT, task, seeds)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return peak / len(seeds)
+
+
+def measure(title: str, genome: Genome, world: World, task: TaskConfig, seeds: list[int],
+            repeat: int) -> None:
+    variants: dict[str, Callable[..., tuple[int, float, list[float]]]] = {"old loop": old_loop}
+    variants.update({f"lockstep K={k}": lockstep(k) for k in SIZES})
+    best = {name: float("inf") for name in variants}
+    steps: dict[str, int] = {}
+    fitness: dict[str, list[float]] = {}
+    for _ in range(repeat):
+        for name, run in variants.items():
+            n, seconds, fit = run(genome, world, task, seeds)
+            best[name], steps[name], fitness[name] = min(best[name], seconds), n, fit
+    base = steps["old loop"] / best["old loop"]
+    print(f"\n{title}: {len(seeds)} episodes x up to {task.steps} steps, "
+          f"{steps['old loop']:,} robot-steps, best of {repeat}")
+    print(f"{'loop':16} {'steps/s/core':>13} {'ratio':>6} {'memory/episode':>15} {'max |Δ fitness|':>16}")
+    for name in variants:
+        rate = steps[name] / best[name]
+        k = int(name.split("=")[1]) if "=" in name else 0
+        mem = f"{memory_per_episode(genome, world, task, seeds[:k]) / 1024:12.0f} kB" if k else ""
+        delta = max(abs(a - b) for a, b in zip(fitness[name], fitness["old loop"], strict=True))
+        print(f"{name:16} {rate:13,.0f} {rate / base:6.2f} {mem:>15} {delta:16.3g}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=128)
+    parser.add_argument("--steps", type=int, default=1000)
+    parser.add_argument("--repeat", type=int, default=2, help="best of R rounds")
+    args = parser.parse_args()
+    seeds = [cli_episode_seed(1, k) for k in range(args.episodes)]
+    measure("obstacle avoidance in challenging", load_genome("experiments/braitenberg.json"),
+            load_world("challenging"), TaskConfig(steps=args.steps), seeds, args.repeat)
+    measure("phototaxis in light_obstacles", lamp_seeker(), load_world("light_obstacles"),
+            TaskConfig(kind="phototaxis", steps=args.steps), seeds, args.repeat)
+
+
+if __name__ == "__main__":
+    main()
