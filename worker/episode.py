@@ -57,7 +57,7 @@ def preprocess(prox_raw: np.ndarray, light_raw: np.ndarray | None, robot: RobotC
     prox = prox_raw * (2.0 / robot.ir_max) - 1.0
     if light_raw is None:
         return prox
-    light = np.clip((light_raw - robot.light_dark) / robot.light_gain, -1.0, 0.0)
+    light = np.minimum(np.maximum((light_raw - robot.light_dark) / robot.light_gain, -1.0), 0.0)
     return np.concatenate((prox, light), axis=-1)
 
 

@@ -100,7 +100,7 @@ def segment_distance(px: np.ndarray, py: np.ndarray, seg: np.ndarray) -> np.ndar
     dx, dy = ax - bx, ay - by
     qx, qy = px - bx, py - by
     t = (dx * qx + dy * qy) / (dx * dx + dy * dy)
-    np.clip(t, 0.0, 1.0, out=t)
+    np.minimum(np.maximum(t, 0.0, out=t), 1.0, out=t)  # (np.clip's wrapper costs more)
     ex, ey = qx - dx * t, qy - dy * t
     return np.sqrt(ex * ex + ey * ey) - r
 
@@ -137,8 +137,8 @@ def ray_segment(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray,
     if rounded.any():  # the round ends, only where they count (a small share of the rays)
         pick = np.nonzero(rounded)
         shape = t.shape
-        each = [np.broadcast_to(v, shape)[pick] for v in (ax, ay, bx, by, seg[0], seg[1],
-                                                            seg[2], seg[3], sr)]
+        each = [(v if v.shape == shape else np.broadcast_to(v, shape))[pick]
+                for v in (ax, ay, bx, by, seg[0], seg[1], seg[2], seg[3], sr)]
         a_x, a_y, b_x, b_y, s_ax, s_ay, s_bx, s_by, r = each
         two = lambda u: np.concatenate((u, u))  # noqa: E731
         ends = np.array([np.concatenate((s_ax, s_bx)), np.concatenate((s_ay, s_by)), two(r)])

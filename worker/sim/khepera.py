@@ -120,29 +120,41 @@ class SimBodies:
         return self._ir.from_nearest(self._cast(), noise)
 
     def read_light(self) -> np.ndarray:
-        """(K, 8) raw ambient-light readings (500 dark, lower is brighter)."""
+        """(K, 8) raw ambient-light readings (500 dark, lower is brighter). Only robots with a
+        lamp within light reach of their centre are looked at; the others read dark."""
         noise = self._light_noise.row(self.rngs)
-        lamps, valid = self._scenes.lamps[self.scene], self._scenes.lamp_valid[self.scene]
-        if not valid.any():
-            return self._light.reading(0.0, noise)
-        sx, sy = to_world(self._layout.positions, self.x, self.y, self.angle)  # (K, 8)
-        dx = lamps[:, None, :, 0] - sx[:, :, None]  # (K, 8, L)
+        sc = self._scenes
+        lamps, valid = sc.lamps[self.scene], sc.lamp_valid[self.scene]  # (K, L, 2), (K, L)
+        cx, cy = lamps[:, :, 0] - self.x[:, None], lamps[:, :, 1] - self.y[:, None]
+        reach = self._light.range + self._layout.radius + _MARGIN
+        rows = np.flatnonzero((valid & (cx * cx + cy * cy < reach * reach)).any(axis=1))
+        total = np.zeros(noise.shape)
+        if rows.size:
+            total[rows] = self._lamp_drops(rows, lamps[rows], valid[rows])
+        return self._light.reading(total, noise)
+
+    def _lamp_drops(self, rows: np.ndarray, lamps: np.ndarray, valid: np.ndarray) -> np.ndarray:
+        """Summed lamp drops (R, 8) of these rows' sensors."""
+        sx, sy = to_world(self._layout.positions, self.x[rows], self.y[rows], self.angle[rows])
+        dx = lamps[:, None, :, 0] - sx[:, :, None]  # (R, 8, L)
         dy = lamps[:, None, :, 1] - sy[:, :, None]
-        heading = self.angle[:, None] + self._layout.headings[None, :]
+        heading = self.angle[rows][:, None] + self._layout.headings[None, :]
         d = np.hypot(dx, dy)
         angle = bearing(dx, dy, heading[:, :, None])
         seen = lamp_visible(d, angle, self._light) & valid[:, None, :]
         if seen.any():
-            seen[seen] = ~self._occluded(np.nonzero(seen), sx, sy, lamps)
+            row, sensor, lamp = np.nonzero(seen)
+            seen[row, sensor, lamp] = ~self._occluded(rows[row], lamp, sx[row, sensor],
+                                                      sy[row, sensor], d[row, sensor, lamp])
         drops = np.where(seen, lamp_drop(d, angle, self._light), 0.0)
         total = np.zeros(sx.shape)
-        for lamp in range(drops.shape[2]):  # in lamp order, whatever the padding
-            total += drops[:, :, lamp]
-        return self._light.reading(total, noise)
+        for i in range(drops.shape[2]):  # in lamp order, whatever the padding
+            total += drops[:, :, i]
+        return total
 
     def set_wheel_speeds(self, left: np.ndarray, right: np.ndarray) -> None:
         """Commands (K,) in (−1, 1), clipped; applied at the next ``advance``."""
-        self._command = np.clip(np.column_stack((left, right)), -1.0, 1.0)
+        self._command = np.minimum(np.maximum(np.column_stack((left, right)), -1.0), 1.0)
 
     def advance(self) -> None:
         """One control step: wheel noise, exact unicycle velocity, one physics step."""
@@ -272,43 +284,53 @@ class SimBodies:
         if not any(rows.size for _, rows, _ in pairs):
             return out
         pts_x, pts_y = to_world(self._sense_points, self.x, self.y, self.angle)
-        px, py = pts_x[:, :n], pts_y[:, :n]  # (K, 8) the sensors: every ray's start
-        ex = pts_x[:, n:].reshape(k, n, -1)  # (K, 8, rays) the rays' ends
-        ey = pts_y[:, n:].reshape(k, n, -1)
-        rays = ex.shape[2]
+        px, py = pts_x[:, :n].ravel(), pts_y[:, :n].ravel()  # (K·8,) the rays' starts
+        ex = pts_x[:, n:].reshape(k * n, -1)  # (K·8, rays) the rays' ends
+        ey = pts_y[:, n:].reshape(k * n, -1)
+        rays = ex.shape[1]
         reach = self._ir.range_mm + _MARGIN
         keys, hits = [], []
         for kind, rows, cols in pairs:
             if not rows.size:
                 continue
-            table = self._table(kind, rows, cols)  # (7 or 3, P)
+            # (pair, sensor) for every sensor of every pair: flat arrays, one shape
+            sensors = (rows[:, None] * n + np.arange(n)).ravel()
+            table = np.repeat(self._table(kind, rows, cols), n, axis=1)  # (7 or 3, P·8)
             distance = segment_distance if kind == "segment" else disc_distance
-            pair, sensor = np.nonzero(distance(px[rows], py[rows], table[:, :, None]) < reach)
-            if not pair.size:
+            close = np.flatnonzero(distance(px[sensors], py[sensors], table) < reach)
+            if not close.size:
                 continue
-            row = rows[pair]
-            each = np.repeat(pair, rays)  # one entry per ray
-            start = np.repeat(row * n + sensor, rays)
+            key = sensors[close]  # row·8 + sensor
+            each = np.repeat(close, rays)  # one entry per ray
+            start = np.repeat(key, rays)
             ray = ray_segment if kind == "segment" else ray_disc
-            alpha = ray(px.reshape(-1)[start], py.reshape(-1)[start], ex[row, sensor].reshape(-1),
-                        ey[row, sensor].reshape(-1), table[:, each])
-            hits.append(alpha.reshape(-1, rays).min(axis=1))
-            keys.append(row * n + sensor)
+            alpha = ray(px[start], py[start], ex[key].ravel(), ey[key].ravel(),
+                        table[:, each]).reshape(-1, rays)
+            nearest = alpha[:, 0].copy()
+            for j in range(1, rays):
+                np.minimum(nearest, alpha[:, j], out=nearest)
+            hits.append(nearest)
+            keys.append(key)
         if keys:
             np.minimum.at(out.reshape(-1), np.concatenate(keys), np.concatenate(hits))
         return out
 
-    def _occluded(self, seen: tuple[np.ndarray, ...], sx: np.ndarray, sy: np.ndarray,
-                  lamps: np.ndarray) -> np.ndarray:
-        """For each (row, sensor, lamp) in ``seen``: does a primitive cut the sensor–lamp line?"""
-        row, sensor, lamp = seen
-        reach = self._light.range + self._layout.radius + _MARGIN
+    def _occluded(self, row: np.ndarray, lamp: np.ndarray, ax: np.ndarray, ay: np.ndarray,
+                  d: np.ndarray) -> np.ndarray:
+        """For each sensor at (ax, ay) looking at lamp ``lamp`` of row ``row``'s world, ``d``
+        away: does a primitive cut the line between them? A primitive can only if it lies
+        within ``d`` of the lamp and within ``d`` + sensor radius of the robot's centre."""
+        sc = self._scenes
+        pos = sc.lamps[self.scene[row], lamp]  # (T, 2)
+        bx, by = pos[:, 0], pos[:, 1]
         seg, disc = self._distances()
-        ax, ay = sx[row, sensor], sy[row, sensor]
-        bx, by = lamps[row, lamp, 0], lamps[row, lamp, 1]
         blocked = np.zeros(len(row), dtype=bool)
-        for kind, dist in (("segment", seg), ("disc", disc)):
-            t, c = np.nonzero(dist[row] < reach)  # t: index into seen, c: primitive
+        around = d + self._layout.radius + _MARGIN
+        for kind, dist, to_lamp in (("segment", seg, sc.lamp_seg), ("disc", disc, sc.lamp_disc)):
+            near = dist[row] < around[:, None]
+            n_static = to_lamp.shape[2]
+            near[:, :n_static] &= to_lamp[self.scene[row], lamp] < (d + _MARGIN)[:, None]
+            t, c = np.nonzero(near)  # t: index of the sensor-lamp line, c: primitive
             if not t.size:
                 continue
             ray = ray_segment if kind == "segment" else ray_disc
@@ -336,6 +358,10 @@ class _Scenes:
         for i, w in enumerate(self.worlds):
             for j, lamp in enumerate(w.lights):
                 self.lamps[i, j], self.lamp_valid[i, j] = lamp.position, True
+        # distance from every lamp to every static primitive: (worlds, L, S) and (worlds, L, D)
+        lx, ly = self.lamps[:, :, 0:1], self.lamps[:, :, 1:2]
+        self.lamp_seg = segment_distance(lx, ly, self.prims.seg[:, None, None, :])
+        self.lamp_disc = disc_distance(lx, ly, self.prims.disc[:, None, None, :])
 
     def owned(self, scene: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """Which primitives belong to each row's world: (K, S), (K, D); None with one world."""

@@ -118,36 +118,38 @@ class Drive:
         self.bodies, self.spaces = bodies, spaces
         self.fast = fast and _lib is not None
         self._unique = _unique(spaces)
+        self._handles = [b._body for b in bodies]
+        self._cp_spaces = [sp._space for sp in self._unique]
 
     def poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """x, y, angle (raw, unwrapped) of every row."""
         if self.fast:
             get_p, get_a = _lib.cpBodyGetPosition, _lib.cpBodyGetAngle
-            handles = [b._body for b in self.bodies]
-            ps = [get_p(h) for h in handles]
+            ps = [get_p(h) for h in self._handles]
             return (np.array([p.x for p in ps]), np.array([p.y for p in ps]),
-                    np.array([get_a(h) for h in handles]))
+                    np.array([get_a(h) for h in self._handles]))
         ps = [b.position for b in self.bodies]
         return (np.array([p.x for p in ps]), np.array([p.y for p in ps]),
                 np.array([b.angle for b in self.bodies]))
 
     def step(self, vx: np.ndarray, vy: np.ndarray, omega: np.ndarray, dt: float) -> None:
         """Set each row's velocity and step every space once."""
-        rows = zip(self.bodies, vx.tolist(), vy.tolist(), omega.tolist(), strict=True)
-        unique = self._unique
         if self.fast:
-            set_v, set_w = _lib.cpBodySetVelocity, _lib.cpBodySetAngularVelocity
-            for body, x, y, w in rows:
-                set_v(body._body, (x, y))
-                set_w(body._body, w)
-            for space in unique:
-                _lib.cpSpaceStep(space._space, dt)
+            set_v, set_w, step = _lib.cpBodySetVelocity, _lib.cpBodySetAngularVelocity, \
+                _lib.cpSpaceStep
+            for h, x, y, w in zip(self._handles, vx.tolist(), vy.tolist(), omega.tolist(),
+                                  strict=True):
+                set_v(h, (x, y))
+                set_w(h, w)
+            for space in self._cp_spaces:
+                step(space, dt)
             return
-        for body, x, y, w in rows:
+        for body, x, y, w in zip(self.bodies, vx.tolist(), vy.tolist(), omega.tolist(),
+                                 strict=True):
             body.velocity = (x, y)
             body.angular_velocity = w
-        for space in unique:
-            space.step(dt)
+        for sp in self._unique:
+            sp.step(dt)
 
     def halt(self) -> None:
         """Zero every row's velocity (no step)."""
@@ -164,6 +166,8 @@ class Drive:
         self.bodies = [self.bodies[i] for i in rows]
         self.spaces = [self.spaces[i] for i in rows]
         self._unique = _unique(self.spaces)
+        self._handles = [b._body for b in self.bodies]
+        self._cp_spaces = [sp._space for sp in self._unique]
 
 
 def _unique(spaces: list[pymunk.Space]) -> list[pymunk.Space]:

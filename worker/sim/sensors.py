@@ -96,7 +96,7 @@ class IRModel:
         """Raw readings from each sensor's nearest hit (fraction of the range, inf: none)."""
         x = nearest * (self.range_mm / 10.0)
         v = self.numerator / (x * (x - 2.0 * self.x0) + self.c) + noise
-        return np.clip(v, 0.0, self.max)
+        return np.minimum(np.maximum(v, 0.0), self.max)
 
 
 class LightModel:
