@@ -11,11 +11,10 @@ from typing import Annotated, Any
 
 import typer
 
-from ens3.cli.main import app
+from ens3.cli.main import raise_interrupt, signals_handled
 from ens3.common.errors import Ens3Error
 
 
-@app.command()
 def campaign(
     campaign_file: Annotated[Path, typer.Argument(help="campaign TOML file")],
     workers: Annotated[int, typer.Option("--workers", "-n", min=0, max=256,
@@ -32,10 +31,11 @@ def campaign(
     = None,
 ) -> None:
     """Run every arm × seed of a campaign into one DB: one coordinator, several runs at once."""
-    from ens3.cli.service import _free_port, _open_store, spawn_workers, stop_workers
+    from ens3.cli.service import open_store
     from ens3.common.campaign import load_campaign
     from ens3.common.zenoh_config import make_config, open_session
     from ens3.coordinator.campaign import CampaignRunner
+    from ens3.worker.pool import loopback_endpoint, spawn_workers, stop_workers
 
     spec = load_campaign(campaign_file)
     if concurrent is not None:
@@ -44,8 +44,8 @@ def campaign(
     if resume and not path.is_file():
         raise Ens3Error(f"{path}: no such database to resume")
     path.parent.mkdir(parents=True, exist_ok=True)
-    endpoints = listen or [f"tcp/127.0.0.1:{_free_port()}"]
-    with _open_store(path) as store:
+    endpoints = listen or [loopback_endpoint()]
+    with open_store(path) as store:
         session = open_session(make_config(listen=endpoints))
         progress = CampaignProgress(len(spec.grid()))
         runner = CampaignRunner(store, campaign_file, spec, session, progress.generation,
@@ -56,9 +56,9 @@ def campaign(
               f"{len(todo)} runs to go, {spec.concurrent} at a time; db {path}; listening on "
               f"{', '.join(endpoints)}", flush=True)
         procs = spawn_workers(endpoints, None, workers) if workers and todo else []
-        signal.signal(signal.SIGTERM, _interrupt)
         try:
-            runner.run(todo)
+            with signals_handled([signal.SIGTERM], raise_interrupt):
+                runner.run(todo)
         except KeyboardInterrupt:
             print(f"interrupted: campaign {spec.name} is saved in {path}; go on with "
                   f"`ens3 campaign {campaign_file} --db {path} --resume`", file=sys.stderr)
@@ -67,10 +67,6 @@ def campaign(
             stop_workers(procs)
             session.close()
     print(f"campaign {spec.name}: all {len(spec.grid())} runs finished; db {path}")
-
-
-def _interrupt(*_: object) -> None:
-    raise KeyboardInterrupt
 
 
 class CampaignProgress:
@@ -97,7 +93,6 @@ class CampaignProgress:
                   flush=True)
 
 
-@app.command()
 def compare(
     db: Annotated[Path, typer.Argument(help="campaign DB (made by `ens3 campaign`)")],
     out: Annotated[Path, typer.Option("-o", "--out", help="directory for report.md and figures")],
@@ -130,3 +125,9 @@ def compare(
         print(json.dumps(summary, indent=1))
     else:
         print(f"{out / 'report.md'}: {len(runs)} runs in {len(summary['arms'])} arms")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the campaign commands to ``app``."""
+    app.command()(campaign)
+    app.command()(compare)

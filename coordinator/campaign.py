@@ -31,8 +31,9 @@ from ens3.common.network import load_genome
 from ens3.common.world import load_world
 from ens3.coordinator.dispatcher import DispatchSettings
 from ens3.coordinator.evolution import GenerationReport, LiveParams
+from ens3.coordinator.records import RunInfo
 from ens3.coordinator.service import CODE_VERSION, Coordinator, Prepared, run_key
-from ens3.coordinator.store import RunInfo, Store
+from ens3.coordinator.store import Store
 
 
 class Stopped(Exception):

@@ -34,7 +34,7 @@ import numpy as np
 
 from ens3.common.experiment import Experiment
 from ens3.common.network import Genome
-from ens3.coordinator.records import Member, NewIndividual, NewMember
+from ens3.coordinator.records import MemberInfo, NewIndividual, NewMember
 from ens3.coordinator.strategy import Batch, new_individual
 
 if TYPE_CHECKING:
@@ -200,7 +200,7 @@ class NeatStrategy:
         return Batch(individuals, roster), state
 
     def tell(
-        self, state: NeatState, generation: int, members: Sequence[Member],
+        self, state: NeatState, generation: int, members: Sequence[MemberInfo],
         fitness: dict[int, float],
     ) -> NeatState:
         pop = state.population

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import pytest
 
 from ens3.common.experiment import Experiment, parse_experiment
@@ -16,7 +17,8 @@ from ens3.coordinator.evolution import (
     score,
 )
 from ens3.coordinator.memory import MemoryStore
-from ens3.coordinator.records import EvaluationResult, EvaluationRow, Member
+from ens3.coordinator.records import EvaluationInfo, EvaluationResult, MemberInfo
+from ens3.coordinator.variation import parse_record
 
 WORLDS = [{"name": "a"}, {"name": "b"}]
 
@@ -44,16 +46,16 @@ class FakeDispatcher:
         for job in self.store.lease("fake", {"sim"}, 10_000, 60.0, time.time(), run_id):
             g = job.payload["genome"]
             f = sum(max(0.0, s["weight"]) for s in g["synapses"]) + (job.payload["seed"] % 7) * 0.01
-            self.store.submit(job.id, "fake", EvaluationResult(f, 10, False, 0.0))
+            self.store.submit_many([(job.id, "fake", EvaluationResult(f, 10, False, 0.0))])
 
 
 def run_to_end(exp: Experiment, store: MemoryStore | None = None, run_id: int | None = None,
                crash_after: int | None = None) -> tuple[MemoryStore, int]:
     store = store or MemoryStore()
     if run_id is None:
-        run_id = store.create_run(LiveParams.initial(exp).to_dict())
+        run_id = store.create_run(exp.name, {}, exp.seed, "test", LiveParams.initial(exp).to_dict())
     evo = Evolution(store, FakeDispatcher(store, crash_after), run_id, exp, WORLDS,
-                    lambda: LiveParams.from_dict(store.params(run_id)))
+                    lambda: LiveParams.from_dict(store.run(run_id).params))
     evo.run()
     return store, run_id
 
@@ -72,15 +74,15 @@ def lineage(store: MemoryStore, run_id: int) -> list[tuple]:
 def test_lineage_is_complete_and_consistent() -> None:
     """Every child's parent is a member of the previous generation, and every member is scored."""
     store, run_id = run_to_end(experiment())
-    assert store.status(run_id) == "finished"
+    assert store.run(run_id).status == "finished"
     prev: set[int] = set()
     for g, _, members in lineage(store, run_id):
-        for number, parent, role, fitness, mutations in members:
+        for number, parent, role, fitness, _ in members:
             assert fitness is not None
             if g == 0:
                 assert role == "initial" and parent is None
             elif role == "child":
-                assert parent in prev and mutations
+                assert parent in prev
             else:
                 assert number in prev
         prev = {m[0] for m in members}
@@ -101,19 +103,64 @@ def test_resume_after_crash_gives_the_uninterrupted_lineage() -> None:
     whole = lineage(*run_to_end(experiment()))
     store = MemoryStore()
     exp = experiment()
-    run_id = store.create_run(LiveParams.initial(exp).to_dict())
+    run_id = store.create_run(exp.name, {}, exp.seed, "test", LiveParams.initial(exp).to_dict())
     with pytest.raises(KeyboardInterrupt):
         run_to_end(exp, store, run_id, crash_after=3)
     run_to_end(exp, store, run_id)
     assert lineage(store, run_id) == whole
 
 
-def test_fitness_improves_under_selection() -> None:
-    """With a fitness that rewards excitatory weights, the best of the last generation beats the first."""
-    store, run_id = run_to_end(experiment(generations=15))
-    first = max(m.fitness for m in store.members(run_id, 0))
-    last = max(m.fitness for m in store.members(run_id, 14))
-    assert last > first
+def test_selection_follows_the_fitness_the_loop_scored() -> None:
+    """The wiring from E to S: in every generation the elite of the next one is the member the
+    loop scored best, and the parents of the children are fitter than the generation on
+    average (a selection that ranked a random permutation fails both)."""
+    store, run_id = run_to_end(experiment(generations=8))
+    advantage = []
+    for g in range(7):
+        members = store.members(run_id, g)
+        fitness = {m.number: m.fitness for m in members}
+        best = max(members, key=lambda m: (m.fitness, -m.number))  # ties: lower number
+        nxt = store.members(run_id, g + 1)
+        assert [m.number for m in nxt if m.role == "elite"] == [best.number]
+        parents = [fitness[m.parent_number] for m in nxt if m.role == "child"]
+        advantage.append(np.mean(parents) - np.mean(list(fitness.values())))
+    assert min(advantage) > 0, advantage
+
+
+def _changes(parent: dict, child: dict) -> dict[str, set]:
+    """The structural difference child − parent, computed from the two genomes alone."""
+    a, b = Genome.model_validate(parent), Genome.model_validate(child)
+    pa = {(s.source, s.target): s.weight for s in a.synapses}
+    pb = {(s.source, s.target): s.weight for s in b.synapses}
+    return {"+neuron": set(b.hidden_ids) - set(a.hidden_ids),
+            "-neuron": set(a.hidden_ids) - set(b.hidden_ids),
+            "+synapse": set(pb) - set(pa), "-synapse": set(pa) - set(pb),
+            "w": {k for k in pa.keys() & pb.keys() if pa[k] != pb[k]}}
+
+
+def test_mutation_records_are_the_difference_from_the_parent() -> None:
+    """The real rule (V may leave a child unchanged): a child's records name exactly the
+    neurons and synapses it gained or lost against its parent, and every weight that differs;
+    a child without records is an exact copy of its parent."""
+    store, run_id = run_to_end(experiment(generations=5))
+    seen_full = 0
+    for g in range(1, 5):
+        for m in store.members(run_id, g):
+            if m.role != "child" or m.birth_generation != g:
+                continue
+            parent = store.individual(run_id, m.parent_number)
+            assert parent is not None
+            diff = _changes(parent.genome, m.genome)
+            records = [parse_record(r) for r in m.mutations]
+            named = {k: {(r.source, r.target) if r.target is not None else r.source
+                         for r in records if r.kind == k} for k in diff}
+            assert {k: named[k] for k in diff if k != "w"} == {k: v for k, v in diff.items()
+                                                              if k != "w"}
+            assert diff["w"] <= named["w"]  # a record may name a change clipped to nothing
+            if not m.mutations:
+                assert m.genome == parent.genome
+            seen_full += bool(m.mutations)
+    assert seen_full > 0
 
 
 def test_stage_advances_at_its_generation() -> None:
@@ -132,18 +179,18 @@ def test_next_stage_by_fitness_bar() -> None:
     assert next_stage(exp, 1, 99, 1e9) == 1
 
 
-def member(number: int, hidden: int = 0, synapses: int = 0) -> Member:
+def member(number: int, hidden: int = 0, synapses: int = 0) -> MemberInfo:
     g = Genome.empty(8, 2).model_dump()
-    return Member(number, g, None, 0, [], hidden, synapses, None, "initial")
+    return MemberInfo(number, g, None, 0, [], hidden, synapses, None, "initial")
 
 
 def test_score_is_episode_mean_minus_costs_and_quarantined_scores_worst() -> None:
     """total = mean over episodes − c_n·hidden − c_s·synapses; no episodes → the generation's worst."""
     task = experiment(task={"cost_neuron": 1.0, "cost_synapse": 0.5}).task
     members = [member(0, hidden=2, synapses=4), member(1), member(2)]
-    evals = [EvaluationRow(0, 0, 10.0, 5, False, "w", "sim"),
-             EvaluationRow(0, 1, 20.0, 5, False, "w", "sim"),
-             EvaluationRow(1, 0, 3.0, 5, True, "w", "sim")]
+    evals = [EvaluationInfo(0, 0, 10.0, 5, False, "w", "sim"),
+             EvaluationInfo(0, 1, 20.0, 5, False, "w", "sim"),
+             EvaluationInfo(1, 0, 3.0, 5, True, "w", "sim")]
     f = score(members, evals, task)
     assert f == {0: 15.0 - 2.0 - 2.0, 1: 3.0, 2: 3.0}
     stats = generation_stats(members, f)

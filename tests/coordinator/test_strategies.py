@@ -32,7 +32,7 @@ def test_peer_lineage_is_seed_determined_and_survives_a_crash(algorithm: str) ->
     assert whole == lineage(*run_to_end(exp))
     assert whole != lineage(*run_to_end(experiment(seed=8, **PEERS[algorithm])))
     store = MemoryStore()
-    run_id = store.create_run(LiveParams.initial(exp).to_dict())
+    run_id = store.create_run(exp.name, {}, exp.seed, "test", LiveParams.initial(exp).to_dict())
     with pytest.raises(KeyboardInterrupt):
         run_to_end(exp, store, run_id, crash_after=3)
     run_to_end(exp, store, run_id)
@@ -62,7 +62,7 @@ def test_a_replay_that_disagrees_with_the_store_is_an_error() -> None:
     """Resuming a run whose stored generations another algorithm made refuses, loudly."""
     neat_exp = experiment(**PEERS["neat"])
     store = MemoryStore()
-    run_id = store.create_run(LiveParams.initial(neat_exp).to_dict())
+    run_id = store.create_run(neat_exp.name, {}, neat_exp.seed, "test", LiveParams.initial(neat_exp).to_dict())
     with pytest.raises(KeyboardInterrupt):
         run_to_end(neat_exp, store, run_id, crash_after=2)
     with pytest.raises(Ens3Error, match="replaying cmaes"):
