@@ -13,7 +13,8 @@ process (``time.process_time``), each variant the best of R rounds, variants int
 within a round: on a shared machine every variant sees the same load. ``ratio`` is lockstep
 robot-steps/s over the old loop's. ``memory/episode`` is the peak of numpy's allocations
 (tracemalloc) during one batch, over K (pymunk's own C allocations are not counted).
-``max |Δ fitness|`` compares each episode's lockstep fitness with the old loop's (they differ
+Last, the pymunk part alone: K robots in one shared space (what a batch in one world uses)
+vs a space per episode (what a world with movable obstacles needs). ``max |Δ fitness|`` compares each episode's lockstep fitness with the old loop's (they differ
 in the last bits: see docs/lockstep.md).
 
     .venv/bin/python bench/batch_speed.py [--episodes N] [--steps T] [--repeat R]
@@ -99,6 +100,31 @@ def measure(title: str, genome: Genome, world: World, task: TaskConfig, seeds: l
         print(f"{name:16} {rate:13,.0f} {rate / base:6.2f} {mem:>15} {delta:16.3g}")
 
 
+def physics_only(world: World, k: int = 128, steps: int = 300) -> None:
+    """The pymunk part alone, K robots driving: one shared space vs a space per episode."""
+    import numpy as np
+
+    from ens3.worker.sim.physics import Drive, add_robot, build_space
+
+    rng = np.random.default_rng(0)
+    poses = [world.sample_start(rng) for _ in range(k)]
+    shared = build_space(world)[0]
+    layouts = {
+        "one shared space": ([add_robot(shared, ROBOT, p) for p in poses], [shared] * k),
+        "a space per episode": [], }
+    own = [build_space(world)[0] for _ in range(k)]
+    layouts["a space per episode"] = ([add_robot(s, ROBOT, p) for s, p in zip(own, poses, strict=True)], own)
+    v = np.full(k, 20.0)
+    print(f"\npymunk alone, {k} robots in {world.name}: set velocities, step, read poses")
+    for name, (bodies, spaces) in layouts.items():
+        drive = Drive(bodies, spaces)
+        t0 = time.process_time()
+        for _ in range(steps):
+            drive.step(v, v * 0.0, v * 0.001, ROBOT.dt)
+            drive.poses()
+        print(f"  {name:20} {(time.process_time() - t0) / steps / k * 1e6:6.2f} µs per robot-step")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=128)
@@ -110,6 +136,7 @@ def main() -> None:
             load_world("challenging"), TaskConfig(steps=args.steps), seeds, args.repeat)
     measure("phototaxis in light_obstacles", lamp_seeker(), load_world("light_obstacles"),
             TaskConfig(kind="phototaxis", steps=args.steps), seeds, args.repeat)
+    physics_only(load_world("challenging"))
 
 
 if __name__ == "__main__":

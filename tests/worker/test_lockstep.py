@@ -150,16 +150,13 @@ def test_vectorised_rays_and_distances_match_pymunk(name: str) -> None:
     a = rng.uniform(-20, world.arena.width + 20, (3000, 2))
     b = a + rng.normal(0, 80, (3000, 2))
     ax, ay, bx, by = a[:, :1], a[:, 1:], b[:, :1], b[:, 1:]
-    seg = geometry.ray_segment(ax, ay, bx, by, prims.seg[:, None, :]).min(axis=1)
-    disc = geometry.ray_disc(ax, ay, bx, by, prims.disc[:, None, :])
-    ours = np.minimum(seg, disc.min(axis=1) if disc.size else np.inf)
+    ours = geometry.ray_segment(ax, ay, bx, by, prims.seg[:, None, :]).min(axis=1)
     theirs = np.array([_pymunk_ray(space, tuple(p), tuple(q)) for p, q in zip(a, b, strict=True)])
     outside = np.array([space.point_query_nearest(tuple(p), 0.0, SENSE_FILTER) is None for p in a])
     assert np.array_equal(np.isinf(ours[outside]), np.isinf(theirs[outside]))
     finite = outside & np.isfinite(theirs)
     assert finite.sum() > 300 and np.allclose(ours[finite], theirs[finite], rtol=0, atol=1e-9)
-    d = np.minimum(geometry.segment_distance(ax, ay, prims.seg[:, None, :]).min(1),
-                   geometry.disc_distance(ax, ay, prims.disc[:, None, :]).min(1))
+    d = geometry.segment_distance(ax, ay, prims.seg[:, None, :]).min(1)
     for p, mine in zip(a[outside][:300], d[outside][:300], strict=True):
         hit = space.point_query_nearest(tuple(p), 200.0, SENSE_FILTER)
         assert (hit is None and mine >= 200.0) or abs(hit.distance - mine) < 1e-9

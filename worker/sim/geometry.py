@@ -1,21 +1,19 @@
 """A world's shapes as numpy arrays, and vectorised ray and distance queries against them.
 
-Every shape of a world becomes one or more *primitives* (DESIGN §3 geometry, as pymunk builds it
-in ``worker/sim/physics.py``):
+Every shape of a world becomes one or more **capsules** — a segment ``a → b`` with a radius
+``r`` (DESIGN §3 geometry, as pymunk builds it in ``worker/sim/physics.py``): the four arena
+walls (r = 0), the inside walls (rounded slabs, r = half the wall thickness), the four edges
+of every box (r = 0), and every cylinder (a = b, r = its radius). One kind of primitive means
+one formula per query for everything in the world.
 
-* **segments** ``a → b`` with a radius ``r`` (a capsule): the four arena walls (r = 0), the
-  inside walls (rounded slabs, r = half the wall thickness), and the four edges of every box
-  (r = 0);
-* **discs** (centre, radius): every cylinder.
-
-A ray's first hit on the shapes is the smallest hit over the primitives, and the distance to
-the shapes is the smallest distance to a primitive, so each query is one elementwise formula
-per primitive kind and a ``min``. The formulas are chipmunk's (``cpSegmentShapeSegmentQuery``
-with its round ends, ``CircleSegmentQuery``, ``cpClosetPointOnSegment``), branch for branch:
-they agree with pymunk's own queries to rounding (tests check it) — including chipmunk's
-quirk that a ray whose line crosses a rounded wall's flat side is tested against that side
-only, never against the round ends. Everything is elementwise — no reduction whose order depends on
-the array's length — so a robot's numbers do not depend on which other robots share the arrays.
+A ray's first hit on the shapes is the smallest hit over the capsules, and the distance to the
+shapes is the smallest distance to a capsule, so each query is one elementwise formula and a
+``min``. The formulas are chipmunk's (``cpSegmentShapeSegmentQuery`` with its round ends,
+``CircleSegmentQuery``, ``cpClosetPointOnSegment``), branch for branch: they agree with
+pymunk's own queries to rounding (tests check it) — including chipmunk's quirk that a ray
+whose line crosses a rounded wall's flat side is tested against that side only, never against
+the round ends. Everything is elementwise — no reduction whose order depends on the array's
+length — so a robot's numbers do not depend on which other robots share the arrays.
 
 Rays start on the robot's body, which never overlaps a shape while the episode runs (contact
 ends it), so the "ray starts inside a shape" case needs no handling; nor does a robot centre
@@ -34,20 +32,15 @@ from ens3.common.world import Box, Cylinder, World
 
 @dataclass
 class Primitives:
-    """Segments and discs as column tables: ``seg`` is (7, S) — rows a_x, a_y, b_x, b_y, the
-    unit normal n_x, n_y, and the radius r — and ``disc`` is (3, D): c_x, c_y, r. Indexing a
-    table's columns (``seg[:, idx]``) gathers every component at once, contiguous."""
+    """Capsules as a column table ``seg`` (8, S): rows a_x, a_y, b_x, b_y, the unit normal
+    n_x, n_y (0, 0 for a disc), the radius r, and 1/|b − a|² (0 for a disc). Indexing the
+    columns (``seg[:, idx]``) gathers every component at once, contiguous."""
 
     seg: np.ndarray
-    disc: np.ndarray
 
     @property
     def segments(self) -> int:
         return int(self.seg.shape[1])
-
-    @property
-    def discs(self) -> int:
-        return int(self.disc.shape[1])
 
 
 def world_primitives(world: World, include_movable: bool = True) -> Primitives:
@@ -56,7 +49,6 @@ def world_primitives(world: World, include_movable: bool = True) -> Primitives:
     corners = [(0.0, 0.0), (a.width, 0.0), (a.width, a.height), (0.0, a.height)]
     segs: list[tuple[tuple[float, float], tuple[float, float], float]] = [
         (p, q, 0.0) for p, q in zip(corners, corners[1:] + corners[:1], strict=True)]
-    discs: list[tuple[float, float, float]] = []
     half = world.wall_thickness / 2
     segs += [(w.start, w.end, half) for w in world.walls]
     items: list[Box | Cylinder] = [*world.boxes, *world.cylinders]
@@ -64,25 +56,28 @@ def world_primitives(world: World, include_movable: bool = True) -> Primitives:
         if item.movable and not include_movable:
             continue
         if isinstance(item, Cylinder):
-            discs.append((*item.center, item.radius))
+            segs.append((item.center, item.center, item.radius))
         else:
             c = item.corners()
             segs += [(c[i], c[(i + 1) % 4], 0.0) for i in range(4)]
     return Primitives(seg=segment_table([s[0] for s in segs], [s[1] for s in segs],
-                                        [s[2] for s in segs]),
-                      disc=np.array(discs, dtype=float).reshape(-1, 3).T.copy())
+                                        [s[2] for s in segs]))
 
 
 def segment_table(starts: object, ends: object, radii: object) -> np.ndarray:
-    """(7, S) from start points (S, 2), end points (S, 2) and radii (S,)."""
+    """(8, S) from start points (S, 2), end points (S, 2) and radii (S,)."""
     a = np.asarray(starts, dtype=float).reshape(-1, 2)
     b = np.asarray(ends, dtype=float).reshape(-1, 2)
     d = b - a
-    length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+    length2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
+    length = np.sqrt(length2)
+    disc = length2 == 0.0
+    safe = np.where(disc, 1.0, length)
     # chipmunk's normal: the right-hand perpendicular of the unit direction
-    nx, ny = d[:, 1] / length, -d[:, 0] / length
+    nx, ny = np.where(disc, 0.0, d[:, 1] / safe), np.where(disc, 0.0, -d[:, 0] / safe)
+    inv = np.where(disc, 0.0, 1.0 / np.where(disc, 1.0, length2))
     return np.array([a[:, 0], a[:, 1], b[:, 0], b[:, 1], nx, ny,
-                     np.broadcast_to(np.asarray(radii, dtype=float), nx.shape)]).reshape(7, -1)
+                     np.broadcast_to(np.asarray(radii, dtype=float), nx.shape), inv]).reshape(8, -1)
 
 
 def box_corners(center: tuple[float, float], size: tuple[float, float], angle: float) -> np.ndarray:
@@ -99,16 +94,10 @@ def segment_distance(px: np.ndarray, py: np.ndarray, seg: np.ndarray) -> np.ndar
     ax, ay, bx, by, r = seg[0], seg[1], seg[2], seg[3], seg[6]
     dx, dy = ax - bx, ay - by
     qx, qy = px - bx, py - by
-    t = (dx * qx + dy * qy) / (dx * dx + dy * dy)
+    t = (dx * qx + dy * qy) * seg[7]
     np.minimum(np.maximum(t, 0.0, out=t), 1.0, out=t)  # (np.clip's wrapper costs more)
     ex, ey = qx - dx * t, qy - dy * t
     return np.sqrt(ex * ex + ey * ey) - r
-
-
-def disc_distance(px: np.ndarray, py: np.ndarray, disc: np.ndarray) -> np.ndarray:
-    """Distance from points to disc edges (negative inside)."""
-    ex, ey = px - disc[0], py - disc[1]
-    return np.sqrt(ex * ex + ey * ey) - disc[2]
 
 
 def ray_segment(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray,
@@ -117,8 +106,9 @@ def ray_segment(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray,
 
     chipmunk's ``cpSegmentShapeSegmentQuery``, branch for branch: if the ray's line crosses
     the capsule's side facing the ray start between its ends, the hit on that side (or none);
-    otherwise the nearer round end. The crossing is solved as two cross products (fewer array
-    operations than chipmunk's dot products, the same point to rounding). Fastest with every
+    otherwise the nearer round end (a disc has no side: only its round end counts). The
+    crossing is solved as two cross products (fewer array operations than chipmunk's dot
+    products, the same point to rounding). Fastest with every
     argument the same shape (numpy's broadcasting loops are several times slower).
     """
     nx, ny, sr = seg[4], seg[5], seg[6]
@@ -149,10 +139,8 @@ def ray_segment(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray,
 
 def ray_disc(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray,
              disc: np.ndarray) -> np.ndarray:
-    """Fraction (0..1) along each ray to the first crossing of a circle; inf for a miss.
-
-    chipmunk's ``CircleSegmentQuery`` (query radius 0).
-    """
+    """Fraction (0..1) along each ray to the first crossing of a circle (rows c_x, c_y, r of
+    ``disc``); inf for a miss. chipmunk's ``CircleSegmentQuery`` (query radius 0)."""
     dax, day = ax - disc[0], ay - disc[1]
     dbx, dby = bx - disc[0], by - disc[1]
     r = disc[2]

@@ -30,8 +30,6 @@ from ens3.worker.body import Pose
 from ens3.worker.sim.geometry import (
     Primitives,
     box_corners,
-    disc_distance,
-    ray_disc,
     ray_segment,
     segment_distance,
     segment_table,
@@ -232,34 +230,29 @@ class SimBodies:
         self.x, self.y, self.angle = self._drive.poses()
         if self._moving.any:
             self._moving.update(self._movers)
-        self._dist: tuple[np.ndarray, np.ndarray] | None = None
+        self._dist: np.ndarray | None = None
 
-    def _distances(self) -> tuple[np.ndarray, np.ndarray]:
-        """Distances from every robot to every segment and disc of its world: (K, S), (K, D)
-        (static ones of all worlds in the batch first, then the robot's movable ones)."""
+    def _distances(self) -> np.ndarray:
+        """Distance (K, S) from every robot to every capsule of its world (static ones of all
+        worlds in the batch first, then the robot's movable ones; others' are inf)."""
         if self._dist is None:
             s, m = self._scenes, self._moving
             px, py = self.x[:, None], self.y[:, None]
-            seg = segment_distance(px, py, s.prims.seg)
-            disc = disc_distance(px, py, s.prims.disc)
+            dist = segment_distance(px, py, s.prims.seg)
             own = s.owned(self.scene)
             if own is not None:  # another world's primitives are out of reach
-                seg, disc = np.where(own[0], seg, np.inf), np.where(own[1], disc, np.inf)
+                dist = np.where(own, dist, np.inf)
             if m.any:
-                seg = np.hstack((seg, segment_distance(px, py, m.seg)))
-                disc = np.hstack((disc, disc_distance(px, py, m.disc)))
-            self._dist = (seg, disc)
+                dist = np.hstack((dist, segment_distance(px, py, m.seg)))
+            self._dist = dist
         return self._dist
 
     def _nearest(self) -> np.ndarray:
-        seg, disc = self._distances()
-        near = seg.min(axis=1)
-        return np.minimum(near, disc.min(axis=1)) if disc.shape[1] else near
+        return self._distances().min(axis=1)
 
-    def _table(self, kind: str, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        """The primitives of these (row, primitive) pairs as one table (7 or 3, P)."""
-        static, moving = ((self._scenes.prims.seg, self._moving.seg) if kind == "segment"
-                          else (self._scenes.prims.disc, self._moving.disc))
+    def _table(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """The capsules of these (row, capsule) pairs as one table (8, P)."""
+        static, moving = self._scenes.prims.seg, self._moving.seg
         n = static.shape[1]
         if not self._moving.any:
             return static[:, cols]
@@ -271,70 +264,51 @@ class SimBodies:
 
     def _cast(self) -> np.ndarray:
         """(K, 8): per robot and sensor, the first hit of its rays (fraction of the range, inf
-        for none). Two culls: the primitives within IR reach of the robot's centre (from the
+        for none). Two culls: the capsules within IR reach of the robot's centre (from the
         distances ``touching`` needs anyway), then the sensors within IR range of those. The
         rays are then flat arrays of one shape (numpy's fast loops)."""
         layout = self._layout
         k, n = len(self), layout.count
         out = np.full((k, n), np.inf)
-        seg, disc = self._distances()
-        s_rows, s_cols = np.nonzero(seg < layout.reach + _MARGIN)
-        d_rows, d_cols = np.nonzero(disc < layout.reach + _MARGIN)
-        pairs = [("segment", s_rows, s_cols), ("disc", d_rows, d_cols)]
-        if not any(rows.size for _, rows, _ in pairs):
+        rows, cols = np.nonzero(self._distances() < layout.reach + _MARGIN)
+        if not rows.size:
             return out
         pts_x, pts_y = to_world(self._sense_points, self.x, self.y, self.angle)
         px, py = pts_x[:, :n].ravel(), pts_y[:, :n].ravel()  # (K·8,) the rays' starts
         ex = pts_x[:, n:].reshape(k * n, -1)  # (K·8, rays) the rays' ends
         ey = pts_y[:, n:].reshape(k * n, -1)
         rays = ex.shape[1]
-        reach = self._ir.range_mm + _MARGIN
-        keys, hits = [], []
-        for kind, rows, cols in pairs:
-            if not rows.size:
-                continue
-            # (pair, sensor) for every sensor of every pair: flat arrays, one shape
-            sensors = (rows[:, None] * n + np.arange(n)).ravel()
-            table = np.repeat(self._table(kind, rows, cols), n, axis=1)  # (7 or 3, P·8)
-            distance = segment_distance if kind == "segment" else disc_distance
-            close = np.flatnonzero(distance(px[sensors], py[sensors], table) < reach)
-            if not close.size:
-                continue
-            key = sensors[close]  # row·8 + sensor
-            each = np.repeat(close, rays)  # one entry per ray
-            start = np.repeat(key, rays)
-            ray = ray_segment if kind == "segment" else ray_disc
-            alpha = ray(px[start], py[start], ex[key].ravel(), ey[key].ravel(),
-                        table[:, each]).reshape(-1, rays)
-            nearest = alpha[:, 0].copy()
-            for j in range(1, rays):
-                np.minimum(nearest, alpha[:, j], out=nearest)
-            hits.append(nearest)
-            keys.append(key)
-        if keys:
-            np.minimum.at(out.reshape(-1), np.concatenate(keys), np.concatenate(hits))
+        # (pair, sensor) for every sensor of every pair: flat arrays, one shape
+        sensors = (rows[:, None] * n + np.arange(n)).ravel()
+        table = np.repeat(self._table(rows, cols), n, axis=1)  # (8, P·8)
+        close = np.flatnonzero(segment_distance(px[sensors], py[sensors], table)
+                               < self._ir.range_mm + _MARGIN)
+        if not close.size:
+            return out
+        key = sensors[close]  # row·8 + sensor
+        start = np.repeat(key, rays)  # one entry per ray
+        alpha = ray_segment(px[start], py[start], ex[key].ravel(), ey[key].ravel(),
+                            table[:, np.repeat(close, rays)]).reshape(-1, rays)
+        nearest = alpha[:, 0].copy()
+        for j in range(1, rays):
+            np.minimum(nearest, alpha[:, j], out=nearest)
+        np.minimum.at(out.reshape(-1), key, nearest)
         return out
 
     def _occluded(self, row: np.ndarray, lamp: np.ndarray, ax: np.ndarray, ay: np.ndarray,
                   d: np.ndarray) -> np.ndarray:
         """For each sensor at (ax, ay) looking at lamp ``lamp`` of row ``row``'s world, ``d``
-        away: does a primitive cut the line between them? A primitive can only if it lies
-        within ``d`` of the lamp and within ``d`` + sensor radius of the robot's centre."""
+        away: does a capsule cut the line between them? A capsule can only if it lies within
+        ``d`` of the lamp and within ``d`` + sensor radius of the robot's centre."""
         sc = self._scenes
         pos = sc.lamps[self.scene[row], lamp]  # (T, 2)
-        bx, by = pos[:, 0], pos[:, 1]
-        seg, disc = self._distances()
+        near = self._distances()[row] < (d + self._layout.radius + _MARGIN)[:, None]
+        n_static = sc.lamp_seg.shape[2]
+        near[:, :n_static] &= sc.lamp_seg[self.scene[row], lamp] < (d + _MARGIN)[:, None]
+        t, c = np.nonzero(near)  # t: index of the sensor-lamp line, c: capsule
         blocked = np.zeros(len(row), dtype=bool)
-        around = d + self._layout.radius + _MARGIN
-        for kind, dist, to_lamp in (("segment", seg, sc.lamp_seg), ("disc", disc, sc.lamp_disc)):
-            near = dist[row] < around[:, None]
-            n_static = to_lamp.shape[2]
-            near[:, :n_static] &= to_lamp[self.scene[row], lamp] < (d + _MARGIN)[:, None]
-            t, c = np.nonzero(near)  # t: index of the sensor-lamp line, c: primitive
-            if not t.size:
-                continue
-            ray = ray_segment if kind == "segment" else ray_disc
-            alpha = ray(ax[t], ay[t], bx[t], by[t], self._table(kind, row[t], c))
+        if t.size:
+            alpha = ray_segment(ax[t], ay[t], pos[t, 0], pos[t, 1], self._table(row[t], c))
             blocked[t[np.isfinite(alpha)]] = True
         return blocked
 
@@ -347,66 +321,60 @@ class _Scenes:
         self.of = [keys.setdefault(w.model_dump_json(), len(keys)) for w in worlds]
         self.worlds = [worlds[self.of.index(i)] for i in range(len(keys))]
         parts = [world_primitives(w, include_movable=False) for w in self.worlds]
-        self.prims = Primitives(seg=np.concatenate([p.seg for p in parts], axis=1),
-                                disc=np.concatenate([p.disc for p in parts], axis=1))
-        self.seg_owner = np.repeat(np.arange(len(parts)), [p.segments for p in parts])
-        self.disc_owner = np.repeat(np.arange(len(parts)), [p.discs for p in parts])
-        self._owned: tuple[np.ndarray, tuple[np.ndarray, np.ndarray]] | None = None
+        self.prims = Primitives(seg=np.concatenate([p.seg for p in parts], axis=1))
+        self.owner = np.repeat(np.arange(len(parts)), [p.segments for p in parts])
+        self._owned: tuple[np.ndarray, np.ndarray] | None = None
         most = max(len(w.lights) for w in self.worlds)
         self.lamps = np.full((len(parts), max(most, 1), 2), _FAR)
         self.lamp_valid = np.zeros((len(parts), max(most, 1)), dtype=bool)
         for i, w in enumerate(self.worlds):
             for j, lamp in enumerate(w.lights):
                 self.lamps[i, j], self.lamp_valid[i, j] = lamp.position, True
-        # distance from every lamp to every static primitive: (worlds, L, S) and (worlds, L, D)
+        # distance from every lamp to every static capsule: (worlds, L, S)
         lx, ly = self.lamps[:, :, 0:1], self.lamps[:, :, 1:2]
         self.lamp_seg = segment_distance(lx, ly, self.prims.seg[:, None, None, :])
-        self.lamp_disc = disc_distance(lx, ly, self.prims.disc[:, None, None, :])
 
-    def owned(self, scene: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """Which primitives belong to each row's world: (K, S), (K, D); None with one world."""
+    def owned(self, scene: np.ndarray) -> np.ndarray | None:
+        """Which capsules belong to each row's world (K, S); None with one world."""
         if len(self.worlds) == 1:
             return None
         if self._owned is None or not np.array_equal(self._owned[0], scene):
-            own = (self.seg_owner[None, :] == scene[:, None],
-                   self.disc_owner[None, :] == scene[:, None])
-            self._owned = (scene.copy(), own)
+            self._owned = (scene.copy(), self.owner[None, :] == scene[:, None])
         return self._owned[1]
 
 
 class _Moving:
-    """Each row's movable obstacles as primitive tables (7, K, M) and (3, K, M'), padded with
-    primitives far away; ``update`` moves them to the bodies' current poses."""
+    """Each row's movable obstacles as a capsule table (8, K, M), padded with capsules far
+    away; ``update`` moves them to the bodies' current poses."""
 
-    def __init__(self, boxes: int, cylinders: int, k: int):
-        self.any = boxes + cylinders > 0
-        far = segment_table([(_FAR, _FAR)], [(_FAR + 1.0, _FAR)], [0.0])  # (7, 1)
-        self.seg = np.repeat(np.repeat(far[:, :, None], k, axis=1), 4 * boxes, axis=2)
-        self.disc = np.zeros((3, k, cylinders)) + np.array([_FAR, _FAR, 0.0])[:, None, None]
+    def __init__(self, capsules: int, k: int):
+        self.any = capsules > 0
+        far = segment_table([(_FAR, _FAR)], [(_FAR + 1.0, _FAR)], [0.0])  # (8, 1)
+        self.seg = np.repeat(np.repeat(far[:, :, None], k, axis=1), capsules, axis=2)
 
     @classmethod
     def of(cls, movers: list[list[Mover]]) -> _Moving:
-        boxes = max((sum(isinstance(i, Box) for _, i in m) for m in movers), default=0)
-        cyls = max((sum(isinstance(i, Cylinder) for _, i in m) for m in movers), default=0)
-        return cls(boxes, cyls, len(movers))
+        most = max((sum(4 if isinstance(i, Box) else 1 for _, i in m) for m in movers), default=0)
+        return cls(most, len(movers))
 
     def update(self, movers: list[list[Mover]]) -> None:
         for row, items in enumerate(movers):
-            nb = nc = 0
+            at = 0
             for body, item in items:
                 p, angle = body.position, body.angle
                 if isinstance(item, Cylinder):
-                    self.disc[:, row, nc] = (p.x, p.y, item.radius)
-                    nc += 1
+                    self.seg[:, row, at : at + 1] = segment_table([(p.x, p.y)], [(p.x, p.y)],
+                                                                  [item.radius])
+                    at += 1
                 else:
                     c = box_corners((p.x, p.y), item.size, angle)
-                    self.seg[:, row, 4 * nb : 4 * nb + 4] = segment_table(
-                        c, np.roll(c, -1, axis=0), np.zeros(4))
-                    nb += 1
+                    self.seg[:, row, at : at + 4] = segment_table(c, np.roll(c, -1, axis=0),
+                                                                  np.zeros(4))
+                    at += 4
 
     def keep(self, rows: np.ndarray) -> _Moving:
         out = _Moving.__new__(_Moving)
-        out.any, out.seg, out.disc = self.any, self.seg[:, rows], self.disc[:, rows]
+        out.any, out.seg = self.any, self.seg[:, rows]
         return out
 
 
