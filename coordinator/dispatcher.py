@@ -74,6 +74,7 @@ class ZenohDispatcher:
         self.session, self.store, self.run_id, self.key = session, store, run_id, run_key
         self.settings, self.status, self.control, self.on_tick = settings, status, control, on_tick
         self.counters: Counter[str] = Counter()
+        self._wave = 0  # most jobs pending at once since the queue was last empty (_share)
         self.workers: dict[str, str] = {}  # alive worker id -> kind
         self.book = LeaseBook(settings.max_attempts, settings.max_strikes)
         self._inbox: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
@@ -171,10 +172,14 @@ class ZenohDispatcher:
         return encode(LeaseReply(run=self.key, jobs=leased))
 
     def _share(self, asked: int) -> int:
-        """At most a fair share of what is pending, so no worker sits on the generation's tail
-        while the others idle."""
+        """At most a fair share of the current wave of jobs, so no worker sits on the
+        generation's tail while the others idle. The wave is the most jobs pending at once
+        since the queue was last empty: with 30 jobs and 2 workers each gets 15 (one lockstep
+        batch each), where a share of what is still pending would hand out 15, 8, 4, 2, 1."""
         alive = max(1, len(self.workers))
-        return max(1, min(asked, -(-self.store.pending(self.run_id) // alive)))
+        pending = self.store.pending(self.run_id)
+        self._wave = max(self._wave, pending) if pending else 0
+        return max(1, min(asked, -(-max(self._wave, 1) // alive)))
 
     def _submit(self, payload: bytes) -> bytes:
         req = decode(SubmitRequest, payload)
