@@ -75,6 +75,7 @@ class ZenohDispatcher:
         self.settings, self.status, self.control, self.on_tick = settings, status, control, on_tick
         self.counters: Counter[str] = Counter()
         self._wave = 0  # most jobs pending at once since the queue was last empty (_share)
+        self._wave_leased: set[str] = set()  # workers that had their first lease of the wave
         self.workers: dict[str, str] = {}  # alive worker id -> kind
         self.book = LeaseBook(settings.max_attempts, settings.max_strikes)
         self._inbox: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
@@ -163,7 +164,7 @@ class ZenohDispatcher:
         now = time.time()
         self.store.touch_worker(req.worker_id, req.kind, req.host, now)
         lease_s = self.settings.robot_lease_s if req.kind == "robot" else self.settings.lease_s
-        jobs = self.store.lease(req.worker_id, set(req.capabilities), self._share(req.max_jobs),
+        jobs = self.store.lease(req.worker_id, set(req.capabilities), self._share(req.max_jobs, req.worker_id),
                                 lease_s, now, self.run_id)
         self.counters["leased"] += len(jobs)
         leased = [LeasedJob(job_id=j.id, deadline=j.deadline, target=j.target, spec=j.payload,
@@ -171,15 +172,22 @@ class ZenohDispatcher:
                   for j in jobs]
         return encode(LeaseReply(run=self.key, jobs=leased))
 
-    def _share(self, asked: int) -> int:
-        """At most a fair share of the current wave of jobs, so no worker sits on the
-        generation's tail while the others idle. The wave is the most jobs pending at once
-        since the queue was last empty: with 30 jobs and 2 workers each gets 15 (one lockstep
-        batch each), where a share of what is still pending would hand out 15, 8, 4, 2, 1."""
+    def _share(self, asked: int, worker_id: str) -> int:
+        """At most a fair share, so no worker sits on the generation's tail while the others
+        idle. A worker's first lease of a wave of jobs (since the queue was last empty) gets its
+        share of the whole wave — 30 jobs, 2 workers: 15 each, one lockstep batch each —;
+        later leases a share of what is still pending (15, 8, 4, …: small batches are slow,
+        but a worker that is away does not hold up the wave)."""
         alive = max(1, len(self.workers))
         pending = self.store.pending(self.run_id)
-        self._wave = max(self._wave, pending) if pending else 0
-        return max(1, min(asked, -(-max(self._wave, 1) // alive)))
+        if not pending:
+            self._wave, self._wave_leased = 0, set()
+            return 1
+        self._wave = max(self._wave, pending)
+        if worker_id in self._wave_leased:
+            return max(1, min(asked, -(-pending // alive)))
+        self._wave_leased.add(worker_id)
+        return max(1, min(asked, -(-self._wave // alive)))
 
     def _submit(self, payload: bytes) -> bytes:
         req = decode(SubmitRequest, payload)
