@@ -20,7 +20,7 @@ import typer
 
 from ens3.common.errors import Ens3Error
 
-MODULES = ("service", "campaign", "sim", "analysis", "transfer", "robot", "ui")
+MODULES = ("service", "campaign", "sim", "analysis", "transfer", "robot", "ui", "deploy")
 
 # typer's usage errors are click's ClickException (vendored by typer ≥ 0.20, plain click before):
 # found through a public subclass so either layout works.

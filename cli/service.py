@@ -30,7 +30,20 @@ if TYPE_CHECKING:
     from ens3.coordinator.store import Store
 
 Connect = Annotated[list[str], typer.Option("--connect", "-c", help="zenoh endpoint, e.g. tcp/HOST:7447")]
-ZenohConfig = Annotated[Path | None, typer.Option("--zenoh-config", help="zenoh config file (JSON5)")]
+ZenohConfig = Annotated[Path | None, typer.Option("--zenoh-config", help="zenoh config file (JSON5; `ens3 deploy init` makes them)")]
+OptConnect = Annotated[list[str] | None, typer.Option("--connect", "-c", help="zenoh endpoint, e.g. tls/HOST:7447 (default: the --zenoh-config's)")]
+Insecure = Annotated[bool, typer.Option("--insecure", help="allow listening off loopback without TLS and mutual authentication")]
+
+
+def _endpoints(connect: list[str] | None, zenoh_config: Path | None) -> list[str]:
+    """The --connect endpoints; none is fine if the zenoh config names its own."""
+    if not connect and zenoh_config is None:
+        raise Ens3Error("need --connect ENDPOINT or --zenoh-config FILE")
+    return list(connect or [])
+
+
+def _where(connect: list[str], zenoh_config: Path | None) -> str:
+    return ", ".join(connect) or f"the endpoints of {zenoh_config}"
 
 
 def run(
@@ -118,8 +131,10 @@ def coordinator(
     generations: Annotated[int | None, typer.Option(min=1)] = None,
     linger: Annotated[float, typer.Option(min=0, help="after the last generation, serve open "
                                           "robot transfer jobs for up to this many seconds")] = 0.0,
+    insecure: Insecure = False,
 ) -> None:
     """Run a coordinator alone; workers on any host join with `ens3 worker --connect`."""
+    from ens3.common.exposure import check_exposure
     from ens3.coordinator.service import Transport, create_run, prepare, resumable_run
 
     if resume is not None:
@@ -129,7 +144,9 @@ def coordinator(
         raise Ens3Error("need EXPERIMENT and --db PATH (or --resume DB)")
     else:
         prepared, path = prepare(experiment, seed), db
-    default = [] if resume is not None else ["tcp/127.0.0.1:7447"]
+    # a zenoh config listens where it says; without one a new run listens on loopback
+    default = [] if zenoh_config else ["tcp/127.0.0.1:7447"]
+    check_exposure(listen or default, zenoh_config, insecure)
     transport = Transport(listen=tuple(listen or default), connect=tuple(connect or ()),
                           config_file=zenoh_config)
     with open_store(path) as store:
@@ -147,7 +164,7 @@ def _refuse_new_run_options(experiment: Path | None, seed: int | None,
 
 
 def worker(
-    connect: Connect,
+    connect: OptConnect = None,
     n: Annotated[int, typer.Option("-n", min=1, help="worker processes")] = 1,
     zenoh_config: ZenohConfig = None,
     batch: Annotated[int, typer.Option(min=1, max=1024, help="jobs per lease: episodes a worker steps in lockstep")] = DEFAULT_BATCH,
@@ -156,12 +173,13 @@ def worker(
     from ens3.common.zenoh_config import make_config
     from ens3.worker.pool import spawn_workers, stop_workers
 
-    make_config(connect=connect, config_file=zenoh_config)  # fail here, not in N children
+    endpoints = _endpoints(connect, zenoh_config)
+    make_config(connect=endpoints, config_file=zenoh_config)  # fail here, not in N children
     stopping = threading.Event()
     with signals_handled([signal.SIGINT, signal.SIGTERM], lambda *_: stopping.set()):
-        procs = spawn_workers(connect, zenoh_config, n, batch)
-        print(f"{n} worker(s) connecting to {', '.join(connect)}; Ctrl-C stops them",
-              flush=True)
+        procs = spawn_workers(endpoints, zenoh_config, n, batch)
+        print(f"{n} worker(s) connecting to {_where(endpoints, zenoh_config)}; Ctrl-C stops "
+              "them", flush=True)
         try:
             while not stopping.wait(0.5) and any(p.is_alive() for p in procs):
                 pass
@@ -223,15 +241,16 @@ def send_changes(ask: Query, assignments: list[str], run_key: str | None,
 
 
 def status(
-    connect: Connect,
+    connect: OptConnect = None,
     run_key: Annotated[str | None, typer.Option("--run", help="run key (default: all runs)")] = None,
     as_json: Annotated[bool, typer.Option("--json")] = False,
     zenoh_config: ZenohConfig = None,
 ) -> None:
     """Where a live run is: generation, stage, workers, jobs by state, best fitness, parameters."""
-    replies = status_replies(partial(query, connect, zenoh_config), run_key)
+    endpoints = _endpoints(connect, zenoh_config)
+    replies = status_replies(partial(query, endpoints, zenoh_config), run_key)
     if not replies:
-        raise Ens3Error(f"no coordinator answered on {', '.join(connect)}"
+        raise Ens3Error(f"no coordinator answered on {_where(endpoints, zenoh_config)}"
                         + (f" for run {run_key}" if run_key else ""))
     if as_json:
         print(json.dumps(replies if run_key is None and len(replies) > 1 else replies[0], indent=1))
@@ -256,14 +275,15 @@ def _print_status(s: dict[str, Any]) -> None:
 
 
 def set_params(
-    connect: Connect,
     assignments: Annotated[list[str], typer.Argument(help="KEY=VALUE, e.g. selection.gamma=2")],
+    connect: OptConnect = None,
     run_key: Annotated[str | None, typer.Option("--run", help="run key (needed if several runs)")] = None,
     zenoh_config: ZenohConfig = None,
 ) -> None:
     """Change variation, selection or stage parameters of a live run (from the next generation)."""
-    reply = send_changes(partial(query, connect, zenoh_config), assignments, run_key,
-                         ", ".join(connect))
+    endpoints = _endpoints(connect, zenoh_config)
+    reply = send_changes(partial(query, endpoints, zenoh_config), assignments, run_key,
+                         _where(endpoints, zenoh_config))
     for k, v in reply.applied.items():
         print(f"{k} = {json.dumps(v)}  (from generation {reply.generation})")
 
@@ -274,12 +294,27 @@ def db_upgrade(db: Annotated[Path, typer.Argument(help="SQLite file")]) -> None:
 
     if not db.is_file():
         raise Ens3Error(f"{db}: no such database")
-    before, after = upgrade_db(db)
+    before, after = upgrade_db(db, check_poison=False)
     if before == after:
         print(f"{db}: schema already at revision {after}")
     else:
         print(f"{db}: schema upgraded from revision {before} to {after}")
 
+
+
+def db_repair(db: Annotated[Path, typer.Argument(help="SQLite file")]) -> None:
+    """Make a run poisoned by an older ens3 resumable: impossible results are dropped (their
+    jobs run again), invalid live parameters go back to the experiment's values."""
+    from ens3.coordinator.database import upgrade_db
+    from ens3.coordinator.repair import repair
+
+    upgrade_db(db, check_poison=False) if db.is_file() else None
+    fixed = repair(db)
+    for p in fixed:
+        print(f"run {p.run_id}: {p.what}: {p.reason}: "
+              + ("evaluation dropped, job pending again" if p.job_id is not None
+                 else f"reset to {json.dumps(p.reset_to[2])}"))
+    print(f"{db}: {len(fixed)} item(s) repaired" if fixed else f"{db}: nothing to repair")
 
 
 def register(app: typer.Typer) -> None:
@@ -291,4 +326,5 @@ def register(app: typer.Typer) -> None:
     app.command("set")(set_params)
     db_app = typer.Typer(help="The lineage database.", no_args_is_help=True)
     db_app.command("upgrade")(db_upgrade)
+    db_app.command("repair")(db_repair)
     app.add_typer(db_app, name="db")
