@@ -74,6 +74,8 @@ class ZenohDispatcher:
         self.session, self.store, self.run_id, self.key = session, store, run_id, run_key
         self.settings, self.status, self.control, self.on_tick = settings, status, control, on_tick
         self.counters: Counter[str] = Counter()
+        self._wave = 0  # most jobs pending at once since the queue was last empty (_share)
+        self._wave_leased: set[str] = set()  # workers that had their first lease of the wave
         self.workers: dict[str, str] = {}  # alive worker id -> kind
         self.book = LeaseBook(settings.max_attempts, settings.max_strikes)
         self._inbox: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
@@ -162,7 +164,7 @@ class ZenohDispatcher:
         now = time.time()
         self.store.touch_worker(req.worker_id, req.kind, req.host, now)
         lease_s = self.settings.robot_lease_s if req.kind == "robot" else self.settings.lease_s
-        jobs = self.store.lease(req.worker_id, set(req.capabilities), self._share(req.max_jobs),
+        jobs = self.store.lease(req.worker_id, set(req.capabilities), self._share(req.max_jobs, req.worker_id),
                                 lease_s, now, self.run_id)
         self.counters["leased"] += len(jobs)
         leased = [LeasedJob(job_id=j.id, deadline=j.deadline, target=j.target, spec=j.payload,
@@ -170,11 +172,22 @@ class ZenohDispatcher:
                   for j in jobs]
         return encode(LeaseReply(run=self.key, jobs=leased))
 
-    def _share(self, asked: int) -> int:
-        """At most a fair share of what is pending, so no worker sits on the generation's tail
-        while the others idle."""
+    def _share(self, asked: int, worker_id: str) -> int:
+        """At most a fair share, so no worker sits on the generation's tail while the others
+        idle. A worker's first lease of a wave of jobs (since the queue was last empty) gets its
+        share of the whole wave — 30 jobs, 2 workers: 15 each, one lockstep batch each —;
+        later leases a share of what is still pending (15, 8, 4, …: small batches are slow,
+        but a worker that is away does not hold up the wave)."""
         alive = max(1, len(self.workers))
-        return max(1, min(asked, -(-self.store.pending(self.run_id) // alive)))
+        pending = self.store.pending(self.run_id)
+        if not pending:
+            self._wave, self._wave_leased = 0, set()
+            return 1
+        self._wave = max(self._wave, pending)
+        if worker_id in self._wave_leased:
+            return max(1, min(asked, -(-pending // alive)))
+        self._wave_leased.add(worker_id)
+        return max(1, min(asked, -(-self._wave // alive)))
 
     def _submit(self, payload: bytes) -> bytes:
         req = decode(SubmitRequest, payload)

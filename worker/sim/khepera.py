@@ -29,11 +29,10 @@ from ens3.common.world import Box, Cylinder, World
 from ens3.worker.body import Pose
 from ens3.worker.sim.geometry import (
     Primitives,
-    disc_distance,
-    moved_box,
-    ray_disc,
+    box_corners,
     ray_segment,
     segment_distance,
+    segment_table,
     world_primitives,
 )
 from ens3.worker.sim.physics import Drive, add_robot, build_space
@@ -90,6 +89,8 @@ class SimBodies:
         poses = [s if s is not None else w.sample_start(g)
                  for w, g, s in zip(worlds, self.rngs, starts or [None] * k, strict=True)]
         self._layout = SensorLayout(robot)
+        half = len(self._layout.rays) // 2  # the sensors, then every ray's end
+        self._sense_points = np.vstack((self._layout.positions, self._layout.rays[half:]))
         self._ir, self._light = IRModel(robot), LightModel(robot)
         n, (lo, hi), sd, ln = self._layout.count, robot.wheel_noise, robot.ir_noise_sd, \
             robot.light_noise
@@ -114,40 +115,44 @@ class SimBodies:
     def read_proximity(self) -> np.ndarray:
         """(K, 8) raw IR readings, 0..1023."""
         noise = self._ir_noise.row(self.rngs)
-        near = self._near(self._layout.reach)
-        fractions = np.full((len(self), len(self._layout.rays) // 2), np.inf)
-        if near[0][0].size or near[1][0].size:
-            rays = self._layout.rays
-            h = len(rays) // 2
-            sx, sy = to_world(rays[:h], self.x, self.y, self.angle)
-            ex, ey = to_world(rays[h:], self.x, self.y, self.angle)
-            fractions = self._cast(near, sx, sy, ex, ey, fractions)
-        return self._ir.readings(fractions, noise)
+        return self._ir.from_nearest(self._cast(), noise)
 
     def read_light(self) -> np.ndarray:
-        """(K, 8) raw ambient-light readings (500 dark, lower is brighter)."""
+        """(K, 8) raw ambient-light readings (500 dark, lower is brighter). Only robots with a
+        lamp within light reach of their centre are looked at; the others read dark."""
         noise = self._light_noise.row(self.rngs)
-        lamps, valid = self._scenes.lamps[self.scene], self._scenes.lamp_valid[self.scene]
-        if not valid.any():
-            return self._light.reading(0.0, noise)
-        sx, sy = to_world(self._layout.positions, self.x, self.y, self.angle)  # (K, 8)
-        dx = lamps[:, None, :, 0] - sx[:, :, None]  # (K, 8, L)
+        sc = self._scenes
+        lamps, valid = sc.lamps[self.scene], sc.lamp_valid[self.scene]  # (K, L, 2), (K, L)
+        cx, cy = lamps[:, :, 0] - self.x[:, None], lamps[:, :, 1] - self.y[:, None]
+        reach = self._light.range + self._layout.radius + _MARGIN
+        rows = np.flatnonzero((valid & (cx * cx + cy * cy < reach * reach)).any(axis=1))
+        total = np.zeros(noise.shape)
+        if rows.size:
+            total[rows] = self._lamp_drops(rows, lamps[rows], valid[rows])
+        return self._light.reading(total, noise)
+
+    def _lamp_drops(self, rows: np.ndarray, lamps: np.ndarray, valid: np.ndarray) -> np.ndarray:
+        """Summed lamp drops (R, 8) of these rows' sensors."""
+        sx, sy = to_world(self._layout.positions, self.x[rows], self.y[rows], self.angle[rows])
+        dx = lamps[:, None, :, 0] - sx[:, :, None]  # (R, 8, L)
         dy = lamps[:, None, :, 1] - sy[:, :, None]
-        heading = self.angle[:, None] + self._layout.headings[None, :]
+        heading = self.angle[rows][:, None] + self._layout.headings[None, :]
         d = np.hypot(dx, dy)
         angle = bearing(dx, dy, heading[:, :, None])
         seen = lamp_visible(d, angle, self._light) & valid[:, None, :]
         if seen.any():
-            seen[seen] = ~self._occluded(np.nonzero(seen), sx, sy, lamps)
+            row, sensor, lamp = np.nonzero(seen)
+            seen[row, sensor, lamp] = ~self._occluded(rows[row], lamp, sx[row, sensor],
+                                                      sy[row, sensor], d[row, sensor, lamp])
         drops = np.where(seen, lamp_drop(d, angle, self._light), 0.0)
         total = np.zeros(sx.shape)
-        for lamp in range(drops.shape[2]):  # in lamp order, whatever the padding
-            total += drops[:, :, lamp]
-        return self._light.reading(total, noise)
+        for i in range(drops.shape[2]):  # in lamp order, whatever the padding
+            total += drops[:, :, i]
+        return total
 
     def set_wheel_speeds(self, left: np.ndarray, right: np.ndarray) -> None:
         """Commands (K,) in (−1, 1), clipped; applied at the next ``advance``."""
-        self._command = np.clip(np.column_stack((left, right)), -1.0, 1.0)
+        self._command = np.minimum(np.maximum(np.column_stack((left, right)), -1.0), 1.0)
 
     def advance(self) -> None:
         """One control step: wheel noise, exact unicycle velocity, one physics step."""
@@ -225,106 +230,85 @@ class SimBodies:
         self.x, self.y, self.angle = self._drive.poses()
         if self._moving.any:
             self._moving.update(self._movers)
-        self._dist: tuple[np.ndarray, np.ndarray] | None = None
+        self._dist: np.ndarray | None = None
 
-    def _distances(self) -> tuple[np.ndarray, np.ndarray]:
-        """Distances from every robot to every segment and disc of its world: (K, S), (K, D)
-        (static ones of all worlds in the batch first, then the robot's movable ones)."""
+    def _distances(self) -> np.ndarray:
+        """Distance (K, S) from every robot to every capsule of its world (static ones of all
+        worlds in the batch first, then the robot's movable ones; others' are inf)."""
         if self._dist is None:
             s, m = self._scenes, self._moving
             px, py = self.x[:, None], self.y[:, None]
-            seg = segment_distance(px, py, s.prims.sa, s.prims.sb, s.prims.sr)
-            disc = disc_distance(px, py, s.prims.dc, s.prims.dr)
-            if len(s.worlds) > 1:  # another world's primitives are out of reach
-                seg[s.seg_owner[None, :] != self.scene[:, None]] = np.inf
-                disc[s.disc_owner[None, :] != self.scene[:, None]] = np.inf
+            dist = segment_distance(px, py, s.prims.seg)
+            own = s.owned(self.scene)
+            if own is not None:  # another world's primitives are out of reach
+                dist = np.where(own, dist, np.inf)
             if m.any:
-                seg = np.hstack((seg, segment_distance(px, py, m.sa, m.sb, m.sr)))
-                disc = np.hstack((disc, disc_distance(px, py, m.dc, m.dr)))
-            self._dist = (seg, disc)
+                dist = np.hstack((dist, segment_distance(px, py, m.seg)))
+            self._dist = dist
         return self._dist
 
     def _nearest(self) -> np.ndarray:
-        seg, disc = self._distances()
-        near = seg.min(axis=1)
-        return np.minimum(near, disc.min(axis=1)) if disc.shape[1] else near
+        return self._distances().min(axis=1)
 
-    def _near(self, reach: float) -> tuple[Pairs, Pairs]:
-        """(row, primitive) index pairs within ``reach``: segments, discs."""
-        seg, disc = self._distances()
-        s_row, s_col = np.nonzero(seg < reach + _MARGIN)
-        d_row, d_col = np.nonzero(disc < reach + _MARGIN)
-        return (s_row, s_col), (d_row, d_col)
-
-    def _segment_arrays(self, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, ...]:
-        """sa, sb, sn, sr of these (row, segment) pairs, each with a trailing axis for rays."""
-        p, m = self._scenes.prims, self._moving
-        n_static = p.segments
-        static = cols < n_static
-        if static.all():
-            c = cols
-            return p.sa[c][:, None], p.sb[c][:, None], p.sn[c][:, None], p.sr[c][:, None]
-        out = []
-        for st, mv in ((p.sa, m.sa), (p.sb, m.sb), (p.sn, m.sn), (p.sr, m.sr)):
-            v = np.empty((len(cols), *st.shape[1:]))
-            v[static] = st[cols[static]]
-            v[~static] = mv[rows[~static], cols[~static] - n_static]
-            out.append(v[:, None])
-        return tuple(out)
-
-    def _disc_arrays(self, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        p, m = self._scenes.prims, self._moving
-        static = cols < p.discs
-        if static.all():
-            return p.dc[cols][:, None], p.dr[cols][:, None]
-        c, r = np.empty((len(cols), 2)), np.empty(len(cols))
-        c[static], r[static] = p.dc[cols[static]], p.dr[cols[static]]
-        c[~static] = m.dc[rows[~static], cols[~static] - p.discs]
-        r[~static] = m.dr[rows[~static], cols[~static] - p.discs]
-        return c[:, None], r[:, None]
-
-    def _cast(self, near: tuple[Pairs, Pairs],
-              sx: np.ndarray, sy: np.ndarray, ex: np.ndarray, ey: np.ndarray,
-              out: np.ndarray) -> np.ndarray:
-        """Per robot and ray, the first hit's fraction over the nearby primitives."""
-        (srow, scol), (drow, dcol) = near
-        rows, hits = [], []
-        if srow.size:
-            sa, sb, sn, sr = self._segment_arrays(srow, scol)
-            hits.append(ray_segment(sx[srow], sy[srow], ex[srow], ey[srow], sa, sb, sn, sr))
-            rows.append(srow)
-        if drow.size:
-            dc, dr = self._disc_arrays(drow, dcol)
-            hits.append(ray_disc(sx[drow], sy[drow], ex[drow], ey[drow], dc, dr))
-            rows.append(drow)
-        row = np.concatenate(rows)
-        alpha = np.concatenate(hits)
-        order = np.argsort(row, kind="stable")
-        row, alpha = row[order], alpha[order]
-        first = np.flatnonzero(np.concatenate(([True], row[1:] != row[:-1])))
-        out[row[first]] = np.minimum.reduceat(alpha, first, axis=0)
+    def _table(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """The capsules of these (row, capsule) pairs as one table (8, P)."""
+        static, moving = self._scenes.prims.seg, self._moving.seg
+        n = static.shape[1]
+        if not self._moving.any:
+            return static[:, cols]
+        mine = cols >= n
+        out = np.empty((static.shape[0], len(cols)))
+        out[:, ~mine] = static[:, cols[~mine]]
+        out[:, mine] = moving[:, rows[mine], cols[mine] - n]
         return out
 
-    def _occluded(self, seen: tuple[np.ndarray, ...], sx: np.ndarray, sy: np.ndarray,
-                  lamps: np.ndarray) -> np.ndarray:
-        """For each (row, sensor, lamp) in ``seen``: does a primitive cut the sensor–lamp line?"""
-        row, sensor, lamp = seen
-        reach = self._light.range + self._layout.radius + _MARGIN
-        seg, disc = self._distances()
-        ax, ay = sx[row, sensor], sy[row, sensor]
-        bx, by = lamps[row, lamp, 0], lamps[row, lamp, 1]
+    def _cast(self) -> np.ndarray:
+        """(K, 8): per robot and sensor, the first hit of its rays (fraction of the range, inf
+        for none). Two culls: the capsules within IR reach of the robot's centre (from the
+        distances ``touching`` needs anyway), then the sensors within IR range of those. The
+        rays are then flat arrays of one shape (numpy's fast loops)."""
+        layout = self._layout
+        k, n = len(self), layout.count
+        out = np.full((k, n), np.inf)
+        rows, cols = np.nonzero(self._distances() < layout.reach + _MARGIN)
+        if not rows.size:
+            return out
+        pts_x, pts_y = to_world(self._sense_points, self.x, self.y, self.angle)
+        px, py = pts_x[:, :n].ravel(), pts_y[:, :n].ravel()  # (K·8,) the rays' starts
+        ex = pts_x[:, n:].reshape(k * n, -1)  # (K·8, rays) the rays' ends
+        ey = pts_y[:, n:].reshape(k * n, -1)
+        rays = ex.shape[1]
+        # (pair, sensor) for every sensor of every pair: flat arrays, one shape
+        sensors = (rows[:, None] * n + np.arange(n)).ravel()
+        table = np.repeat(self._table(rows, cols), n, axis=1)  # (8, P·8)
+        close = np.flatnonzero(segment_distance(px[sensors], py[sensors], table)
+                               < self._ir.range_mm + _MARGIN)
+        if not close.size:
+            return out
+        key = sensors[close]  # row·8 + sensor
+        start = np.repeat(key, rays)  # one entry per ray
+        alpha = ray_segment(px[start], py[start], ex[key].ravel(), ey[key].ravel(),
+                            table[:, np.repeat(close, rays)]).reshape(-1, rays)
+        nearest = alpha[:, 0].copy()
+        for j in range(1, rays):
+            np.minimum(nearest, alpha[:, j], out=nearest)
+        np.minimum.at(out.reshape(-1), key, nearest)
+        return out
+
+    def _occluded(self, row: np.ndarray, lamp: np.ndarray, ax: np.ndarray, ay: np.ndarray,
+                  d: np.ndarray) -> np.ndarray:
+        """For each sensor at (ax, ay) looking at lamp ``lamp`` of row ``row``'s world, ``d``
+        away: does a capsule cut the line between them? A capsule can only if it lies within
+        ``d`` of the lamp and within ``d`` + sensor radius of the robot's centre."""
+        sc = self._scenes
+        pos = sc.lamps[self.scene[row], lamp]  # (T, 2)
+        near = self._distances()[row] < (d + self._layout.radius + _MARGIN)[:, None]
+        n_static = sc.lamp_seg.shape[2]
+        near[:, :n_static] &= sc.lamp_seg[self.scene[row], lamp] < (d + _MARGIN)[:, None]
+        t, c = np.nonzero(near)  # t: index of the sensor-lamp line, c: capsule
         blocked = np.zeros(len(row), dtype=bool)
-        for dist, kind in ((seg, "segment"), (disc, "disc")):
-            t, c = np.nonzero(dist[row] < reach)  # t: index into seen, c: primitive
-            if not t.size:
-                continue
-            r = row[t]
-            if kind == "segment":
-                sa, sb, sn, sr = (v[:, 0] for v in self._segment_arrays(r, c))
-                alpha = ray_segment(ax[t], ay[t], bx[t], by[t], sa, sb, sn, sr)
-            else:
-                dc, dr = (v[:, 0] for v in self._disc_arrays(r, c))
-                alpha = ray_disc(ax[t], ay[t], bx[t], by[t], dc, dr)
+        if t.size:
+            alpha = ray_segment(ax[t], ay[t], pos[t, 0], pos[t, 1], self._table(row[t], c))
             blocked[t[np.isfinite(alpha)]] = True
         return blocked
 
@@ -337,62 +321,60 @@ class _Scenes:
         self.of = [keys.setdefault(w.model_dump_json(), len(keys)) for w in worlds]
         self.worlds = [worlds[self.of.index(i)] for i in range(len(keys))]
         parts = [world_primitives(w, include_movable=False) for w in self.worlds]
-        cat = np.concatenate
-        self.prims = Primitives(sa=cat([p.sa for p in parts]), sb=cat([p.sb for p in parts]),
-                                sn=cat([p.sn for p in parts]), sr=cat([p.sr for p in parts]),
-                                dc=cat([p.dc for p in parts]), dr=cat([p.dr for p in parts]))
-        self.seg_owner = np.repeat(np.arange(len(parts)), [p.segments for p in parts])
-        self.disc_owner = np.repeat(np.arange(len(parts)), [p.discs for p in parts])
+        self.prims = Primitives(seg=np.concatenate([p.seg for p in parts], axis=1))
+        self.owner = np.repeat(np.arange(len(parts)), [p.segments for p in parts])
+        self._owned: tuple[np.ndarray, np.ndarray] | None = None
         most = max(len(w.lights) for w in self.worlds)
         self.lamps = np.full((len(parts), max(most, 1), 2), _FAR)
         self.lamp_valid = np.zeros((len(parts), max(most, 1)), dtype=bool)
         for i, w in enumerate(self.worlds):
             for j, lamp in enumerate(w.lights):
                 self.lamps[i, j], self.lamp_valid[i, j] = lamp.position, True
+        # distance from every lamp to every static capsule: (worlds, L, S)
+        lx, ly = self.lamps[:, :, 0:1], self.lamps[:, :, 1:2]
+        self.lamp_seg = segment_distance(lx, ly, self.prims.seg[:, None, None, :])
+
+    def owned(self, scene: np.ndarray) -> np.ndarray | None:
+        """Which capsules belong to each row's world (K, S); None with one world."""
+        if len(self.worlds) == 1:
+            return None
+        if self._owned is None or not np.array_equal(self._owned[0], scene):
+            self._owned = (scene.copy(), self.owner[None, :] == scene[:, None])
+        return self._owned[1]
 
 
 class _Moving:
-    """Each row's movable obstacles as primitives (K, M, ...), padded far away; kept current."""
+    """Each row's movable obstacles as a capsule table (8, K, M), padded with capsules far
+    away; ``update`` moves them to the bodies' current poses."""
 
-    def __init__(self, boxes: int, cylinders: int, k: int):
-        self.any = boxes + cylinders > 0
-        ms = 4 * boxes
-        self.sa = np.full((k, ms, 2), _FAR)
-        self.sb = self.sa + np.array([1.0, 0.0])
-        self.sn = np.zeros((k, ms, 2)) + np.array([0.0, -1.0])
-        self.sr = np.zeros((k, ms))
-        self.dc = np.full((k, cylinders, 2), _FAR)
-        self.dr = np.zeros((k, cylinders))
+    def __init__(self, capsules: int, k: int):
+        self.any = capsules > 0
+        far = segment_table([(_FAR, _FAR)], [(_FAR + 1.0, _FAR)], [0.0])  # (8, 1)
+        self.seg = np.repeat(np.repeat(far[:, :, None], k, axis=1), capsules, axis=2)
 
     @classmethod
     def of(cls, movers: list[list[Mover]]) -> _Moving:
-        boxes = max((sum(isinstance(i, Box) for _, i in m) for m in movers), default=0)
-        cyls = max((sum(isinstance(i, Cylinder) for _, i in m) for m in movers), default=0)
-        return cls(boxes, cyls, len(movers))
+        most = max((sum(4 if isinstance(i, Box) else 1 for _, i in m) for m in movers), default=0)
+        return cls(most, len(movers))
 
     def update(self, movers: list[list[Mover]]) -> None:
         for row, items in enumerate(movers):
-            nb = nc = 0
+            at = 0
             for body, item in items:
                 p, angle = body.position, body.angle
                 if isinstance(item, Cylinder):
-                    self.dc[row, nc], self.dr[row, nc] = (p.x, p.y), item.radius
-                    nc += 1
+                    self.seg[:, row, at : at + 1] = segment_table([(p.x, p.y)], [(p.x, p.y)],
+                                                                  [item.radius])
+                    at += 1
                 else:
-                    c = moved_box((p.x, p.y), item.size, angle)
-                    nxt = np.roll(c, -1, axis=0)
-                    s = slice(4 * nb, 4 * nb + 4)
-                    self.sa[row, s], self.sb[row, s] = c, nxt
-                    d = nxt - c
-                    u = d / np.sqrt((d * d).sum(axis=1))[:, None]
-                    self.sn[row, s] = np.column_stack((u[:, 1], -u[:, 0]))
-                    nb += 1
+                    c = box_corners((p.x, p.y), item.size, angle)
+                    self.seg[:, row, at : at + 4] = segment_table(c, np.roll(c, -1, axis=0),
+                                                                  np.zeros(4))
+                    at += 4
 
     def keep(self, rows: np.ndarray) -> _Moving:
         out = _Moving.__new__(_Moving)
-        out.any = self.any
-        for name in ("sa", "sb", "sn", "sr", "dc", "dr"):
-            setattr(out, name, getattr(self, name)[rows])
+        out.any, out.seg = self.any, self.seg[:, rows]
         return out
 
 
