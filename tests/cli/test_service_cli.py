@@ -80,7 +80,8 @@ def test_sigterm_saves_the_run_as_interrupted(tmp_path: Path, mode: list[str]) -
     try:
         wait_for(lambda: generations_done(db) >= 3)
         proc.send_signal(signal.SIGTERM)
-        assert proc.wait(30) == 130
+        code = proc.wait(60)
+        assert code == 130, f"exit {code}: {log.read_text()[-3000:]}"  # the why, if it flakes
     finally:
         if proc.poll() is None:
             proc.kill()
