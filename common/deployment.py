@@ -28,6 +28,7 @@ from typing import Any
 
 from ens3.common import acl, limits, pki
 from ens3.common.errors import Ens3Error
+from ens3.common.zenoh_config import RETRY
 
 ROLES = {"worker": "workers", "robot-worker": "robot-workers", "operator": "operators"}
 NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,62}$")
@@ -184,8 +185,7 @@ def client_config(inv: dict[str, Any], ca_pem: bytes, own: pki.Issued) -> dict[s
     config["listen"] = {"endpoints": []}
     config["connect"] = {"endpoints": [f"tls/{_host(h)}:{inv['port']}" for h in inv["hosts"]],
                          "timeout_ms": 1000, "exit_on_failure": False,
-                         "retry": {"period_init_ms": 100, "period_max_ms": 1000,
-                                   "period_increase_factor": 1.5}}
+                         "retry": json.loads(RETRY)}  # the same backoff as every ens3 session
     return config
 
 
