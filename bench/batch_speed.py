@@ -79,6 +79,8 @@ def memory_per_episode(genome: Genome, world: World, task: TaskConfig, seeds: li
 
 def measure(title: str, genome: Genome, world: World, task: TaskConfig, seeds: list[int],
             repeat: int) -> None:
+    # Load the compiled kernels (numba's cache) before timing anything: a worker does it once.
+    evaluate_episodes([genome], [world], ROBOT, task.model_copy(update={"steps": 3}), seeds[:1])
     variants: dict[str, Callable[..., tuple[int, float, list[float]]]] = {"old loop": old_loop}
     variants.update({f"lockstep K={k}": lockstep(k) for k in SIZES})
     best = {name: float("inf") for name in variants}

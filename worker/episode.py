@@ -19,11 +19,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ens3.common.network import Network, NetworkBatch
+from ens3.common.network import Network
 from ens3.common.robot import RobotConfig
 from ens3.common.task import TaskConfig
 from ens3.worker.body import Bodies, Body, OneBody
-from ens3.worker.fitness import step_fitness
+from ens3.worker.fitness import add_step_terms, task_terms
+from ens3.worker.jit import jit
+from ens3.worker.netbatch import NetworkBatch
 from ens3.worker.trace import Trace, TraceRecorder
 
 
@@ -52,13 +54,37 @@ class EpisodeResult:
 def preprocess(prox_raw: np.ndarray, light_raw: np.ndarray | None, robot: RobotConfig) -> np.ndarray:
     """Network inputs: proximity ``2·raw/max − 1`` in [−1, 1] (grows as an obstacle nears);
     with light, ``(raw − dark)/gain`` clipped to [−1, 0] (more negative = brighter) after them.
-    Rows are robots (the last axis is the sensor).
-    """
-    prox = prox_raw * (2.0 / robot.ir_max) - 1.0
-    if light_raw is None:
-        return prox
-    light = np.minimum(np.maximum((light_raw - robot.light_dark) / robot.light_gain, -1.0), 0.0)
-    return np.concatenate((prox, light), axis=-1)
+    Rows are robots (the last axis is the sensor)."""
+    prox = np.atleast_2d(np.asarray(prox_raw, dtype=float))
+    light = np.empty((len(prox), 0)) if light_raw is None \
+        else np.atleast_2d(np.asarray(light_raw, dtype=float))
+    out = np.empty((len(prox), prox.shape[1] + light.shape[1]))
+    _inputs(prox, light, robot.ir_max, robot.light_dark, robot.light_gain, out)
+    return out if np.ndim(prox_raw) > 1 else out[0]
+
+
+@jit
+def _inputs(prox: np.ndarray, light: np.ndarray, ir_max: float, dark: float, gain: float,
+            out: np.ndarray) -> None:
+    n = prox.shape[1]
+    for k in range(len(prox)):
+        for i in range(n):
+            out[k, i] = prox[k, i] * (2.0 / ir_max) - 1.0
+        for i in range(light.shape[1]):
+            out[k, n + i] = min(max((light[k, i] - dark) / gain, -1.0), 0.0)
+
+
+@jit
+def _ends(prox: np.ndarray, bump_ir: float, done: int, limits: np.ndarray,
+          bumped: np.ndarray, ended: np.ndarray) -> int:
+    """Marks a bump (``bumped`` comes in as contact; a raw IR reading at or above
+    ``bump_ir`` is one too) and the end of each episode; returns how many ended."""
+    count = 0
+    for k in range(len(limits)):
+        bumped[k] = bumped[k] or prox[k].max() >= bump_ir
+        ended[k] = bumped[k] or done >= limits[k]
+        count += ended[k]
+    return count
 
 
 def run_episode(
@@ -96,7 +122,7 @@ class _Run:
                  limits: np.ndarray, trace: bool):
         k = len(nets)
         self.nets, self.bodies, self.task = nets, bodies, task
-        self.term = step_fitness(task)
+        self.terms = task_terms(task)
         self.with_light = task.kind == "phototaxis"
         self.live = np.arange(k)  # episode index of each row
         self.limits = limits
@@ -109,6 +135,9 @@ class _Run:
         self.recorders = [TraceRecorder(max(0, int(limits[i])), nets.m, nets.nets[i].neuron_ids,
                                         robot.wheel_base) for i in range(k)] if trace else None
         nets.activity[:] = 0.0
+        self.no_light = np.empty((k, 0))
+        self.inputs = np.empty((k, nets.m))
+        self.constants = (robot.ir_max, robot.light_dark, robot.light_gain)
         empty = limits <= 0
         if empty.any():  # nothing to run: no step at all
             self._finish(np.flatnonzero(empty), np.zeros(k, dtype=bool))
@@ -116,18 +145,18 @@ class _Run:
     def step(self, robot: RobotConfig) -> None:
         prox = self.bodies.read_proximity()
         light = self.bodies.read_light() if self.with_light else None
-        inputs = preprocess(prox, light, robot)
+        inputs = self.inputs
+        _inputs(prox, self.no_light if light is None else light, *self.constants, inputs)
         out = self.nets.step(inputs)
-        left, right = out[:, 0], out[:, 1]
-        self.bodies.set_wheel_speeds(left, right)
+        self.bodies.set_wheel_speeds(out[:, 0], out[:, 1])
         self.bodies.advance()
-        self.fitness += self.term(left, right, inputs)
-        bumped = self.bodies.touching() | (prox.max(axis=1) >= robot.bump_ir)
+        add_step_terms(*self.terms, out, inputs, self.fitness)
+        bumped = np.array(self.bodies.touching(), dtype=bool)
         self.done += 1
         if self.recorders is not None:
             self._record(prox, light, inputs, out)
-        ended = bumped | (self.done >= self.limits)
-        if ended.any():
+        ended = np.empty(len(bumped), dtype=bool)
+        if _ends(prox, robot.bump_ir, self.done, self.limits, bumped, ended):
             self._finish(np.flatnonzero(ended), bumped)
 
     def _record(self, prox: np.ndarray, light: np.ndarray | None, inputs: np.ndarray,
@@ -150,6 +179,7 @@ class _Run:
                                              trace=trace)
         keep = np.setdiff1d(np.arange(len(self.live)), rows)
         self.live, self.fitness, self.limits = self.live[keep], self.fitness[keep], self.limits[keep]
+        self.inputs, self.no_light = self.inputs[keep], self.no_light[keep]
         self.nets.keep(keep)
         self.bodies.keep(keep)
 

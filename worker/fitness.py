@@ -20,6 +20,7 @@ import numpy as np
 
 from ens3.common.network import Genome
 from ens3.common.task import TaskConfig
+from ens3.worker.jit import jit
 
 LIGHT_OFFSET = 8  # light inputs follow the 8 proximity inputs
 FRONT = (0, 2, 3, 5)  # in_f: four of the six front light sensors, as in the paper
@@ -28,20 +29,55 @@ REAR = (6, 7)  # in_r: the two rear light sensors
 StepFitness = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 """(left (K,), right (K,), inputs (K, m)) -> the step's term for each of K robots."""
 
+OBSTACLE, PHOTOTAXIS = 0, 1  # the task kinds as the compiled loop takes them
+
+
+@jit
+def obstacle_term_at(left: float, right: float, k1: float, k2: float) -> float:
+    """Eq. (2) for one step of one robot, from its two wheel outputs."""
+    m1, m2 = max(0.0, left), max(0.0, right)
+    return k1 * (m1 + m2) - k2 * abs(m1 - m2)
+
+
+@jit
+def phototaxis_term_at(light: np.ndarray, k3: float, k4: float) -> float:
+    """Eq. (3) for one step of one robot, from its 8 preprocessed light inputs ``l0..l7``."""
+    in_f = light[0] + light[2] + light[3] + light[5]  # FRONT
+    in_r = light[6] + light[7]  # REAR
+    return k3 * in_f + k4 * abs(in_f - in_r)
+
+
+@jit
+def add_step_terms(kind: int, ka: float, kb: float, out: np.ndarray, inputs: np.ndarray,
+                   fitness: np.ndarray) -> None:
+    """Add each robot's step term to its episode sum: eq. (2) from the wheel outputs ``out``
+    (K, 2) with (k1, k2) = (ka, kb), or eq. (3) from the light inputs with (k3, k4)."""
+    for k in range(len(fitness)):
+        if kind == OBSTACLE:
+            fitness[k] += obstacle_term_at(out[k, 0], out[k, 1], ka, kb)
+        else:
+            fitness[k] += phototaxis_term_at(inputs[k, LIGHT_OFFSET:], ka, kb)
+
+
+def task_terms(task: TaskConfig) -> tuple[int, float, float]:
+    """The task as ``add_step_terms`` takes it: kind and its two constants."""
+    if task.kind == "obstacle":
+        return OBSTACLE, task.k1, task.k2
+    return PHOTOTAXIS, task.k3, task.k4
+
 
 def obstacle_term(left: np.ndarray | float, right: np.ndarray | float,
                   task: TaskConfig) -> np.ndarray:
-    """Eq. (2) for one step, from the two wheel outputs (elementwise over robots)."""
-    m1, m2 = np.maximum(0.0, left), np.maximum(0.0, right)
-    return task.k1 * (m1 + m2) - task.k2 * np.abs(m1 - m2)
+    """Eq. (2) for one step, elementwise over robots (:func:`obstacle_term_at`)."""
+    return np.asarray(_obstacle(left, right, task.k1, task.k2))
 
 
 def phototaxis_term(light: np.ndarray | Sequence[float], task: TaskConfig) -> np.ndarray:
-    """Eq. (3) for one step, from the 8 preprocessed light inputs ``l0..l7`` (last axis)."""
-    lt = np.asarray(light, dtype=float)
-    in_f = lt[..., FRONT[0]] + lt[..., FRONT[1]] + lt[..., FRONT[2]] + lt[..., FRONT[3]]
-    in_r = lt[..., REAR[0]] + lt[..., REAR[1]]
-    return task.k3 * in_f + task.k4 * np.abs(in_f - in_r)
+    """Eq. (3) for one step, from the 8 preprocessed light inputs (last axis)."""
+    lt = np.ascontiguousarray(light, dtype=float)
+    flat = lt.reshape(-1, 8)
+    terms = np.array([phototaxis_term_at(row, task.k3, task.k4) for row in flat])
+    return terms.reshape(lt.shape[:-1]) if lt.ndim > 1 else terms[0]
 
 
 def step_fitness(task: TaskConfig) -> StepFitness:
@@ -51,6 +87,9 @@ def step_fitness(task: TaskConfig) -> StepFitness:
     return lambda _left, _right, inputs: phototaxis_term(
         inputs[:, LIGHT_OFFSET : LIGHT_OFFSET + 8], task
     )
+
+
+_obstacle = np.vectorize(obstacle_term_at, otypes=[float])
 
 
 def cost(genome: Genome, task: TaskConfig) -> float:

@@ -140,23 +140,23 @@ def _pymunk_ray(space: pymunk.Space, a: tuple[float, float], b: tuple[float, flo
 
 
 @pytest.mark.parametrize("name", ["challenging", "light_obstacles", "pushy"])
-def test_vectorised_rays_and_distances_match_pymunk(name: str) -> None:
-    """Random rays and points: the numpy queries give pymunk's first hits and nearest
-    distances, to rounding (chipmunk's branches, round wall ends included)."""
+def test_compiled_rays_and_distances_match_pymunk(name: str) -> None:
+    """Random rays and points: the compiled capsule queries give pymunk's first hits and
+    nearest distances, to rounding (chipmunk's branches, round wall ends included)."""
     world = PUSHY if name == "pushy" else load_world(name)
     space, _ = build_space(world)
-    prims = geometry.world_primitives(world)
+    seg = geometry.world_primitives(world).seg
     rng = np.random.default_rng(7)
     a = rng.uniform(-20, world.arena.width + 20, (3000, 2))
     b = a + rng.normal(0, 80, (3000, 2))
-    ax, ay, bx, by = a[:, :1], a[:, 1:], b[:, :1], b[:, 1:]
-    ours = geometry.ray_segment(ax, ay, bx, by, prims.seg[:, None, :]).min(axis=1)
+    ours = np.array([min(geometry.ray_capsule(p[0], p[1], q[0], q[1], seg, j) for j in range(len(seg)))
+                     for p, q in zip(a, b, strict=True)])
     theirs = np.array([_pymunk_ray(space, tuple(p), tuple(q)) for p, q in zip(a, b, strict=True)])
     outside = np.array([space.point_query_nearest(tuple(p), 0.0, SENSE_FILTER) is None for p in a])
     assert np.array_equal(np.isinf(ours[outside]), np.isinf(theirs[outside]))
     finite = outside & np.isfinite(theirs)
     assert finite.sum() > 300 and np.allclose(ours[finite], theirs[finite], rtol=0, atol=1e-9)
-    d = geometry.segment_distance(ax, ay, prims.seg[:, None, :]).min(1)
-    for p, mine in zip(a[outside][:300], d[outside][:300], strict=True):
+    for p in a[outside][:300]:
+        mine = min(geometry.capsule_distance(p[0], p[1], seg, j) for j in range(len(seg)))
         hit = space.point_query_nearest(tuple(p), 200.0, SENSE_FILTER)
         assert (hit is None and mine >= 200.0) or abs(hit.distance - mine) < 1e-9

@@ -1,4 +1,4 @@
-"""A world's shapes as numpy arrays, and vectorised ray and distance queries against them.
+"""A world's shapes as a capsule table, and compiled ray and distance queries against it.
 
 Every shape of a world becomes one or more **capsules** — a segment ``a → b`` with a radius
 ``r`` (DESIGN §3 geometry, as pymunk builds it in ``worker/sim/physics.py``): the four arena
@@ -7,13 +7,15 @@ of every box (r = 0), and every cylinder (a = b, r = its radius). One kind of pr
 one formula per query for everything in the world.
 
 A ray's first hit on the shapes is the smallest hit over the capsules, and the distance to the
-shapes is the smallest distance to a capsule, so each query is one elementwise formula and a
-``min``. The formulas are chipmunk's (``cpSegmentShapeSegmentQuery`` with its round ends,
-``CircleSegmentQuery``, ``cpClosetPointOnSegment``), branch for branch: they agree with
-pymunk's own queries to rounding (tests check it) — including chipmunk's quirk that a ray
-whose line crosses a rounded wall's flat side is tested against that side only, never against
-the round ends. Everything is elementwise — no reduction whose order depends on the array's
-length — so a robot's numbers do not depend on which other robots share the arrays.
+shapes is the smallest distance to a capsule. The formulas are chipmunk's
+(``cpSegmentShapeSegmentQuery`` with its round ends, ``CircleSegmentQuery``,
+``cpClosetPointOnSegment``), branch for branch: they agree with pymunk's own queries to
+rounding (tests check it) — including chipmunk's quirk that a ray whose line crosses a rounded
+wall's flat side is tested against that side only, never against the round ends.
+
+The queries are scalar functions compiled by numba (``worker/sim/kernels.py`` loops them over
+a batch's robots): one robot's numbers come from its own loop iterations only, so they cannot
+depend on which other robots share the batch (``worker/jit.py`` says how they are compiled).
 
 Rays start on the robot's body, which never overlaps a shape while the episode runs (contact
 ends it), so the "ray starts inside a shape" case needs no handling; nor does a robot centre
@@ -28,19 +30,22 @@ from dataclasses import dataclass
 import numpy as np
 
 from ens3.common.world import Box, Cylinder, World
+from ens3.worker.jit import jit
+
+# Columns of a capsule row.
+AX, AY, BX, BY, NX, NY, R, INV = range(8)
 
 
 @dataclass
 class Primitives:
-    """Capsules as a column table ``seg`` (8, S): rows a_x, a_y, b_x, b_y, the unit normal
-    n_x, n_y (0, 0 for a disc), the radius r, and 1/|b − a|² (0 for a disc). Indexing the
-    columns (``seg[:, idx]``) gathers every component at once, contiguous."""
+    """Capsules as a table ``seg`` (S, 8): per row a_x, a_y, b_x, b_y, the unit normal n_x,
+    n_y (0, 0 for a disc), the radius r, and 1/|b − a|² (0 for a disc)."""
 
     seg: np.ndarray
 
     @property
     def segments(self) -> int:
-        return int(self.seg.shape[1])
+        return int(self.seg.shape[0])
 
 
 def world_primitives(world: World, include_movable: bool = True) -> Primitives:
@@ -60,94 +65,94 @@ def world_primitives(world: World, include_movable: bool = True) -> Primitives:
         else:
             c = item.corners()
             segs += [(c[i], c[(i + 1) % 4], 0.0) for i in range(4)]
-    return Primitives(seg=segment_table([s[0] for s in segs], [s[1] for s in segs],
-                                        [s[2] for s in segs]))
-
-
-def segment_table(starts: object, ends: object, radii: object) -> np.ndarray:
-    """(8, S) from start points (S, 2), end points (S, 2) and radii (S,)."""
-    a = np.asarray(starts, dtype=float).reshape(-1, 2)
-    b = np.asarray(ends, dtype=float).reshape(-1, 2)
-    d = b - a
-    length2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
-    length = np.sqrt(length2)
-    disc = length2 == 0.0
-    safe = np.where(disc, 1.0, length)
-    # chipmunk's normal: the right-hand perpendicular of the unit direction
-    nx, ny = np.where(disc, 0.0, d[:, 1] / safe), np.where(disc, 0.0, -d[:, 0] / safe)
-    inv = np.where(disc, 0.0, 1.0 / np.where(disc, 1.0, length2))
-    return np.array([a[:, 0], a[:, 1], b[:, 0], b[:, 1], nx, ny,
-                     np.broadcast_to(np.asarray(radii, dtype=float), nx.shape), inv]).reshape(8, -1)
+    table = np.empty((len(segs), 8))
+    for i, (p, q, r) in enumerate(segs):
+        set_capsule(table, i, p[0], p[1], q[0], q[1], r)
+    return Primitives(seg=table)
 
 
 def box_corners(center: tuple[float, float], size: tuple[float, float], angle: float) -> np.ndarray:
     """The four corners (4, 2) of a box at a pose (angle in radians), counter-clockwise."""
+    out = np.empty((4, 2))
+    box_corners_into(out, center[0], center[1], size[0], size[1], angle)
+    return out
+
+
+@jit
+def box_corners_into(out: np.ndarray, x: float, y: float, w: float, h: float,
+                     angle: float) -> None:
+    """The four corners of a box centred at (x, y), counter-clockwise, into ``out`` (4, 2)."""
     c, s = math.cos(angle), math.sin(angle)
-    hw, hh = size[0] / 2, size[1] / 2
-    local = np.array([(-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh)])
-    return np.column_stack((center[0] + c * local[:, 0] - s * local[:, 1],
-                            center[1] + s * local[:, 0] + c * local[:, 1]))
+    hw, hh = w / 2, h / 2
+    for i, (lx, ly) in enumerate(((-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh))):
+        out[i, 0] = x + (c * lx - s * ly)
+        out[i, 1] = y + (s * lx + c * ly)
 
 
-def segment_distance(px: np.ndarray, py: np.ndarray, seg: np.ndarray) -> np.ndarray:
-    """Distance from points ``(px, py)`` to capsules (``seg`` rows broadcast against them)."""
-    ax, ay, bx, by, r = seg[0], seg[1], seg[2], seg[3], seg[6]
-    dx, dy = ax - bx, ay - by
-    qx, qy = px - bx, py - by
-    t = (dx * qx + dy * qy) * seg[7]
-    np.minimum(np.maximum(t, 0.0, out=t), 1.0, out=t)  # (np.clip's wrapper costs more)
+@jit
+def set_capsule(tab: np.ndarray, j: int, ax: float, ay: float, bx: float, by: float,
+                r: float) -> None:
+    """Fill capsule row ``tab[j]`` from its ends and radius."""
+    dx, dy = bx - ax, by - ay
+    length2 = dx * dx + dy * dy
+    tab[j, AX], tab[j, AY], tab[j, BX], tab[j, BY], tab[j, R] = ax, ay, bx, by, r
+    if length2 == 0.0:  # a disc
+        tab[j, NX] = tab[j, NY] = tab[j, INV] = 0.0
+    else:  # chipmunk's normal: the right-hand perpendicular of the unit direction
+        length = math.sqrt(length2)
+        tab[j, NX], tab[j, NY], tab[j, INV] = dy / length, -dx / length, 1.0 / length2
+
+
+@jit
+def capsule_distance(px: float, py: float, tab: np.ndarray, j: int) -> float:
+    """Distance from the point (px, py) to capsule ``tab[j]`` (negative inside)."""
+    dx, dy = tab[j, AX] - tab[j, BX], tab[j, AY] - tab[j, BY]
+    qx, qy = px - tab[j, BX], py - tab[j, BY]
+    t = min(max((dx * qx + dy * qy) * tab[j, INV], 0.0), 1.0)
     ex, ey = qx - dx * t, qy - dy * t
-    return np.sqrt(ex * ex + ey * ey) - r
+    return math.sqrt(ex * ex + ey * ey) - tab[j, R]
 
 
-def ray_segment(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray,
-                seg: np.ndarray) -> np.ndarray:
-    """Fraction (0..1) along each ray ``a → b`` to the first hit on a capsule; inf for a miss.
+@jit
+def ray_capsule(ax: float, ay: float, bx: float, by: float, tab: np.ndarray, j: int) -> float:
+    """Fraction (0..1) along the ray ``a → b`` to its first hit on capsule ``tab[j]``; inf for
+    a miss.
 
     chipmunk's ``cpSegmentShapeSegmentQuery``, branch for branch: if the ray's line crosses
     the capsule's side facing the ray start between its ends, the hit on that side (or none);
     otherwise the nearer round end (a disc has no side: only its round end counts). The
-    crossing is solved as two cross products (fewer array operations than chipmunk's dot
-    products, the same point to rounding). Fastest with every
-    argument the same shape (numpy's broadcasting loops are several times slower).
-    """
-    nx, ny, sr = seg[4], seg[5], seg[6]
-    ux, uy = seg[0] - ax, seg[1] - ay  # segment start relative to the ray start
-    off = np.where(ux * nx + uy * ny > 0.0, -sr, sr)  # the side facing the ray start
+    crossing is solved as two cross products (the same point as chipmunk's dot products, to
+    rounding)."""
+    nx, ny, sr = tab[j, NX], tab[j, NY], tab[j, R]
+    cax, cay, cbx, cby = tab[j, AX], tab[j, AY], tab[j, BX], tab[j, BY]
+    ux, uy = cax - ax, cay - ay  # segment start relative to the ray start
+    off = -sr if ux * nx + uy * ny > 0.0 else sr  # the side facing the ray start
     px, py = ux + nx * off, uy + ny * off
-    ex, ey = seg[2] - seg[0], seg[3] - seg[1]
+    ex, ey = cbx - cax, cby - cay
     dx, dy = bx - ax, by - ay
-    with np.errstate(divide="ignore", invalid="ignore"):  # parallel: no crossing
-        inv = 1.0 / (dx * ey - dy * ex)
-        s = (px * dy - py * dx) * inv  # where along the side the line crosses it
+    inv = 1.0 / (dx * ey - dy * ex)  # parallel: inf or nan, and no crossing below
+    s = (px * dy - py * dx) * inv  # where along the side the line crosses it
+    if s >= 0.0 and s <= 1.0:
         t = (px * ey - py * ex) * inv  # where along the ray
-    side = (s >= 0.0) & (s <= 1.0)
-    t = np.where(side & (t > 0.0) & (t < 1.0), t, np.inf)
-    rounded = ~side & (sr != 0.0)
-    if rounded.any():  # the round ends, only where they count (a small share of the rays)
-        pick = np.nonzero(rounded)
-        shape = t.shape
-        each = [(v if v.shape == shape else np.broadcast_to(v, shape))[pick]
-                for v in (ax, ay, bx, by, seg[0], seg[1], seg[2], seg[3], sr)]
-        a_x, a_y, b_x, b_y, s_ax, s_ay, s_bx, s_by, r = each
-        two = lambda u: np.concatenate((u, u))  # noqa: E731
-        ends = np.array([np.concatenate((s_ax, s_bx)), np.concatenate((s_ay, s_by)), two(r)])
-        both = ray_disc(two(a_x), two(a_y), two(b_x), two(b_y), ends)
-        t[pick] = np.minimum(both[: len(r)], both[len(r):])
-    return t
+        return t if t > 0.0 and t < 1.0 else math.inf
+    if sr == 0.0:
+        return math.inf
+    return min(ray_disc(ax, ay, bx, by, cax, cay, sr), ray_disc(ax, ay, bx, by, cbx, cby, sr))
 
 
-def ray_disc(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray,
-             disc: np.ndarray) -> np.ndarray:
-    """Fraction (0..1) along each ray to the first crossing of a circle (rows c_x, c_y, r of
-    ``disc``); inf for a miss. chipmunk's ``CircleSegmentQuery`` (query radius 0)."""
-    dax, day = ax - disc[0], ay - disc[1]
-    dbx, dby = bx - disc[0], by - disc[1]
-    r = disc[2]
+@jit
+def ray_disc(ax: float, ay: float, bx: float, by: float, cx: float, cy: float,
+             r: float) -> float:
+    """Fraction (0..1) along the ray to its first crossing of the circle (c, r); inf for a
+    miss. chipmunk's ``CircleSegmentQuery`` (query radius 0)."""
+    dax, day = ax - cx, ay - cy
+    dbx, dby = bx - cx, by - cy
     aa, ab, bb = dax * dax + day * day, dax * dbx + day * dby, dbx * dbx + dby * dby
     qa = aa - 2.0 * ab + bb
     qb = ab - aa
     det = qb * qb - qa * (aa - r * r)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = (-qb - np.sqrt(det)) / qa
-    return np.where((det >= 0.0) & (qa > 0.0) & (t >= 0.0) & (t <= 1.0), t, np.inf)
+    if det >= 0.0 and qa > 0.0:
+        t = (-qb - math.sqrt(det)) / qa
+        if t >= 0.0 and t <= 1.0:
+            return t
+    return math.inf

@@ -123,14 +123,7 @@ class Drive:
 
     def poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """x, y, angle (raw, unwrapped) of every row."""
-        if self.fast:
-            get_p, get_a = _lib.cpBodyGetPosition, _lib.cpBodyGetAngle
-            ps = [get_p(h) for h in self._handles]
-            return (np.array([p.x for p in ps]), np.array([p.y for p in ps]),
-                    np.array([get_a(h) for h in self._handles]))
-        ps = [b.position for b in self.bodies]
-        return (np.array([p.x for p in ps]), np.array([p.y for p in ps]),
-                np.array([b.angle for b in self.bodies]))
+        return body_poses(self.bodies, self.fast)
 
     def step(self, vx: np.ndarray, vy: np.ndarray, omega: np.ndarray, dt: float) -> None:
         """Set each row's velocity and step every space once."""
@@ -168,6 +161,20 @@ class Drive:
         self._unique = _unique(self.spaces)
         self._handles = [b._body for b in self.bodies]
         self._cp_spaces = [sp._space for sp in self._unique]
+
+
+def body_poses(bodies: list[pymunk.Body], fast: bool = True) -> tuple[np.ndarray, np.ndarray,
+                                                                         np.ndarray]:
+    """x, y, angle (raw, unwrapped) of these bodies."""
+    if fast and _lib is not None:
+        get_p, get_a = _lib.cpBodyGetPosition, _lib.cpBodyGetAngle
+        handles = [b._body for b in bodies]
+        ps = [get_p(h) for h in handles]
+        return (np.array([p.x for p in ps]), np.array([p.y for p in ps]),
+                np.array([get_a(h) for h in handles]))
+    qs = [b.position for b in bodies]
+    return (np.array([p.x for p in qs]), np.array([p.y for p in qs]),
+            np.array([b.angle for b in bodies]))
 
 
 def _unique(spaces: list[pymunk.Space]) -> list[pymunk.Space]:

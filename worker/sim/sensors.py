@@ -1,7 +1,9 @@
 """The Khepera's sensor models (DESIGN §3), as pure numpy functions of distances and angles.
 
-All of them take arrays with one row per robot of a lockstep batch (``worker/sim/khepera.py``)
-and work elementwise, so a robot's readings do not depend on which robots share its batch.
+The IR response works on arrays with one row per robot of a lockstep batch
+(``worker/sim/khepera.py``), elementwise; the lamp response is scalar and compiled, looped
+over the batch by ``worker/sim/kernels.py``. Either way a robot's readings do not depend on
+which robots share its batch.
 
 * IR proximity — Enki's response (S. Magnenat et al., Enki, ``IRSensor::responseFunction``):
   ``F(x) = m·(c − x0²) / (x² − 2·x0·x + c)``, x in cm from the sensor, ``F = 0`` beyond the
@@ -20,7 +22,7 @@ and work elementwise, so a robot's readings do not depend on which robots share 
   So a lamp is bright only close by (head-on: 59 % of the full drop at 100 mm, 98 % at 50 mm,
   5 % at 250 mm, about the noise): the light does not fill the arena, and the sensor
   saturates near a lamp. The drops add, floor 50, then ×U[0.95, 1.05] noise.
-  ``lamp_visible`` and ``lamp_drop`` are the whole lamp response: change them to change it.
+  ``lamp_visible_at`` and ``lamp_drop_at`` are the whole lamp response: change them to change it.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import math
 import numpy as np
 
 from ens3.common.robot import RobotConfig
+from ens3.worker.jit import jit
 
 
 class SensorLayout:
@@ -77,31 +80,43 @@ class IRModel:
         self.range_mm = robot.ir_range
         self.rays = len(robot.ir_rays)
         self.max = robot.ir_max
+        # what the compiled IR kernel takes (worker/sim/kernels.py ``cast_ir``)
+        self.params = np.array([self.range_mm / 10.0, self.numerator, self.x0, self.c, self.max])
 
     def response(self, distance_mm: float) -> float:
         """Noiseless response to an obstacle at this distance; 0 beyond range (or inf)."""
         if not distance_mm <= self.range_mm:
             return 0.0
-        x = distance_mm / 10.0  # the formula takes centimetres
-        return self.numerator / (x * x - 2.0 * self.x0 * x + self.c)
+        return float(ir_response_at(distance_mm / 10.0, self.numerator, self.x0, self.c))
 
     def readings(self, ray_fractions: np.ndarray, noise: np.ndarray) -> np.ndarray:
         """Raw readings (K, 8) from each ray's hit (K, 24; fraction 0..1 of the range, inf for
-        none) and the noise (K, 8).
+        none) and the noise (K, 8), as the IR kernel computes them.
 
         Each sensor reads its strongest ray, plus noise, clamped to 0..max. ``F`` falls with
         distance, so the strongest ray is the nearest hit: one ``F`` per sensor, not per ray.
-        A miss (inf) gives ``numerator/inf = 0``.
         """
         fractions = np.asarray(ray_fractions, dtype=float)
-        noise = np.asarray(noise, dtype=float)
-        return self.from_nearest(fractions.reshape(*noise.shape, self.rays).min(axis=-1), noise)
+        nearest = fractions.reshape(*np.shape(noise), self.rays).min(axis=-1)
+        return np.asarray(_reading(nearest, np.asarray(noise, dtype=float), *self.params))
 
-    def from_nearest(self, nearest: np.ndarray, noise: np.ndarray) -> np.ndarray:
-        """Raw readings from each sensor's nearest hit (fraction of the range, inf: none)."""
-        x = nearest * (self.range_mm / 10.0)
-        v = self.numerator / (x * (x - 2.0 * self.x0) + self.c) + noise
-        return np.minimum(np.maximum(v, 0.0), self.max)
+
+@jit
+def ir_response_at(x_cm: float, numerator: float, x0: float, c: float) -> float:
+    """Enki's response ``F(x)`` to a reflection x cm away (0 for x = inf: no hit)."""
+    return numerator / (x_cm * (x_cm - 2.0 * x0) + c)
+
+
+@jit
+def ir_reading_at(fraction: float, noise: float, range_cm: float, numerator: float, x0: float,
+                  c: float, top: float) -> float:
+    """A sensor's raw reading from its nearest ray hit (fraction of the range, inf: none):
+    the response plus noise, clamped to 0..top."""
+    v = ir_response_at(fraction * range_cm, numerator, x0, c) + noise
+    return min(max(v, 0.0), top)
+
+
+_reading = np.vectorize(ir_reading_at, otypes=[float])
 
 
 class LightModel:
@@ -113,6 +128,8 @@ class LightModel:
         self.scale = 0.5 * math.pi / self.fov  # 1.5 for a ±60° view: cos reaches 0 at its edge
         self.ref = robot.light_ref
         self.gain, self.dark, self.floor = robot.light_gain, robot.light_dark, robot.light_floor
+        # what the compiled lamp kernel takes (worker/sim/kernels.py ``lamp_drops``)
+        self.params = np.array([self.range, self.fov, self.scale, self.ref, self.gain])
 
     def sees(self, distance: np.ndarray | float, angle: np.ndarray | float) -> np.ndarray:
         """Is a lamp at this distance and bearing (rad off the heading) in range and in view?"""
@@ -127,27 +144,49 @@ class LightModel:
         return np.maximum(self.floor, self.dark - np.asarray(total_drop)) * noise
 
 
+@jit
+def lamp_visible_at(distance: float, angle: float, reach: float, fov: float) -> bool:
+    """Could a sensor see a lamp at this distance (mm) and angle off its heading (rad)? Within
+    ``reach`` (``light_range``) and ``±fov``. Only these lamps are checked for occlusion."""
+    return distance < reach and abs(angle) < fov
+
+
+@jit
+def lamp_drop_at(distance: float, angle: float, reach: float, scale: float, ref: float,
+                 gain: float) -> float:
+    """The lamp response: how much one visible, unoccluded lamp lowers the reading,
+    ``gain·(1 − exp(−E))``, ``E = cos(scale·angle)·(ref/d)²·(1 − (d/reach)²)``, d at least
+    1 mm (a lamp closer than that saturates the sensor as fully)."""
+    d = max(distance, 1.0)
+    e = math.cos(scale * angle) * (ref / d) ** 2 * (1.0 - (d / reach) ** 2)
+    # E ≥ 0 wherever the lamp is visible; clip anyway, so exp(−E) can never overflow.
+    return gain * (1.0 - math.exp(-max(e, 0.0)))
+
+
+@jit
+def bearing_at(dx: float, dy: float, heading: float) -> float:
+    """Angle of the direction (dx, dy) off ``heading``, wrapped to [−π, π)."""
+    return (math.atan2(dy, dx) - heading + math.pi) % (2.0 * math.pi) - math.pi
+
+
+_drop = np.vectorize(lamp_drop_at, otypes=[float])
+_visible = np.vectorize(lamp_visible_at, otypes=[bool])
+_bearing = np.vectorize(bearing_at, otypes=[float])
+
+
 def lamp_visible(distance: np.ndarray | float, angle: np.ndarray | float,
                  light: LightModel) -> np.ndarray:
-    """Could a sensor see a lamp at this distance (mm) and angle off its heading (rad)?
-    Only these lamps are checked for occlusion."""
-    return (np.asarray(distance) < light.range) & (np.abs(angle) < light.fov)
+    """:func:`lamp_visible_at` over arrays (for tests and plots)."""
+    return np.asarray(_visible(distance, angle, light.range, light.fov))
 
 
 def lamp_drop(distance: np.ndarray | float, angle: np.ndarray | float,
               light: LightModel) -> np.ndarray:
-    """The lamp response: how much one visible, unoccluded lamp lowers the reading,
-    ``gain·(1 − exp(−E))``, ``E = cos(scale·angle)·(ref/d)²·(1 − (d/range)²)``, d at least
-    1 mm (a lamp closer than that saturates the sensor as fully)."""
-    d = np.maximum(np.asarray(distance, dtype=float), 1.0)
-    e = np.cos(light.scale * np.asarray(angle)) * (light.ref / d) ** 2 \
-        * (1.0 - (d / light.range) ** 2)
-    # E ≥ 0 wherever the lamp is visible; the batch computes every lamp and masks later, so
-    # clip the invisible ones (out of view: cos < 0) before exp(−E) could overflow.
-    return light.gain * (1.0 - np.exp(-np.maximum(e, 0.0)))
+    """:func:`lamp_drop_at` over arrays (for tests and plots)."""
+    return np.asarray(_drop(distance, angle, light.range, light.scale, light.ref, light.gain))
 
 
 def bearing(dx: np.ndarray | float, dy: np.ndarray | float,
             heading: np.ndarray | float) -> np.ndarray:
-    """Angle of the direction (dx, dy) off ``heading``, wrapped to [−π, π)."""
-    return (np.arctan2(dy, dx) - heading + math.pi) % (2.0 * math.pi) - math.pi
+    """:func:`bearing_at` over arrays."""
+    return np.asarray(_bearing(dx, dy, heading))
