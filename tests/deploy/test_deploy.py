@@ -18,7 +18,6 @@ from ens3.common.deployment import init as deployment_init
 from ens3.common.pki import write_private
 from tests.deploy.netns import Lab, why_not
 from tests.integration.helpers import (
-    TINY,
     canonical_lineage,
     ens3,
     generations_done,
@@ -28,6 +27,7 @@ from tests.integration.helpers import (
 
 pytestmark = pytest.mark.slow
 GENERATIONS = "30"
+RUN = Path(__file__).with_name("run.toml")  # generations long enough to cut a worker off in
 ENS3 = [sys.executable, "-m", "ens3"]
 
 
@@ -75,11 +75,11 @@ def test_a_run_across_namespaces_is_private_authenticated_and_whole(lab: Lab,
     worker whose link is cut loses its leases to pending and rejoins when it is back; the
     bridge never carries a genome in clear text; nothing is lost or counted twice."""
     ref = tmp_path / "ref.sqlite"
-    ens3("run", str(TINY), "--inline", "--db", str(ref), "--generations", GENERATIONS)
+    ens3("run", str(RUN), "--inline", "--db", str(ref), "--generations", GENERATIONS)
     root = deployment(tmp_path)
     db, logs = tmp_path / "run.sqlite", tmp_path
     cap = lab.capture(tmp_path / "bridge.pcap")
-    coord = lab.start("coord", [*ENS3, "coordinator", str(TINY), "--db", str(db),
+    coord = lab.start("coord", [*ENS3, "coordinator", str(RUN), "--db", str(db),
                                 "--generations", GENERATIONS, "--listen", "tls/0.0.0.0:7447",
                                 "--zenoh-config", str(root / "coordinator/zenoh.json5")],
                       logs / "coord.log")
