@@ -1,0 +1,46 @@
+"""The shipped phototaxis experiment and its champion (docs/phototaxis.md): evolution never
+sees the held-out light worlds, and the champion it produced approaches a lamp and stays there
+in the held-out open world."""
+
+from __future__ import annotations
+
+from ens3.common.network import load_genome
+from ens3.common.robot import RobotConfig
+from ens3.common.seeding import cli_episode_seed
+from ens3.common.task import TaskConfig
+from ens3.common.world import load_world
+from ens3.coordinator.service import prepare
+from ens3.worker.behaviour import phototaxis_behaviour
+from ens3.worker.evaluate import evaluate_episodes
+
+EXPERIMENT = "experiments/phototaxis.toml"
+CHAMPION = "experiments/phototaxis_champion.json"
+HELD_OUT = ("experiments/worlds/light_heldout_open.toml",
+            "experiments/worlds/light_heldout_obstacles.toml")
+
+
+def test_no_stage_of_the_shipped_experiment_is_a_held_out_world() -> None:
+    """The worlds the champion is re-tested in are unseen by evolution: no stage of
+    experiments/phototaxis.toml has the name or the lamps of a held-out light world."""
+    stages = prepare(EXPERIMENT).worlds
+    for path in HELD_OUT:
+        held = load_world(path)
+        lamps = sorted(tuple(lamp.position) for lamp in held.lights)
+        for world in stages:
+            assert world["name"] != held.name
+            assert sorted(tuple(lamp["position"]) for lamp in world["lights"]) != lamps
+
+
+def test_the_champion_approaches_a_lamp_and_stays_in_the_held_out_open_world() -> None:
+    """The acceptance bar on a small sample: in 10 fresh 600-step episodes of the held-out
+    open world (seed 11, never an evolution seed) the champion comes within 100 mm of a lamp
+    facing it and stays, without a bump, in at least 7."""
+    genome, world = load_genome(CHAMPION), load_world(HELD_OUT[0])
+    task = TaskConfig(kind="phototaxis", steps=600)
+    n = 10
+    results = evaluate_episodes([genome] * n, [world] * n, RobotConfig(), task,
+                                [cli_episode_seed(11, k) for k in range(n)], [None] * n,
+                                trace=True)
+    stayed = [phototaxis_behaviour(r, world, RobotConfig(), task.steps)["approach_and_stay"]
+              for r in results]
+    assert sum(stayed) >= 7, stayed
