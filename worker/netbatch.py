@@ -29,6 +29,8 @@ class NetworkBatch:
         m = nets[0].n_inputs
         if any(net.n_inputs != m for net in nets):
             raise ValueError("the networks of a batch must take the same inputs")
+        if any(net.n_outputs < 2 for net in nets):
+            raise ValueError("a network of a batch drives two wheels: it needs two outputs")
         self.nets = list(nets)
         self.sizes = np.array([len(net.neuron_ids) for net in nets], dtype=np.int64)
         n = int(self.sizes.max())
