@@ -9,6 +9,15 @@ from dataclasses import dataclass
 import pytest
 
 
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Compile the simulator's kernels once, before any test: on a fresh machine numba's first
+    compile takes seconds, and several worker processes started at once would each do it
+    (then race for the cache) inside a test's deadline. Later processes load the cache."""
+    from ens3.worker.evaluate import warm_up
+
+    warm_up()
+
+
 @dataclass
 class CliResult:
     returncode: int

@@ -107,3 +107,18 @@ def evaluate(
     """One episode per seed, all in one batch."""
     n = len(seeds)
     return evaluate_episodes([genome] * n, [world] * n, robot, task, seeds)
+
+
+def warm_up() -> None:
+    """Compile (first process on a machine) or load (later ones) every simulator kernel, with
+    one short episode of each task — an obstacle episode among movable obstacles and a
+    phototaxis one among lamps. A process that is about to start many episodes, or to start
+    many processes that will, pays this once up front instead of inside its first batch."""
+    from ens3.common.world import load_world  # here: only a warm-up needs the built-ins
+
+    robot = RobotConfig()
+    for kind, world, inputs in (("obstacle", "simple", 8), ("phototaxis", "light_obstacles", 16)):
+        genome = Genome.model_validate({"inputs": inputs, "outputs": 2, "neurons": [
+            {"id": inputs}, {"id": inputs + 1}]})
+        evaluate_episodes([genome], [load_world(world)], robot,
+                          TaskConfig.model_validate({"kind": kind, "steps": 2}), [0])
