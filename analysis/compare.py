@@ -31,7 +31,7 @@ from ens3.common.robot import RobotConfig
 from ens3.common.seeding import episode_seed
 from ens3.common.task import TaskConfig
 from ens3.common.world import World
-from ens3.worker.evaluate import evaluate_episode
+from ens3.worker.evaluate import evaluate_episodes
 from ens3.worker.fitness import cost
 
 HELD_OUT_GENERATION = 1_000_000  # never a real generation: fresh episode seeds
@@ -125,11 +125,14 @@ def retest(db: Path, runs: list[RunData], records: dict[int, dict[str, Any]],
             robot = RobotConfig.model_validate(exp["robot"])
             genome = Genome.model_validate(json.loads(genome_json))
             steps = held.get("steps") or task.steps
+            episodes = int(held.get("episodes", 1))
             for w, world in enumerate(worlds):
-                for k in range(int(held.get("episodes", 1))):
-                    seed = episode_seed(r.seed, HELD_OUT_GENERATION, w, k)
-                    ep = evaluate_episode(genome, world, robot, task, seed, steps=steps,
-                                          trace=task.kind == "phototaxis")
+                # one lockstep batch per (champion, world); the same episodes one by one give
+                # the same results (worker/evaluate.py)
+                seeds = [episode_seed(r.seed, HELD_OUT_GENERATION, w, k) for k in range(episodes)]
+                for ep in evaluate_episodes([genome] * episodes, [world] * episodes, robot,
+                                            task, seeds, steps=[steps] * episodes,
+                                            trace=task.kind == "phototaxis"):
                     r.held_out.append(ep.fitness - cost(genome, task))
                     if task.kind == "phototaxis" and ep.trace is not None:
                         r.behaviour.append(phototaxis_behaviour(ep, world, robot, steps))

@@ -6,12 +6,14 @@ import os
 import signal
 import sys
 import threading
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
 from ens3.cli.main import raise_interrupt, signals_handled
+from ens3.cli.service import Insecure, ZenohConfig, open_store
 from ens3.common.errors import Ens3Error
 
 
@@ -29,55 +31,89 @@ def campaign(
     concurrent: Annotated[int | None, typer.Option(min=1, max=256,
                                                    help="runs at a time (default: the file's)")]
     = None,
+    zenoh_config: ZenohConfig = None,
+    insecure: Insecure = False,
 ) -> None:
-    """Run every arm × seed of a campaign into one DB: one coordinator, several runs at once."""
-    from ens3.cli.service import open_store
+    """Run every arm × seed of a campaign into one DB: one coordinator, several runs at once.
+
+    Everything is checked before anything is stored: the campaign file, every arm's
+    experiment, world and module files, and (with --resume) that the DB holds this campaign
+    as the file describes it; any problem is one line and leaves the DB as it was."""
+    try:
+        _campaign(campaign_file, workers, db, resume, listen, concurrent, zenoh_config, insecure)
+    except Ens3Error as exc:
+        raise Ens3Error(f"campaign: {exc}") from None
+
+
+def _campaign(campaign_file: Path, workers: int, db: Path | None, resume: bool,
+              listen: list[str] | None, concurrent: int | None, zenoh_config: Path | None,
+              insecure: bool) -> None:
     from ens3.common.campaign import load_campaign
-    from ens3.common.zenoh_config import make_config, open_session
-    from ens3.coordinator.campaign import CampaignRunner
-    from ens3.worker.pool import loopback_endpoint, spawn_workers, stop_workers
+    from ens3.common.exposure import check_exposure
+    from ens3.coordinator.campaign import CampaignRunner, read_cells
+    from ens3.coordinator.service import Transport, open_transport
+    from ens3.worker.pool import loopback_endpoint
 
     spec = load_campaign(campaign_file)
     if concurrent is not None:
         spec = spec.model_copy(update={"concurrent": concurrent})
+    cells = read_cells(campaign_file, spec)
     path = db or Path("runs") / f"{spec.name}.sqlite"
-    if resume and not path.is_file():
-        raise Ens3Error(f"{path}: no such database to resume")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    endpoints = listen or [loopback_endpoint()]
-    with open_store(path) as store:
-        session = open_session(make_config(listen=endpoints))
-        progress = CampaignProgress(len(spec.grid()))
-        runner = CampaignRunner(store, campaign_file, spec, session, progress.generation,
-                                progress.run_done)
-        todo = runner.plan(resume)
-        progress.start(len(spec.grid()) - len(todo))
-        print(f"campaign {spec.name}: {len(spec.arms)} arms × {len(spec.seed_list)} seeds, "
-              f"{len(todo)} runs to go, {spec.concurrent} at a time; db {path}; listening on "
-              f"{', '.join(endpoints)}", flush=True)
-        procs = spawn_workers(endpoints, None, workers) if workers and todo else []
+    todo, run_ids = _plan(path, campaign_file, cells, resume)
+    if not todo:
+        print(f"campaign {spec.name}: all {len(cells)} runs already finished; db {path}")
+        return
+    if zenoh_config is not None and workers:
+        raise Ens3Error("--workers N starts local workers on loopback; with --zenoh-config "
+                        "give --workers 0 and start workers with `ens3 worker --zenoh-config`")
+    endpoints = listen or ([] if zenoh_config else [loopback_endpoint()])
+    check_exposure(endpoints, zenoh_config, insecure)
+    transport = Transport(listen=tuple(endpoints), config_file=zenoh_config,
+                          local_workers=workers)
+    # from here on SIGTERM is Ctrl-C: the DB is touched, workers are started, all is undone
+    with signals_handled([signal.SIGTERM], raise_interrupt), ExitStack() as stack:
         try:
-            with signals_handled([signal.SIGTERM], raise_interrupt):
-                runner.run(todo)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            store = stack.enter_context(open_store(path))
+            progress = CampaignProgress(len(cells), len(cells) - len(todo))
+            session = open_transport(stack, transport)
+            runner = CampaignRunner(store, todo, run_ids, spec.concurrent, session,
+                                    progress.generation, progress.run_done)
+            where = ", ".join(endpoints) or f"the endpoints of {zenoh_config}"
+            print(f"campaign {spec.name}: {len(spec.arms)} arms × {len(spec.seed_list)} seeds, "
+                  f"{len(todo)} runs to go, {spec.concurrent} at a time; db {path}; listening "
+                  f"on {where}", flush=True)
+            runner.run()
         except KeyboardInterrupt:
+            stack.close()  # the workers and the session, before saying it is over
             print(f"interrupted: campaign {spec.name} is saved in {path}; go on with "
                   f"`ens3 campaign {campaign_file} --db {path} --resume`", file=sys.stderr)
             raise typer.Exit(130) from None
-        finally:
-            stop_workers(procs)
-            session.close()
-    print(f"campaign {spec.name}: all {len(spec.grid())} runs finished; db {path}")
+    print(f"campaign {spec.name}: all {len(cells)} runs finished; db {path}")
+
+
+def _plan(path: Path, campaign_file: Path, cells: list[Any], resume: bool
+          ) -> tuple[list[Any], dict[Any, int]]:
+    """What is left to run, decided on the DB opened read-only (nothing written, no file made
+    if it is refused)."""
+    from ens3.coordinator.campaign import plan
+
+    if path.exists() and not path.is_file():
+        raise Ens3Error(f"{path}: not a file")
+    if not path.exists():
+        if resume:
+            raise Ens3Error(f"{path}: no such database to resume")
+        return cells, {}
+    with open_store(path, readonly=True) as store:
+        return plan(store, campaign_file, cells, resume)
 
 
 class CampaignProgress:
     """One display for the whole campaign: a line per run generation, a count of runs done."""
 
-    def __init__(self, total_runs: int):
-        self.total, self.done = total_runs, 0
+    def __init__(self, total_runs: int, done: int = 0):
+        self.total, self.done = total_runs, done
         self._lock = threading.Lock()
-
-    def start(self, done: int) -> None:
-        self.done = done
 
     def generation(self, slot: Any, r: Any) -> None:
         s = r.stats

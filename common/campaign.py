@@ -84,9 +84,9 @@ class Campaign(BaseModel):
     @field_validator("seeds")
     @classmethod
     def _seeds(cls, v: int | list[int]) -> int | list[int]:
-        values = list(range(1, v + 1)) if isinstance(v, int) else v
-        if not 1 <= len(values) <= MAX_SEEDS:
+        if not 1 <= (v if isinstance(v, int) else len(v)) <= MAX_SEEDS:  # before any list
             raise ValueError(f"need 1 to {MAX_SEEDS} seeds")
+        values = list(range(1, v + 1)) if isinstance(v, int) else v
         if len(set(values)) != len(values) or any(not 0 <= s < 2**62 for s in values):
             raise ValueError("seeds must be distinct integers in 0..2^62")
         return v

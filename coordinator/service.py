@@ -35,6 +35,7 @@ from ens3.coordinator.records import RunStore
 from ens3.coordinator.steering import apply_changes
 
 CODE_VERSION = "0.1.0"
+WORKER_GRACE_S = 3.0  # local workers, after the coordinator stopped: then killed
 
 
 @dataclass(frozen=True)
@@ -265,7 +266,7 @@ def coordinate(store: RunStore, run_id: int, transport: Transport, linger_s: flo
     try:
         with ExitStack() as stack:
             stack.callback(progress.close)
-            session = _transport(stack, transport)
+            session = open_transport(stack, transport)
             coord = Coordinator(store, run_id, session,
                                 on_generation=_reporter(progress, store, run_id),
                                 on_tick=_ticker(progress))
@@ -282,23 +283,29 @@ def coordinate(store: RunStore, run_id: int, transport: Transport, linger_s: flo
         raise
 
 
-def _transport(stack: ExitStack, t: Transport) -> zenoh.Session | None:
+def open_transport(stack: ExitStack, t: Transport) -> zenoh.Session | None:
     """The zenoh session of ``t`` (None inline), its local workers started; all closed by
-    ``stack`` (the session first, then the workers, as they were opened the other way)."""
+    ``stack`` (the session first, then the workers, as they were opened the other way).
+
+    Local workers on loopback get a per-run secret (issue 9): no other local user can join.
+    They are stopped with a short grace: once the session is closed, what they are evaluating
+    can no longer be delivered (their leases go back to pending on resume)."""
     if t.inline:
         return None
+    from ens3.common.exposure import is_loopback
     from ens3.common.zenoh_config import make_config, open_session
     from ens3.worker.pool import spawn_workers, stop_workers
 
     config_file = t.config_file
     if t.local_workers:
         worker_config = None
-        if config_file is None:  # a per-run secret: no other local user can join (issue 9)
+        if config_file is None and all(is_loopback(e) for e in t.listen):
             from ens3.common.exposure import local_run_configs
 
             config_file, worker_config = stack.enter_context(local_run_configs(t.listen))
         stack.callback(stop_workers, spawn_workers(list(t.listen), worker_config,
-                                                   t.local_workers, t.worker_batch))
+                                                   t.local_workers, t.worker_batch),
+                       WORKER_GRACE_S)
     session = open_session(make_config(listen=list(t.listen), connect=list(t.connect),
                                        config_file=config_file))
     stack.callback(session.close)

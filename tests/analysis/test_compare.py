@@ -2,8 +2,31 @@
 
 from __future__ import annotations
 
-from ens3.analysis.compare import RunData, mann_whitney, summarise
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from ens3.analysis import compare
+from ens3.analysis.compare import (
+    HELD_OUT_GENERATION,
+    RunData,
+    load_runs,
+    mann_whitney,
+    retest,
+    summarise,
+)
 from ens3.analysis.comparereport import report_markdown, verdicts
+from ens3.common.network import Genome
+from ens3.common.robot import RobotConfig
+from ens3.common.seeding import episode_seed
+from ens3.common.task import TaskConfig
+from ens3.common.world import World
+from ens3.worker.evaluate import evaluate_episode, evaluate_episodes
+from ens3.worker.fitness import cost
+from tests.campaigndb import build_campaign_db
+from tests.integration.helpers import query
 
 
 def run(run_id: int, arm: str, best: list[float], synapses: int = 5) -> RunData:
@@ -43,3 +66,33 @@ def test_report_names_the_winner_and_how_sure() -> None:
     assert "best median: fast" in words.split("evaluations spent")[1].split("\n")[0]
     md = report_markdown(summary, ["curves.png"], "ens3 compare x -o y")
     assert "| fast | 8 (8) |" in md and "100 %" in md and "![curves.png](curves.png)" in md
+
+
+def test_retest_is_one_batch_per_champion_and_world_with_the_one_by_one_results(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """ens3 compare re-tests each champion in each held-out world in one lockstep batch of
+    all its episodes, and gets exactly the fitness the episodes give one at a time."""
+    db = build_campaign_db(tmp_path / "c.sqlite")
+    runs, tag, records = load_runs(db)
+    batches: list[int] = []
+
+    def spy(genomes: Any, *args: Any, **kwargs: Any) -> Any:
+        batches.append(len(genomes))
+        return evaluate_episodes(genomes, *args, **kwargs)
+
+    monkeypatch.setattr(compare, "evaluate_episodes", spy)
+    retest(db, runs, records, tag)
+    held = tag["held_out"]
+    assert batches == [held["episodes"]] * len(runs) * len(held["worlds"]) and len(runs) == 3
+    world = World.model_validate(held["worlds"][0])
+    for r in runs:
+        exp = records[r.run_id]["experiment"]
+        task, robot = TaskConfig.model_validate(exp["task"]), RobotConfig.model_validate(exp["robot"])
+        (genome_json,) = query(db, "SELECT genome FROM individuals WHERE run_id = ? AND "
+                                   "number = ?", r.run_id, r.champion)[0]
+        genome = Genome.model_validate(json.loads(genome_json))
+        one_by_one = [evaluate_episode(genome, world, robot, task,
+                                       episode_seed(r.seed, HELD_OUT_GENERATION, 0, k)).fitness
+                      - cost(genome, task) for k in range(held["episodes"])]
+        assert r.held_out == one_by_one
+    assert len({tuple(r.held_out) for r in runs}) == 3  # three different champions

@@ -1,0 +1,109 @@
+"""ens3 campaign refuses a bad campaign file, or one the DB disagrees with, before it stores
+anything: one line ``ens3: error: campaign: …`` naming the problem, exit 2, no DB made, an
+existing DB byte for byte as it was. In process (nothing here gets as far as starting a run)."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.campaigndb import CAMPAIGN, build_campaign_db
+
+ARM = '[[arms]]\nname = "a"\nexperiment = "tiny.toml"\n'
+BAD_FILES: dict[str, str | tuple[str, ...]] = {
+    # campaign file text → what the one line must name
+    'name = "b"\nseeds = [1\n': "not valid TOML",
+    f'name = "b"\nseeds = [1]\n{ARM}colour = 1\n': "arms.0.colour: Extra inputs",
+    'name = "b"\nseeds = [1]\n[[arms]]\nname = "a"\nexperiment = "nope.toml"\n':
+        ("arm a: ", "nope.toml: cannot read"),
+    f'name = "b"\nseeds = [1]\n{ARM}overrides = {{ task = {{ steps = -5 }} }}\n':
+        ("arm a (", "task.steps: Input should be greater than or equal to 1"),
+    f'name = "b"\nseeds = [1]\n{ARM}overrides = {{ bogus = 1 }}\n': "bogus: Extra inputs",
+    f'name = "b"\nseeds = [1]\n{ARM}overrides = {{ stages = [{{ world = "nowhere" }}] }}\n':
+        "arm a: unknown world 'nowhere'",
+    f'name = "b"\nseeds = [1]\n{ARM}overrides = {{ module = {{ network = "no.json" }} }}\n':
+        ("arm a: module: ", "no.json: cannot read"),
+    f'name = "b"\nseeds = [-1]\n{ARM}': "seeds: seeds must be distinct integers",
+    f'name = "b"\nseeds = [1, 1]\n{ARM}': "seeds: seeds must be distinct integers",
+    f'name = "b"\nseeds = 100000000000000\n{ARM}': "seeds: need 1 to 1000 seeds",
+    f'name = "b"\nseeds = [1]\nthreshold = nan\n{ARM}': "threshold: Input should be a finite",
+    f'name = "b"\nseeds = [1]\n{ARM}[held_out]\nworlds = ["gone.toml"]\n':
+        ("held_out: ", "gone.toml: cannot read"),
+}
+
+
+@pytest.fixture(scope="module")
+def campaign_db(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The test campaign, run to its end inline (read-only here: copy before use)."""
+    return build_campaign_db(tmp_path_factory.mktemp("campaign") / "c.sqlite")
+
+
+def one_line_error(out: Any, *words: str) -> None:
+    assert out.returncode == 2, (out.stdout, out.stderr)
+    assert out.stderr.startswith("ens3: error: campaign: ") and out.stderr.count("\n") == 1
+    for w in words:
+        assert w in out.stderr, out.stderr
+    assert "Traceback" not in out.stderr + out.stdout
+
+
+@pytest.mark.parametrize("text", list(BAD_FILES))
+def test_a_bad_campaign_file_stores_nothing(tmp_path: Path, cli: Any, campaign_db: Path,
+                                            text: str) -> None:
+    """Any bad campaign file (syntax, unknown field, missing experiment, world or module,
+    bad override, seeds out of bounds, NaN): one line naming it, exit 2; no DB is made, and
+    an existing campaign DB, resumed or not, is left byte for byte as it was."""
+    shutil.copy(CAMPAIGN.with_name("tiny.toml"), tmp_path / "tiny.toml")
+    (tmp_path / "bad.toml").write_text(text)
+    fresh = tmp_path / "fresh.sqlite"
+    words = BAD_FILES[text]
+    words = (words,) if isinstance(words, str) else words
+    one_line_error(cli("campaign", str(tmp_path / "bad.toml"), "--db", str(fresh), "-n", "1"),
+                   *words)
+    assert list(tmp_path.glob("fresh.sqlite*")) == []
+    db = tmp_path / "c.sqlite"
+    shutil.copy(campaign_db, db)
+    before = db.read_bytes()
+    for flags in ([], ["--resume"]):
+        one_line_error(cli("campaign", str(tmp_path / "bad.toml"), "--db", str(db), "-n", "1",
+                           *flags), *words)
+        assert db.read_bytes() == before
+
+
+DISAGREE = {
+    # edit of the campaign file → what the refusal names
+    ("threshold = 20.0", "threshold = 30.0"): "threshold differs",
+    ("episodes = 2", "episodes = 3"): "held_out differs",
+    ("pop_size = 6", "pop_size = 8"): "neat/s3 (run 2) differs",
+    ("seeds = [3]", "seeds = [4]"): "run 1 (ens3/s3) in",
+    ('name = "tiny-peers"', 'name = "other"'): "holds campaign 'tiny-peers', not 'other'",
+}
+
+
+def test_resume_with_a_file_the_db_disagrees_with_changes_nothing(
+        tmp_path: Path, cli: Any, campaign_db: Path) -> None:
+    """--resume with a campaign file that no longer describes the DB's campaign (threshold,
+    held-out re-test, an arm's experiment, the grid, the name) is refused in one line before
+    the DB is written; without --resume a DB holding the campaign is refused; a DB holding
+    nothing to do is left alone; --resume of a DB that does not exist makes none."""
+    db = tmp_path / "c.sqlite"
+    shutil.copy(campaign_db, db)
+    before = db.read_bytes()
+    text = CAMPAIGN.read_text()
+    shutil.copy(CAMPAIGN.with_name("tiny.toml"), tmp_path / "tiny.toml")
+    for (old, new), words in DISAGREE.items():
+        assert old in text
+        (tmp_path / "edited.toml").write_text(text.replace(old, new))
+        one_line_error(cli("campaign", str(tmp_path / "edited.toml"), "--db", str(db),
+                           "--resume", "-n", "1"), words, "edited.toml" if "holds" not in words
+                       else "")
+        assert db.read_bytes() == before
+    one_line_error(cli("campaign", str(CAMPAIGN), "--db", str(db), "-n", "1"), "--resume")
+    done = cli("campaign", str(CAMPAIGN), "--db", str(db), "--resume", "-n", "1")
+    assert done.returncode == 0 and "all 3 runs already finished" in done.stdout
+    assert db.read_bytes() == before
+    one_line_error(cli("campaign", str(CAMPAIGN), "--db", str(tmp_path / "no.sqlite"),
+                       "--resume"), "no such database to resume")
+    assert not (tmp_path / "no.sqlite").exists()
