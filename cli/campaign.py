@@ -97,11 +97,12 @@ def _plan(path: Path, campaign_file: Path, cells: list[Any], resume: bool
     """What is left to run, decided on the DB opened read-only (nothing written, no file made
     if it is refused)."""
     from ens3.coordinator.campaign import plan
+    from ens3.coordinator.database import current_revision
 
     if path.exists() and not path.is_file():
         raise Ens3Error(f"{path}: not a file")
-    if not path.exists():
-        if resume:
+    if not path.exists() or current_revision(path) is None:  # none, or made and left empty
+        if resume and not path.exists():
             raise Ens3Error(f"{path}: no such database to resume")
         return cells, {}
     with open_store(path, readonly=True) as store:

@@ -4,13 +4,20 @@ from __future__ import annotations
 
 import json
 import signal
+import subprocess
+import time
 from pathlib import Path
 
 import pytest
 
+from ens3.common import keys
+from ens3.common.zenoh_config import make_config, open_session
+from tests.campaigndb import build_campaign_db
 from tests.integration.helpers import (
     canonical_lineage,
+    count,
     ens3,
+    free_port,
     generations_done,
     query,
     start,
@@ -34,15 +41,20 @@ def lineages(db: Path) -> dict[tuple[str, int], list[tuple]]:
     return {cell: canonical_lineage(db, run_id) for cell, run_id in runs_by_cell(db).items()}
 
 
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The campaign run undisturbed, one run at a time, every episode inline (no zenoh)."""
+    return build_campaign_db(tmp_path_factory.mktemp("campaign-ref") / "ref.sqlite")
+
+
 @pytest.mark.timeout(480)  # several processes; a loaded machine can make them slow
-def test_killed_campaign_resumed_gives_the_uninterrupted_lineages(tmp_path: Path) -> None:
+def test_killed_campaign_resumed_gives_the_uninterrupted_lineages(tmp_path: Path,
+                                                                  reference: Path) -> None:
     """SIGKILL of the campaign process (coordinator and its workers) mid-way, then --resume:
     every run of every arm (ENS³, NEAT, CMA-ES) ends with the lineage of an uninterrupted
-    campaign that ran one run at a time — same seed, same lineage, whatever the concurrency and
-    the restarts. A second start without --resume is refused."""
-    ref = tmp_path / "ref.sqlite"
-    ens3("campaign", str(CAMPAIGN), "--db", str(ref), "--workers", "2", "--concurrent", "1",
-         timeout=240)
+    campaign that ran one run at a time inline — same seed, same lineage, whatever the
+    concurrency, the workers and the restarts. A second start without --resume is refused."""
+    ref = reference
     killed = tmp_path / "killed.sqlite"
     proc = start("campaign", str(CAMPAIGN), "--db", str(killed), "--workers", "2",
                  log=tmp_path / "killed.log")
@@ -72,3 +84,68 @@ def test_killed_campaign_resumed_gives_the_uninterrupted_lineages(tmp_path: Path
         assert (report / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     bad = ens3("compare", str(tmp_path / "none.sqlite"), "-o", str(report), check=False)
     assert bad.returncode == 2 and bad.stderr.startswith("ens3: error:")
+
+
+def exits_within(proc: subprocess.Popen[str], sig: int, log: Path, bound_s: float = 30) -> int:
+    """Signal the campaign process alone (not its workers: it must stop them itself) and wait
+    for it; no worker may outlive it. The bound is generous: an upper bound, not a timing."""
+    proc.send_signal(sig)
+    try:
+        rc = proc.wait(bound_s)
+    except subprocess.TimeoutExpired:
+        stop(proc, signal.SIGKILL)
+        raise AssertionError(f"still running {bound_s} s after {sig!r}:\n{log.read_text()}"
+                             ) from None
+    group = subprocess.run(["ps", "-o", "stat=,pid=,args=", "-g", str(proc.pid)],
+                           capture_output=True, text=True).stdout.splitlines()
+    left = [p for p in group if not p.startswith("Z")]  # a zombie runs nothing
+    assert left == [], f"left running after the campaign ended: {left}"
+    return rc
+
+
+@pytest.mark.timeout(480)
+def test_signalled_campaign_stops_promptly_and_resumes(tmp_path: Path, reference: Path) -> None:
+    """SIGTERM as soon as the campaign has made its DB, and SIGINT while its runs go on: each
+    time it stops (well within 30 s), stops its local workers, exits 130 as `ens3 run` does,
+    says how to go on, and leaves no run 'running'; --resume then ends every run with the
+    lineage of the undisturbed campaign."""
+    db, log = tmp_path / "c.sqlite", tmp_path / "c.log"
+    args = ("campaign", str(CAMPAIGN), "--db", str(db), "--workers", "1")
+    proc = start(*args, log=log)
+    wait_for(db.exists, timeout=120, every=0.005)
+    assert exits_within(proc, signal.SIGTERM, log) == 130, log.read_text()
+    assert "go on with" in log.read_text() and "Traceback" not in log.read_text()
+    proc = start(*args, "--resume", log=log)
+    wait_for(lambda: generations_done(db) >= 2, timeout=240)
+    assert exits_within(proc, signal.SIGINT, log) == 130, log.read_text()
+    statuses = [s for (s,) in query(db, "SELECT status FROM runs")]
+    assert "interrupted" in statuses and "running" not in statuses, statuses
+    assert "Traceback" not in log.read_text()
+    out = ens3(*args, "--resume", timeout=240)
+    assert "all 3 runs finished" in out.stdout
+    assert lineages(db) == lineages(reference)
+
+
+@pytest.mark.timeout(240)
+def test_campaign_workers_hold_a_per_run_secret(tmp_path: Path,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    """`ens3 campaign --workers N` gives its local workers a per-run secret, as `ens3 run`
+    does: they serve the runs; a peer without the secret (another local user, who cannot read
+    this user's secret directory) gets no job and no status on the same port."""
+    db, port = tmp_path / "c.sqlite", free_port()
+    proc = start("campaign", str(CAMPAIGN), "--db", str(db), "--workers", "1",
+                 "--listen", f"tcp/127.0.0.1:{port}", log=tmp_path / "c.log")
+    try:
+        wait_for(lambda: count(db, "SELECT count(*) FROM jobs") > 0, timeout=120)
+        monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path / "another-user"))
+        s = open_session(make_config(connect=[f"tcp/127.0.0.1:{port}"]))
+        try:
+            time.sleep(1.0)
+            answers = [r for r in s.get(keys.status("*"), timeout=2.0) if r.ok is not None]
+            leases = [r for r in s.get(keys.lease("*"), timeout=2.0) if r.ok is not None]
+        finally:
+            s.close()
+        wait_for(lambda: generations_done(db) >= 2, timeout=120)  # its own workers serve it
+    finally:
+        stop(proc)
+    assert answers == [] and leases == [], (tmp_path / "c.log").read_text()
