@@ -70,24 +70,30 @@ def _connect(db: Path) -> sqlite3.Connection:
     return con
 
 
-def load_runs(db: Path) -> tuple[list[RunData], dict[str, Any], dict[int, dict[str, Any]]]:
-    """Every campaign run of the DB; the campaign tag; each run's stored record."""
+def load_runs(db: Path, campaign: str | None = None
+              ) -> tuple[list[RunData], dict[str, Any], dict[int, dict[str, Any]]]:
+    """The campaign runs of the DB (of ``campaign``, needed only if it holds several); the
+    campaign tag (the newest run's); each run's stored record."""
     con = _connect(db)
     try:
-        runs, tag, records = [], None, {}
-        for run_id, status, record in con.execute(
-                "SELECT id, status, experiment FROM runs ORDER BY id"):
-            rec = json.loads(record)
-            if not rec.get("campaign"):
-                continue
-            tag = tag or rec["campaign"]
-            records[run_id] = rec
-            runs.append(_run(con, run_id, status, rec["campaign"]))
+        tagged = [(run_id, status, rec) for run_id, status, rec in (
+            (i, st, json.loads(r)) for i, st, r in con.execute(
+                "SELECT id, status, experiment FROM runs ORDER BY id")) if rec.get("campaign")]
+        names = sorted({rec["campaign"]["name"] for _, _, rec in tagged})
+        if not names:
+            raise Ens3Error(f"{db}: holds no campaign runs (make them with `ens3 campaign`)")
+        if campaign is None and len(names) > 1:
+            raise Ens3Error(f"{db}: holds campaigns {', '.join(map(repr, names))}: name one "
+                            "with --campaign")
+        if campaign is not None and campaign not in names:
+            raise Ens3Error(f"{db}: holds no campaign {campaign!r} (it holds "
+                            f"{', '.join(map(repr, names))})")
+        name = campaign or names[0]
+        mine = [(i, st, rec) for i, st, rec in tagged if rec["campaign"]["name"] == name]
+        runs = [_run(con, i, st, rec["campaign"]) for i, st, rec in mine]
     finally:
         con.close()
-    if tag is None:
-        raise Ens3Error(f"{db}: holds no campaign runs (make them with `ens3 campaign`)")
-    return runs, tag, records
+    return runs, mine[-1][2]["campaign"], {i: rec for i, _, rec in mine}
 
 
 def _run(con: sqlite3.Connection, run_id: int, status: str, tag: dict[str, Any]) -> RunData:

@@ -8,6 +8,7 @@ medium < 0.42 ≤ large (Vargha–Delaney's A = 0.56 / 0.64 / 0.71, as r = 2A �
 
 from __future__ import annotations
 
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -131,8 +132,9 @@ def verdicts(summary: dict[str, Any]) -> list[str]:
         clauses = [_clause(pair, t, summary, m, higher_better)
                    for pair, t in summary["tests"][m].items() if t is not None]
         direction = "higher" if higher_better else "lower"
+        tested = "; ".join(clauses) if clauses else "No test (an arm has fewer than two runs)"
         out.append(f"**{what}** ({direction} is better) — best median: {lead} "
-                   f"({_num(top)}). " + "; ".join(clauses) + ".")
+                   f"({_num(top)}). {tested}.")
     return out
 
 
@@ -161,12 +163,25 @@ def _q(d: dict[str, Any]) -> str:
     return f"{_num(d['median'])} [{_num(d['q1'])}, {_num(d['q3'])}]"
 
 
+def unfinished_note(summary: dict[str, Any]) -> list[str]:
+    """A warning paragraph if some runs have not finished (the campaign is still running, or
+    was interrupted): their numbers are those of their last completed generation."""
+    left = [r for r in summary["runs"] if r["status"] != "finished"]
+    if not left:
+        return []
+    states = ", ".join(f"{n} {s}" for s, n in sorted(Counter(r["status"] for r in left).items()))
+    return [f"**Not finished: {len(left)} of {len(summary['runs'])} runs** ({states}); each "
+            "counts with its last completed generation. Finish them with `ens3 campaign FILE "
+            "--db DB --resume`, then compare again.", ""]
+
+
 def report_markdown(summary: dict[str, Any], figures: list[str], command: str) -> str:
     th = summary["threshold"]
     lines = [f"# Campaign {summary['campaign']}: arms compared", "",
              f"Made by `{command}`. Medians with interquartile range [Q1, Q3] over each arm's "
              f"runs; threshold {_num(th)}; the largest budget spent by a run: "
              f"{summary['budget']} selection evaluations.", "",
+             *unfinished_note(summary),
              "| arm | runs (finished) | evaluations | final best | held-out fitness | "
              "success | evaluations to threshold (successful runs) | champion hidden | "
              "champion synapses |",

@@ -139,8 +139,18 @@ def compare(
     = True,
     threshold: Annotated[float | None, typer.Option(
         help="best fitness that counts as solved (default: the campaign file's)")] = None,
+    campaign_name: Annotated[str | None, typer.Option(
+        "--campaign", help="which campaign, if the DB holds several")] = None,
 ) -> None:
     """Compare a campaign's arms: curves, budget to threshold, held-out re-tests, U tests."""
+    try:
+        _compare(db, out, as_json, retest, threshold, campaign_name)
+    except Ens3Error as exc:
+        raise Ens3Error(f"compare: {exc}") from None
+
+
+def _compare(db: Path, out: Path, as_json: bool, retest: bool, threshold: float | None,
+             campaign_name: str | None) -> None:
     import json
     import math
 
@@ -148,13 +158,13 @@ def compare(
     from ens3.analysis.compare import retest as run_retest
     from ens3.analysis.comparereport import champions_figure, curves_figure, report_markdown
 
-    runs, tag, records = load_runs(db)
-    if threshold is not None:
-        if not math.isfinite(threshold):
-            raise Ens3Error(f"--threshold: must be a finite number, got {threshold}")
-        tag = {**tag, "threshold": threshold}
+    if threshold is not None and not math.isfinite(threshold):
+        raise Ens3Error(f"--threshold: must be a finite number, got {threshold}")
     if out.exists() and not out.is_dir():
         raise Ens3Error(f"{out}: exists and is not a directory")
+    runs, tag, records = load_runs(db, campaign_name)
+    if threshold is not None:
+        tag = {**tag, "threshold": threshold}
     out.mkdir(parents=True, exist_ok=True)
     if retest:
         run_retest(db, runs, records, tag)
@@ -165,10 +175,14 @@ def compare(
     command = f"ens3 compare {db} -o {out}"
     (out / "report.md").write_text(report_markdown(summary, figures, command))
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    unfinished = sum(r.status != "finished" for r in runs)
     if as_json:
         print(json.dumps(summary, indent=1))
     else:
         print(f"{out / 'report.md'}: {len(runs)} runs in {len(summary['arms'])} arms")
+    if unfinished:
+        print(f"ens3: compare: {unfinished} of {len(runs)} runs not finished (still running or "
+              "interrupted): counted with their last completed generation", file=sys.stderr)
 
 
 def register(app: typer.Typer) -> None:

@@ -5,11 +5,13 @@ existing DB byte for byte as it was. In process (nothing here gets as far as sta
 from __future__ import annotations
 
 import shutil
+import sqlite3
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+from ens3.coordinator.store import Store
 from tests.campaigndb import CAMPAIGN, build_campaign_db
 
 ARM = '[[arms]]\nname = "a"\nexperiment = "tiny.toml"\n'
@@ -107,3 +109,40 @@ def test_resume_with_a_file_the_db_disagrees_with_changes_nothing(
     one_line_error(cli("campaign", str(CAMPAIGN), "--db", str(tmp_path / "no.sqlite"),
                        "--resume"), "no such database to resume")
     assert not (tmp_path / "no.sqlite").exists()
+
+
+def test_compare_says_what_it_cannot_compare(tmp_path: Path, cli: Any, campaign_db: Path) -> None:
+    """ens3 compare: a missing DB, a DB without campaigns, an output path that is a file, a
+    DB with two campaigns (without --campaign) → one line `compare: …`, exit 2, no output
+    directory made; runs not finished are said, in the report and on stderr; a pair of arms
+    with too few runs says why there is no test."""
+    db = tmp_path / "c.sqlite"
+    shutil.copy(campaign_db, db)
+    out = tmp_path / "report"
+
+    def compare(*args: str) -> Any:
+        return cli("compare", *args, "-o", str(out), "--no-retest")
+
+    missing = compare(str(tmp_path / "none.sqlite"))
+    assert missing.returncode == 2 and missing.stderr.startswith("ens3: error: compare: ")
+    empty = tmp_path / "empty.sqlite"
+    with Store.open(empty):
+        pass
+    assert "holds no campaign runs" in compare(str(empty)).stderr
+    (tmp_path / "file").write_text("")
+    bad_out = cli("compare", str(db), "-o", str(tmp_path / "file"))
+    assert bad_out.returncode == 2 and "is not a directory" in bad_out.stderr
+    assert not out.exists()
+    with sqlite3.connect(db) as con:
+        con.execute("UPDATE runs SET experiment = json_set(experiment, '$.campaign.name', "
+                    "'other') WHERE id = 3")
+        con.execute("UPDATE runs SET status = 'interrupted' WHERE id = 2")
+    two = compare(str(db))
+    assert two.returncode == 2 and "holds campaigns 'other', 'tiny-peers'" in two.stderr
+    assert "--campaign" in two.stderr and not out.exists()
+    ok = compare(str(db), "--campaign", "tiny-peers")
+    assert ok.returncode == 0, ok.stderr
+    assert "1 of 2 runs not finished" in ok.stderr
+    text = (out / "report.md").read_text()
+    assert "**Not finished: 1 of 2 runs** (1 interrupted)" in text
+    assert "No test (an arm has fewer than two runs)." in text and ". ." not in text
