@@ -6,7 +6,9 @@ import os
 import signal
 import sys
 import threading
+from collections.abc import Callable
 from contextlib import ExitStack
+from functools import partial
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -49,20 +51,36 @@ def _campaign(campaign_file: Path, workers: int, db: Path | None, resume: bool,
               listen: list[str] | None, concurrent: int | None, zenoh_config: Path | None,
               insecure: bool) -> None:
     from ens3.common.campaign import load_campaign
-    from ens3.common.exposure import check_exposure
-    from ens3.coordinator.campaign import CampaignRunner, read_cells
-    from ens3.coordinator.service import Transport, open_transport
-    from ens3.worker.pool import loopback_endpoint
+    from ens3.coordinator.campaign import read_cells
+    from ens3.coordinator.database import exclusive_use
 
     spec = load_campaign(campaign_file)
     if concurrent is not None:
         spec = spec.model_copy(update={"concurrent": concurrent})
     cells = read_cells(campaign_file, spec)
     path = db or Path("runs") / f"{spec.name}.sqlite"
-    todo, run_ids = _plan(path, campaign_file, cells, resume)
-    if not todo:
-        print(f"campaign {spec.name}: all {len(cells)} runs already finished; db {path}")
-        return
+    with ExitStack() as held:  # the DB is ours until the end: no second campaign drives it
+        existed = path.is_file()
+        if existed:
+            held.enter_context(exclusive_use(path, "campaign"))
+        todo, run_ids = _plan(path, campaign_file, cells, resume)
+        if not todo:
+            print(f"campaign {spec.name}: all {len(cells)} runs already finished; db {path}")
+            return
+        lock = None if existed else partial(held.enter_context, exclusive_use(path, "campaign"))
+        _drive(campaign_file, spec, cells, path, todo, run_ids, lock,
+               workers, listen, zenoh_config, insecure)
+
+
+def _drive(campaign_file: Path, spec: Any, cells: list[Any], path: Path, todo: list[Any],
+           run_ids: dict[Any, int], lock: Callable[[], None] | None, workers: int,
+           listen: list[str] | None,
+           zenoh_config: Path | None, insecure: bool) -> None:
+    from ens3.common.exposure import check_exposure
+    from ens3.coordinator.campaign import CampaignRunner
+    from ens3.coordinator.service import Transport, open_transport
+    from ens3.worker.pool import loopback_endpoint
+
     if zenoh_config is not None and workers:
         raise Ens3Error("--workers N starts local workers on loopback; with --zenoh-config "
                         "give --workers 0 and start workers with `ens3 worker --zenoh-config`")
@@ -75,6 +93,8 @@ def _campaign(campaign_file: Path, workers: int, db: Path | None, resume: bool,
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             store = stack.enter_context(open_store(path))
+            if lock is not None:  # a new DB: ours from its creation
+                lock()
             progress = CampaignProgress(len(cells), len(cells) - len(todo))
             session = open_transport(stack, transport)
             runner = CampaignRunner(store, todo, run_ids, spec.concurrent, session,

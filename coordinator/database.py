@@ -19,9 +19,11 @@
 
 from __future__ import annotations
 
+import fcntl
 import os
 import sqlite3
-from contextlib import closing
+from collections.abc import Iterator
+from contextlib import closing, contextmanager
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -210,3 +212,24 @@ def open_readonly(path: Path) -> Engine:
             f"run `ens3 db upgrade {path}`"
         )
     return make_engine(path, readonly=True)
+
+
+@contextmanager
+def exclusive_use(path: Path, what: str = "run") -> Iterator[None]:
+    """Hold an exclusive advisory lock (flock) on the database file for the duration, so a
+    second process cannot drive the same runs at the same time; Ens3Error if one does already.
+
+    flock locks are independent of SQLite's POSIX record locks on Linux. The descriptor is
+    closed when the context ends, which must be after every SQLite connection of this
+    process to the file is closed (closing any descriptor of a file drops the process's
+    POSIX locks on it)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise Ens3Error(f"{path}: in use by another ens3 {what} (still running?): let it "
+                            "finish or stop it first") from None
+        yield
+    finally:
+        os.close(fd)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import signal
 import subprocess
@@ -96,10 +97,15 @@ def exits_within(proc: subprocess.Popen[str], sig: int, log: Path, bound_s: floa
         stop(proc, signal.SIGKILL)
         raise AssertionError(f"still running {bound_s} s after {sig!r}:\n{log.read_text()}"
                              ) from None
-    group = subprocess.run(["ps", "-o", "stat=,pid=,args=", "-g", str(proc.pid)],
-                           capture_output=True, text=True).stdout.splitlines()
-    left = [p for p in group if not p.startswith("Z")]  # a zombie runs nothing
-    assert left == [], f"left running after the campaign ended: {left}"
+    def left() -> list[str]:  # its process group, zombies aside (they run nothing)
+        group = subprocess.run(["ps", "-o", "stat=,pid=,args=", "-g", str(proc.pid)],
+                               capture_output=True, text=True).stdout.splitlines()
+        return [p for p in group if not p.startswith("Z")]
+
+    # multiprocessing's resource tracker ends on its own once the process is gone
+    with contextlib.suppress(AssertionError):
+        wait_for(lambda: not left(), timeout=10)
+    assert left() == [], "left running after the campaign ended"
     return rc
 
 
@@ -131,7 +137,8 @@ def test_campaign_workers_hold_a_per_run_secret(tmp_path: Path,
                                                 monkeypatch: pytest.MonkeyPatch) -> None:
     """`ens3 campaign --workers N` gives its local workers a per-run secret, as `ens3 run`
     does: they serve the runs; a peer without the secret (another local user, who cannot read
-    this user's secret directory) gets no job and no status on the same port."""
+    this user's secret directory) gets no job and no status on the same port. While it runs,
+    a second `ens3 campaign --resume` of its DB is refused (it would drive the same runs)."""
     db, port = tmp_path / "c.sqlite", free_port()
     proc = start("campaign", str(CAMPAIGN), "--db", str(db), "--workers", "1",
                  "--listen", f"tcp/127.0.0.1:{port}", log=tmp_path / "c.log")
@@ -146,6 +153,9 @@ def test_campaign_workers_hold_a_per_run_secret(tmp_path: Path,
         finally:
             s.close()
         wait_for(lambda: generations_done(db) >= 2, timeout=120)  # its own workers serve it
+        second = ens3("campaign", str(CAMPAIGN), "--db", str(db), "--resume", check=False)
     finally:
         stop(proc)
     assert answers == [] and leases == [], (tmp_path / "c.log").read_text()
+    # one campaign process per DB: a second one would drive the same runs at the same time
+    assert second.returncode == 2 and "in use by another ens3 campaign" in second.stderr
