@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib.ticker import MaxNLocator
 
 from ens3.analysis.compare import MEASURES, RunData
 from ens3.analysis.figure import new_figure, save_figure, styled
@@ -40,6 +41,7 @@ def curves_figure(runs: list[RunData], summary: dict[str, Any], path: Path) -> N
         if summary.get("threshold") is not None:
             for ax in (by_gen, by_eval):
                 ax.axhline(summary["threshold"], color="0.5", lw=0.8, ls="--")
+        by_gen.xaxis.set_major_locator(MaxNLocator(integer=True))
         by_gen.set(xlabel="generation", ylabel="best fitness of the generation",
                    title="per generation (median, IQR)")
         by_eval.set(xlabel="selection evaluations spent", title="per evaluations spent")
@@ -59,18 +61,21 @@ def _by_generation(runs: list[RunData]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _by_evaluations(runs: list[RunData], budget: int) -> tuple[np.ndarray, np.ndarray]:
-    """Each run's latest generation best at each point of a common grid of evaluations."""
-    grid = np.linspace(0, budget, 200)
+    """Each run's latest generation best at each point of a common grid of evaluations, up to
+    where every run of the arm has got (as the per-generation panel stops at the generations
+    every run has done). The grid holds each run's own evaluation counts, so every
+    generation's best, the last one included, is on the curve."""
+    ends = [r.evaluations[-1] for r in runs]
+    points = np.concatenate([np.linspace(0, budget, 200), *[r.evaluations for r in runs]])
+    grid = np.unique(points[points <= min(ends)])
     rows = []
     for r in runs:
         idx = np.searchsorted(np.array(r.evaluations), grid, side="right") - 1
-        row = np.where(idx >= 0, np.array(r.best)[np.clip(idx, 0, None)], np.nan)
-        row[grid > r.evaluations[-1]] = np.nan  # no extrapolation past a run's end
-        rows.append(row)
+        rows.append(np.where(idx >= 0, np.array(r.best)[np.clip(idx, 0, None)], np.nan))
     values = np.array(rows)
-    keep = (~np.isnan(values)).sum(axis=0) >= max(1, len(runs) // 2)
+    keep = ~np.isnan(values).any(axis=0)  # before a run's first generation: no value yet
     q = np.full((3, len(grid)), np.nan)
-    q[:, keep] = np.nanpercentile(values[:, keep], [25, 50, 75], axis=0)
+    q[:, keep] = np.percentile(values[:, keep], [25, 50, 75], axis=0)
     return grid, q
 
 
@@ -125,6 +130,11 @@ def verdicts(summary: dict[str, Any]) -> list[str]:
         medians = {a: v[m]["median"] for a, v in summary["arms"].items()
                    if v[m]["median"] is not None}
         if not medians:
+            continue
+        if m == "evaluations_to_threshold" and not any(
+                v["success_rate"] for v in summary["arms"].values()):
+            out.append(f"**{what}** — no run of any arm reached the threshold "
+                       f"({_num(summary['threshold'])}): nothing to compare.")
             continue
         top = (max if higher_better else min)(medians.values())
         leads = [a for a, v in medians.items() if v == top]

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from ens3.analysis import compare
@@ -17,7 +18,7 @@ from ens3.analysis.compare import (
     retest,
     summarise,
 )
-from ens3.analysis.comparereport import report_markdown, verdicts
+from ens3.analysis.comparereport import _by_evaluations, report_markdown, verdicts
 from ens3.common.network import Genome
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import episode_seed
@@ -96,3 +97,24 @@ def test_retest_is_one_batch_per_champion_and_world_with_the_one_by_one_results(
                       - cost(genome, task) for k in range(held["episodes"])]
         assert r.held_out == one_by_one
     assert len({tuple(r.held_out) for r in runs}) == 3  # three different champions
+
+
+def test_curve_per_evaluations_ends_with_the_last_generation() -> None:
+    """The per-evaluations curve of an arm reaches the median of its runs' final bests, at
+    the evaluations they spent, even when another arm spent more (the common budget); it
+    stops where the arm's shortest run stopped, as the per-generation curve does."""
+    a = [RunData(1, "a", 1, "finished", [1.0, 5.0, 9.0], [10, 20, 30], 1, 0, 1),
+         RunData(2, "a", 2, "finished", [3.0, 7.0, 11.0, 13.0], [10, 20, 30, 37], 1, 0, 1)]
+    grid, q = _by_evaluations(a, budget=40)
+    last = ~np.isnan(q[1])
+    assert grid[last][-1] == 30 and q[1][last][-1] == 10.0  # median of 9 and 11
+    assert np.isnan(q[1][grid < 10]).all() and grid.max() == 30
+
+
+def test_no_run_reaching_the_threshold_is_said_not_called_a_tie() -> None:
+    """If no run of any arm reached the threshold, the report says so instead of naming a
+    tie of every arm at the budget + 1."""
+    runs = [run(i, "a" if i % 2 else "b", [1.0, 2.0 + i]) for i in range(1, 7)]
+    lines = verdicts(summarise(runs, {"name": "c", "arms": ["a", "b"], "threshold": 100.0}))
+    line = next(v for v in lines if "reached the threshold" in v)
+    assert "no run of any arm reached the threshold (100)" in line and "a tie" not in line
