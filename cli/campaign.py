@@ -36,11 +36,10 @@ def campaign(
     zenoh_config: ZenohConfig = None,
     insecure: Insecure = False,
 ) -> None:
-    """Run every arm × seed of a campaign into one DB: one coordinator, several runs at once.
-
-    Everything is checked before anything is stored: the campaign file, every arm's
-    experiment, world and module files, and (with --resume) that the DB holds this campaign
-    as the file describes it; any problem is one line and leaves the DB as it was."""
+    """Run every arm × seed of a campaign into one DB: one coordinator, several runs at once."""
+    # Everything is checked before anything is stored: the campaign file, every arm's
+    # experiment, world and module files, and (read-only) that the DB agrees with the file;
+    # any problem is one line and leaves the DB as it was.
     try:
         _campaign(campaign_file, workers, db, resume, listen, concurrent, zenoh_config, insecure)
     except Ens3Error as exc:
@@ -91,23 +90,30 @@ def _drive(campaign_file: Path, spec: Any, cells: list[Any], path: Path, todo: l
     # from here on SIGTERM is Ctrl-C: the DB is touched, workers are started, all is undone
     with signals_handled([signal.SIGTERM], raise_interrupt), ExitStack() as stack:
         try:
+            session = open_transport(stack, transport)  # a port in use: no DB made
             path.parent.mkdir(parents=True, exist_ok=True)
             store = stack.enter_context(open_store(path))
             if lock is not None:  # a new DB: ours from its creation
                 lock()
             progress = CampaignProgress(len(cells), len(cells) - len(todo))
-            session = open_transport(stack, transport)
             runner = CampaignRunner(store, todo, run_ids, spec.concurrent, session,
                                     progress.generation, progress.run_done)
             where = ", ".join(endpoints) or f"the endpoints of {zenoh_config}"
             print(f"campaign {spec.name}: {len(spec.arms)} arms × {len(spec.seed_list)} seeds, "
                   f"{len(todo)} runs to go, {spec.concurrent} at a time; db {path}; listening "
                   f"on {where}", flush=True)
+            if not workers:
+                print("no local workers (--workers 0): start them with `ens3 worker --connect "
+                      f"{endpoints[0] if endpoints else 'ENDPOINT'}`", flush=True)
             runner.run()
         except KeyboardInterrupt:
             stack.close()  # the workers and the session, before saying it is over
-            print(f"interrupted: campaign {spec.name} is saved in {path}; go on with "
-                  f"`ens3 campaign {campaign_file} --db {path} --resume`", file=sys.stderr)
+            if path.exists():
+                print(f"interrupted: campaign {spec.name} is saved in {path}; go on with "
+                      f"`ens3 campaign {campaign_file} --db {path} --resume`", file=sys.stderr)
+            else:
+                print(f"interrupted before campaign {spec.name} started: nothing stored",
+                      file=sys.stderr)
             raise typer.Exit(130) from None
     print(f"campaign {spec.name}: all {len(cells)} runs finished; db {path}")
 
