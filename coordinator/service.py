@@ -99,6 +99,10 @@ def resumable_run(store: RunStore) -> int:
     runs = [r for r in store.runs() if r.status != "finished"]
     if not runs:
         raise Ens3Error(f"{store.path}: no unfinished run to resume")
+    tag = runs[-1].experiment.get("campaign")
+    if tag:  # its campaign goes on with all its runs, in the one process that holds the DB
+        raise Ens3Error(f"{store.path}: run {runs[-1].id} belongs to campaign {tag['name']!r}: "
+                        f"go on with `ens3 campaign CAMPAIGN.toml --db {store.path} --resume`")
     return runs[-1].id
 
 

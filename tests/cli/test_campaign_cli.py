@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import shutil
 import sqlite3
+from contextlib import closing
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +42,13 @@ BAD_FILES: dict[str, str | tuple[str, ...]] = {
 def campaign_db(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The test campaign, run to its end inline (read-only here: copy before use)."""
     return build_campaign_db(tmp_path_factory.mktemp("campaign") / "c.sqlite")
+
+
+def edit(db: Path, *statements: str) -> None:
+    """Change a DB behind ens3's back (committed, closed: nothing left in its WAL)."""
+    with closing(sqlite3.connect(db)) as con, con:
+        for sql in statements:
+            con.execute(sql)
 
 
 def one_line_error(out: Any, *words: str) -> None:
@@ -133,10 +141,8 @@ def test_compare_says_what_it_cannot_compare(tmp_path: Path, cli: Any, campaign_
     bad_out = cli("compare", str(db), "-o", str(tmp_path / "file"))
     assert bad_out.returncode == 2 and "is not a directory" in bad_out.stderr
     assert not out.exists()
-    with sqlite3.connect(db) as con:
-        con.execute("UPDATE runs SET experiment = json_set(experiment, '$.campaign.name', "
-                    "'other') WHERE id = 3")
-        con.execute("UPDATE runs SET status = 'interrupted' WHERE id = 2")
+    edit(db, "UPDATE runs SET experiment = json_set(experiment, '$.campaign.name', 'other') "
+             "WHERE id = 3", "UPDATE runs SET status = 'interrupted' WHERE id = 2")
     two = compare(str(db))
     assert two.returncode == 2 and "holds campaigns 'other', 'tiny-peers'" in two.stderr
     assert "--campaign" in two.stderr and not out.exists()
@@ -146,3 +152,20 @@ def test_compare_says_what_it_cannot_compare(tmp_path: Path, cli: Any, campaign_
     text = (out / "report.md").read_text()
     assert "**Not finished: 1 of 2 runs** (1 interrupted)" in text
     assert "No test (an arm has fewer than two runs)." in text and ". ." not in text
+
+
+def test_a_campaign_run_is_resumed_by_its_campaign(tmp_path: Path, cli: Any,
+                                                   campaign_db: Path) -> None:
+    """`ens3 run --resume` (or `ens3 coordinator --resume`) of a campaign DB is refused in
+    one line pointing at `ens3 campaign --resume`: one run alone would leave the others
+    behind, and could race the campaign process driving it."""
+    db = tmp_path / "c.sqlite"
+    shutil.copy(campaign_db, db)
+    edit(db, "UPDATE runs SET status = 'interrupted' WHERE id = 2")
+    before = db.read_bytes()
+    for command in (["run", "--resume", str(db), "--inline"], ["coordinator", "--resume", str(db)]):
+        out = cli(*command)
+        assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
+        assert "run 2 belongs to campaign 'tiny-peers'" in out.stderr
+        assert "ens3 campaign CAMPAIGN.toml --db" in out.stderr
+    assert db.read_bytes() == before
