@@ -23,9 +23,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 from scipy.stats import mannwhitneyu
 
-from ens3.common.errors import Ens3Error
+from ens3.common.campaign import MAX_HELD_OUT_EPISODES, MAX_HELD_OUT_STEPS, MAX_HELD_OUT_WORLDS
+from ens3.common.errors import Ens3Error, validated
 from ens3.common.network import Genome
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import episode_seed
@@ -93,7 +95,9 @@ def load_runs(db: Path, campaign: str | None = None
         runs = [_run(con, i, st, rec["campaign"]) for i, st, rec in mine]
     finally:
         con.close()
-    return runs, mine[-1][2]["campaign"], {i: rec for i, _, rec in mine}
+    tag = mine[-1][2]["campaign"]
+    validated(StoredHeldOut, tag.get("held_out") or {}, f"{db}: campaign held_out")
+    return runs, tag, {i: rec for i, _, rec in mine}
 
 
 def _run(con: sqlite3.Connection, run_id: int, status: str, tag: dict[str, Any]) -> RunData:
@@ -110,13 +114,24 @@ def _run(con: sqlite3.Connection, run_id: int, status: str, tag: dict[str, Any])
                    last.get("best_synapses"))
 
 
+class StoredHeldOut(BaseModel):
+    """The re-test a campaign run is tagged with (worlds resolved), checked again when read:
+    the DB is a file like any other (the bounds of ``common.campaign.HeldOut``)."""
+
+    model_config = ConfigDict(extra="ignore", frozen=True)
+
+    worlds: list[World] = Field(default_factory=list, max_length=MAX_HELD_OUT_WORLDS)
+    episodes: int = Field(5, ge=1, le=MAX_HELD_OUT_EPISODES)
+    steps: int | None = Field(None, ge=1, le=MAX_HELD_OUT_STEPS)
+
+
 def retest(db: Path, runs: list[RunData], records: dict[int, dict[str, Any]],
            tag: dict[str, Any]) -> None:
     """Re-test every run's final champion in the held-out worlds (fills ``held_out``)."""
     from ens3.worker.behaviour import phototaxis_behaviour
 
-    held = tag.get("held_out") or {}
-    worlds = [World.model_validate(w) for w in held.get("worlds", [])]
+    held = validated(StoredHeldOut, tag.get("held_out") or {}, f"{db}: campaign held_out")
+    worlds = held.worlds
     if not worlds:
         return
     con = _connect(db)
@@ -130,8 +145,8 @@ def retest(db: Path, runs: list[RunData], records: dict[int, dict[str, Any]],
             task = TaskConfig.model_validate(exp["task"])
             robot = RobotConfig.model_validate(exp["robot"])
             genome = Genome.model_validate(json.loads(genome_json))
-            steps = held.get("steps") or task.steps
-            episodes = int(held.get("episodes", 1))
+            steps = held.steps or task.steps
+            episodes = held.episodes
             for w, world in enumerate(worlds):
                 # one lockstep batch per (champion, world); the same episodes one by one give
                 # the same results (worker/evaluate.py)

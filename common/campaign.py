@@ -35,6 +35,7 @@ from ens3.common.errors import parse_toml, read_text, validated
 
 MAX_SEEDS = 1000
 MAX_ARMS = 100
+MAX_HELD_OUT_WORLDS, MAX_HELD_OUT_EPISODES, MAX_HELD_OUT_STEPS = 20, 1000, 100_000
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 
 
@@ -61,9 +62,10 @@ class HeldOut(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    worlds: list[str] = Field(default_factory=list, max_length=20)
-    episodes: int = Field(5, ge=1, le=1000, description="fresh episodes per world")
-    steps: int | None = Field(None, ge=1, le=100_000, description="default: the task's steps")
+    worlds: list[str] = Field(default_factory=list, max_length=MAX_HELD_OUT_WORLDS)
+    episodes: int = Field(5, ge=1, le=MAX_HELD_OUT_EPISODES, description="fresh episodes per world")
+    steps: int | None = Field(None, ge=1, le=MAX_HELD_OUT_STEPS,
+                              description="default: the task's steps")
 
 
 class Campaign(BaseModel):

@@ -169,3 +169,17 @@ def test_a_campaign_run_is_resumed_by_its_campaign(tmp_path: Path, cli: Any,
         assert "run 2 belongs to campaign 'tiny-peers'" in out.stderr
         assert "ens3 campaign CAMPAIGN.toml --db" in out.stderr
     assert db.read_bytes() == before
+
+
+def test_compare_checks_the_stored_retest_bounds(tmp_path: Path, cli: Any,
+                                                 campaign_db: Path) -> None:
+    """The held-out re-test read from a DB is bounded like the campaign file's: a DB edited to
+    ask 10**9 episodes per world is one line, not an allocation of 10**9 genomes."""
+    db = tmp_path / "c.sqlite"
+    shutil.copy(campaign_db, db)
+    edit(db, "UPDATE runs SET experiment = json_set(experiment, '$.campaign.held_out.episodes', "
+             "1000000000)")
+    out = cli("compare", str(db), "-o", str(tmp_path / "r"))
+    assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
+    assert "campaign held_out: episodes: Input should be less than or equal to 1000" in out.stderr
+    assert not (tmp_path / "r").exists()
