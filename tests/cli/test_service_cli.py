@@ -72,11 +72,17 @@ def test_sigterm_saves_the_run_as_interrupted(tmp_path: Path, mode: list[str]) -
     lineage of an uninterrupted run."""
     import signal
 
-    from tests.integration.helpers import canonical_lineage, generations_done, start, wait_for
+    from tests.integration.helpers import (
+        PACED,
+        canonical_lineage,
+        generations_done,
+        start,
+        wait_for,
+    )
 
     db = tmp_path / "i.sqlite"
     log = tmp_path / "run.log"
-    proc = start("run", str(TINY), "--generations", "40", "--db", str(db), *mode, log=log)
+    proc = start("run", str(PACED), "--generations", "40", "--db", str(db), *mode, log=log)
     try:
         wait_for(lambda: generations_done(db) >= 3)
         proc.send_signal(signal.SIGTERM)
@@ -102,5 +108,5 @@ def test_sigterm_saves_the_run_as_interrupted(tmp_path: Path, mode: list[str]) -
             resumed.wait()
     assert query(db, "SELECT status FROM runs") == [("finished",)]
     whole = tmp_path / "whole.sqlite"
-    ens3("run", str(TINY), "--generations", "40", "--db", str(whole), "--inline")
+    ens3("run", str(PACED), "--generations", "40", "--db", str(whole), "--inline")
     assert canonical_lineage(db) == canonical_lineage(whole)

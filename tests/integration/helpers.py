@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 TINY = Path(__file__).with_name("tiny.toml")
+PACED = Path(__file__).with_name("paced.toml")  # tiny, with generations long enough to signal
 ENS3 = [sys.executable, "-m", "ens3"]
 
 

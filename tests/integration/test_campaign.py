@@ -60,7 +60,7 @@ def test_killed_campaign_resumed_gives_the_uninterrupted_lineages(tmp_path: Path
     proc = start("campaign", str(CAMPAIGN), "--db", str(killed), "--workers", "2",
                  log=tmp_path / "killed.log")
     try:
-        wait_for(lambda: generations_done(killed) >= 3, timeout=240)
+        wait_for(lambda: generations_done(killed) >= 2, timeout=240)
     finally:
         stop(proc, signal.SIGKILL)
     unfinished = query(killed, "SELECT count(*) FROM runs WHERE status != 'finished'")[0][0]

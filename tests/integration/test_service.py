@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from tests.integration.helpers import (
+    PACED,
     TINY,
     canonical_lineage,
     count,
@@ -80,13 +81,15 @@ def test_sigkill_of_a_worker_loses_nothing(reference: Path, tmp_path: Path) -> N
     assert dup == [(0,)]
 
 
-def test_sigkill_of_the_coordinator_then_resume(reference: Path, tmp_path: Path) -> None:
+def test_sigkill_of_the_coordinator_then_resume(tmp_path: Path) -> None:
     """A coordinator killed mid-run and resumed from its DB ends with the uninterrupted lineage."""
-    db = tmp_path / "c.sqlite"
+    db, reference = tmp_path / "c.sqlite", tmp_path / "ref.sqlite"
+    ens3("run", str(PACED), "--generations", "12", "--inline", "--db", str(reference))
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     workers = start("worker", "--connect", endpoint, "-n", "2")
     try:
-        coord = start("coordinator", str(TINY), "--db", str(db), "--listen", endpoint)
+        coord = start("coordinator", str(PACED), "--generations", "12", "--db", str(db),
+                      "--listen", endpoint)
         wait_for(lambda: generations_done(db) >= 2, timeout=120)
         stop(coord, signal.SIGKILL)
         assert query(db, "SELECT status FROM runs") == [("running",)]
