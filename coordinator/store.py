@@ -71,15 +71,28 @@ _DEFERRED = {signal.SIGINT, signal.SIGTERM}
 @contextmanager
 def _signals_deferred() -> Iterator[None]:
     """Hold Ctrl-C and SIGTERM until the transaction is over: an interrupt then lands between
-    transactions, never inside one (where it would leave this process holding the write lock)."""
+    transactions, never inside one (where it would leave this process holding the write lock).
+
+    The handlers are swapped for a recorder, not the signals blocked: ``pthread_sigmask``
+    blocks them for this thread only, and the kernel then hands a process signal to another
+    thread (zenoh's), whose C handler still has Python raise KeyboardInterrupt here, in the
+    middle of the transaction — seen as "database is locked" when the run then marked itself
+    interrupted. Python runs signal handlers in the main thread only, so the recorder sees
+    every one; after the transaction the old handlers are back and get what came."""
     if threading.current_thread() is not threading.main_thread():
         yield  # signals are handled in the main thread only
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED)
+    pending: list[int] = []
+    old = {sig: signal.signal(sig, lambda signum, _frame: pending.append(signum))
+           for sig in _DEFERRED}
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for sig, handler in old.items():
+            if handler is not None:  # None: not set from Python; nothing to put back
+                signal.signal(sig, handler)
+        for signum in pending:
+            signal.raise_signal(signum)
 
 
 class Store:

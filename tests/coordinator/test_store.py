@@ -482,3 +482,32 @@ def test_touch_worker_refreshes_at_most_every_few_seconds(store: Store) -> None:
     assert (store.workers()[0].host, store.workers()[0].last_seen) == ("b", 102.0)
     store.touch_worker("w1", "sim", "b", now=110.0)
     assert store.workers()[0].last_seen == 110.0
+
+
+def test_a_signal_during_a_write_waits_for_its_commit(tmp_path: Path) -> None:
+    """SIGINT sent to the process (by another thread, as the kernel may hand it to any
+    thread) while a write transaction is open is raised only after the commit: the write is
+    in the file and no write lock is left behind (a second write goes through at once)."""
+    import os
+    import signal
+    import time
+
+    from sqlalchemy import update
+
+    from ens3.coordinator.models import RunRow
+
+    with Store.open(tmp_path / "s.sqlite") as store:
+        run = store.create_run("r", {}, 1, "test", {})
+        landed = []
+        with pytest.raises(KeyboardInterrupt):
+            with store._write() as s:  # noqa: SLF001 - the transaction the deferral guards
+                s.execute(update(RunRow).where(RunRow.id == run).values(status="interrupted"))
+                sender = threading.Thread(target=os.kill, args=(os.getpid(), signal.SIGINT))
+                sender.start()
+                sender.join()
+                time.sleep(0.05)  # the handler runs at the next bytecodes of this thread
+                landed.append("still inside")
+        assert landed == ["still inside"]
+        assert store.run(run).status == "interrupted"
+        store.set_run_status(run, "running")  # no lock left: this is immediate
+        assert store.run(run).status == "running"
