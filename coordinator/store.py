@@ -83,14 +83,15 @@ def _signals_deferred() -> Iterator[None]:
         yield  # signals are handled in the main thread only
         return
     pending: list[int] = []
+    # A handler not set from Python (getsignal → None) could not be put back: leave it.
+    held = [sig for sig in _DEFERRED if signal.getsignal(sig) is not None]
     old = {sig: signal.signal(sig, lambda signum, _frame: pending.append(signum))
-           for sig in _DEFERRED}
+           for sig in held}
     try:
         yield
     finally:
         for sig, handler in old.items():
-            if handler is not None:  # None: not set from Python; nothing to put back
-                signal.signal(sig, handler)
+            signal.signal(sig, handler)
         for signum in pending:
             signal.raise_signal(signum)
 

@@ -16,6 +16,18 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     from ens3.worker.evaluate import warm_up
 
     warm_up()
+    _ctrl_c_as_on_a_terminal()
+
+
+def _ctrl_c_as_on_a_terminal() -> None:
+    """Tests send Ctrl-C (SIGINT) to ens3 processes and expect what a terminal user gets. A
+    background job of a non-interactive shell starts with SIGINT ignored, and children inherit
+    an ignored signal: give this process Python's usual handler back, so its children start
+    with the default (and install Python's handler) whatever launched the suite."""
+    import signal
+
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @dataclass

@@ -499,14 +499,13 @@ def test_a_signal_during_a_write_waits_for_its_commit(tmp_path: Path) -> None:
     with Store.open(tmp_path / "s.sqlite") as store:
         run = store.create_run("r", {}, 1, "test", {})
         landed = []
-        with pytest.raises(KeyboardInterrupt):
-            with store._write() as s:  # noqa: SLF001 - the transaction the deferral guards
-                s.execute(update(RunRow).where(RunRow.id == run).values(status="interrupted"))
-                sender = threading.Thread(target=os.kill, args=(os.getpid(), signal.SIGINT))
-                sender.start()
-                sender.join()
-                time.sleep(0.05)  # the handler runs at the next bytecodes of this thread
-                landed.append("still inside")
+        with pytest.raises(KeyboardInterrupt), store._write() as s:
+            s.execute(update(RunRow).where(RunRow.id == run).values(status="interrupted"))
+            sender = threading.Thread(target=os.kill, args=(os.getpid(), signal.SIGINT))
+            sender.start()
+            sender.join()
+            time.sleep(0.05)  # the handler runs at the next bytecodes of this thread
+            landed.append("still inside")
         assert landed == ["still inside"]
         assert store.run(run).status == "interrupted"
         store.set_run_status(run, "running")  # no lock left: this is immediate
