@@ -102,3 +102,20 @@ def canonical_lineage(db: Path, run_id: int = 1) -> list[tuple]:
     evals = query(db, "SELECT generation, number, episode, fitness, steps, bumped FROM evaluations "
                       "WHERE run_id=? ORDER BY generation, number, episode", run_id)
     return [gens, members, individuals, evals]
+
+
+def stranger_answers(port: int) -> tuple[list[Any], list[Any]]:
+    """What a local peer without the run's secret gets from status and lease queries on this
+    loopback port: (status replies, lease replies) that carried an answer. The caller points
+    ``XDG_RUNTIME_DIR`` elsewhere first, so the peer cannot find this user's secret."""
+    from ens3.common import keys
+    from ens3.common.zenoh_config import make_config, open_session
+
+    s = open_session(make_config(connect=[f"tcp/127.0.0.1:{port}"]))
+    try:
+        time.sleep(1.0)  # let the session find the router
+        answers = [r for r in s.get(keys.status("*"), timeout=2.0) if r.ok is not None]
+        leases = [r for r in s.get(keys.lease("*"), timeout=2.0) if r.ok is not None]
+    finally:
+        s.close()
+    return answers, leases

@@ -6,13 +6,10 @@ import contextlib
 import json
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
 
-from ens3.common import keys
-from ens3.common.zenoh_config import make_config, open_session
 from tests.campaigndb import build_campaign_db
 from tests.integration.helpers import (
     canonical_lineage,
@@ -23,6 +20,7 @@ from tests.integration.helpers import (
     query,
     start,
     stop,
+    stranger_answers,
     wait_for,
 )
 
@@ -145,13 +143,7 @@ def test_campaign_workers_hold_a_per_run_secret(tmp_path: Path,
     try:
         wait_for(lambda: count(db, "SELECT count(*) FROM jobs") > 0, timeout=120)
         monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path / "another-user"))
-        s = open_session(make_config(connect=[f"tcp/127.0.0.1:{port}"]))
-        try:
-            time.sleep(1.0)
-            answers = [r for r in s.get(keys.status("*"), timeout=2.0) if r.ok is not None]
-            leases = [r for r in s.get(keys.lease("*"), timeout=2.0) if r.ok is not None]
-        finally:
-            s.close()
+        answers, leases = stranger_answers(port)
         wait_for(lambda: generations_done(db) >= 2, timeout=120)  # its own workers serve it
         second = ens3("campaign", str(CAMPAIGN), "--db", str(db), "--resume", check=False)
     finally:

@@ -3,18 +3,24 @@ a local run's workers hold a per-run secret, so another local user cannot join t
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from ens3.common import keys
 from ens3.common.deployment import init as deployment_init
 from ens3.common.errors import Ens3Error
 from ens3.common.exposure import check_exposure
-from ens3.common.zenoh_config import make_config, open_session
-from tests.integration.helpers import TINY, count, ens3, free_port, start, stop, wait_for
+from tests.integration.helpers import (
+    TINY,
+    count,
+    ens3,
+    free_port,
+    start,
+    stop,
+    stranger_answers,
+    wait_for,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -49,13 +55,7 @@ def test_a_local_run_cannot_be_joined_without_its_secret(
         wait_for(lambda: count(db, "SELECT count(*) FROM jobs") > 0)
         mine = ens3("status", "--connect", f"tcp/127.0.0.1:{port}", check=False)
         monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path / "another-user"))
-        s = open_session(make_config(connect=[f"tcp/127.0.0.1:{port}"]))
-        try:
-            time.sleep(1.0)
-            answers = [r for r in s.get(keys.status("*"), timeout=2.0) if r.ok is not None]
-            leases = [r for r in s.get(keys.lease("*"), timeout=2.0) if r.ok is not None]
-        finally:
-            s.close()
+        answers, leases = stranger_answers(port)
         assert run.wait(120) == 0, (tmp_path / "run.log").read_text()
     finally:
         stop(run)

@@ -145,7 +145,7 @@ def test_compiled_rays_and_distances_match_pymunk(name: str) -> None:
     nearest distances, to rounding (chipmunk's branches, round wall ends included)."""
     world = PUSHY if name == "pushy" else load_world(name)
     space, _ = build_space(world)
-    seg = geometry.world_primitives(world).seg
+    seg = geometry.world_primitives(world)
     rng = np.random.default_rng(7)
     a = rng.uniform(-20, world.arena.width + 20, (3000, 2))
     b = a + rng.normal(0, 80, (3000, 2))

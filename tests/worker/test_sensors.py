@@ -10,6 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from ens3.common.robot import RobotConfig
+from ens3.worker.sim import kernels
 from ens3.worker.sim.sensors import IRModel, LightModel, SensorLayout, bearing, lamp_drop
 
 ROBOT = RobotConfig()
@@ -60,14 +61,15 @@ def test_layout_rays() -> None:
     assert angle == pytest.approx(-15.0)
 
 
-def test_rays_to_world_matches_rotation() -> None:
-    """Placing the rays at a pose is a rotation by theta and a shift by (x, y)."""
+def test_rays_placed_at_a_pose_are_rotated_and_shifted() -> None:
+    """Placing the rays at a pose (the kernels' ``_place``) is a rotation by theta and a
+    shift by (x, y)."""
     layout = SensorLayout(ROBOT)
-    out = np.zeros_like(layout.rays)
-    layout.rays_to_world(100.0, 200.0, 0.7, out)
+    px, py = np.empty(len(layout.rays)), np.empty(len(layout.rays))
     c, s = math.cos(0.7), math.sin(0.7)
+    kernels._place(np.ascontiguousarray(layout.rays), 100.0, 200.0, c, s, px, py)
     want = layout.rays @ np.array([[c, s], [-s, c]]) + (100.0, 200.0)
-    assert np.allclose(out, want)
+    assert np.allclose(np.column_stack((px, py)), want)
 
 
 LIGHT = LightModel(ROBOT)

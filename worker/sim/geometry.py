@@ -25,7 +25,6 @@ inside a box (it would have touched the box first).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -36,20 +35,10 @@ from ens3.worker.jit import jit
 AX, AY, BX, BY, NX, NY, R, INV = range(8)
 
 
-@dataclass
-class Primitives:
-    """Capsules as a table ``seg`` (S, 8): per row a_x, a_y, b_x, b_y, the unit normal n_x,
-    n_y (0, 0 for a disc), the radius r, and 1/|b − a|² (0 for a disc)."""
-
-    seg: np.ndarray
-
-    @property
-    def segments(self) -> int:
-        return int(self.seg.shape[0])
-
-
-def world_primitives(world: World, include_movable: bool = True) -> Primitives:
-    """The static geometry of ``world`` (and its movable obstacles at their start poses)."""
+def world_primitives(world: World, include_movable: bool = True) -> np.ndarray:
+    """The static geometry of ``world`` (and its movable obstacles at their start poses) as a
+    capsule table (S, 8): per row a_x, a_y, b_x, b_y, the unit normal n_x, n_y (0, 0 for a
+    disc), the radius r, and 1/|b − a|² (0 for a disc)."""
     a = world.arena
     corners = [(0.0, 0.0), (a.width, 0.0), (a.width, a.height), (0.0, a.height)]
     segs: list[tuple[tuple[float, float], tuple[float, float], float]] = [
@@ -68,14 +57,7 @@ def world_primitives(world: World, include_movable: bool = True) -> Primitives:
     table = np.empty((len(segs), 8))
     for i, (p, q, r) in enumerate(segs):
         set_capsule(table, i, p[0], p[1], q[0], q[1], r)
-    return Primitives(seg=table)
-
-
-def box_corners(center: tuple[float, float], size: tuple[float, float], angle: float) -> np.ndarray:
-    """The four corners (4, 2) of a box at a pose (angle in radians), counter-clockwise."""
-    out = np.empty((4, 2))
-    box_corners_into(out, center[0], center[1], size[0], size[1], angle)
-    return out
+    return table
 
 
 @jit

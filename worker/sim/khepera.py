@@ -206,7 +206,7 @@ class _Scenes:
         keys: dict[str, int] = {}
         self.of = [keys.setdefault(w.model_dump_json(), len(keys)) for w in worlds]
         self.worlds = [worlds[self.of.index(i)] for i in range(len(keys))]
-        parts = [world_primitives(w, include_movable=False).seg for w in self.worlds]
+        parts = [world_primitives(w, include_movable=False) for w in self.worlds]
         self.seg = np.ascontiguousarray(np.concatenate(parts))
         ends = np.cumsum([len(p) for p in parts])
         self.lo, self.hi = np.concatenate(([0], ends[:-1])).astype(np.int64), ends.astype(np.int64)

@@ -57,19 +57,6 @@ class SensorLayout:
         self.radius = float(np.max(np.hypot(*self.positions.T)))
         self.reach = self.radius + robot.ir_range
 
-    def rays_to_world(self, x: float, y: float, theta: float, out: np.ndarray) -> None:
-        """``rays`` placed at one pose, written into ``out`` ((2n, 2))."""
-        px, py = to_world(self.rays, np.array([x]), np.array([y]), np.array([theta]))
-        out[:, 0], out[:, 1] = px[0], py[0]
-
-
-def to_world(points: np.ndarray, x: np.ndarray, y: np.ndarray,
-             theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Robot-frame points (P, 2) placed at K poses: world x and y, each (K, P)."""
-    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
-    lx, ly = points[:, 0], points[:, 1]
-    return x[:, None] + (c * lx - s * ly), y[:, None] + (s * lx + c * ly)
-
 
 class IRModel:
     """Enki's IR response and the 3-ray combination."""
