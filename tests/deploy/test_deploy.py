@@ -110,10 +110,18 @@ def test_a_run_across_namespaces_is_private_authenticated_and_whole(lab: Lab,
                                          str(root / "operators/op/zenoh.json5"),
                                          f"generations={GENERATIONS}"], logs / "operator.log"),
         }
-        given_back = (f"SELECT count(*) FROM jobs WHERE id IN ({','.join(map(str, held))}) "
-                      "AND last_error LIKE ? AND (state != 'leased' OR lease_owner != ?)")
-        wait_for(lambda: query(db, given_back, f"%{w2}%", w2)[0][0] == len(held),
+        # every job w2 held is given back (its last error names w2) — unless w2's submit of it
+        # had reached the coordinator before the cut and was still being written when `held`
+        # was read: then w2's evaluation of it is stored (batches take milliseconds now)
+        ids = ",".join(map(str, held))
+        settled = (f"SELECT count(*) FROM jobs j WHERE j.id IN ({ids}) "
+                   "AND (j.state != 'leased' OR j.lease_owner != ?) AND (j.last_error LIKE ? "
+                   "OR EXISTS (SELECT 1 FROM evaluations e WHERE e.job_id = j.id "
+                   "AND e.worker_id = ?))")
+        wait_for(lambda: query(db, settled, w2, f"%{w2}%", w2)[0][0] == len(held),
                  timeout=60, every=0.2)
+        given_back = (f"SELECT count(*) FROM jobs WHERE id IN ({ids}) AND last_error LIKE ?")
+        assert query(db, given_back, f"%{w2}%")[0][0] > 0, "no lease of w2 went back"
         lab.link("w2", up=True)
         back = time.time()
         wait_for(lambda: query(db, rejoined, w2, back)[0][0] > 0 or coord.poll() is not None,
