@@ -51,7 +51,7 @@ from ens3.common.messages import (
     decode,
     encode,
 )
-from ens3.common.zenoh_config import make_config, open_session
+from ens3.deployment.zenoh_config import make_config, open_session
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "tests" / "integration" / "tiny.toml"

@@ -26,9 +26,9 @@ from pathlib import Path
 
 from ens3.common.messages import LeasedJob, Result
 from ens3.common.network import Genome
-from ens3.coordinator.dispatcher import ZenohDispatcher
-from ens3.coordinator.records import EvaluationResult, NewIndividual, NewJob, NewMember
-from ens3.coordinator.store import Store
+from ens3.coordinator.dispatch.dispatcher import ZenohDispatcher
+from ens3.coordinator.store.records import EvaluationResult, NewIndividual, NewJob, NewMember
+from ens3.coordinator.store.sqlite import Store
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -61,9 +61,9 @@ def store_only(n_jobs: int, batch: int) -> float:
 
 
 def end_to_end(n_jobs: int, workers: int, batch: int) -> float:
-    from ens3.common.zenoh_config import make_config, open_session
+    from ens3.deployment.zenoh_config import make_config, open_session
     from ens3.worker.pool import loopback_endpoint, stop_workers
-    from ens3.worker.service import WorkerSettings, worker_main
+    from ens3.worker.sim_worker import WorkerSettings, worker_main
 
     endpoint = loopback_endpoint()
     with tempfile.TemporaryDirectory() as d, Store.open(Path(d) / "b.sqlite") as store:

@@ -28,7 +28,7 @@ from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
 from ens3.common.task import TaskConfig
 from ens3.common.world import load_world
-from ens3.coordinator.store import Store
+from ens3.coordinator.store.sqlite import Store
 from ens3.worker.evaluate import evaluate_episode
 
 ROOT = Path(__file__).resolve().parents[1]

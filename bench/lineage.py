@@ -33,9 +33,9 @@ from typing import Any
 
 import numpy as np
 
-from ens3.coordinator import lineage
-from ens3.coordinator.database import upgrade_db
-from ens3.coordinator.store import Store
+from ens3.coordinator.store import lineage
+from ens3.coordinator.store.database import upgrade_db
+from ens3.coordinator.store.sqlite import Store
 
 RUN_ID = 1
 BATCH_GENERATIONS = 200

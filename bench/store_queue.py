@@ -14,8 +14,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from ens3.coordinator.records import EvaluationResult, NewIndividual, NewJob, NewMember
-from ens3.coordinator.store import Store
+from ens3.coordinator.store.records import EvaluationResult, NewIndividual, NewJob, NewMember
+from ens3.coordinator.store.sqlite import Store
 
 
 def _fill(store: Store, jobs: int, payload_kb: int) -> int:

@@ -36,7 +36,7 @@ from typing import Any
 
 import uvicorn
 
-from ens3.coordinator.store import Store
+from ens3.coordinator.store.sqlite import Store
 from ens3.workbench.app import Workbench, create_app
 
 CHROMIUM = Path("/usr/bin/chromium")

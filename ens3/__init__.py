@@ -1,9 +1,10 @@
 """ens3: distributed ENS³ evolution of recurrent neuro-controllers for Khepera robots.
 
-The subpackages live at the repository root (``common/``, ``coordinator/``, ``worker/``,
-``analysis/``, ``cli/``, ``migrations/``); this directory links them under one import name, so
-the installed wheel holds a single top-level package and every tool (Python, mypy, pytest,
-editors) sees the same real tree — no import hook in between.
+One package, one real tree (docs/design.md, "Layout"): ``common`` (the pure ground floor:
+genomes and eq. (1), configs, wire messages, seeds), ``coordinator`` (``algorithms``, ``store``,
+``dispatch`` and the run loop above them), ``worker`` (episodes, fitness, the simulator and the
+Khepera bridge), ``deployment`` (zenoh sessions, certificates, access control), ``analysis``,
+``workbench``, ``cli`` and ``migrations``.
 """
 
 __version__ = "0.1.0"

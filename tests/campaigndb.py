@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ens3.common.campaign import load_campaign
 from ens3.coordinator.campaign import CampaignRunner, read_cells
-from ens3.coordinator.store import Store
+from ens3.coordinator.store.sqlite import Store
 
 CAMPAIGN = Path(__file__).resolve().parent / "integration" / "campaign" / "campaign.toml"
 

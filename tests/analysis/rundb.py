@@ -10,11 +10,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ens3.coordinator.evolution import Evolution, GenerationReport, LiveParams
-from ens3.coordinator.inline import InlineDispatcher
-from ens3.coordinator.service import create_run, prepare
+from ens3.common.live import LiveParams
+from ens3.coordinator.dispatch.inline import InlineDispatcher
+from ens3.coordinator.evolution import Evolution, GenerationReport
+from ens3.coordinator.runner import create_run, prepare
 from ens3.coordinator.steering import apply_changes
-from ens3.coordinator.store import Store
+from ens3.coordinator.store.sqlite import Store
 
 TINY = Path(__file__).resolve().parents[1] / "integration" / "tiny.toml"
 CHANGE = ("selection.gamma", "2.0")  # set while generation 1 runs: effective from 2

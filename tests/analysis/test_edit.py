@@ -1,4 +1,4 @@
-"""Hand edits of networks (analysis/edit.py): semantics, validation, clear errors, round trips."""
+"""Hand edits of networks (ens3/analysis/edit.py): semantics, validation, clear errors, round trips."""
 
 from __future__ import annotations
 

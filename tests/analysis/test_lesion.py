@@ -1,4 +1,4 @@
-"""Lesion studies (analysis/lesion.py): which variants, same seeds, effects sorted."""
+"""Lesion studies (ens3/analysis/lesion.py): which variants, same seeds, effects sorted."""
 
 from __future__ import annotations
 

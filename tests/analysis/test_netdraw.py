@@ -1,4 +1,4 @@
-"""Network pictures (analysis/netdraw.py): the layout of figs. 5/6, what each synapse looks like."""
+"""Network pictures (ens3/analysis/netdraw.py): the layout of figs. 5/6, what each synapse looks like."""
 
 from __future__ import annotations
 

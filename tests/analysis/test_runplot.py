@@ -1,4 +1,4 @@
-"""The run picture (analysis/runplot.py, paper fig. 3) from a real run's DB."""
+"""The run picture (ens3/analysis/runplot.py, paper fig. 3) from a real run's DB."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from matplotlib.figure import Figure
 from ens3.analysis.figure import save_figure
 from ens3.analysis.runplot import BEST, CHANGE, STAGE, run_figure
 from ens3.common.errors import Ens3Error
-from ens3.coordinator.queries import GenerationPoint
-from ens3.coordinator.store import Store
+from ens3.coordinator.store.queries import GenerationPoint
+from ens3.coordinator.store.sqlite import Store
 from tests.analysis.images import assert_picture
 
 

@@ -14,7 +14,7 @@ from ens3.cli.main import build_app
 from ens3.cli.netref import resolve_network
 from ens3.common.errors import Ens3Error
 from ens3.common.network import load_genome
-from ens3.coordinator.store import Store
+from ens3.coordinator.store.sqlite import Store
 from tests.analysis.images import assert_picture, assert_svg
 from tests.analysis.rundb import build_run_db
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import pytest
 
-from ens3.coordinator.store import Store
+from ens3.coordinator.store.sqlite import Store
 from tests.campaigndb import CAMPAIGN, build_campaign_db
 
 ARM = '[[arms]]\nname = "a"\nexperiment = "tiny.toml"\n'

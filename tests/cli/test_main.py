@@ -57,7 +57,7 @@ def test_the_app_is_built_by_a_function() -> None:
     app."""
     import typer
 
-    import ens3.cli.service  # noqa: F401  (imported: must not touch any app)
+    import ens3.cli.service_commands  # noqa: F401  (imported: must not touch any app)
 
     first, second = build_app(), build_app()
     assert first is not second

@@ -10,9 +10,9 @@ import pytest
 from ens3.common import limits
 from ens3.common.errors import Ens3Error
 from ens3.common.experiment import load_experiment
+from ens3.common.live import LiveParams
 from ens3.common.messages import JobSpec, SubmitRequest, decode
-from ens3.coordinator.evolution import LiveParams
-from ens3.coordinator.leases import LeaseBook
+from ens3.coordinator.dispatch.leases import LeaseBook
 from ens3.coordinator.steering import apply_changes
 
 TINY = Path(__file__).parents[1] / "integration" / "tiny.toml"

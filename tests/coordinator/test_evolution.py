@@ -8,17 +8,12 @@ import numpy as np
 import pytest
 
 from ens3.common.experiment import Experiment, parse_experiment
+from ens3.common.live import LiveParams
 from ens3.common.network import Genome
-from ens3.coordinator.evolution import (
-    Evolution,
-    LiveParams,
-    generation_stats,
-    next_stage,
-    score,
-)
-from ens3.coordinator.memory import MemoryStore
-from ens3.coordinator.records import EvaluationInfo, EvaluationResult, MemberInfo
-from ens3.coordinator.variation import parse_record
+from ens3.coordinator.algorithms.variation import parse_record
+from ens3.coordinator.evolution import Evolution, generation_stats, next_stage, score
+from ens3.coordinator.store.memory import MemoryStore
+from ens3.coordinator.store.records import EvaluationInfo, EvaluationResult, MemberInfo
 
 WORLDS = [{"name": "a"}, {"name": "b"}]
 

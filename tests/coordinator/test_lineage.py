@@ -1,4 +1,4 @@
-"""The store's read API, coordinator/reports.py and the DB:REF parsing of cli/netref.py, on a DB
+"""The store's read API, ens3/coordinator/reports.py and the DB:REF parsing of ens3/cli/netref.py, on a DB
 produced by a real small run."""
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from ens3.cli import netref
 from ens3.common.errors import Ens3Error
 from ens3.common.network import Genome
 from ens3.coordinator import reports
-from ens3.coordinator.store import Store
-from ens3.coordinator.variation import parse_record
+from ens3.coordinator.algorithms.variation import parse_record
+from ens3.coordinator.store.sqlite import Store
 from tests.analysis.rundb import build_run_db
 
 

@@ -14,15 +14,15 @@ from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 
 from ens3.common.errors import Ens3Error
-from ens3.coordinator.database import (
+from ens3.coordinator.store.database import (
     MIGRATIONS_DIR,
     alembic_config,
     head_revision,
     make_engine,
     writer,
 )
-from ens3.coordinator.models import Base
-from ens3.coordinator.store import Store, upgrade_db
+from ens3.coordinator.store.models import Base
+from ens3.coordinator.store.sqlite import Store, upgrade_db
 
 TABLES = {"runs", "generations", "individuals", "members", "evaluations", "jobs", "workers",
           "param_changes", "traces"}
@@ -96,7 +96,7 @@ def test_downgrade_to_base_drops_everything(tmp_path: Path) -> None:
 
 
 def test_alembic_command_line_uses_the_shipped_ini(tmp_path: Path) -> None:
-    """`alembic -c migrations/alembic.ini -x db=PATH upgrade head` works from the package dir."""
+    """`alembic -c ens3/migrations/alembic.ini -x db=PATH upgrade head` works from the package dir."""
     db = tmp_path / "cli.db"
     ini = MIGRATIONS_DIR / "alembic.ini"
     cmd = [sys.executable, "-m", "alembic", "-c", str(ini), "-x", f"db={db}", "upgrade", "head"]

@@ -1,4 +1,4 @@
-"""Module expansion (coordinator/modules.py, paper 2.1): renumbering, frozen marks, generation 0."""
+"""Module expansion (ens3/coordinator/algorithms/modules.py, paper 2.1): renumbering, frozen marks, generation 0."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from ens3.common.errors import Ens3Error
 from ens3.common.experiment import ModuleMode
 from ens3.common.network import Genome, Network
 from ens3.common.params import VariationParams
-from ens3.coordinator.modules import expand_module, initial_population
-from ens3.coordinator.variation import mutate
+from ens3.coordinator.algorithms.modules import expand_module, initial_population
+from ens3.coordinator.algorithms.variation import mutate
 from tests.coordinator.test_variation import genomes
 
 MODES = st.sampled_from(["restricted", "semi-restricted", "free"])

@@ -16,14 +16,14 @@ from pathlib import Path
 
 import pytest
 
-from ens3.coordinator.records import (
+from ens3.coordinator.store.records import (
     EvaluationResult,
     FinishedGeneration,
     NewIndividual,
     NewJob,
     NewMember,
 )
-from ens3.coordinator.store import Store
+from ens3.coordinator.store.sqlite import Store
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "schema.md"
 EPISODES = 2

@@ -1,4 +1,4 @@
-"""S, Poisson ranking (coordinator/selection.py): the formula, its degenerate cases, the plan."""
+"""S, Poisson ranking (ens3/coordinator/algorithms/selection.py): the formula, its degenerate cases, the plan."""
 
 from __future__ import annotations
 
@@ -11,7 +11,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ens3.common.params import SelectionParams
-from ens3.coordinator.selection import offspring_counts, offspring_probabilities, plan, select
+from ens3.coordinator.algorithms.selection import (
+    offspring_counts,
+    offspring_probabilities,
+    plan,
+    select,
+)
 
 FITNESS = st.lists(st.floats(-1e3, 1e3), min_size=1, max_size=40).map(np.array)
 FAST = settings(max_examples=80, deadline=None)

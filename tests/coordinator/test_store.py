@@ -15,7 +15,7 @@ from sqlalchemy import event, text
 from sqlalchemy.exc import IntegrityError, StatementError
 
 from ens3.common.errors import Ens3Error
-from ens3.coordinator.records import (
+from ens3.coordinator.store.records import (
     EvaluationResult,
     FinishedGeneration,
     NewIndividual,
@@ -23,7 +23,7 @@ from ens3.coordinator.records import (
     NewMember,
     SubmitOutcome,
 )
-from ens3.coordinator.store import Store
+from ens3.coordinator.store.sqlite import Store
 
 OK = EvaluationResult(fitness=1.5, steps=2000, bumped=False, duration_s=0.2, target="sim")
 
@@ -494,7 +494,7 @@ def test_a_signal_during_a_write_waits_for_its_commit(tmp_path: Path) -> None:
 
     from sqlalchemy import update
 
-    from ens3.coordinator.models import RunRow
+    from ens3.coordinator.store.models import RunRow
 
     with Store.open(tmp_path / "s.sqlite") as store:
         run = store.create_run("r", {}, 1, "test", {})

@@ -1,6 +1,6 @@
 """The store contract: one suite, run against the SQLite store and the in-memory fake alike.
 
-Every case states a rule of ``coordinator.records.RunStore`` that the ENS³ loop, the dispatchers
+Every case states a rule of ``ens3.coordinator.store.records.RunStore`` that the ENS³ loop, the dispatchers
 or the coordinator rely on; each runs twice (``[sqlite]`` on a real file, ``[memory]``), so the
 fake the unit tests use cannot drift from the store the runs use.
 """
@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 
 from ens3.common.errors import Ens3Error
-from ens3.coordinator.memory import MemoryStore
-from ens3.coordinator.records import (
+from ens3.coordinator.store.memory import MemoryStore
+from ens3.coordinator.store.records import (
     EvaluationResult,
     FinishedGeneration,
     NewIndividual,
@@ -26,7 +26,7 @@ from ens3.coordinator.records import (
     RunStore,
     SubmitOutcome,
 )
-from ens3.coordinator.store import Store
+from ens3.coordinator.store.sqlite import Store
 
 NOW = 1_000_000.0
 
@@ -236,9 +236,9 @@ def test_workers_are_recorded(store: RunStore) -> None:
 
 
 def test_the_loop_and_the_fake_need_no_sqlalchemy_or_zenoh() -> None:
-    """DESIGN §1: the ENS³ loop never imports SQLAlchemy or zenoh, and neither does the fake
+    """docs/design.md §1: the ENS³ loop never imports SQLAlchemy or zenoh, and neither does the fake
     that stands in for the store in its unit tests (checked in a fresh interpreter)."""
-    code = ("import sys, ens3.coordinator.evolution, ens3.coordinator.memory;"
+    code = ("import sys, ens3.coordinator.evolution, ens3.coordinator.store.memory;"
             "print(sorted(m for m in ('sqlalchemy', 'zenoh') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, timeout=60)

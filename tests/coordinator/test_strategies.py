@@ -10,12 +10,13 @@ import numpy as np
 import pytest
 
 from ens3.common.errors import Ens3Error
+from ens3.common.live import LiveParams
 from ens3.common.network import Network, load_genome
 from ens3.common.seeding import breeding_rng
-from ens3.coordinator.cmaes_strategy import CmaesStrategy, synapse_pairs
-from ens3.coordinator.evolution import Evolution, LiveParams
-from ens3.coordinator.memory import MemoryStore
-from ens3.coordinator.neat_strategy import NeatStrategy, neat_config, to_genome
+from ens3.coordinator.algorithms.cmaes_strategy import CmaesStrategy, synapse_pairs
+from ens3.coordinator.algorithms.neat_strategy import NeatStrategy, neat_config, to_genome
+from ens3.coordinator.evolution import Evolution
+from ens3.coordinator.store.memory import MemoryStore
 from tests.coordinator.test_evolution import (
     WORLDS,
     FakeDispatcher,

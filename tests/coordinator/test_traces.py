@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from ens3.coordinator.records import EvaluationResult, NewIndividual, NewJob, SubmitOutcome
-from ens3.coordinator.store import Store
+from ens3.coordinator.store.records import EvaluationResult, NewIndividual, NewJob, SubmitOutcome
+from ens3.coordinator.store.sqlite import Store
 
 TRACE = {"format": "ens3.trace/1", "steps": 2, "n_inputs": 8, "neuron_ids": [8, 9],
          "proximity": [[0] * 8, [3] * 8], "outputs": [[0.5, 0.5], [0.4, -0.1]]}

@@ -1,4 +1,4 @@
-"""V = V_s · V_p (coordinator/variation.py): the rules of the paper's variation operator."""
+"""V = V_s · V_p (ens3/coordinator/algorithms/variation.py): the rules of the paper's variation operator."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from ens3.common.network import Genome
 from ens3.common.params import VariationParams
-from ens3.coordinator.variation import MutationRecord, mutate, parse_record
+from ens3.coordinator.algorithms.variation import MutationRecord, mutate, parse_record
 
 FROZEN = st.sampled_from([None, None, "structure", "all"])
 

@@ -29,7 +29,7 @@ from ens3.common.messages import (
     decode,
     encode,
 )
-from ens3.common.zenoh_config import make_config, open_session
+from ens3.deployment.zenoh_config import make_config, open_session
 
 
 def ask(s: zenoh.Session, key: str, payload: bytes = b"") -> list[bytes]:

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from ens3.common.deployment import init as deployment_init
-from ens3.common.pki import write_private
+from ens3.deployment.plan import init as deployment_init
+from ens3.deployment.secrets import write_private
 from tests.deploy.netns import Lab, why_not
 from tests.integration.helpers import (
     canonical_lineage,

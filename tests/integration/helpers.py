@@ -109,7 +109,7 @@ def stranger_answers(port: int) -> tuple[list[Any], list[Any]]:
     loopback port: (status replies, lease replies) that carried an answer. The caller points
     ``XDG_RUNTIME_DIR`` elsewhere first, so the peer cannot find this user's secret."""
     from ens3.common import keys
-    from ens3.common.zenoh_config import make_config, open_session
+    from ens3.deployment.zenoh_config import make_config, open_session
 
     s = open_session(make_config(connect=[f"tcp/127.0.0.1:{port}"]))
     try:

@@ -8,9 +8,9 @@ from typing import Any
 
 import pytest
 
-from ens3.common.deployment import init as deployment_init
 from ens3.common.errors import Ens3Error
-from ens3.common.exposure import check_exposure
+from ens3.deployment.exposure import check_exposure
+from ens3.deployment.plan import init as deployment_init
 from tests.integration.helpers import (
     TINY,
     count,

@@ -18,9 +18,9 @@ from typing import Any
 
 import pytest
 
-from ens3.coordinator import database
-from ens3.coordinator.database import StorageFault
-from ens3.coordinator.store import Store
+from ens3.coordinator.store import database
+from ens3.coordinator.store.database import StorageFault
+from ens3.coordinator.store.sqlite import Store
 from tests.integration.helpers import TINY, canonical_lineage, ens3
 
 pytestmark = pytest.mark.slow

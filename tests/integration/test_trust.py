@@ -28,7 +28,7 @@ from ens3.common.messages import (
     decode,
     encode,
 )
-from ens3.common.zenoh_config import make_config, open_session
+from ens3.deployment.zenoh_config import make_config, open_session
 from tests.integration.helpers import (
     TINY,
     canonical_lineage,

@@ -29,8 +29,8 @@ from ens3.common.network import Genome
 from ens3.common.robot import RobotConfig
 from ens3.common.task import TaskConfig
 from ens3.common.world import load_world
-from ens3.coordinator.records import EvaluationResult, NewJob
-from ens3.coordinator.store import Store
+from ens3.coordinator.store.records import EvaluationResult, NewJob
+from ens3.coordinator.store.sqlite import Store
 from ens3.worker.evaluate import evaluate_episode
 from ens3.worker.robot.tracejson import trace_to_dict
 from tests.analysis.rundb import build_run_db

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from playwright.sync_api import sync_playwright
 
-from ens3.coordinator.store import Store
+from ens3.coordinator.store.sqlite import Store
 from tests.integration.helpers import free_port, start, stop, wait_for
 from tests.workbench.conftest import CHROMIUM, CHROMIUM_ARGS, _answers
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ens3.coordinator.store import Store
+from ens3.coordinator.store.sqlite import Store
 from ens3.workbench import queries
 
 

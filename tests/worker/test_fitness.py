@@ -1,4 +1,4 @@
-"""Eqs. (2) and (3) of the paper (worker/fitness.py) against hand-worked values and identities
+"""Eqs. (2) and (3) of the paper (ens3/worker/fitness.py) against hand-worked values and identities
 that do not restate the implementation's formula."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Eq. (1) for a lockstep batch (worker/netbatch.py) against the literal equation."""
+"""Eq. (1) for a lockstep batch (ens3/worker/netbatch.py) against the literal equation."""
 
 from __future__ import annotations
 

@@ -10,7 +10,7 @@ from ens3.common.robot import RobotConfig
 from ens3.common.task import TaskConfig
 from ens3.common.world import load_world
 from ens3.worker import job as job_module
-from ens3.worker.service import evaluate_in_sim
+from ens3.worker.sim_worker import evaluate_in_sim
 
 
 def leased(**changes: object) -> LeasedJob:

@@ -1,4 +1,4 @@
-"""The emulator core (worker/robot/emulator.py), driven without a pty: replies, steps, log."""
+"""The emulator core (ens3/worker/robot/emulator.py), driven without a pty: replies, steps, log."""
 
 from __future__ import annotations
 

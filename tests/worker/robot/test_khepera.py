@@ -1,4 +1,4 @@
-"""The real-robot Body (worker/robot/khepera.py): units, pacing, and the motors-stop guard."""
+"""The real-robot Body (ens3/worker/robot/khepera.py): units, pacing, and the motors-stop guard."""
 
 from __future__ import annotations
 

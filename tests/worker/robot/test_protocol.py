@@ -1,4 +1,4 @@
-"""The Khepera serial codec and the retrying link (worker/robot/protocol.py)."""
+"""The Khepera serial codec and the retrying link (ens3/worker/robot/protocol.py)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Repositioning between real-robot episodes (worker/robot/reposition.py)."""
+"""Repositioning between real-robot episodes (ens3/worker/robot/reposition.py)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The robot worker's evaluation (worker/robot/service.py), in memory: an emulated Khepera behind
+"""The robot worker's evaluation (ens3/worker/robot/robot_worker.py), in memory: an emulated Khepera behind
 the link, no zenoh. The zenoh side is tests/integration/test_robot.py."""
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from ens3.common.task import TaskConfig
 from ens3.worker.robot.emulator import EmulatedKhepera
 from ens3.worker.robot.protocol import KheperaLink, LinkError, SerialSettings
 from ens3.worker.robot.reposition import RepositionSettings
-from ens3.worker.robot.service import Fatal, RobotEvaluator, open_robot, wait_for_enter
+from ens3.worker.robot.robot_worker import Fatal, RobotEvaluator, open_robot, wait_for_enter
 from tests.worker.robot.fakes import ScriptedPort
 from tests.worker.robot.test_emulator import EmulatorPort, FakeBody
 

@@ -1,4 +1,4 @@
-"""Episode traces as compact JSON dicts and back (worker/robot/tracejson.py)."""
+"""Episode traces as compact JSON dicts and back (ens3/worker/robot/tracejson.py)."""
 
 from __future__ import annotations
 

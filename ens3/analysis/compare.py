@@ -1,0 +1,252 @@
+"""Compare the arms of a campaign DB: curves, budgets to a threshold, held-out re-tests, tests.
+
+Reads the DB read-only with sqlite3 (the schema is documented in docs/schema.md). Per run:
+the best fitness of each generation, the selection evaluations spent up to it, and its final
+champion (the best of the last generation). Per arm: medians and quartiles over its runs.
+Between arms: the two-sided Mann–Whitney U test (``scipy.stats.mannwhitneyu``) and its effect
+size as the rank-biserial correlation ``r = 2·U/(n1·n2) − 1`` (= P(A > B) − P(A < B); −1..1),
+with a Bonferroni-adjusted p over the pairs compared on the same measure.
+
+The re-test runs each champion for fresh episodes (seeds no evolution used: generation
+:data:`HELD_OUT_GENERATION`) in the held-out worlds the campaign file names, on this machine's
+simulator, with the run's own robot and task.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import sqlite3
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+from scipy.stats import mannwhitneyu
+
+from ens3.common.campaign import MAX_HELD_OUT_EPISODES, MAX_HELD_OUT_STEPS, MAX_HELD_OUT_WORLDS
+from ens3.common.errors import Ens3Error, validated
+from ens3.common.network import Genome
+from ens3.common.robot import RobotConfig
+from ens3.common.seeding import episode_seed
+from ens3.common.task import TaskConfig
+from ens3.common.world import World
+from ens3.worker.evaluate import evaluate_episodes
+from ens3.worker.fitness import cost
+
+HELD_OUT_GENERATION = 1_000_000  # never a real generation: fresh episode seeds
+
+
+@dataclass
+class RunData:
+    run_id: int
+    arm: str
+    seed: int
+    status: str
+    best: list[float]  # best fitness per completed generation
+    evaluations: list[int]  # selection evaluations spent up to and including each generation
+    champion: int | None
+    hidden: int | None
+    synapses: int | None
+    held_out: list[float] = field(default_factory=list)  # per re-test episode: total fitness
+    behaviour: list[dict[str, Any]] = field(default_factory=list)
+
+    def to_reach(self, threshold: float | None) -> int | None:
+        """Evaluations spent when a generation's best first reached ``threshold``."""
+        if threshold is None:
+            return None
+        return next((e for b, e in zip(self.best, self.evaluations, strict=True)
+                     if b >= threshold), None)
+
+
+def _connect(db: Path) -> sqlite3.Connection:
+    if not db.is_file():
+        raise Ens3Error(f"{db}: no such database")
+    try:
+        con = sqlite3.connect(f"file:{db.resolve()}?mode=ro", uri=True, timeout=10)
+        con.execute("SELECT id, experiment FROM runs LIMIT 1")
+    except sqlite3.DatabaseError as exc:
+        raise Ens3Error(f"{db}: not an ens3 database ({exc})") from None
+    return con
+
+
+def load_runs(db: Path, campaign: str | None = None
+              ) -> tuple[list[RunData], dict[str, Any], dict[int, dict[str, Any]]]:
+    """The campaign runs of the DB (of ``campaign``, needed only if it holds several); the
+    campaign tag (the newest run's); each run's stored record."""
+    con = _connect(db)
+    try:
+        tagged = [(run_id, status, rec) for run_id, status, rec in (
+            (i, st, json.loads(r)) for i, st, r in con.execute(
+                "SELECT id, status, experiment FROM runs ORDER BY id")) if rec.get("campaign")]
+        names = sorted({rec["campaign"]["name"] for _, _, rec in tagged})
+        if not names:
+            raise Ens3Error(f"{db}: holds no campaign runs (make them with `ens3 campaign`)")
+        if campaign is None and len(names) > 1:
+            raise Ens3Error(f"{db}: holds campaigns {', '.join(map(repr, names))}: name one "
+                            "with --campaign")
+        if campaign is not None and campaign not in names:
+            raise Ens3Error(f"{db}: holds no campaign {campaign!r} (it holds "
+                            f"{', '.join(map(repr, names))})")
+        name = campaign or names[0]
+        mine = [(i, st, rec) for i, st, rec in tagged if rec["campaign"]["name"] == name]
+        runs = [_run(con, i, st, rec["campaign"]) for i, st, rec in mine]
+    finally:
+        con.close()
+    tag = mine[-1][2]["campaign"]
+    validated(StoredHeldOut, tag.get("held_out") or {}, f"{db}: campaign held_out")
+    return runs, tag, {i: rec for i, _, rec in mine}
+
+
+def _run(con: sqlite3.Connection, run_id: int, status: str, tag: dict[str, Any]) -> RunData:
+    gens = con.execute("SELECT generation, stats FROM generations WHERE run_id = ? AND "
+                       "completed_at IS NOT NULL ORDER BY generation", (run_id,)).fetchall()
+    counts = dict(con.execute(
+        "SELECT e.generation, count(*) FROM evaluations e JOIN jobs j ON j.id = e.job_id "
+        "WHERE e.run_id = ? AND j.purpose = 'selection' GROUP BY e.generation", (run_id,)))
+    stats = [json.loads(s) for _, s in gens]
+    spent = np.cumsum([counts.get(g, 0) for g, _ in gens]).tolist()
+    last = stats[-1] if stats else {}
+    return RunData(run_id, tag["arm"], int(tag["seed"]), status, [float(s["best"]) for s in stats],
+                   [int(e) for e in spent], last.get("best_individual"), last.get("best_hidden"),
+                   last.get("best_synapses"))
+
+
+class StoredHeldOut(BaseModel):
+    """The re-test a campaign run is tagged with (worlds resolved), checked again when read:
+    the DB is a file like any other (the bounds of ``common.campaign.HeldOut``)."""
+
+    model_config = ConfigDict(extra="ignore", frozen=True)
+
+    worlds: list[World] = Field(default_factory=list, max_length=MAX_HELD_OUT_WORLDS)
+    episodes: int = Field(5, ge=1, le=MAX_HELD_OUT_EPISODES)
+    steps: int | None = Field(None, ge=1, le=MAX_HELD_OUT_STEPS)
+
+
+def retest(db: Path, runs: list[RunData], records: dict[int, dict[str, Any]],
+           tag: dict[str, Any]) -> None:
+    """Re-test every run's final champion in the held-out worlds (fills ``held_out``)."""
+    from ens3.worker.behaviour import phototaxis_behaviour
+
+    held = validated(StoredHeldOut, tag.get("held_out") or {}, f"{db}: campaign held_out")
+    worlds = held.worlds
+    if not worlds:
+        return
+    con = _connect(db)
+    try:
+        for r in runs:
+            if r.champion is None:
+                continue
+            (genome_json,) = con.execute("SELECT genome FROM individuals WHERE run_id = ? AND "
+                                         "number = ?", (r.run_id, r.champion)).fetchone()
+            exp = records[r.run_id]["experiment"]
+            task = TaskConfig.model_validate(exp["task"])
+            robot = RobotConfig.model_validate(exp["robot"])
+            genome = Genome.model_validate(json.loads(genome_json))
+            steps = held.steps or task.steps
+            episodes = held.episodes
+            for w, world in enumerate(worlds):
+                # one lockstep batch per (champion, world); the same episodes one by one give
+                # the same results (ens3/worker/evaluate.py)
+                seeds = [episode_seed(r.seed, HELD_OUT_GENERATION, w, k) for k in range(episodes)]
+                for ep in evaluate_episodes([genome] * episodes, [world] * episodes, robot,
+                                            task, seeds, steps=[steps] * episodes,
+                                            trace=task.kind == "phototaxis"):
+                    r.held_out.append(ep.fitness - cost(genome, task))
+                    if task.kind == "phototaxis" and ep.trace is not None:
+                        r.behaviour.append(phototaxis_behaviour(ep, world, robot, steps))
+    finally:
+        con.close()
+
+
+# -- statistics ---------------------------------------------------------------------------------
+
+
+def quartiles(values: list[float]) -> dict[str, float | None]:
+    if not values:
+        return {"median": None, "q1": None, "q3": None}
+    q1, med, q3 = np.percentile(values, [25, 50, 75])
+    return {"median": float(med), "q1": float(q1), "q3": float(q3)}
+
+
+def mann_whitney(a: list[float], b: list[float], pairs: int) -> dict[str, Any] | None:
+    """Two-sided U test of arm A against arm B, with the rank-biserial effect size."""
+    if len(a) < 2 or len(b) < 2:
+        return None
+    res = mannwhitneyu(a, b, alternative="two-sided")
+    u = float(res.statistic)
+    r = 2.0 * u / (len(a) * len(b)) - 1.0
+    return {"U": u, "p": float(res.pvalue), "p_bonferroni": min(1.0, float(res.pvalue) * pairs),
+            "r": r, "n": [len(a), len(b)]}
+
+
+MEASURES = {
+    # name: (what it means, higher is better?)
+    "final_best": ("best fitness of the last generation", True),
+    "held_out": ("champion's mean fitness on fresh episodes in held-out worlds", True),
+    "evaluations_to_threshold": ("evaluations spent until a generation's best reached the "
+                                 "threshold (runs that never did count as the budget + 1)", False),
+    "champion_synapses": ("synapses of the final champion", False),
+    "champion_hidden": ("hidden neurons of the final champion", False),
+}
+
+
+def per_run_measures(r: RunData, threshold: float | None, budget: int) -> dict[str, float | None]:
+    reach = r.to_reach(threshold)
+    return {
+        "final_best": r.best[-1] if r.best else None,
+        "held_out": float(np.mean(r.held_out)) if r.held_out else None,
+        "evaluations_to_threshold": None if threshold is None else
+        float(reach if reach is not None else budget + 1),
+        "champion_synapses": None if r.synapses is None else float(r.synapses),
+        "champion_hidden": None if r.hidden is None else float(r.hidden),
+    }
+
+
+def summarise(runs: list[RunData], tag: dict[str, Any]) -> dict[str, Any]:
+    """Everything the report says, as plain JSON-ready data."""
+    threshold = tag.get("threshold")
+    arms = [a for a in tag.get("arms", []) if any(r.arm == a for r in runs)]
+    arms += sorted({r.arm for r in runs} - set(arms))
+    budget = max((r.evaluations[-1] for r in runs if r.evaluations), default=0)
+    values: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for r in runs:
+        for m, v in per_run_measures(r, threshold, budget).items():
+            if v is not None:
+                values[r.arm][m].append(v)
+    out_arms = {}
+    for a in arms:
+        mine = [r for r in runs if r.arm == a]
+        reached = [r.to_reach(threshold) for r in mine]
+        out_arms[a] = {
+            "runs": len(mine), "finished": sum(r.status == "finished" for r in mine),
+            "evaluations": quartiles([float(r.evaluations[-1]) for r in mine if r.evaluations]),
+            "success_rate": None if threshold is None else
+            sum(x is not None for x in reached) / len(mine),
+            "evaluations_to_threshold_successful": quartiles(
+                [float(x) for x in reached if x is not None]),
+            **{m: quartiles(values[a][m]) for m in MEASURES},
+            "behaviour": _behaviour_summary(mine),
+        }
+    pairs = list(itertools.combinations(arms, 2))
+    tests = {m: {f"{a} vs {b}": mann_whitney(values[a][m], values[b][m], len(pairs))
+                 for a, b in pairs} for m in MEASURES}
+    return {"campaign": tag.get("name"), "threshold": threshold, "budget": budget,
+            "arms": out_arms, "tests": tests, "measures": {m: d for m, (d, _) in MEASURES.items()},
+            "runs": [{"run_id": r.run_id, "arm": r.arm, "seed": r.seed, "status": r.status,
+                      "generations": len(r.best), **per_run_measures(r, threshold, budget)}
+                     for r in runs]}
+
+
+def _behaviour_summary(runs: list[RunData]) -> dict[str, Any] | None:
+    episodes = [b for r in runs for b in r.behaviour]
+    if not episodes:
+        return None
+    return {"episodes": len(episodes),
+            "approach_and_stay": float(np.mean([b["approach_and_stay"] for b in episodes])),
+            "reached": float(np.mean([b["reached_at_s"] is not None for b in episodes])),
+            "fraction_near": quartiles([b["fraction_near"] for b in episodes]),
+            "final_distance_mm": quartiles([b["final_distance_mm"] for b in episodes]),
+            "bumped": float(np.mean([b["bumped"] for b in episodes]))}

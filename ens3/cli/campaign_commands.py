@@ -1,0 +1,217 @@
+"""ens3 CLI: campaign (arms × seeds, one coordinator, one DB) and compare (the report)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+from collections.abc import Callable
+from contextlib import ExitStack
+from functools import partial
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from ens3.cli.main import raise_interrupt, signals_handled
+from ens3.cli.service_commands import Insecure, ZenohConfig, open_store
+from ens3.common.errors import Ens3Error
+
+
+def campaign(
+    campaign_file: Annotated[Path, typer.Argument(help="campaign TOML file")],
+    workers: Annotated[int, typer.Option("--workers", "-n", min=0, max=256,
+                                         help="local worker processes (0: only remote ones)")]
+    = os.cpu_count() or 2,
+    db: Annotated[Path | None, typer.Option(help="SQLite file (default: runs/NAME.sqlite)")]
+    = None,
+    resume: Annotated[bool, typer.Option(help="go on with the campaign already in the DB")]
+    = False,
+    listen: Annotated[list[str] | None, typer.Option(help="zenoh endpoint to listen on "
+                                                     "(default: a free loopback port)")] = None,
+    concurrent: Annotated[int | None, typer.Option(min=1, max=256,
+                                                   help="runs at a time (default: the file's)")]
+    = None,
+    zenoh_config: ZenohConfig = None,
+    insecure: Insecure = False,
+) -> None:
+    """Run every arm × seed of a campaign into one DB: one coordinator, several runs at once."""
+    # Everything is checked before anything is stored: the campaign file, every arm's
+    # experiment, world and module files, and (read-only) that the DB agrees with the file;
+    # any problem is one line and leaves the DB as it was.
+    try:
+        _campaign(campaign_file, workers, db, resume, listen, concurrent, zenoh_config, insecure)
+    except Ens3Error as exc:
+        raise Ens3Error(f"campaign: {exc}") from None
+
+
+def _campaign(campaign_file: Path, workers: int, db: Path | None, resume: bool,
+              listen: list[str] | None, concurrent: int | None, zenoh_config: Path | None,
+              insecure: bool) -> None:
+    from ens3.common.campaign import load_campaign
+    from ens3.coordinator.campaign import read_cells
+    from ens3.coordinator.store.database import exclusive_use
+
+    spec = load_campaign(campaign_file)
+    if concurrent is not None:
+        spec = spec.model_copy(update={"concurrent": concurrent})
+    cells = read_cells(campaign_file, spec)
+    path = db or Path("runs") / f"{spec.name}.sqlite"
+    with ExitStack() as held:  # the DB is ours until the end: no second campaign drives it
+        existed = path.is_file()
+        if existed:
+            held.enter_context(exclusive_use(path, "campaign"))
+        todo, run_ids = _plan(path, campaign_file, cells, resume)
+        if not todo:
+            print(f"campaign {spec.name}: all {len(cells)} runs already finished; db {path}")
+            return
+        lock = None if existed else partial(held.enter_context, exclusive_use(path, "campaign"))
+        _drive(campaign_file, spec, cells, path, todo, run_ids, lock,
+               workers, listen, zenoh_config, insecure)
+
+
+def _drive(campaign_file: Path, spec: Any, cells: list[Any], path: Path, todo: list[Any],
+           run_ids: dict[Any, int], lock: Callable[[], None] | None, workers: int,
+           listen: list[str] | None,
+           zenoh_config: Path | None, insecure: bool) -> None:
+    from ens3.coordinator.campaign import CampaignRunner
+    from ens3.coordinator.runner import Transport, open_transport
+    from ens3.deployment.exposure import check_exposure
+    from ens3.worker.pool import loopback_endpoint
+
+    if zenoh_config is not None and workers:
+        raise Ens3Error("--workers N starts local workers on loopback; with --zenoh-config "
+                        "give --workers 0 and start workers with `ens3 worker --zenoh-config`")
+    endpoints = listen or ([] if zenoh_config else [loopback_endpoint()])
+    check_exposure(endpoints, zenoh_config, insecure)
+    transport = Transport(listen=tuple(endpoints), config_file=zenoh_config,
+                          local_workers=workers)
+    # from here on SIGTERM is Ctrl-C: the DB is touched, workers are started, all is undone
+    with signals_handled([signal.SIGTERM], raise_interrupt), ExitStack() as stack:
+        try:
+            session = open_transport(stack, transport)  # a port in use: no DB made
+            path.parent.mkdir(parents=True, exist_ok=True)
+            store = stack.enter_context(open_store(path))
+            if lock is not None:  # a new DB: ours from its creation
+                lock()
+            progress = CampaignProgress(len(cells), len(cells) - len(todo))
+            runner = CampaignRunner(store, todo, run_ids, spec.concurrent, session,
+                                    progress.generation, progress.run_done)
+            where = ", ".join(endpoints) or f"the endpoints of {zenoh_config}"
+            print(f"campaign {spec.name}: {len(spec.arms)} arms × {len(spec.seed_list)} seeds, "
+                  f"{len(todo)} runs to go, {spec.concurrent} at a time; db {path}; listening "
+                  f"on {where}", flush=True)
+            if not workers:
+                print("no local workers (--workers 0): start them with `ens3 worker --connect "
+                      f"{endpoints[0] if endpoints else 'ENDPOINT'}`", flush=True)
+            runner.run()
+        except KeyboardInterrupt:
+            stack.close()  # the workers and the session, before saying it is over
+            if path.exists():
+                print(f"interrupted: campaign {spec.name} is saved in {path}; go on with "
+                      f"`ens3 campaign {campaign_file} --db {path} --resume`", file=sys.stderr)
+            else:
+                print(f"interrupted before campaign {spec.name} started: nothing stored",
+                      file=sys.stderr)
+            raise typer.Exit(130) from None
+    print(f"campaign {spec.name}: all {len(cells)} runs finished; db {path}")
+
+
+def _plan(path: Path, campaign_file: Path, cells: list[Any], resume: bool
+          ) -> tuple[list[Any], dict[Any, int]]:
+    """What is left to run, decided on the DB opened read-only (nothing written, no file made
+    if it is refused)."""
+    from ens3.coordinator.campaign import plan
+    from ens3.coordinator.store.database import current_revision
+
+    if path.exists() and not path.is_file():
+        raise Ens3Error(f"{path}: not a file")
+    if not path.exists() or current_revision(path) is None:  # none, or made and left empty
+        if resume and not path.exists():
+            raise Ens3Error(f"{path}: no such database to resume")
+        return cells, {}
+    with open_store(path, readonly=True) as store:
+        return plan(store, campaign_file, cells, resume)
+
+
+class CampaignProgress:
+    """One display for the whole campaign: a line per run generation, a count of runs done."""
+
+    def __init__(self, total_runs: int, done: int = 0):
+        self.total, self.done = total_runs, done
+        self._lock = threading.Lock()
+
+    def generation(self, slot: Any, r: Any) -> None:
+        s = r.stats
+        with self._lock:
+            print(f"[{self.done}/{self.total} runs done] {slot.label:<24} gen {r.generation:>4} "
+                  f"stage {r.stage} n={s['size']:<3} best {s['best']:9.2f} mean {s['mean']:9.2f} "
+                  f"net {s['best_hidden']}h/{s['best_synapses']}s", flush=True)
+
+    def run_done(self, slot: Any, run_id: int) -> None:
+        with self._lock:
+            self.done += 1
+            print(f"[{self.done}/{self.total} runs done] {slot.label} finished (run {run_id})",
+                  flush=True)
+
+
+def compare(
+    db: Annotated[Path, typer.Argument(help="campaign DB (made by `ens3 campaign`)")],
+    out: Annotated[Path, typer.Option("-o", "--out", help="directory for report.md and figures")],
+    as_json: Annotated[bool, typer.Option("--json", help="also print the summary as JSON")]
+    = False,
+    retest: Annotated[bool, typer.Option(help="re-test champions in the held-out worlds")]
+    = True,
+    threshold: Annotated[float | None, typer.Option(
+        help="best fitness that counts as solved (default: the campaign file's)")] = None,
+    campaign_name: Annotated[str | None, typer.Option(
+        "--campaign", help="which campaign, if the DB holds several")] = None,
+) -> None:
+    """Compare a campaign's arms: curves, budget to threshold, held-out re-tests, U tests."""
+    try:
+        _compare(db, out, as_json, retest, threshold, campaign_name)
+    except Ens3Error as exc:
+        raise Ens3Error(f"compare: {exc}") from None
+
+
+def _compare(db: Path, out: Path, as_json: bool, retest: bool, threshold: float | None,
+             campaign_name: str | None) -> None:
+    import json
+    import math
+
+    from ens3.analysis.compare import load_runs, summarise
+    from ens3.analysis.compare import retest as run_retest
+    from ens3.analysis.comparereport import champions_figure, curves_figure, report_markdown
+
+    if threshold is not None and not math.isfinite(threshold):
+        raise Ens3Error(f"--threshold: must be a finite number, got {threshold}")
+    if out.exists() and not out.is_dir():
+        raise Ens3Error(f"{out}: exists and is not a directory")
+    runs, tag, records = load_runs(db, campaign_name)
+    if threshold is not None:
+        tag = {**tag, "threshold": threshold}
+    out.mkdir(parents=True, exist_ok=True)
+    if retest:
+        run_retest(db, runs, records, tag)
+    summary = summarise(runs, tag)
+    figures = ["curves.png", "champions.png"]
+    curves_figure(runs, summary, out / figures[0])
+    champions_figure(runs, summary, out / figures[1])
+    command = f"ens3 compare {db} -o {out}"
+    (out / "report.md").write_text(report_markdown(summary, figures, command))
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    unfinished = sum(r.status != "finished" for r in runs)
+    if as_json:
+        print(json.dumps(summary, indent=1))
+    else:
+        print(f"{out / 'report.md'}: {len(runs)} runs in {len(summary['arms'])} arms")
+    if unfinished:
+        print(f"ens3: compare: {unfinished} of {len(runs)} runs not finished (still running or "
+              "interrupted): counted with their last completed generation", file=sys.stderr)
+
+
+def register(app: typer.Typer) -> None:
+    """Add the campaign commands to ``app``."""
+    app.command()(campaign)
+    app.command()(compare)

@@ -1,0 +1,159 @@
+"""ens3 CLI, simulator commands: ``evaluate``, ``replay``, ``worlds``, ``world show``.
+
+Episode k of ``--seed S`` uses the seed ``common.seeding.cli_episode_seed(S, k)`` (a
+``numpy.random.SeedSequence`` of (tag, S, k)), so the same flags give the same numbers, and
+``ens3 replay --seed S --episode k`` re-runs exactly episode k of ``ens3 evaluate --seed S``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+from ens3.cli.netref import resolve_network, task_for
+from ens3.common.errors import Ens3Error
+from ens3.common.robot import RobotConfig
+from ens3.common.seeding import cli_episode_seed
+from ens3.common.world import World, builtin_worlds, load_world
+
+if TYPE_CHECKING:
+    from ens3.worker.episode import EpisodeResult
+
+NetArg = Annotated[str, typer.Argument(metavar="NET", help="network file, or DB:ID")]
+WorldOpt = Annotated[str, typer.Option("--world", help="built-in world name or TOML file")]
+TaskOpt = Annotated[str | None, typer.Option(
+    "--task", help="obstacle or phototaxis (default: from the network's 8 or 16 inputs)")]
+SeedOpt = Annotated[int, typer.Option("--seed", help="episode k uses cli_episode_seed(S, k)")]
+StepsOpt = Annotated[int | None, typer.Option("--steps", min=1, help="control steps (default 2000)")]
+StartOpt = Annotated[str | None, typer.Option(
+    "--start", metavar="X,Y,THETA_DEG", help="start pose (default: drawn from the world)")]
+
+
+def _start(text: str | None) -> tuple[float, float, float] | None:
+    if text is None:
+        return None
+    try:
+        x, y, theta = (float(v) for v in text.split(","))
+    except ValueError:
+        raise Ens3Error(f"--start: expected X,Y,THETA_DEG (mm, mm, degrees), got {text!r}") from None
+    return x, y, theta
+
+
+def evaluate(
+    net: NetArg, world: WorldOpt, task: TaskOpt = None,
+    episodes: Annotated[int, typer.Option("--episodes", min=1, max=100_000, help="how many episodes")] = 1,
+    seed: SeedOpt = 0, steps: StepsOpt = None, start: StartOpt = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+) -> None:
+    """Run a network in the simulator: fitness, steps survived and bumps per episode."""
+    from ens3.worker.evaluate import evaluate_episodes
+
+    genome, w = resolve_network(net), load_world(world)
+    cfg, pose = task_for(task, genome, steps), _start(start)
+    light = cfg.kind == "phototaxis"  # the behaviour metric reads the trace
+    results = evaluate_episodes([genome] * episodes, [w] * episodes, RobotConfig(), cfg,
+                                [cli_episode_seed(seed, k) for k in range(episodes)],
+                                [pose] * episodes, trace=light)  # in lockstep batches
+    mean = sum(r.fitness for r in results) / len(results)
+    if as_json:
+        rows = [r.summary() for r in results]
+        if light:
+            from ens3.worker.behaviour import phototaxis_behaviour
+
+            for row, r in zip(rows, results, strict=True):
+                row["behaviour"] = phototaxis_behaviour(r, w, RobotConfig(), cfg.steps)
+        typer.echo(json.dumps({"episodes": rows, "mean_fitness": mean}))
+        return
+    _print_results(results, mean, f"{net} in {w.name} ({cfg.kind}, {cfg.steps} steps)")
+
+
+def _print_results(results: list[EpisodeResult], mean: float, title: str) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=title)
+    for col in ("episode", "start x, y, θ°", "steps", "bumped", "fitness"):
+        table.add_column(col, justify="right")
+    for k, r in enumerate(results):
+        where = "-" if r.start is None else "{:.0f}, {:.0f}, {:.0f}".format(*r.start)
+        table.add_row(str(k), where, str(r.steps), "yes" if r.bumped else "no", f"{r.fitness:.2f}")
+    table.add_section()
+    table.add_row("mean", "", "", "", f"{mean:.2f}")
+    Console().print(table)
+
+
+def replay(
+    net: NetArg, world: WorldOpt,
+    output: Annotated[Path, typer.Option("-o", "--output", help="PNG to write")],
+    task: TaskOpt = None, seed: SeedOpt = 0, steps: StepsOpt = None, start: StartOpt = None,
+    episode: Annotated[int, typer.Option("--episode", min=0, help="which episode of --seed")] = 0,
+    trace: Annotated[Path | None, typer.Option("--trace", help="also write the trace CSV")] = None,
+    activity: Annotated[Path | None, typer.Option(
+        "--activity", help="also draw inputs, activities, motor outputs over time (.png/.svg)")]
+    = None,
+) -> None:
+    """Draw one episode's left and right wheel paths in the world (dots: start, crosses: end)."""
+    from ens3.worker.evaluate import evaluate_episode
+    from ens3.worker.sim.draw import save_picture
+
+    genome, w = resolve_network(net), load_world(world)
+    cfg, pose = task_for(task, genome, steps), _start(start)
+    result = evaluate_episode(genome, w, RobotConfig(), cfg, cli_episode_seed(seed, episode),
+                              start=pose, trace=True)
+    assert result.trace is not None
+    save_picture(output, w, [result.trace])
+    if trace is not None:
+        result.trace.to_csv(trace)
+    if activity is not None:  # ens3/analysis/activity.py draws it
+        from ens3.analysis.activity import save_activity
+
+        save_activity(result.trace, genome, activity, f"{net} in {w.name}, episode {episode}")
+    ending = "bumped" if result.bumped else "survived"
+    typer.echo(f"{output}: {result.steps} steps, {ending}, fitness {result.fitness:.2f}")
+
+
+def worlds() -> None:
+    """List the built-in worlds."""
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="built-in worlds (ens3 world show NAME -o world.png)")
+    for col in ("name", "size mm", "obstacles", "lamps", "starts"):
+        table.add_column(col)
+    for name in builtin_worlds():
+        w = load_world(name)
+        table.add_row(name, f"{w.arena.width:g} × {w.arena.height:g}", str(w.obstacle_count),
+                      str(len(w.lights)), _starts(w))
+    Console().print(table)
+
+
+def _starts(w: World) -> str:
+    if w.start_region is None:
+        return f"{len(w.starts)} poses"
+    r = w.start_region
+    return f"region x {r.x[0]:g}..{r.x[1]:g}, y {r.y[0]:g}..{r.y[1]:g}"
+
+
+def world_show(
+    world: Annotated[str, typer.Argument(metavar="WORLD", help="built-in name or TOML file")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="PNG to write")],
+) -> None:
+    """Draw a world: walls, boxes, cylinders, lamps (with their 250 mm reach), start area."""
+    from ens3.worker.sim.draw import save_picture
+
+    w = load_world(world)
+    save_picture(output, w)
+    typer.echo(f"{output}: {w.name}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the simulator commands (and the ``world`` group) to ``app``."""
+    app.command()(evaluate)
+    app.command()(replay)
+    app.command()(worlds)
+    world_app = typer.Typer(help="Look at one world.", no_args_is_help=True)
+    world_app.command("show")(world_show)
+    app.add_typer(world_app, name="world")

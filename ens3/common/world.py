@@ -1,0 +1,300 @@
+"""World files (TOML, docs/design.md §3): the arena, its walls, obstacles, lamps and start poses.
+
+Pure models plus one reader. A world travels inside job messages as ``World.model_dump()``
+and comes back with ``World.model_validate``. Millimetres; angles are degrees in the file and
+radians only where ``sample_start`` hands a pose to the simulator. The format is described
+field by field in ``docs/worlds.md``.
+
+Validation rejects what the simulator could not honour: geometry outside the arena, and start
+poses (or a start region) where a robot would already overlap or nearly touch something.
+"""
+
+from __future__ import annotations
+
+import math
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from ens3.common import limits as L
+from ens3.common.errors import Ens3Error, parse_toml, read_text, validated
+
+Coordinate = Annotated[float, Field(ge=-L.MAX_COORDINATE_MM, le=L.MAX_COORDINATE_MM)]
+Vec2 = tuple[Coordinate, Coordinate]
+Range = tuple[float, float]
+START_CLEARANCE = 40.0  # mm from a start's centre to anything: Khepera radius 27.5 + 12.5 margin
+_WORLDS_PACKAGE = "ens3.worker.sim.worlds"
+_GRID = 24  # grid points per axis when checking that a start region has free space
+_MAX_TRIES = 10_000  # rejection-sampling attempts for a start in a region
+
+_CONFIG = ConfigDict(
+    extra="forbid", frozen=True, allow_inf_nan=False, validate_by_name=True, validate_by_alias=True,
+    serialize_by_alias=True,
+)
+
+
+class Arena(BaseModel):
+    """The rectangle ``[0, width] × [0, height]``, closed by four walls."""
+
+    model_config = _CONFIG
+    width: float = Field(gt=0, le=L.MAX_ARENA_SIDE_MM)
+    height: float = Field(gt=0, le=L.MAX_ARENA_SIDE_MM)
+
+    @model_validator(mode="after")
+    def _area(self) -> Arena:
+        if self.width * self.height > L.MAX_ARENA_AREA_MM2:
+            raise ValueError(f"area {self.width * self.height:.3g} mm² exceeds "
+                             f"{L.MAX_ARENA_AREA_MM2:.3g} mm²")
+        return self
+
+
+class Wall(BaseModel):
+    """A thin straight wall from one point to another."""
+
+    model_config = _CONFIG
+    start: Vec2 = Field(alias="from")
+    end: Vec2 = Field(alias="to")
+
+    @model_validator(mode="after")
+    def _length(self) -> Wall:
+        if self.start == self.end:
+            raise ValueError("from and to are the same point")
+        return self
+
+
+class Box(BaseModel):
+    """A rectangle ``size = [w, h]`` centred at ``center``, turned ``angle`` degrees CCW."""
+
+    model_config = _CONFIG
+    center: Vec2
+    size: tuple[Coordinate, Coordinate]
+    angle: float = 0.0
+    movable: bool = False
+
+    @model_validator(mode="after")
+    def _size(self) -> Box:
+        if min(self.size) <= 0:
+            raise ValueError("size: both sides must be > 0")
+        return self
+
+    def corners(self) -> list[Vec2]:
+        """The four corners in world coordinates, counter-clockwise."""
+        c, s = math.cos(math.radians(self.angle)), math.sin(math.radians(self.angle))
+        hw, hh = self.size[0] / 2, self.size[1] / 2
+        local = [(-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh)]
+        cx, cy = self.center
+        return [(cx + c * x - s * y, cy + s * x + c * y) for x, y in local]
+
+
+class Cylinder(BaseModel):
+    """A round obstacle."""
+
+    model_config = _CONFIG
+    center: Vec2
+    radius: float = Field(gt=0, le=L.MAX_COORDINATE_MM)
+    movable: bool = False
+
+
+class Light(BaseModel):
+    """A lamp: a point light source (it is not an obstacle)."""
+
+    model_config = _CONFIG
+    position: Vec2
+
+
+class StartPose(BaseModel):
+    """One start: ``pose = [x, y, theta_deg]``."""
+
+    model_config = _CONFIG
+    pose: tuple[float, float, float]
+
+
+class StartRegion(BaseModel):
+    """Starts drawn uniformly from a box of positions and headings (degrees)."""
+
+    model_config = _CONFIG
+    x: Range
+    y: Range
+    theta: Range = (-180.0, 180.0)
+    min_lamp_distance: float = Field(
+        0.0, ge=0, le=L.MAX_COORDINATE_MM,
+        description="starts at least this far from every lamp, mm (0: anywhere): begin in the dark")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> StartRegion:
+        for name in ("x", "y", "theta"):
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise ValueError(f"{name}: lower bound {lo} is above upper bound {hi}")
+        return self
+
+
+class World(BaseModel):
+    """A world file, validated. Exactly one of ``starts`` or ``start_region`` must be given."""
+
+    model_config = _CONFIG
+    name: str = Field(min_length=1)
+    arena: Arena
+    wall_thickness: float = Field(10.0, ge=0, le=L.MAX_COORDINATE_MM, description="of the walls inside the arena, mm")
+    walls: list[Wall] = []
+    boxes: list[Box] = []
+    cylinders: list[Cylinder] = []
+    lights: list[Light] = []
+    starts: list[StartPose] = []
+    start_region: StartRegion | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _count(cls, data: Any) -> Any:
+        """Count shapes before parsing them: 200,000 walls must fail at once, not hang."""
+        if isinstance(data, dict):
+            lists = ("walls", "boxes", "cylinders", "lights", "starts")
+            n = sum(len(v) for k in lists if isinstance(v := data.get(k), list))
+            if n > L.MAX_SHAPES:
+                raise ValueError(f"{n} walls, boxes, cylinders, lights and starts; at most "
+                                 f"{L.MAX_SHAPES} allowed")
+        return data
+
+    @model_validator(mode="after")
+    def _check(self) -> World:
+        _check_inside(self)
+        _check_starts(self)
+        return self
+
+    @property
+    def obstacle_count(self) -> int:
+        """Walls inside the arena, boxes and cylinders (the arena's own four walls not counted)."""
+        return len(self.walls) + len(self.boxes) + len(self.cylinders)
+
+    def clearance(self, x: float, y: float) -> tuple[float, str]:
+        """Distance from a point to the nearest wall or obstacle (0 inside one), and what it is."""
+        return min(_distances(self, (x, y)), key=lambda d: d[0])
+
+    def sample_start(self, rng: np.random.Generator) -> tuple[float, float, float]:
+        """A start pose ``(x mm, y mm, theta rad)``: one of ``starts``, or a free pose in the region."""
+        if self.starts:
+            x, y, theta = self.starts[int(rng.integers(len(self.starts)))].pose
+            return x, y, math.radians(theta)
+        region = self.start_region
+        assert region is not None  # the validator demands one of the two
+        lo = np.array([region.x[0], region.y[0], region.theta[0]])
+        hi = np.array([region.x[1], region.y[1], region.theta[1]])
+        for _ in range(_MAX_TRIES):
+            x, y, theta = (float(v) for v in rng.uniform(lo, hi))
+            if self.clearance(x, y)[0] >= START_CLEARANCE and self._dark(x, y, region):
+                return x, y, math.radians(theta)
+        raise Ens3Error(f"world {self.name}: start_region: no free start found")
+
+    def _dark(self, x: float, y: float, region: StartRegion) -> bool:
+        """Far enough from every lamp (``start_region.min_lamp_distance``)?"""
+        d = region.min_lamp_distance
+        return all(math.hypot(x - lx, y - ly) >= d for lx, ly in (p.position for p in self.lights))
+
+    def check_start(self, x: float, y: float) -> None:
+        """Raise ``ValueError`` if a robot centred at ``(x, y)`` would overlap or nearly touch anything."""
+        gap, what = self.clearance(x, y)
+        if gap < START_CLEARANCE:
+            raise ValueError(
+                f"start ({x:g}, {y:g}) is {gap:.0f} mm from {what}; "
+                f"a start needs {START_CLEARANCE:g} mm of free space"
+            )
+
+
+def _distances(world: World, p: Vec2) -> list[tuple[float, str]]:
+    a = world.arena
+    out = [(min(p[0], a.width - p[0], p[1], a.height - p[1]), "the arena wall")]
+    half = world.wall_thickness / 2
+    out += [
+        (max(0.0, _segment_distance(p, w.start, w.end) - half), f"walls.{i}")
+        for i, w in enumerate(world.walls)
+    ]
+    out += [(_polygon_distance(p, b.corners()), f"boxes.{i}") for i, b in enumerate(world.boxes)]
+    out += [
+        (max(0.0, math.dist(p, c.center) - c.radius), f"cylinders.{i}")
+        for i, c in enumerate(world.cylinders)
+    ]
+    return out
+
+
+def _segment_distance(p: Vec2, a: Vec2, b: Vec2) -> float:
+    ax, ay = b[0] - a[0], b[1] - a[1]
+    t = ((p[0] - a[0]) * ax + (p[1] - a[1]) * ay) / (ax * ax + ay * ay)
+    t = min(1.0, max(0.0, t))
+    return math.dist(p, (a[0] + t * ax, a[1] + t * ay))
+
+
+def _polygon_distance(p: Vec2, corners: list[Vec2]) -> float:
+    """Distance to a convex CCW polygon; 0 inside."""
+    edges = list(zip(corners, corners[1:] + corners[:1], strict=True))
+    inside = all((b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]) >= 0 for a, b in edges)
+    return 0.0 if inside else min(_segment_distance(p, a, b) for a, b in edges)
+
+
+def _check_inside(world: World) -> None:
+    """Every point of the geometry must lie within the arena."""
+    points: list[tuple[str, Vec2]] = []
+    for i, wall in enumerate(world.walls):
+        points += [(f"walls.{i}.from", wall.start), (f"walls.{i}.to", wall.end)]
+    for i, b in enumerate(world.boxes):
+        points += [(f"boxes.{i}", c) for c in b.corners()]
+    for i, c in enumerate(world.cylinders):
+        r = c.radius
+        points += [(f"cylinders.{i}", (c.center[0] + dx, c.center[1] + dy))
+                   for dx, dy in ((r, 0), (-r, 0), (0, r), (0, -r))]
+    points += [(f"lights.{i}.position", lamp.position) for i, lamp in enumerate(world.lights)]
+    w, h = world.arena.width, world.arena.height
+    for where, (x, y) in points:
+        if not (0 <= x <= w and 0 <= y <= h):
+            raise ValueError(f"{where}: ({x:g}, {y:g}) lies outside the {w:g} x {h:g} arena")
+
+
+def _check_starts(world: World) -> None:
+    if bool(world.starts) == (world.start_region is not None):
+        raise ValueError("give exactly one of starts (a list of poses) or start_region")
+    for i, s in enumerate(world.starts):
+        try:
+            world.check_start(s.pose[0], s.pose[1])
+        except ValueError as exc:
+            raise ValueError(f"starts.{i}: {exc}") from None
+    if world.start_region is not None and not _region_has_room(world, world.start_region):
+        raise ValueError(
+            f"start_region: no position in it is {START_CLEARANCE:g} mm clear of walls and obstacles"
+        )
+
+
+def _region_has_room(world: World, region: StartRegion) -> bool:
+    xs = np.linspace(region.x[0], region.x[1], _GRID)
+    ys = np.linspace(region.y[0], region.y[1], _GRID)
+    return any(world.clearance(float(x), float(y))[0] >= START_CLEARANCE for x in xs for y in ys)
+
+
+def builtin_worlds() -> list[str]:
+    """Names of the worlds shipped in ``ens3/worker/sim/worlds/*.toml``."""
+    folder = resources.files(_WORLDS_PACKAGE)
+    return sorted(p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def parse_world(data: dict[str, Any], origin: str = "world") -> World:
+    """Validate a decoded world document; errors name the origin and the field."""
+    return validated(World, data, origin)
+
+
+def load_world(name_or_path: str) -> World:
+    """A built-in world by name, or a world TOML file by path."""
+    if name_or_path in builtin_worlds():
+        res = resources.files(_WORLDS_PACKAGE).joinpath(f"{name_or_path}.toml")
+        return _parse_text(res.read_text(), f"worlds/{name_or_path}.toml")
+    path = Path(name_or_path)
+    if not path.exists() and path.suffix != ".toml" and len(path.parts) == 1:
+        raise Ens3Error(
+            f"unknown world {name_or_path!r}: built-ins are {', '.join(builtin_worlds())}; "
+            "or give the path of a .toml file"
+        )
+    return _parse_text(read_text(path), str(path))
+
+
+def _parse_text(text: str, origin: str) -> World:
+    return parse_world(parse_toml(text, origin), origin)

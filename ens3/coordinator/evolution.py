@@ -1,0 +1,291 @@
+"""The ENS³ loop, p(t+1) = S·E·V p(t) (Pasemann et al., section 2), over two seams.
+
+* a store (``ens3.coordinator.store.records.RunStore``: the SQLite store, or the in-memory fake), which
+  holds generations, individuals, jobs and evaluations;
+* a job dispatcher (``Dispatcher``: zenoh workers, or inline evaluation), which gets a
+  generation's jobs evaluated and returns when the last one is in.
+
+E happens in the workers; S and V happen here, seeded by (run seed, generation), so the lineage
+depends on nothing but the seed and the DB — not on how many workers ran or when the coordinator
+restarted. Finishing generation g and creating g+1 is one store transaction.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from typing import Any, Protocol
+
+import numpy as np
+
+from ens3.common.errors import Ens3Error
+from ens3.common.experiment import Experiment
+from ens3.common.live import LiveParams
+from ens3.common.network import Genome
+from ens3.common.seeding import breeding_rng, episode_seed
+from ens3.common.task import TaskConfig
+from ens3.coordinator.algorithms.registry import make_strategy
+from ens3.coordinator.algorithms.strategy import Batch, Strategy
+from ens3.coordinator.store.records import (
+    EvaluationInfo,
+    FinishedGeneration,
+    MemberInfo,
+    NewIndividual,
+    NewJob,
+    RunStore,
+)
+
+TRANSFER_EPISODE = 10_000  # robot episodes are numbered apart from the sim ones
+
+
+class Dispatcher(Protocol):
+    def wait(self, run_id: int, generation: int) -> None:
+        """Return once every selection job of the generation is done or quarantined."""
+        ...
+
+
+@dataclass(frozen=True)
+class GenerationReport:
+    """What the progress display shows after a generation is scored."""
+
+    generation: int
+    stage: int
+    stats: dict[str, Any]
+    elapsed_s: float
+
+
+# -- E: scoring -------------------------------------------------------------------------------
+
+
+def score(
+    members: Sequence[MemberInfo], evaluations: Sequence[EvaluationInfo], task: TaskConfig
+) -> dict[int, float]:
+    """Total fitness per individual: mean over its episodes − cost terms (docs/design.md §3).
+
+    An individual whose every episode was quarantined scores as the worst of the generation.
+    """
+    by_number: dict[int, list[tuple[int, float]]] = defaultdict(list)
+    for e in evaluations:
+        by_number[e.number].append((e.episode, e.fitness))
+    fitness: dict[int, float] = {}
+    for m in members:
+        eps = sorted(by_number.get(m.number, []))  # episode order: sums are reproducible
+        if eps:
+            fitness[m.number] = task.total_fitness([f for _, f in eps], m.hidden, m.synapses)
+    worst = min(fitness.values(), default=0.0)
+    return {m.number: fitness.get(m.number, worst) for m in members}
+
+
+def generation_stats(members: Sequence[MemberInfo], fitness: dict[int, float]) -> dict[str, Any]:
+    values = np.array([fitness[m.number] for m in members])
+    best = members[int(np.argmax(values))]  # first of equals: argmax is stable
+    return {
+        "size": len(members),
+        "best": float(values.max()),
+        "mean": float(values.mean()),
+        "best_individual": best.number,
+        "best_hidden": best.hidden,
+        "best_synapses": best.synapses,
+        "mean_hidden": float(np.mean([m.hidden for m in members])),
+        "mean_synapses": float(np.mean([m.synapses for m in members])),
+    }
+
+
+# -- stages -----------------------------------------------------------------------------------
+
+
+def next_stage(exp: Experiment, stage: int, generation: int, best: float) -> int:
+    """Incremental evolution: leave a stage at its generation or when the best passes its bar."""
+    if stage >= len(exp.stages) - 1:
+        return stage
+    s = exp.stages[stage]
+    if s.until_generation is not None and generation >= s.until_generation:
+        return stage + 1
+    if s.until_fitness is not None and best >= s.until_fitness:
+        return stage + 1
+    return stage
+
+
+class Candidate(Protocol):
+    """Anything with a number and a genome: a member, a new individual, a stored individual."""
+
+    @property
+    def number(self) -> int: ...
+    @property
+    def genome(self) -> dict[str, Any]: ...
+
+
+def transfer_jobs(
+    run_id: int, exp: Experiment, ind: Candidate, world: dict[str, Any],
+    task: TaskConfig, episodes: int, generation: int,
+) -> list[NewJob]:
+    """Robot episodes for one individual (a transfer test); never part of selection by default."""
+    steps = exp.robot_tests.steps or task.steps
+    robot = exp.robot.model_dump(mode="json")
+    jobs = []
+    for k in range(episodes):
+        episode = TRANSFER_EPISODE + k
+        seed = episode_seed(exp.seed, generation, ind.number, episode)
+        payload = {"genome": ind.genome, "world": world, "robot": robot,
+                   "task": task.model_dump(mode="json"), "seed": seed, "steps": steps,
+                   "start": None, "trace": True}
+        jobs.append(NewJob(run_id, None, ind.number, episode, seed, "robot", "transfer", payload))
+    return jobs
+
+
+# -- the loop ---------------------------------------------------------------------------------
+
+
+class Evolution:
+    """Drives one run through its generations; resumes from whatever the store holds."""
+
+    def __init__(
+        self,
+        store: RunStore,
+        dispatcher: Dispatcher,
+        run_id: int,
+        experiment: Experiment,
+        worlds: Sequence[dict[str, Any]],
+        params: Callable[[], LiveParams],
+        module: Genome | None = None,
+        on_generation: Callable[[GenerationReport], None] | None = None,
+        clear_stage_request: Callable[[], None] | None = None,
+        strategy: Strategy | None = None,
+    ):
+        self.store, self.dispatcher, self.run_id = store, dispatcher, run_id
+        self.exp, self.worlds, self.params = experiment, list(worlds), params
+        self.module = module
+        self.on_generation = on_generation
+        self.clear_stage_request = clear_stage_request
+        self.strategy: Strategy = strategy or make_strategy(experiment, module)
+        self.state: Any = None
+
+    def run(self) -> None:
+        """Evaluate, select, vary until the configured number of generations is done."""
+        g = self._resume_or_start()
+        while g is not None:
+            g = self._step(g)
+        self.store.set_run_status(self.run_id, "finished")
+
+    def _resume_or_start(self) -> int | None:
+        last = self.store.last_generation(self.run_id)
+        if last is None:
+            self._create_initial()
+            return 0
+        if last.completed_at is not None:
+            return None
+        self.state = self._restore(last.index)
+        return last.index
+
+    def _create_initial(self) -> None:
+        p = self.params()
+        self.state = self.strategy.init(p)
+        batch = self._ask(0, p)
+        self.store.start_generation(self.run_id, 0, 0, self._world_name(0), batch.individuals,
+                                    batch.roster, self._jobs(0, 0, batch.individuals, p))
+
+    def _ask(self, g: int, p: LiveParams) -> Batch:
+        batch, self.state = self.strategy.ask(self.state, g, p, breeding_rng(self.exp.seed, g),
+                                              self.store.next_number(self.run_id))
+        return batch
+
+    def _restore(self, g: int) -> Any:
+        """The strategy state as it was when generation ``g`` was asked for (module docstring
+        of ens3/coordinator/algorithms/strategy.py: re-derived from the DB, not pickled)."""
+        p = self.params()
+        state = self.strategy.init(p)
+        if not self.strategy.replays:
+            return state
+        for h in range(g + 1):
+            batch, state = self.strategy.ask(state, h, p, breeding_rng(self.exp.seed, h), 0)
+            stored = self.store.members(self.run_id, h)
+            if sorted(m.number for m in batch.roster) != sorted(m.number for m in stored):
+                raise Ens3Error(f"run {self.run_id}: replaying {self.strategy.name} does not give "
+                                f"the stored generation {h}; the DB was made by other code")
+            if h < g:
+                fitness = {m.number: float(m.fitness) for m in stored if m.fitness is not None}
+                state = self.strategy.tell(state, h, stored, fitness)
+        return state
+
+    def _step(self, g: int) -> int | None:
+        started = time.monotonic()
+        self.dispatcher.wait(self.run_id, g)
+        waited = time.monotonic() - started
+        p = self.params()
+        members = self.store.members(self.run_id, g)
+        fitness = score(members, self.store.evaluations(self.run_id, g), p.task)
+        stats = generation_stats(members, fitness)
+        info = self.store.last_generation(self.run_id)
+        stage = info.stage if info else 0
+        timings = {"evaluate_s": round(waited, 3)}
+        transfer = self._transfer_jobs(g, stage, members, stats, p)
+        if g + 1 >= p.generations:
+            self.store.finish_generation(self.run_id, g, stats, fitness, timings)
+            self.store.create_jobs(transfer)
+            self._report(g, stage, stats, started)
+            return None
+        self._create_next(g, stage, members, fitness, stats, timings, p, transfer)
+        self._report(g, stage, stats, started)
+        return g + 1
+
+    def _create_next(
+        self, g: int, stage: int, members: list[MemberInfo], fitness: dict[int, float],
+        stats: dict[str, Any], timings: dict[str, Any], p: LiveParams, transfer: list[NewJob],
+    ) -> None:
+        new_stage = next_stage(self.exp, stage, g + 1, stats["best"])
+        if p.stage is not None:  # a stage asked for with `ens3 set stage=K`
+            new_stage = min(max(p.stage, 0), len(self.exp.stages) - 1)
+        self.state = self.strategy.tell(self.state, g, members, fitness)
+        batch = self._ask(g + 1, p)
+        children, roster = batch.individuals, batch.roster
+        genomes: dict[int, MemberInfo | NewIndividual] = {m.number: m for m in members}
+        genomes.update((c.number, c) for c in children)
+        evaluated = [genomes[r.number] for r in roster]
+        jobs = self._jobs(g + 1, new_stage, evaluated, p)
+        if self.exp.robot_tests.in_selection:  # robot episodes count like sim ones
+            alive = {m.number for m in roster}
+            jobs += [replace(j, generation=g + 1, purpose="selection") for j in transfer
+                     if j.number in alive]
+        else:
+            jobs += transfer
+        finish = FinishedGeneration(g, stats, fitness, timings)
+        self.store.start_generation(self.run_id, g + 1, new_stage, self._world_name(new_stage),
+                                    children, roster, jobs, finish)
+        if p.stage is not None and self.clear_stage_request:
+            self.clear_stage_request()
+
+    def _jobs(
+        self, g: int, stage: int, individuals: Sequence[MemberInfo | NewIndividual], p: LiveParams
+    ) -> list[NewJob]:
+        world = self.worlds[stage]
+        robot = self.exp.robot.model_dump(mode="json")
+        task = p.task.model_dump(mode="json")
+        jobs = []
+        for ind in sorted(individuals, key=lambda i: i.number):
+            for ep in range(p.task.episodes):
+                seed = episode_seed(self.exp.seed, g, ind.number, ep)
+                payload = {"genome": ind.genome, "world": world, "robot": robot, "task": task,
+                           "seed": seed, "steps": p.task.steps, "start": None, "trace": False}
+                jobs.append(NewJob(self.run_id, g, ind.number, ep, seed, "sim", "selection",
+                                   payload))
+        return jobs
+
+    def _transfer_jobs(
+        self, g: int, stage: int, members: list[MemberInfo], stats: dict[str, Any], p: LiveParams
+    ) -> list[NewJob]:
+        """Robot jobs for the champion of generation g, every ``evaluate_best_every`` generations."""
+        every = self.exp.robot_tests.evaluate_best_every
+        if not every or (g + 1) % every:
+            return []
+        best = next(m for m in members if m.number == stats["best_individual"])
+        return transfer_jobs(self.run_id, self.exp, best, self.worlds[stage], p.task,
+                             self.exp.robot_tests.episodes, g)
+
+    def _world_name(self, stage: int) -> str:
+        return str(self.worlds[stage].get("name", self.exp.stages[stage].world))
+
+    def _report(self, g: int, stage: int, stats: dict[str, Any], started: float) -> None:
+        if self.on_generation:
+            self.on_generation(GenerationReport(g, stage, stats, time.monotonic() - started))

@@ -1,0 +1,353 @@
+"""The job queue inside the store: leases, results, retries, quarantine (docs/design.md §5, §6).
+
+At-least-once delivery over an unreliable transport: a job is *leased* to a worker until a
+deadline; an expired or released lease goes back to *pending*; after ``max_attempts`` leases a job
+is *quarantined* with its last error. Results are idempotent: the first valid result for a job
+wins (even from a worker whose lease has expired, if nobody finished the job yet) and every later
+one is counted as DUPLICATE (same worker) or LATE (another worker) and dropped.
+
+``attempts`` counts leases: it grows when a job is leased and never shrinks — a job released
+because its worker vanished has used up an attempt, so a genome that crashes every worker that
+touches it is quarantined instead of killing workers for ever.
+
+Each function here runs inside the caller's transaction (one ``Session``); ``Store`` opens one
+BEGIN IMMEDIATE transaction per call and batches rows with executemany inserts and updates.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Iterable, Sequence
+from typing import Any, cast
+
+from sqlalchemy import (
+    ColumnElement,
+    CursorResult,
+    Table,
+    bindparam,
+    case,
+    func,
+    insert,
+    select,
+    update,
+)
+from sqlalchemy.dialects.sqlite import insert as sqlite_insert
+from sqlalchemy.orm import Session
+
+from ens3.coordinator.store.models import EvaluationRow, JobRow, TraceRow, WorkerRow
+from ens3.coordinator.store.records import (
+    JOB_STATES,
+    EvaluationInfo,
+    EvaluationResult,
+    LeasedJobInfo,
+    NewJob,
+    Submission,
+    SubmitOutcome,
+    WorkerInfo,
+)
+
+# Core statements on the hot paths: no ORM bookkeeping per row.
+JOBS = cast(Table, JobRow.__table__)
+WORKERS = cast(Table, WorkerRow.__table__)
+EVALUATIONS = cast(Table, EvaluationRow.__table__)
+
+TOUCH_EVERY_S = 5.0  # last_seen granularity: presence is zenoh's job, this row is a record
+_IN_CHUNK = 500  # ids per IN (...) list, well under SQLite's bound-variable limit
+
+
+def job_row(job: NewJob, now: float) -> dict[str, Any]:
+    """The insert row of a new, pending job (ints coerced: numpy ints do not bind)."""
+    return {
+        "run_id": int(job.run_id), "number": int(job.number), "episode": int(job.episode),
+        "generation": None if job.generation is None else int(job.generation),
+        "seed": int(job.seed), "target": job.target, "purpose": job.purpose,
+        "payload": job.payload, "state": "pending", "attempts": 0, "created_at": now,
+    }
+
+
+def create_jobs(s: Session, jobs: Sequence[NewJob], now: float) -> list[int]:
+    """Insert pending jobs; their ids in the order given."""
+    if not jobs:
+        return []
+    stmt = insert(JOBS).returning(JOBS.c.id, sort_by_parameter_order=True)
+    return list(s.scalars(stmt, [job_row(j, now) for j in jobs]))
+
+
+def insert_jobs(s: Session, jobs: Sequence[NewJob], now: float) -> None:
+    """Insert pending jobs without reading their ids back (a plain executemany: faster)."""
+    if jobs:
+        s.execute(insert(JOBS), [job_row(j, now) for j in jobs])
+
+
+def lease(
+    s: Session, worker_id: str, capabilities: Iterable[str], max_jobs: int, deadline: float,
+    run_id: int | None,
+) -> list[LeasedJobInfo]:
+    """Lease up to ``max_jobs`` of the oldest pending jobs this worker can run."""
+    ids = _oldest_pending(s, capabilities, max_jobs, run_id)
+    if not ids:
+        return []
+    stmt = (
+        update(JOBS)
+        .where(JOBS.c.id.in_(ids))
+        .values(state="leased", lease_owner=worker_id, lease_deadline=deadline,
+                attempts=JOBS.c.attempts + 1)
+        .returning(JOBS.c.id, JOBS.c.run_id, JOBS.c.payload, JOBS.c.target)
+    )
+    jobs = [LeasedJobInfo(r.id, r.run_id, r.payload, deadline, r.target) for r in s.execute(stmt)]
+    return sorted(jobs, key=lambda j: j.id)  # RETURNING order is unspecified
+
+
+def _oldest_pending(
+    s: Session, capabilities: Iterable[str], max_jobs: int, run_id: int | None
+) -> list[int]:
+    """Ids of the oldest pending jobs for these targets: one index range per target (an IN
+    over targets would make SQLite sort every pending job to find the first few)."""
+    ids: list[int] = []
+    for target in sorted(set(capabilities)):
+        pick = select(JOBS.c.id).where(JOBS.c.state == "pending", JOBS.c.target == target)
+        if run_id is not None:
+            pick = pick.where(JOBS.c.run_id == run_id)
+        ids.extend(s.scalars(pick.order_by(JOBS.c.id).limit(max_jobs)))
+    return sorted(ids)[:max_jobs]
+
+
+def traces(s: Session, job_id: int | None = None, run_id: int | None = None,
+           number: int | None = None) -> dict[int, dict[str, Any]]:
+    """Stored traces of one job, or of one individual of a run: job id → trace, by job."""
+    c = TraceRow.__table__.c
+    stmt = select(c.job_id, c.data).order_by(c.job_id)
+    if job_id is not None:
+        stmt = stmt.where(c.job_id == job_id)
+    else:
+        stmt = stmt.where(c.run_id == run_id, c.number == number)
+    return {int(j): data for j, data in s.execute(stmt)}
+
+
+def _job_states(s: Session, ids: Sequence[int]) -> dict[int, Any]:
+    """id → (state, lease_owner, run_id, generation, number, episode) of the given jobs."""
+    found: dict[int, Any] = {}
+    unique = sorted(set(ids))
+    c = JOBS.c
+    cols = (c.id, c.state, c.lease_owner, c.run_id, c.generation, c.number, c.episode)
+    for i in range(0, len(unique), _IN_CHUNK):
+        chunk = unique[i : i + _IN_CHUNK]
+        found.update({r.id: r for r in s.execute(select(*cols).where(JobRow.id.in_(chunk)))})
+    return found
+
+
+def _judge(
+    items: Sequence[Submission], jobs: dict[int, Any]
+) -> tuple[list[SubmitOutcome], list[Submission]]:
+    """Outcome of every item, in order; a job repeated in the batch counts once."""
+    winner: dict[int, str] = {}  # job id → worker whose result is accepted in this batch
+    outcomes, accepted = [], []
+    for item in items:
+        job_id, worker_id, _ = item
+        job = jobs.get(job_id)
+        if job is None:
+            outcomes.append(SubmitOutcome.UNKNOWN)
+        elif job_id in winner or job.state == "done":
+            owner = winner.get(job_id, job.lease_owner)
+            same = owner == worker_id
+            outcomes.append(SubmitOutcome.DUPLICATE if same else SubmitOutcome.LATE)
+        elif job.state == "quarantined":
+            outcomes.append(SubmitOutcome.LATE)
+        else:
+            winner[job_id] = worker_id
+            outcomes.append(SubmitOutcome.ACCEPTED)
+            accepted.append(item)
+    return outcomes, accepted
+
+
+def submit_many(s: Session, items: Sequence[Submission], now: float) -> list[SubmitOutcome]:
+    """Record a batch of results: first valid result per job wins; one outcome per item."""
+    jobs = _job_states(s, [item[0] for item in items])
+    outcomes, accepted = _judge(items, jobs)
+    if accepted:
+        _record(s, accepted, jobs, now)
+        _insert_traces(s, accepted, jobs)
+    return outcomes
+
+
+def _insert_traces(s: Session, accepted: list[Submission], jobs: dict[int, Any]) -> None:
+    """Store the traces of accepted results, filed under their job's run and individual."""
+    rows = [{"job_id": j, "run_id": jobs[j].run_id, "number": jobs[j].number, "data": r.trace,
+             "format": str(r.trace.get("format", ""))}
+            for j, _, r in accepted if r.trace is not None]
+    if rows:
+        s.execute(insert(TraceRow), rows)
+
+
+_MARK_DONE = (
+    update(JOBS).where(JOBS.c.id == bindparam("b_id"))
+    .values(state="done", done_at=bindparam("b_now"), lease_owner=bindparam("b_worker"),
+            lease_deadline=None)
+)
+
+
+def _record(s: Session, accepted: list[Submission], jobs: dict[int, Any], now: float) -> None:
+    """Mark the jobs done, write their evaluation rows, count them for their workers."""
+    # For a done job, lease_owner names the worker whose result was accepted.
+    s.execute(_MARK_DONE, [{"b_id": j, "b_now": now, "b_worker": w} for j, w, _ in accepted])
+    evaluations = [_evaluation_row(jobs[j], w, r, now) for j, w, r in accepted]
+    s.execute(insert(EVALUATIONS), evaluations)
+    per_worker = Counter(w for _, w, _ in accepted)
+    kinds = {w: r.target for _, w, r in accepted}
+    rows = [{"id": w, "kind": kinds[w], "host": "", "first_seen": now, "last_seen": now,
+             "jobs_done": n} for w, n in per_worker.items()]
+    stmt = sqlite_insert(WORKERS)
+    stmt = stmt.on_conflict_do_update(
+        index_elements=["id"],
+        set_={"jobs_done": WORKERS.c.jobs_done + stmt.excluded.jobs_done,
+              "last_seen": stmt.excluded.last_seen},
+    )
+    s.execute(stmt, rows)
+
+
+def _evaluation_row(job: Any, worker_id: str, r: EvaluationResult, now: float) -> dict[str, Any]:
+    return {
+        "job_id": job.id, "run_id": job.run_id, "generation": job.generation,
+        "number": job.number, "episode": job.episode, "fitness": float(r.fitness),
+        "steps": int(r.steps), "bumped": bool(r.bumped), "worker_id": worker_id,
+        "target": r.target, "duration_s": float(r.duration_s), "created_at": now,
+    }
+
+
+def fail(
+    s: Session, job_id: int, worker_id: str, error: str, max_attempts: int
+) -> str:
+    """A worker could not evaluate its leased job: pending again, or quarantined; new state.
+
+    Only the worker holding the lease can fail a job; otherwise nothing changes and the
+    job's current state is returned ('unknown' for no such job).
+    """
+    job = s.execute(select(JobRow.state, JobRow.lease_owner, JobRow.attempts).where(JobRow.id == job_id))
+    row = job.first()
+    if row is None:
+        return "unknown"
+    if row.state != "leased" or row.lease_owner != worker_id:
+        return str(row.state)
+    state = "quarantined" if row.attempts >= max_attempts else "pending"
+    s.execute(
+        update(JobRow).where(JobRow.id == job_id)
+        .values(state=state, last_error=error, lease_owner=None, lease_deadline=None)
+    )
+    return state
+
+
+def _requeue(
+    s: Session, where: ColumnElement[bool], error: ColumnElement[Any] | str,
+    max_attempts: int | None, refund: bool = False,
+) -> int:
+    """Leased jobs matching ``where`` → pending, or quarantined once out of attempts;
+    ``refund``: the lease did not count (it ended through no fault of the job)."""
+    state: Any = "pending"
+    if max_attempts is not None:
+        state = case((JobRow.attempts >= max_attempts, "quarantined"), else_="pending")
+    values: dict[str, Any] = {"state": state, "last_error": error, "lease_owner": None,
+                              "lease_deadline": None}
+    if refund:
+        values["attempts"] = case((JobRow.attempts > 0, JobRow.attempts - 1), else_=0)
+    stmt = update(JobRow).where(JobRow.state == "leased", where).values(values)
+    result = s.execute(stmt, execution_options={"synchronize_session": False})
+    return int(cast(CursorResult[Any], result).rowcount)
+
+
+def release_worker(s: Session, worker_id: str, max_attempts: int | None) -> int:
+    """A worker left (liveliness DELETE): its leases go back at once; how many."""
+    error = f"worker {worker_id} left while holding the lease"
+    return _requeue(s, JobRow.lease_owner == worker_id, error, max_attempts)
+
+
+def release_run(s: Session, run_id: int) -> int:
+    """A restarted coordinator gives back every lease of its run; how many. Those leases do
+    not use up an attempt: a coordinator killed ten times must not quarantine the jobs that
+    happened to be out each time (issue 9's chaos benchmark)."""
+    return _requeue(s, JobRow.run_id == run_id, "the coordinator restarted", None, refund=True)
+
+
+def reap_expired(s: Session, now: float, max_attempts: int) -> int:
+    """Leases past their deadline go back (or to quarantine); how many."""
+    error = "lease expired (held by " + JobRow.lease_owner + ")"
+    return _requeue(s, JobRow.lease_deadline < now, error, max_attempts)
+
+
+def job_counts(
+    s: Session, run_id: int, generation: int | None, purpose: str | None
+) -> dict[str, int]:
+    """Jobs of a run (optionally one generation and one purpose) by state; all states present.
+
+    One count per state rather than a GROUP BY: each is a range of the (run_id, state) or
+    (run_id, generation, state) index, so the small states cost nothing however many done
+    jobs a long run has piled up.
+    """
+    counts = {}
+    for state in JOB_STATES:
+        stmt = select(func.count()).select_from(JOBS).where(
+            JOBS.c.run_id == run_id, JOBS.c.state == state)
+        if generation is not None:
+            stmt = stmt.where(JOBS.c.generation == generation)
+        if purpose is not None:
+            stmt = stmt.where(JOBS.c.purpose == purpose)
+        counts[state] = int(s.execute(stmt).scalar_one())
+    return counts
+
+
+def pending(s: Session, run_id: int) -> int:
+    """Pending jobs of the run, any generation or purpose (one range of an index)."""
+    stmt = select(func.count()).select_from(JOBS).where(JOBS.c.run_id == run_id,
+                                                        JOBS.c.state == "pending")
+    return int(s.execute(stmt).scalar_one())
+
+
+def evaluations(
+    s: Session, run_id: int, generation: int | None, purpose: str
+) -> list[EvaluationInfo]:
+    """Accepted evaluations of a generation (None: of jobs outside any) for jobs of
+    ``purpose``, by individual and episode."""
+    e = EvaluationRow
+    gen = e.generation.is_(None) if generation is None else e.generation == generation
+    stmt = (
+        select(e.number, e.episode, e.fitness, e.steps, e.bumped, e.worker_id, e.target)
+        .join(JobRow, JobRow.id == e.job_id)
+        .where(e.run_id == run_id, gen, JobRow.purpose == purpose)
+        .order_by(e.number, e.episode, e.id)
+    )
+    return [EvaluationInfo(**r) for r in s.execute(stmt).mappings()]
+
+
+def generation_done(s: Session, run_id: int, generation: int) -> bool:
+    """True once no selection job of the generation is pending or leased."""
+    open_job = select(JobRow.id).where(
+        JobRow.run_id == run_id, JobRow.generation == generation, JobRow.purpose == "selection",
+        JobRow.state.in_(("pending", "leased")),
+    )
+    return s.execute(open_job.limit(1)).first() is None
+
+
+def recently_seen(s: Session, worker_id: str, kind: str, host: str, now: float) -> bool:
+    """True if the worker's row already says this, refreshed less than TOUCH_EVERY_S ago."""
+    row = s.execute(select(WORKERS.c.kind, WORKERS.c.host, WORKERS.c.last_seen)
+                    .where(WORKERS.c.id == worker_id)).first()
+    if row is None or (row.kind, row.host) != (kind, host):
+        return False
+    return 0 <= now - row.last_seen < TOUCH_EVERY_S
+
+
+def touch_worker(s: Session, worker_id: str, kind: str, host: str, now: float) -> None:
+    """Insert or refresh a worker's row (presence, announce, lease request)."""
+    stmt = sqlite_insert(WORKERS).values(
+        id=worker_id, kind=kind, host=host, first_seen=now, last_seen=now, jobs_done=0
+    )
+    stmt = stmt.on_conflict_do_update(
+        index_elements=["id"],
+        set_={"kind": kind, "host": host, "last_seen": now},
+    )
+    s.execute(stmt)
+
+
+def workers(s: Session) -> list[WorkerInfo]:
+    """Every worker ever seen, by id."""
+    rows = s.execute(select(WORKERS).order_by(WORKERS.c.id)).mappings()
+    return [WorkerInfo(**r) for r in rows]

@@ -1,0 +1,420 @@
+"""The SQLite store: runs, generations, lineage and the job queue behind one small API (docs/design.md §6).
+
+One writer (the coordinator) and any number of readers (``ens3 runs``, ``ens3 best``, sqlite3,
+a web view). Every public method is one short transaction — BEGIN IMMEDIATE for writes, a
+deferred BEGIN for reads — and returns plain frozen records (``ens3.coordinator.store.records``,
+``ens3.coordinator.store.queries``, ``ens3.coordinator.store.lineage``), never ORM objects; nothing outside this
+module opens a session on its engine. A generation is created in one transaction together with
+the closing of the one before it, so a crash anywhere loses nothing and a restart resumes where
+the file says. The schema is documented for sqlite3 users in docs/schema.md.
+
+``Store`` fills the one store protocol, ``ens3.coordinator.store.records.RunStore`` (the write side and the
+reads the loop needs). Its **public read API** — safe on a file opened with
+``Store.open(path, readonly=True)`` while a coordinator writes it — is:
+
+* runs: ``runs()``, ``run(id)``, ``latest_run(status=None)``, ``run_summaries()``,
+  ``param_changes(run_id)``;
+* generations: ``generation(run_id, g)``, ``last_generation(run_id)``,
+  ``last_completed(run_id)``, ``history(run_id)`` (completed generations with their stats);
+* individuals: ``members(run_id, g)``, ``ranked(run_id, g, top)``, ``best(run_id)``,
+  ``individual(run_id, n)``, ``ancestry``/``descendants(run_id, n)`` (full records),
+  ``lineage(run_id, n, forward)`` (steps with fitness, for ``ens3 lineage``);
+* evaluations and jobs: ``evaluations(run_id, g, purpose)``, ``job_counts``, ``pending``,
+  ``trace(job_id)``, ``traces(run_id, n)``, ``transfer_counts(run_id)``;
+* workers: ``workers()``.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+from sqlalchemy import Engine, func, insert, select, update
+from sqlalchemy.orm import Session, sessionmaker
+
+from ens3.common.errors import Ens3Error
+from ens3.coordinator.store import generations, jobqueue, lineage, queries
+from ens3.coordinator.store.database import make_engine, open_readonly, upgrade_db, writer
+from ens3.coordinator.store.lineage import LineageStep
+from ens3.coordinator.store.models import IndividualRow, ParamChangeRow, RunRow
+from ens3.coordinator.store.queries import GenerationPoint, Ranked, RunSummary, TransferCount
+from ens3.coordinator.store.records import (
+    RUN_STATUSES,
+    EvaluationInfo,
+    EvaluationResult,
+    FinishedGeneration,
+    GenerationInfo,
+    IndividualInfo,
+    LeasedJobInfo,
+    MemberInfo,
+    NewIndividual,
+    NewJob,
+    NewMember,
+    ParamChangeInfo,
+    RunInfo,
+    Submission,
+    SubmitOutcome,
+    WorkerInfo,
+)
+
+__all__ = ["Store", "upgrade_db"]
+
+_DEFERRED = {signal.SIGINT, signal.SIGTERM}
+
+
+@contextmanager
+def _signals_deferred() -> Iterator[None]:
+    """Hold Ctrl-C and SIGTERM until the transaction is over: an interrupt then lands between
+    transactions, never inside one (where it would leave this process holding the write lock).
+
+    The handlers are swapped for a recorder, not the signals blocked: ``pthread_sigmask``
+    blocks them for this thread only, and the kernel then hands a process signal to another
+    thread (zenoh's), whose C handler still has Python raise KeyboardInterrupt here, in the
+    middle of the transaction — seen as "database is locked" when the run then marked itself
+    interrupted. Python runs signal handlers in the main thread only, so the recorder sees
+    every one; after the transaction the old handlers are back and get what came."""
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signals are handled in the main thread only
+        return
+    pending: list[int] = []
+    # A handler not set from Python (getsignal → None) could not be put back: leave it.
+    held = [sig for sig in _DEFERRED if signal.getsignal(sig) is not None]
+    old = {sig: signal.signal(sig, lambda signum, _frame: pending.append(signum))
+           for sig in held}
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        for signum in pending:
+            signal.raise_signal(signum)
+
+
+class Store:
+    """The coordinator's SQLite file. Use ``Store.open``; close it (or use ``with``)."""
+
+    def __init__(self, engine: Engine, path: Path, readonly: bool):
+        self.engine, self.path, self.readonly = engine, path, readonly
+        self._reader = sessionmaker(engine, expire_on_commit=False)
+        self._writer = sessionmaker(writer(engine), expire_on_commit=False)
+
+    @classmethod
+    def open(cls, path: Path | str, readonly: bool = False) -> Store:
+        """Open (creating and upgrading to head) the file; ``readonly``: existing, no writes."""
+        path = Path(path)
+        if readonly:
+            return cls(open_readonly(path), path, True)
+        upgrade_db(path)  # checks the file (never corrupts a foreign one) and migrates it
+        return cls(make_engine(path), path, False)
+
+    def close(self) -> None:
+        """Close every pooled connection (the WAL is checkpointed by the last one)."""
+        self.engine.dispose()
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    @contextmanager
+    def _read(self) -> Iterator[Session]:
+        with self._reader() as s, s.begin():
+            yield s
+
+    @contextmanager
+    def _write(self) -> Iterator[Session]:
+        if self.readonly:
+            raise Ens3Error(f"{self.path}: opened read-only")
+        with _signals_deferred(), self._writer() as s, s.begin():
+            yield s
+
+    # ---- runs -----------------------------------------------------------------------------------
+
+    def create_run(
+        self, name: str, experiment: dict[str, Any], seed: int, code_version: str,
+        params: dict[str, Any],
+    ) -> int:
+        """A new run in status 'running'; its id."""
+        row = {"name": name, "experiment": experiment, "seed": int(seed), "status": "running",
+               "code_version": code_version, "created_at": time.time(), "params": params}
+        with self._write() as s:
+            return int(s.execute(insert(RunRow).values(row).returning(RunRow.id)).scalar_one())
+
+    def run(self, run_id: int) -> RunInfo:
+        """The run ``run_id``; Ens3Error if there is none."""
+        with self._read() as s:
+            row = s.execute(select(RunRow.__table__).where(RunRow.id == run_id)).mappings().first()
+        if row is None:
+            raise Ens3Error(f"{self.path}: no run {run_id}")
+        return RunInfo(**row)
+
+    def runs(self) -> list[RunInfo]:
+        """All runs, oldest first."""
+        with self._read() as s:
+            return [RunInfo(**r) for r in s.execute(
+                select(RunRow.__table__).order_by(RunRow.id)).mappings()]
+
+    def latest_run(self, status: str | None = None) -> RunInfo | None:
+        """The newest run (with that status, if given)."""
+        stmt = select(RunRow.__table__).order_by(RunRow.id.desc()).limit(1)
+        if status is not None:
+            stmt = stmt.where(RunRow.status == status)
+        with self._read() as s:
+            row = s.execute(stmt).mappings().first()
+        return None if row is None else RunInfo(**row)
+
+    def run_summaries(self) -> list[RunSummary]:
+        """Every run, oldest first, with its generations created/completed and best fitness."""
+        with self._read() as s:
+            return queries.run_summaries(s)
+
+    def set_run_status(self, run_id: int, status: str) -> None:
+        """Set the status; 'finished' also stamps ``finished_at``."""
+        if status not in RUN_STATUSES:
+            raise ValueError(f"status {status!r} is not one of {RUN_STATUSES}")
+        values: dict[str, Any] = {"status": status}
+        if status == "finished":
+            values["finished_at"] = time.time()
+        with self._write() as s:
+            s.execute(update(RunRow).where(RunRow.id == run_id).values(values))
+
+    def set_params(
+        self, run_id: int, params: dict[str, Any], changes: Sequence[tuple[str, Any, Any]],
+        generation: int,
+    ) -> None:
+        """Replace the live parameters and record each change, in one transaction."""
+        now = time.time()
+        rows = [{"run_id": run_id, "key": k, "old": old, "new": new, "generation": generation,
+                 "changed_at": now} for k, old, new in changes]
+        with self._write() as s:
+            s.execute(update(RunRow).where(RunRow.id == run_id).values(params=params))
+            if rows:
+                s.execute(insert(ParamChangeRow), rows)
+
+    def param_changes(self, run_id: int) -> list[ParamChangeInfo]:
+        """Every recorded parameter change of the run, in order."""
+        cols = [c for c in ParamChangeRow.__table__.c if c.name != "run_id"]
+        stmt = (select(*cols).where(ParamChangeRow.run_id == run_id)
+                .order_by(ParamChangeRow.id))
+        with self._read() as s:
+            return [ParamChangeInfo(**r) for r in s.execute(stmt).mappings()]
+
+    # ---- generations ----------------------------------------------------------------------------
+
+    def start_generation(
+        self, run_id: int, index: int, stage: int, world: str,
+        new_individuals: Sequence[NewIndividual], members: Sequence[NewMember],
+        jobs: Sequence[NewJob], finish: FinishedGeneration | None = None,
+    ) -> bool:
+        """Create generation ``index`` (its new individuals, roster and jobs) and, if ``finish``
+        is given, close generation ``finish.index`` — all in one transaction. False (and no
+        change) if generation ``index`` already exists: a resumed coordinator may repeat it."""
+        with self._write() as s:
+            return generations.start(s, run_id, index, stage, world, new_individuals, members,
+                                     jobs, finish, time.time())
+
+    def finish_generation(
+        self, run_id: int, index: int, stats: dict[str, Any], fitness: dict[int, float],
+        timings: dict[str, Any],
+    ) -> None:
+        """Close the last generation of a run: stats, timings, members' fitness."""
+        with self._write() as s:
+            generations.close(s, run_id, FinishedGeneration(index, stats, fitness, timings),
+                              time.time())
+
+    def generation(self, run_id: int, index: int) -> GenerationInfo | None:
+        """Generation ``index`` of the run, or None."""
+        with self._read() as s:
+            return generations.generation(s, run_id, index)
+
+    def last_generation(self, run_id: int) -> GenerationInfo | None:
+        """The newest generation of the run (complete or not), or None."""
+        with self._read() as s:
+            return generations.generation(s, run_id, None)
+
+    def last_completed(self, run_id: int) -> int | None:
+        """The newest generation of the run whose fitness is all in, or None."""
+        with self._read() as s:
+            return queries.last_completed(s, run_id)
+
+    def history(self, run_id: int) -> list[GenerationPoint]:
+        """Every completed generation of the run, in order, with its statistics."""
+        with self._read() as s:
+            return queries.history(s, run_id)
+
+    # ---- individuals ----------------------------------------------------------------------------
+
+    def members(self, run_id: int, generation: int) -> list[MemberInfo]:
+        """The population of one generation, by number, with fitness (None until finished)."""
+        with self._read() as s:
+            return generations.members(s, run_id, generation)
+
+    def ranked(self, run_id: int, generation: int, top: int = 1) -> list[Ranked]:
+        """The ``top`` fittest members of a generation, best first (ties: lower number first)."""
+        with self._read() as s:
+            return queries.ranked(s, run_id, generation, top)
+
+    def best(self, run_id: int) -> tuple[int, MemberInfo] | None:
+        """(generation, member) with the highest total fitness recorded in the run."""
+        with self._read() as s:
+            top = queries.best_member(s, run_id)
+            return None if top is None else (top[0], next(
+                m for m in generations.members(s, run_id, top[0]) if m.number == top[1]))
+
+    def individual(self, run_id: int, number: int) -> IndividualInfo | None:
+        """Individual ``number`` of the run, or None."""
+        with self._read() as s:
+            return lineage.individuals(s, run_id, [number]).get(number)
+
+    def next_number(self, run_id: int) -> int:
+        """The next free individual number of the run (0 for a new run)."""
+        stmt = select(func.max(IndividualRow.number)).where(IndividualRow.run_id == run_id)
+        with self._read() as s:
+            top = s.scalar(stmt)
+        return 0 if top is None else int(top) + 1
+
+    def ancestry(self, run_id: int, number: int) -> list[IndividualInfo]:
+        """The individual, its parent, … back to its ancestor in the initial population."""
+        with self._read() as s:
+            return lineage.ancestry(s, run_id, number)
+
+    def descendants(self, run_id: int, number: int) -> list[IndividualInfo]:
+        """Every individual descended from ``number`` (children, grandchildren, …), by number."""
+        with self._read() as s:
+            return lineage.descendants(s, run_id, number)
+
+    def lineage(self, run_id: int, number: int, forward: bool = False) -> list[LineageStep]:
+        """Ancestry of ``number`` (itself first) or, ``forward``, it and all its descendants by
+        number, each step with its fitness record; Ens3Error if there is no such individual."""
+        with self._read() as s:
+            steps = lineage.lineage(s, run_id, number, forward)
+        if not steps:
+            raise Ens3Error(f"{self.path}: run {run_id} has no individual {number}")
+        return steps
+
+    # ---- jobs -----------------------------------------------------------------------------------
+
+    def lease(
+        self, worker_id: str, capabilities: set[str], max_jobs: int, lease_s: float = 60.0,
+        now: float | None = None, run_id: int | None = None,
+    ) -> list[LeasedJobInfo]:
+        """Lease up to ``max_jobs`` oldest pending jobs whose target is in ``capabilities``."""
+        deadline = (time.time() if now is None else now) + lease_s
+        if max_jobs < 1 or not capabilities:
+            return []
+        with self._write() as s:
+            return jobqueue.lease(s, worker_id, capabilities, max_jobs, deadline, run_id)
+
+    def submit(
+        self, job_id: int, worker_id: str, result: EvaluationResult, now: float | None = None
+    ) -> SubmitOutcome:
+        """Record one result (see ``submit_many``)."""
+        return self.submit_many([(job_id, worker_id, result)], now)[0]
+
+    def submit_many(
+        self, items: Sequence[Submission], now: float | None = None
+    ) -> list[SubmitOutcome]:
+        """Record (job id, worker id, result) items in one transaction; an outcome per item.
+        An accepted result's ``trace`` goes into ``traces`` in the same transaction."""
+        if not items:
+            return []
+        with self._write() as s:
+            return jobqueue.submit_many(s, items, time.time() if now is None else now)
+
+    def trace(self, job_id: int) -> dict[str, Any] | None:
+        """The trace stored with job ``job_id``'s accepted result, or None."""
+        with self._read() as s:
+            return jobqueue.traces(s, job_id=job_id).get(job_id)
+
+    def traces(self, run_id: int, number: int) -> dict[int, dict[str, Any]]:
+        """Every trace stored for individual ``number``: job id → trace, oldest job first."""
+        with self._read() as s:
+            return jobqueue.traces(s, run_id=run_id, number=number)
+
+    def fail(
+        self, job_id: int, worker_id: str, error: str, now: float, max_attempts: int
+    ) -> str:
+        """The leasing worker gave up on a job: 'pending' again, or 'quarantined' (error kept)."""
+        del now  # the state change carries no timestamp; kept for a uniform dispatcher API
+        with self._write() as s:
+            return jobqueue.fail(s, job_id, worker_id, error, max_attempts)
+
+    def release_worker(self, worker_id: str, max_attempts: int | None = None) -> int:
+        """Return a departed worker's leases to pending at once (attempts stay counted; with
+        ``max_attempts``, jobs out of attempts are quarantined instead); how many."""
+        with self._write() as s:
+            return jobqueue.release_worker(s, worker_id, max_attempts)
+
+    def release_run(self, run_id: int) -> int:
+        """Every leased job of the run → pending (a coordinator restarting cannot tell which
+        leases are still being worked on; first valid result wins, so a duplicate costs time
+        only)."""
+        with self._write() as s:
+            return jobqueue.release_run(s, run_id)
+
+    def reap_expired(self, now: float, max_attempts: int) -> int:
+        """Expired leases → pending, or quarantined once ``attempts ≥ max_attempts``; how many."""
+        with self._write() as s:
+            return jobqueue.reap_expired(s, now, max_attempts)
+
+    def job_counts(
+        self, run_id: int, generation: int | None = None, purpose: str | None = None
+    ) -> dict[str, int]:
+        """Jobs by state (pending, leased, done, quarantined — all four keys present)."""
+        with self._read() as s:
+            return jobqueue.job_counts(s, run_id, generation, purpose)
+
+    def pending(self, run_id: int) -> int:
+        """Pending jobs of the run, any generation or purpose (one range of an index)."""
+        with self._read() as s:
+            return jobqueue.pending(s, run_id)
+
+    def generation_done(self, run_id: int, generation: int) -> bool:
+        """True once no selection job of the generation is pending or leased."""
+        with self._read() as s:
+            return jobqueue.generation_done(s, run_id, generation)
+
+    def evaluations(
+        self, run_id: int, generation: int | None, purpose: str = "selection"
+    ) -> list[EvaluationInfo]:
+        """Accepted evaluations of a generation (None: of jobs outside any, i.e. transfer tests)
+        for jobs of ``purpose``, by individual and episode."""
+        with self._read() as s:
+            return jobqueue.evaluations(s, run_id, generation, purpose)
+
+    def transfer_counts(self, run_id: int) -> list[TransferCount]:
+        """Per individual ever tested on the robot: its sim and robot episodes, aggregated."""
+        with self._read() as s:
+            return queries.transfer_counts(s, run_id)
+
+    def create_jobs(self, jobs: Sequence[NewJob]) -> list[int]:
+        """Jobs outside a generation (transfer tests); their ids."""
+        with self._write() as s:
+            return jobqueue.create_jobs(s, jobs, time.time())
+
+    # ---- workers --------------------------------------------------------------------------------
+
+    def touch_worker(self, worker_id: str, kind: str, host: str, now: float) -> None:
+        """Record that a worker is alive (first_seen on its first call). ``last_seen`` is
+        refreshed at most every ``jobqueue.TOUCH_EVERY_S``: the dispatcher touches a worker on
+        every lease request, and a commit (an fsync) for each would halve the lease rate."""
+        with self._read() as s:
+            if jobqueue.recently_seen(s, worker_id, kind, host, now):
+                return
+        with self._write() as s:
+            jobqueue.touch_worker(s, worker_id, kind, host, now)
+
+    def workers(self) -> list[WorkerInfo]:
+        """Every worker ever seen, by id."""
+        with self._read() as s:
+            return jobqueue.workers(s)

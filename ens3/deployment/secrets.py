@@ -1,0 +1,54 @@
+"""Where this user's secrets live, and how they are written: never readable by anyone else.
+
+The ground floor of ``deployment``: ``zenoh_config`` (finding a local run's secret), ``exposure``
+(making one) and ``pki`` (keys) all write or find secrets here, and import nothing of each other.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+LOOPBACK = ("127.", "localhost", "[::1]", "::1")
+
+
+def _host(endpoint: str) -> str:
+    return endpoint.split("/", 1)[-1].split("#", 1)[0]
+
+
+def is_loopback(endpoint: str) -> bool:
+    return _host(endpoint).startswith(LOOPBACK)
+
+
+def secret_dir() -> Path:
+    """This user's private directory for run secrets ($XDG_RUNTIME_DIR, else ~/.cache)."""
+    base = os.environ.get("XDG_RUNTIME_DIR") or str(Path.home() / ".cache")
+    path = Path(base) / "ens3"
+    path.mkdir(mode=0o700, parents=True, exist_ok=True)
+    os.chmod(path, 0o700)
+    return path
+
+
+def secret_for(endpoints: Sequence[str]) -> Path | None:
+    """The client config holding the secret of a local run on one of these loopback
+    endpoints, if this user started one."""
+    for e in endpoints:
+        if e.startswith("tcp/") and is_loopback(e):
+            path = secret_dir() / f"run-{e.rsplit(':', 1)[-1]}.json5"
+            if path.is_file():
+                return path
+    return None
+
+
+def write_private(path: Path, data: bytes) -> None:
+    """Write a secret: created 0600 (never world-readable, not even for an instant)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    try:
+        os.write(fd, data)
+    finally:
+        os.close(fd)
+    os.chmod(tmp, 0o600)
+    tmp.replace(path)

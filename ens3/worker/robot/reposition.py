@@ -1,0 +1,89 @@
+"""Between two episodes on a real robot: back off a little, turn a random angle, stop.
+
+A real Khepera cannot be teleported to a start pose. After an episode (often ended by a bump)
+this routine moves it off the obstacle and gives the next episode a fresh, random heading, which
+is what an experimenter would otherwise do by hand. The rear IR sensors cut the back-off short
+when something is close behind. It works on any Body, so the simulator can use it too.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from ens3.common.robot import RobotConfig
+from ens3.worker.body import Body
+from ens3.worker.robot.khepera import KheperaBody
+from ens3.worker.robot.protocol import KheperaLink
+
+REAR = (6, 7)  # the two IR sensors at the back (docs/design.md §3 layout)
+
+
+class RepositionSettings(BaseModel):
+    """How far to back off and how much to turn. Speeds are wheel commands in (0, 1]."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    back_speed: float = Field(0.5, gt=0, le=1)
+    back_time: float = Field(1.0, ge=0, description="seconds of backing off")
+    rear_stop: float = Field(800.0, description="stop backing when a rear IR reads this much")
+    turn_speed: float = Field(0.5, gt=0, le=1)
+    min_turn: float = Field(30.0, ge=0, le=180, description="degrees")
+    max_turn: float = Field(180.0, ge=0, le=180, description="degrees")
+
+    @model_validator(mode="after")
+    def _turn_range(self) -> RepositionSettings:
+        if self.min_turn > self.max_turn:
+            raise ValueError(f"min_turn {self.min_turn} exceeds max_turn {self.max_turn}")
+        return self
+
+
+def turn_steps(angle: float, settings: RepositionSettings, robot: RobotConfig) -> int:
+    """Control steps to turn on the spot by ``angle`` radians: ω = 2·v / wheel base."""
+    wheel = settings.turn_speed * robot.speed_mm  # mm/s, one wheel forward, one back
+    omega = 2.0 * wheel / robot.wheel_base
+    return round(abs(angle) / omega / robot.dt)
+
+
+def _back_off(body: Body, settings: RepositionSettings) -> int:
+    """Reverse for ``back_time``, or until something is close behind; return the steps taken."""
+    steps = round(settings.back_time / body.config.dt)
+    for taken in range(steps):
+        if max(body.read_proximity()[list(REAR)]) >= settings.rear_stop:
+            return taken
+        body.set_wheel_speeds(-settings.back_speed, -settings.back_speed)
+        body.advance()
+    return steps
+
+
+def _turn(body: Body, angle: float, settings: RepositionSettings) -> None:
+    """Turn on the spot; a positive angle is counter-clockwise (right wheel forward)."""
+    sign = 1.0 if angle > 0 else -1.0
+    for _ in range(turn_steps(angle, settings, body.config)):
+        body.set_wheel_speeds(-sign * settings.turn_speed, sign * settings.turn_speed)
+        body.advance()
+
+
+def reposition(
+    target: Body | KheperaLink,
+    rng: np.random.Generator,
+    settings: RepositionSettings | None = None,
+    robot: RobotConfig | None = None,
+) -> float:
+    """Back off, turn by a random angle in ±[min_turn, max_turn], stop; return the angle (rad).
+
+    ``target`` is a Body, or a KheperaLink (then driven through a real-time KheperaBody with
+    ``robot``, default RobotConfig()). The motors are stopped however this ends.
+    """
+    settings = settings or RepositionSettings()
+    body = KheperaBody(target, robot or RobotConfig()) if isinstance(target, KheperaLink) else target
+    degrees = rng.uniform(settings.min_turn, settings.max_turn) * rng.choice([-1.0, 1.0])
+    angle = math.radians(degrees)
+    try:
+        _back_off(body, settings)
+        _turn(body, angle, settings)
+    finally:
+        body.stop()
+    return angle

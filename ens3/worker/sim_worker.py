@@ -1,0 +1,214 @@
+"""The stateless sim worker over zenoh: lease a batch, evaluate, submit until acked, repeat.
+
+A sim worker leases up to ``--batch`` jobs and runs them as one lockstep batch
+(``ens3/worker/job.py``). It serves whichever runs announce work, survives coordinator restarts
+(zenoh reconnects; a lost submit is retried), and on SIGINT/SIGTERM finishes the batch at hand,
+submits what it has, and closes its session — its liveliness token goes, so the coordinator
+releases the rest of its leases at once.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import os
+import queue
+import signal
+import socket
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from threading import Event
+
+import zenoh
+
+from ens3.common import keys
+from ens3.common.errors import Ens3Error
+from ens3.common.messages import (
+    DEFAULT_BATCH,
+    Announce,
+    LeasedJob,
+    LeaseReply,
+    LeaseRequest,
+    Result,
+    SubmitReply,
+    SubmitRequest,
+    Target,
+    decode,
+    encode,
+)
+from ens3.worker.guard import checked_evaluate
+
+Evaluate = Callable[[list[LeasedJob]], list[Result]]  # a result per job, in order
+FORGET_RUN_S = 600.0
+
+
+@dataclass
+class WorkerSettings:
+    batch: int = DEFAULT_BATCH
+    kind: Target = "sim"
+    capabilities: list[Target] = field(default_factory=lambda: ["sim"])
+    query_timeout_s: float = 5.0
+    idle_poll_s: float = 1.0  # pub/sub has no backlog: poll known runs this often when idle
+    worker_id: str = ""  # empty: the process names itself host-pid-random when it starts
+
+    def named(self) -> WorkerSettings:
+        if self.worker_id:
+            return self
+        wid = f"{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:4]}"
+        return dataclasses.replace(self, worker_id=wid)
+
+
+def evaluate_in_sim(jobs: list[LeasedJob]) -> list[Result]:
+    """The leased jobs as lockstep batches; an unexpected failure is each job's error."""
+    from ens3.worker.job import run_jobs  # the simulator loads only where it is used
+
+    try:
+        return run_jobs([(job.job_id, job.spec) for job in jobs])
+    except Exception as exc:  # a worker outlives any batch: the error goes to the jobs' rows
+        if len(jobs) > 1:  # one by one, so the failure lands on the job that caused it
+            return [r for job in jobs for r in evaluate_in_sim([job])]
+        return [Result(job_id=jobs[0].job_id, error=f"worker failed: {type(exc).__name__}: {exc}")]
+
+
+def one_at_a_time(evaluate: Callable[[LeasedJob], Result], stop: Event) -> Evaluate:
+    """A one-job evaluator (a real robot) as an :data:`Evaluate`; stops between jobs."""
+    def run(jobs: list[LeasedJob]) -> list[Result]:
+        results = []
+        for job in jobs:
+            if stop.is_set():
+                break  # unstarted jobs: released when our token goes
+            results.append(evaluate(job))
+        return results
+    return run
+
+
+class Worker:
+    """One worker process's loop. ``stop`` (an Event) ends it between episodes."""
+
+    def __init__(self, session: zenoh.Session, settings: WorkerSettings,
+                 evaluate: Evaluate = evaluate_in_sim, stop: Event | None = None):
+        self.session, self.settings, self.evaluate = session, settings, evaluate
+        self.stop = stop or Event()
+        self.runs: dict[str, float] = {}  # run key -> last time it announced work
+        self.done = 0
+        self._inbox: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+        self._announces = session.declare_subscriber(
+            keys.ALL_ANNOUNCE, lambda sample: self._inbox.put(sample.payload.to_bytes()))
+        self._token = session.liveliness().declare_token(
+            keys.worker_token(settings.kind, settings.worker_id))
+
+    def close(self) -> None:
+        self._token.undeclare()
+        self._announces.undeclare()
+
+    def run(self) -> None:
+        while not self.stop.is_set():
+            worked = False
+            for run in self._known_runs():
+                while not self.stop.is_set() and self._work_once(run):
+                    worked = True
+            if not worked:
+                self._wait_for_announce(self.settings.idle_poll_s)
+
+    def _known_runs(self) -> list[str]:
+        """Runs heard from lately, the most recent first (a run silent for 10 min is dropped)."""
+        self._drain()
+        now = time.monotonic()
+        self.runs = {r: t for r, t in self.runs.items() if now - t < FORGET_RUN_S}
+        return sorted(self.runs, key=self.runs.__getitem__, reverse=True)
+
+    def _wait_for_announce(self, wait_s: float) -> None:
+        deadline = time.monotonic() + wait_s
+        while not self.stop.is_set() and (left := deadline - time.monotonic()) > 0:
+            try:
+                self._note(self._inbox.get(timeout=min(left, 0.1)))
+            except queue.Empty:
+                continue
+            return
+
+    def _drain(self) -> None:
+        while True:
+            try:
+                self._note(self._inbox.get_nowait())
+            except queue.Empty:
+                return
+
+    def _note(self, payload: bytes) -> None:
+        with contextlib.suppress(Ens3Error):  # a stranger's announce: ignore it
+            self.runs[decode(Announce, payload).run] = time.monotonic()
+
+    def _work_once(self, run: str) -> bool:
+        """Lease a batch from a run and evaluate it; False when the run had nothing for us."""
+        jobs = self._lease(run)
+        if not jobs:
+            return False
+        results = checked_evaluate(self.evaluate, jobs)
+        if results:
+            self._submit(run, results)
+        return True
+
+    def _lease(self, run: str) -> list[LeasedJob]:
+        s = self.settings
+        req = LeaseRequest(worker_id=s.worker_id, host=socket.gethostname(), kind=s.kind,
+                           capabilities=s.capabilities, max_jobs=s.batch)
+        reply = self._query(keys.lease(run), encode(req))
+        if reply is None:
+            return []
+        try:
+            return decode(LeaseReply, reply).jobs
+        except Ens3Error:
+            return []
+
+    def _submit(self, run: str, results: list[Result]) -> None:
+        """Send until acked: the coordinator answers only after its commit."""
+        payload = encode(SubmitRequest(worker_id=self.settings.worker_id, results=results))
+        delay, tries = 0.1, 0
+        while True:
+            reply = self._query(keys.submit(run), payload)
+            if reply is not None:
+                with contextlib.suppress(Ens3Error):
+                    decode(SubmitReply, reply)
+                    self.done += len(results)
+                    return
+            tries += 1
+            if self.stop.is_set() and tries >= 2:
+                return  # stopping, and the coordinator is away: our leases go back anyway
+            self.stop.wait(delay)
+            delay = min(delay * 2, 5.0)
+
+    def _query(self, key: str, payload: bytes) -> bytes | None:
+        try:
+            replies = self.session.get(key, payload=payload, timeout=self.settings.query_timeout_s)
+            for reply in replies:
+                if reply.ok is not None:
+                    return bytes(reply.ok.payload.to_bytes())
+        except zenoh.ZError:
+            return None
+        return None
+
+
+def install_stop_handlers(stop: Event) -> None:
+    """SIGINT/SIGTERM set ``stop``; the loop ends after the current episode."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+
+
+def worker_main(endpoints: list[str], zenoh_config: str | None, settings: WorkerSettings,
+                evaluate: Evaluate = evaluate_in_sim) -> None:
+    """Entry point of one worker process (spawned: the zenoh session opens here, after spawn)."""
+    from ens3.deployment.zenoh_config import make_config, open_session
+
+    stop = Event()
+    install_stop_handlers(stop)
+    session = open_session(make_config(connect=endpoints, config_file=zenoh_config))
+    try:
+        worker = Worker(session, settings.named(), evaluate, stop)
+        try:
+            worker.run()
+        finally:
+            worker.close()
+    finally:
+        session.close()
+
