@@ -104,84 +104,127 @@ def run_episodes(
     k = len(nets)
     if len(bodies) != k:
         raise ValueError(f"{k} networks for {len(bodies)} robots")
-    robot = bodies.config
-    limits = np.array([task.steps if s is None else s for s in (steps or [None] * k)])
-    run = _Run(NetworkBatch(list(nets)), bodies, task, limits, trace)
+    if any(net.n_inputs != task.inputs for net in nets):
+        raise ValueError(f"the {task.kind} task gives {task.inputs} inputs to every network")
+    run = _Run(NetworkBatch(list(nets)), Lockstep(bodies, task, steps), trace)
     try:
-        while run.live.size:
-            run.step(robot)
+        while run.lock.live.size:
+            run.step()
     finally:
         bodies.stop()
     return [r for r in run.results if r is not None]
 
 
-class _Run:
-    """The state of one lockstep loop: the live rows and what each episode has so far."""
+class Lockstep:
+    """K episodes of one task, started together, one control step at a time — the episode
+    loop without its controller, so that anything can drive the robots: ``run_episodes``
+    with K networks, the Gymnasium environments (``ens3/gym``) with any policy.
 
-    def __init__(self, nets: NetworkBatch, bodies: Bodies, task: TaskConfig,
-                 limits: np.ndarray, trace: bool):
-        k = len(nets)
-        self.nets, self.bodies, self.task = nets, bodies, task
+    A step is :meth:`sense` (the network inputs of every live row) then :meth:`act` (the
+    wheel commands: the world advances, the fitness terms and the ends follow), then
+    :meth:`drop` of the rows that ended. ``live`` holds the episode index of each row,
+    ``fitness`` each row's sum so far, ``done`` the steps taken (the same for every row).
+    """
+
+    def __init__(self, bodies: Bodies, task: TaskConfig,
+                 steps: Sequence[int | None] | None = None):
+        k = len(bodies)
+        self.bodies, self.task, self.robot = bodies, task, bodies.config
         self.terms = task_terms(task)
         self.with_light = task.kind == "phototaxis"
         self.live = np.arange(k)  # episode index of each row
-        self.limits = limits
+        self.limits = np.array([task.steps if s is None else s for s in (steps or [None] * k)])
         self.fitness = np.zeros(k)
         self.done = 0
-        self.results: list[EpisodeResult | None] = [None] * k
-        poses = bodies.poses()
-        self.starts = [None] * k if poses is None else [_degrees(p) for p in poses]
-        robot = bodies.config
-        self.recorders = [TraceRecorder(max(0, int(limits[i])), nets.m, nets.nets[i].neuron_ids,
-                                        robot.wheel_base) for i in range(k)] if trace else None
-        nets.activity[:] = 0.0
         self.no_light = np.empty((k, 0))
-        self.inputs = np.empty((k, nets.m))
-        self.constants = (robot.ir_max, robot.light_dark, robot.light_gain)
-        empty = limits <= 0
+        self.inputs = np.empty((k, task.inputs))
+        self.prox: np.ndarray = np.empty((k, 0))  # raw readings of the last sense
+        self.light: np.ndarray | None = None
+        self.constants = (self.robot.ir_max, self.robot.light_dark, self.robot.light_gain)
+
+    def sense(self) -> np.ndarray:
+        """Read the sensors of every live row; the network inputs (K, 8 or 16), in a buffer
+        the next call overwrites."""
+        self.prox = self.bodies.read_proximity()
+        self.light = self.bodies.read_light() if self.with_light else None
+        _inputs(self.prox, self.no_light if self.light is None else self.light,
+                *self.constants, self.inputs)
+        return self.inputs
+
+    def act(self, out: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Drive the wheels with ``out`` (K, 2: left, right in [−1, 1]) for one step, the
+        inputs being those of the last :meth:`sense`. Returns each row's fitness term of the
+        step (eq. 2 or 3, also added to ``fitness``), whether it bumped, and whether its
+        episode ended (a bump, or its last step)."""
+        self.bodies.set_wheel_speeds(out[:, 0], out[:, 1])
+        self.bodies.advance()  # the one place the world moves on
+        terms = np.zeros(len(self.live))
+        add_step_terms(*self.terms, out, self.inputs, terms)
+        self.fitness += terms
+        bumped = np.array(self.bodies.touching(), dtype=bool)
+        self.done += 1
+        ended = np.empty(len(bumped), dtype=bool)
+        _ends(self.prox, self.robot.bump_ir, self.done, self.limits, bumped, ended)
+        return terms, bumped, ended
+
+    def drop(self, rows: np.ndarray) -> None:
+        """The episodes of these rows are over: only the others go on."""
+        keep = np.setdiff1d(np.arange(len(self.live)), rows)
+        self.live, self.fitness, self.limits = self.live[keep], self.fitness[keep], self.limits[keep]
+        self.inputs, self.no_light = self.inputs[keep], self.no_light[keep]
+        self.bodies.keep(keep)
+
+
+class _Run:
+    """``run_episodes``' side of a lockstep loop: K networks drive it, what each episode has
+    so far (its start, its trace) and its result when it ends."""
+
+    def __init__(self, nets: NetworkBatch, lock: Lockstep, trace: bool):
+        k = len(nets)
+        self.nets, self.lock = nets, lock
+        self.results: list[EpisodeResult | None] = [None] * k
+        poses = lock.bodies.poses()
+        self.starts = [None] * k if poses is None else [_degrees(p) for p in poses]
+        wheel_base = lock.robot.wheel_base
+        self.recorders = [TraceRecorder(max(0, int(lock.limits[i])), nets.m,
+                                        nets.nets[i].neuron_ids, wheel_base)
+                          for i in range(k)] if trace else None
+        nets.activity[:] = 0.0
+        empty = lock.limits <= 0
         if empty.any():  # nothing to run: no step at all
             self._finish(np.flatnonzero(empty), np.zeros(k, dtype=bool))
 
-    def step(self, robot: RobotConfig) -> None:
-        prox = self.bodies.read_proximity()
-        light = self.bodies.read_light() if self.with_light else None
-        inputs = self.inputs
-        _inputs(prox, self.no_light if light is None else light, *self.constants, inputs)
+    def step(self) -> None:
+        inputs = self.lock.sense()
         out = self.nets.step(inputs)
-        self.bodies.set_wheel_speeds(out[:, 0], out[:, 1])
-        self.bodies.advance()
-        add_step_terms(*self.terms, out, inputs, self.fitness)
-        bumped = np.array(self.bodies.touching(), dtype=bool)
-        self.done += 1
+        _, bumped, ended = self.lock.act(out)
         if self.recorders is not None:
-            self._record(prox, light, inputs, out)
-        ended = np.empty(len(bumped), dtype=bool)
-        if _ends(prox, robot.bump_ir, self.done, self.limits, bumped, ended):
+            self._record(self.lock.prox, self.lock.light, inputs, out)
+        if ended.any():
             self._finish(np.flatnonzero(ended), bumped)
 
     def _record(self, prox: np.ndarray, light: np.ndarray | None, inputs: np.ndarray,
                 out: np.ndarray) -> None:
         assert self.recorders is not None
-        poses = self.bodies.poses()
-        for row, ep in enumerate(self.live.tolist()):
+        poses = self.lock.bodies.poses()
+        done = self.lock.done
+        for row, ep in enumerate(self.lock.live.tolist()):
             size = int(self.nets.sizes[row])
             self.recorders[ep].record(
-                self.done - 1, None if poses is None else tuple(poses[row].tolist()), prox[row],
+                done - 1, None if poses is None else tuple(poses[row].tolist()), prox[row],
                 None if light is None else light[row], inputs[row],
                 self.nets.activity[row, :size], out[row])
 
     def _finish(self, rows: np.ndarray, bumped: np.ndarray) -> None:
+        lock = self.lock
         for row in rows.tolist():
-            ep = int(self.live[row])
-            trace = None if self.recorders is None else self.recorders[ep].finish(self.done)
-            self.results[ep] = EpisodeResult(fitness=float(self.fitness[row]), steps=self.done,
+            ep = int(lock.live[row])
+            trace = None if self.recorders is None else self.recorders[ep].finish(lock.done)
+            self.results[ep] = EpisodeResult(fitness=float(lock.fitness[row]), steps=lock.done,
                                              bumped=bool(bumped[row]), start=self.starts[ep],
                                              trace=trace)
-        keep = np.setdiff1d(np.arange(len(self.live)), rows)
-        self.live, self.fitness, self.limits = self.live[keep], self.fitness[keep], self.limits[keep]
-        self.inputs, self.no_light = self.inputs[keep], self.no_light[keep]
-        self.nets.keep(keep)
-        self.bodies.keep(keep)
+        self.nets.keep(np.setdiff1d(np.arange(len(lock.live)), rows))
+        lock.drop(rows)
 
 
 def _degrees(pose: np.ndarray) -> tuple[float, float, float]:
