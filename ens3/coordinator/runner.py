@@ -63,13 +63,18 @@ class Prepared:
 def prepare(path: str | Path, seed: int | None = None) -> Prepared:
     """Read an experiment file; world and module paths are relative to the file."""
     p = Path(path)
-    exp = load_experiment(p)
+    return prepare_experiment(load_experiment(p), p.parent, seed)
+
+
+def prepare_experiment(exp: Experiment, base: Path, seed: int | None = None) -> Prepared:
+    """An experiment read or built in Python (``ens3.api.run_experiment``), its worlds and
+    module loaded; their file names are relative to ``base``."""
     if seed is not None:
         exp = exp.model_copy(update={"seed": seed})
-    worlds = [_world(s.world, p.parent).model_dump(mode="json") for s in exp.stages]
+    worlds = [_world(s.world, base).model_dump(mode="json") for s in exp.stages]
     module = None
     if exp.module is not None:
-        module = load_genome(_relative(exp.module.network, p.parent))
+        module = load_genome(_relative(exp.module.network, base))
     return Prepared(exp, worlds, module)
 
 
