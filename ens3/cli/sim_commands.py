@@ -16,7 +16,6 @@ import typer
 from ens3.cli.netref import resolve_network, task_for
 from ens3.common.errors import Ens3Error
 from ens3.common.robot import RobotConfig
-from ens3.common.seeding import cli_episode_seed
 from ens3.common.world import World, builtin_worlds, load_world
 
 if TYPE_CHECKING:
@@ -49,15 +48,14 @@ def evaluate(
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
     """Run a network in the simulator: fitness, steps survived and bumps per episode."""
-    from ens3.worker.evaluate import evaluate_episodes
+    from ens3.api import evaluate as evaluate_network  # the one evaluate, in lockstep batches
 
     genome, w = resolve_network(net), load_world(world)
-    cfg, pose = task_for(task, genome, steps), _start(start)
+    cfg = task_for(task, genome, steps)
     light = cfg.kind == "phototaxis"  # the behaviour metric reads the trace
-    results = evaluate_episodes([genome] * episodes, [w] * episodes, RobotConfig(), cfg,
-                                [cli_episode_seed(seed, k) for k in range(episodes)],
-                                [pose] * episodes, trace=light)  # in lockstep batches
-    mean = sum(r.fitness for r in results) / len(results)
+    done = evaluate_network(genome, w, episodes=episodes, seed=seed, task=cfg,
+                            start=_start(start), trace=light)
+    results, mean = done.episodes, done.mean_fitness
     if as_json:
         rows = [r.summary() for r in results]
         if light:
@@ -96,13 +94,12 @@ def replay(
     = None,
 ) -> None:
     """Draw one episode's left and right wheel paths in the world (dots: start, crosses: end)."""
-    from ens3.worker.evaluate import evaluate_episode
+    from ens3.api import replay as replay_episode
     from ens3.worker.sim.draw import save_picture
 
     genome, w = resolve_network(net), load_world(world)
-    cfg, pose = task_for(task, genome, steps), _start(start)
-    result = evaluate_episode(genome, w, RobotConfig(), cfg, cli_episode_seed(seed, episode),
-                              start=pose, trace=True)
+    result = replay_episode(genome, w, seed=seed, episode=episode,
+                            task=task_for(task, genome, steps), start=_start(start))
     assert result.trace is not None
     save_picture(output, w, [result.trace])
     if trace is not None:
