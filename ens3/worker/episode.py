@@ -172,6 +172,8 @@ class Lockstep:
         keep = np.setdiff1d(np.arange(len(self.live)), rows)
         self.live, self.fitness, self.limits = self.live[keep], self.fitness[keep], self.limits[keep]
         self.inputs, self.no_light = self.inputs[keep], self.no_light[keep]
+        self.prox = self.prox[keep]  # the bump rule reads them at the next act
+        self.light = None if self.light is None else self.light[keep]
         self.bodies.keep(keep)
 
 
