@@ -45,7 +45,8 @@ def cli_evaluate(net: str, world: str, seed: int, episodes: int = 1,
 
 
 def rollout(env: KheperaEnv, policy: NetworkPolicy, seed: int | None) -> tuple[float, int, bool]:
-    """One episode with the network as the policy: (return, steps, terminated)."""
+    """One episode with the network as the policy: (return, steps, terminated); it ends
+    either terminated or truncated, never both."""
     obs, _ = env.reset(seed=seed)
     policy.reset()
     total, steps, done, terminated = 0.0, 0, False, False
@@ -54,6 +55,7 @@ def rollout(env: KheperaEnv, policy: NetworkPolicy, seed: int | None) -> tuple[f
         total += reward
         steps += 1
         done = terminated or truncated
+    assert terminated != truncated
     return total, steps, terminated
 
 
