@@ -181,7 +181,8 @@ def test_actions_are_clipped_to_the_wheel_range() -> None:
     a.reset(seed=2)
     b.reset(seed=2)
     for _ in range(5):
-        ra, rb = a.step(np.array([7.0, -3.0])), b.step(np.array([1.0, -1.0]))
+        ra, rb = a.step(np.array([7.0, 3.0])), b.step(np.array([1.0, 1.0]))
+        assert ra[1] == 2.0  # eq. 2 of (1, 1): k1·2 − k2·0
         assert np.array_equal(ra[0], rb[0]) and ra[1:] == rb[1:]
 
 
