@@ -1,7 +1,9 @@
 """KheperaVectorEnv vs the lockstep loop of ``ens3 evaluate``: robot-steps per second, same run.
 
-For each task, K robots driven by the same network (the Braitenberg avoider in
-``challenging``; the phototaxis champion in ``light_open``) for T control steps:
+For each task, K robots driven by the same network for T control steps — the Braitenberg
+avoider in ``challenging`` (it hardly ever bumps), a network that drives straight ahead in
+``challenging`` (every robot bumps, each at its own step), the phototaxis champion in
+``light_open``:
 
 * **lockstep loop** — ``ens3.worker.evaluate.evaluate_episodes`` on K episodes of T steps (what
   ``ens3 evaluate --episodes K`` runs, the process start-up not counted);
@@ -15,7 +17,8 @@ Robot-steps are the steps of the lockstep episodes (they end at a bump) and K·T
 environments (every sub-env steps each call). Times are CPU time of this process, each
 variant the best of R rounds, the variants interleaved in each round, so a shared machine's
 load falls on all of them alike; ``ratio`` is a variant's robot-steps/s over the lockstep
-loop's at the same K.
+loop's at the same K; ``batches`` is the most lockstep batches one vector-env step ran (a
+sub-env that autoresets after a bump starts a new one).
 
     .venv/bin/python bench/gym_speed.py [--steps T] [--repeat R] [--smoke]
 """
@@ -40,6 +43,9 @@ from ens3.worker.evaluate import evaluate_episodes
 
 ROOT = Path(__file__).resolve().parents[1]
 SEED = 1
+# no synapses, both wheels at tanh(1.5): into the next wall, each robot at its own step
+STRAIGHT = Genome.model_validate({"inputs": 8, "outputs": 2,
+                                  "neurons": [{"id": 8, "bias": 1.5}, {"id": 9, "bias": 1.5}]})
 Variant = Callable[[Genome, World, TaskConfig, int], tuple[int, float]]
 
 
@@ -51,18 +57,26 @@ def lockstep(genome: Genome, world: World, task: TaskConfig, k: int) -> tuple[in
     return sum(r.steps for r in out), time.process_time() - t0
 
 
+BATCHES: dict[int, int] = {}  # K -> the most lockstep batches a vector env step ran
+
+
 def drive(envs: KheperaVectorEnv | SyncVectorEnv, genome: Genome, k: int,
           steps: int) -> tuple[int, float]:
     policy = NetworkPolicy(genome, num_envs=k)
     t0 = time.process_time()
     obs, _ = envs.reset(seed=SEED)
     restarted = np.zeros(k, dtype=bool)
+    most = 1
     for _ in range(steps):
         obs, _, terminated, truncated, _ = envs.step(policy(obs))
         policy.reset(restarted)
         restarted = terminated | truncated
+        if isinstance(envs, KheperaVectorEnv):
+            most = max(most, envs.batches)
     seconds = time.process_time() - t0
     envs.close()
+    if isinstance(envs, KheperaVectorEnv):
+        BATCHES[k] = most
     return k * steps, seconds
 
 
@@ -79,7 +93,8 @@ def measure(title: str, genome: Genome, world: World, task: TaskConfig, sizes: l
             repeat: int) -> None:
     lockstep(genome, world, task.model_copy(update={"steps": 3}), 1)  # load the kernels first
     print(f"\n{title}: T = {task.steps} steps, best of {repeat}")
-    print(f"{'K':>4} {'variant':16} {'robot-steps':>12} {'steps/s':>10} {'ratio':>6}")
+    print(f"{'K':>4} {'variant':16} {'robot-steps':>12} {'steps/s':>10} {'ratio':>6} "
+          f"{'batches':>8}")
     for k in sizes:
         variants: dict[str, Variant] = {"lockstep loop": lockstep, "vector env": vector_env}
         if k <= 32:
@@ -93,7 +108,9 @@ def measure(title: str, genome: Genome, world: World, task: TaskConfig, sizes: l
         base = counted["lockstep loop"] / best["lockstep loop"]
         for name in variants:
             rate = counted[name] / best[name]
-            print(f"{k:>4} {name:16} {counted[name]:12,} {rate:10,.0f} {rate / base:6.2f}")
+            batches = str(BATCHES[k]) if name == "vector env" else ""
+            print(f"{k:>4} {name:16} {counted[name]:12,} {rate:10,.0f} {rate / base:6.2f} "
+                  f"{batches:>8}")
 
 
 def main() -> None:
@@ -107,6 +124,8 @@ def main() -> None:
     measure("obstacle avoidance in challenging",
             load_genome(ROOT / "experiments" / "braitenberg.json"), load_world("challenging"),
             TaskConfig(steps=steps), sizes, repeat)
+    measure("straight ahead in challenging (every robot bumps: autoresets scatter the batch)",
+            STRAIGHT, load_world("challenging"), TaskConfig(steps=steps), sizes, repeat)
     measure("phototaxis in light_open",
             load_genome(ROOT / "experiments" / "phototaxis_champion.json"),
             load_world("light_open"), TaskConfig(kind="phototaxis", steps=steps), sizes, repeat)

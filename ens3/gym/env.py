@@ -298,6 +298,12 @@ class KheperaVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self._autoreset = terminated | truncated
         return obs, rewards, terminated, truncated, infos
 
+    @property
+    def batches(self) -> int:
+        """How many lockstep batches (cohorts) a step runs now: 1 after ``reset``, more after
+        autoresets on different steps."""
+        return len(self._robots.cohorts)
+
     def close_extras(self, **kwargs: Any) -> None:
         self._robots.close()
 
