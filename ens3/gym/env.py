@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -49,7 +50,7 @@ from ens3.worker.episode import Lockstep
 from ens3.worker.evaluate import MAX_BATCH, StartDegrees, start_pose
 from ens3.worker.sim.khepera import SimBodies
 
-WorldArg = str | World
+WorldArg = str | Path | World
 TaskArg = str | TaskConfig
 MAX_ENVS = 4 * MAX_BATCH  # sub-envs of one vector env at most (memory: about 60 kB each)
 
@@ -174,13 +175,18 @@ class _Seeds:
         return {"seed": self.base[i], "episode": self.episode[i]}
 
 
+def _world(world: WorldArg) -> World:
+    return world if isinstance(world, World) else load_world(str(world))
+
+
 def _worlds(world: WorldArg | Sequence[WorldArg], n: int) -> list[World]:
-    if isinstance(world, str | World):
-        return [load_world(world) if isinstance(world, str) else world] * n
+    """One world for every sub-env, or one each: a built-in name, a TOML file or a World."""
+    if isinstance(world, str | Path | World):
+        return [_world(world)] * n
     items = list(world)
     if len(items) != n:
         raise ValueError(f"world: {len(items)} worlds for {n} sub-envs (give one, or one each)")
-    return [load_world(w) if isinstance(w, str) else w for w in items]
+    return [_world(w) for w in items]
 
 
 class KheperaEnv(gym.Env[np.ndarray, np.ndarray]):

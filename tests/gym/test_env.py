@@ -152,9 +152,11 @@ def _same(a: dict[str, Any], b: dict[str, Any]) -> bool:
 
 
 def test_reset_seed_reproduces_and_seeds_differ() -> None:
-    """The same seed and actions give the same run; another seed another one."""
+    """The same seed and actions give the same run; another seed another one (in a world
+    given as a file path)."""
     def run(seed: int) -> list[np.ndarray]:
-        envs = KheperaVectorEnv(2, "challenging", steps=30)
+        envs = KheperaVectorEnv(2, ROOT / "experiments" / "worlds" / "obstacles_heldout.toml",
+                                steps=30)
         out = [envs.reset(seed=seed)[0]]
         for k in range(40):
             out.append(envs.step(np.full((2, 2), 0.3 + 0.01 * k))[0])
