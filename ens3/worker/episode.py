@@ -10,6 +10,10 @@ Everything per episode is elementwise over the rows (sensors, eq. 1, fitness), s
 episode's result — fitness, steps, bump, trace — is bit-identical whichever episodes share
 its batch. A single robot (the real Khepera) runs as a batch of one (:func:`run_episode`).
 ``bodies.stop()`` runs on every way out.
+
+:class:`Lockstep` is that loop one step at a time, without a controller: ``run_episodes``
+drives it with K networks, ``ens3/gym`` with any policy. The world moves on in one place,
+``Lockstep.act`` (``bodies.advance()``).
 """
 
 from __future__ import annotations
