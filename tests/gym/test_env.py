@@ -21,6 +21,7 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import SyncVectorEnv
 from typer.testing import CliRunner
 
+import ens3
 import ens3.gym
 from ens3.cli.main import build_app
 from ens3.common.errors import Ens3Error
@@ -91,6 +92,24 @@ def test_later_resets_are_the_next_episodes_and_a_bump_terminates() -> None:
     policy = NetworkPolicy(BRAITENBERG)
     got = [rollout(env, policy, 1), rollout(env, policy, None)]
     assert got == [(w["fitness"], w["steps"], w["bumped"]) for w in want]
+
+
+def test_observations_and_rewards_are_the_networks_inputs_and_fitness_terms() -> None:
+    """Step by step, the observation is the network input row of ``ens3 replay``'s trace,
+    the policy's action its wheel outputs, and the rewards add up as ens3's fitness does."""
+    ep = ens3.replay(CHAMPION, "light_obstacles", seed=3, steps=150)
+    assert ep.trace is not None
+    env = KheperaEnv("light_obstacles", task="phototaxis", steps=150)
+    policy = NetworkPolicy(CHAMPION)
+    obs, _ = env.reset(seed=3)
+    fitness = 0.0
+    for t in range(ep.steps):
+        assert np.array_equal(obs, ep.trace.inputs[t])
+        action = policy(obs)
+        assert np.array_equal(action, ep.trace.outputs[t])
+        obs, reward, *_ = env.step(action)
+        fitness += reward
+    assert fitness == ep.fitness
 
 
 @pytest.mark.parametrize("world", LIGHT_WORLDS)
