@@ -20,7 +20,7 @@ from types import TracebackType
 from typing import TYPE_CHECKING, Any
 
 from ens3.common import limits as L
-from ens3.common.errors import Ens3Error
+from ens3.common.errors import Ens3Error, validated
 from ens3.common.experiment import Experiment, load_experiment, parse_experiment
 from ens3.common.network import Genome, save_genome
 from ens3.common.robot import RobotConfig
@@ -82,12 +82,11 @@ def _task(task: TaskArg, genome: Genome, steps: int | None) -> TaskConfig:
     """The task: a config, a kind, or (None) the one the network's input count implies."""
     from ens3.cli.netref import task_for
 
-    if isinstance(task, TaskConfig):
-        if steps is None:
-            return task
-        return TaskConfig.model_validate({**task.model_dump(), "steps": _count("steps", steps,
-                                                                              L.MAX_STEPS)})
-    return task_for(task, genome, None if steps is None else _count("steps", steps, L.MAX_STEPS))
+    length = None if steps is None else _count("steps", steps, L.MAX_STEPS)
+    if not isinstance(task, TaskConfig):
+        return task_for(task, genome, length)
+    return task if length is None else validated(TaskConfig, {**task.model_dump(),
+                                                               "steps": length}, "task")
 
 
 def _count(name: str, value: Any, top: int, low: int = 1) -> int:

@@ -41,7 +41,7 @@ from gymnasium.error import ResetNeeded
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ens3.common.errors import Ens3Error
+from ens3.common.errors import Ens3Error, validated
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
 from ens3.common.task import TaskConfig
@@ -63,7 +63,7 @@ def make_task(task: TaskArg, steps: int | None) -> TaskConfig:
             raise Ens3Error(f"task: {task!r} is not one of obstacle, phototaxis")
         task = TaskConfig(kind="obstacle" if task == "obstacle" else "phototaxis")
     if steps is not None:
-        task = TaskConfig.model_validate({**task.model_dump(), "steps": steps})
+        task = validated(TaskConfig, {**task.model_dump(), "steps": steps}, "task")
     return task
 
 

@@ -237,6 +237,10 @@ def test_bad_input_is_a_clear_error() -> None:
         KheperaVectorEnv(0)
     with pytest.raises(Ens3Error, match="unknown world"):
         KheperaVectorEnv(2, "nowhere")
+    with pytest.raises(Ens3Error, match="task: steps"):
+        KheperaEnv("simple", steps=0)
+    with pytest.raises(Ens3Error, match="swim"):
+        KheperaEnv("simple", task="swim")
     with pytest.raises(ValueError, match="2 worlds for 3"):
         KheperaVectorEnv(3, ["simple", "simple"])
     with pytest.raises(ValueError, match="observation"):
