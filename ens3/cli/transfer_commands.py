@@ -12,10 +12,11 @@ from rich.console import Console
 from rich.table import Table
 
 from ens3.cli.netref import find_individual, split_db_ref
-from ens3.cli.service_commands import Connect, ZenohConfig, open_store, query
+from ens3.cli.service_commands import Connect, ZenohConfig, open_store
 from ens3.common import keys
 from ens3.common.errors import Ens3Error
 from ens3.common.messages import ControlReply, ControlRequest, TransferRequest, decode, encode
+from ens3.coordinator.client import query
 
 
 def transfer(

@@ -1,7 +1,7 @@
 """``ens3 ui --connect``: the live status of runs and steering, over one long-lived zenoh session.
 
-The messages are the CLI's own: ``ens3.cli.service_commands.status_replies`` (what ``ens3 status`` prints)
-and ``ens3.cli.service_commands.send_changes`` (what ``ens3 set`` sends, with its parsing of KEY=VALUE, its
+The messages are the CLI's own: ``ens3.coordinator.client.status_replies`` (what ``ens3 status`` prints)
+and ``ens3.coordinator.client.send_changes`` (what ``ens3 set`` sends, with its parsing of KEY=VALUE, its
 validation by the coordinator and its one-line errors). Only the session differs: the CLI
 opens one per command, the workbench keeps this one open while it serves.
 """
@@ -13,8 +13,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ens3.cli.service_commands import send_changes, session_query, status_replies
 from ens3.common.errors import Ens3Error
+from ens3.coordinator.client import send_changes, session_query, status_replies
 
 STATUS_TIMEOUT_S = 2.0
 CONTROL_TIMEOUT_S = 5.0

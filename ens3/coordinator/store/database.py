@@ -20,6 +20,7 @@
 from __future__ import annotations
 
 import fcntl
+import importlib.resources
 import os
 import sqlite3
 from collections.abc import Iterator
@@ -35,14 +36,15 @@ from alembic.script import ScriptDirectory
 from sqlalchemy import Connection, Engine, create_engine, event
 from sqlalchemy.engine import URL, ExceptionContext
 
-from ens3 import migrations
 from ens3.common.errors import Ens3Error
 from ens3.coordinator.store.repair import refuse_poisoned
 
 BUSY_TIMEOUT_S = 10.0
 BEGIN_OPTION = "ens3_begin"  # execution option read by the begin hook: "IMMEDIATE" or "DEFERRED"
 SQLITE_MAGIC = b"SQLite format 3\x00"
-MIGRATIONS_DIR = Path(migrations.__file__).resolve().parent
+# Alembic's scripts are data to the store: found by name, not imported (their env.py imports the
+# store's models, and an import here would close a circle store -> migrations -> store).
+MIGRATIONS_DIR = Path(str(importlib.resources.files("ens3.migrations"))).resolve()
 # SQLite primary result codes that mean the storage, not the statement, failed.
 _FAULTS = {5: "the database is locked by another process", 6: "a table is locked",
            8: "the database is read-only", 10: "disk I/O error", 13: "the disk is full",
