@@ -126,3 +126,24 @@ def test_common_imports_nothing_above_it() -> None:
         if source.startswith("ens3.common") and not target.startswith("ens3.common")
     )
     assert above == []
+
+
+def _external_imports(path: Path) -> set[str]:
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            names |= {alias.name.split(".")[0] for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            names.add(node.module.split(".")[0])
+    return names
+
+
+def test_one_read_model_the_database_is_read_only_by_the_store() -> None:
+    """No module outside the store (and Alembic's revisions) imports SQLAlchemy or sqlite3:
+    the CLI, the workbench and ``ens3 compare`` read through the store's read model."""
+    inside = ("ens3.coordinator.store", "ens3.migrations")
+    offenders = sorted(
+        module for module, path in _modules().items()
+        if not module.startswith(inside) and _external_imports(path) & {"sqlalchemy", "sqlite3"}
+    )
+    assert offenders == []

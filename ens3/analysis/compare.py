@@ -1,6 +1,6 @@
 """Compare the arms of a campaign DB: curves, budgets to a threshold, held-out re-tests, tests.
 
-Reads the DB read-only with sqlite3 (the schema is documented in docs/schema.md). Per run:
+Reads the DB through the store's read model, opened read-only. Per run:
 the best fitness of each generation, the selection evaluations spent up to it, and its final
 champion (the best of the last generation). Per arm: medians and quartiles over its runs.
 Between arms: the two-sided Mann–Whitney U test (``scipy.stats.mannwhitneyu``) and its effect
@@ -15,8 +15,6 @@ simulator, with the run's own robot and task.
 from __future__ import annotations
 
 import itertools
-import json
-import sqlite3
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +31,8 @@ from ens3.common.robot import RobotConfig
 from ens3.common.seeding import episode_seed
 from ens3.common.task import TaskConfig
 from ens3.common.world import World
+from ens3.coordinator.store.queries import selection_counts
+from ens3.coordinator.store.sqlite import Store
 from ens3.worker.evaluate import evaluate_episodes
 from ens3.worker.fitness import cost
 
@@ -61,26 +61,13 @@ class RunData:
                      if b >= threshold), None)
 
 
-def _connect(db: Path) -> sqlite3.Connection:
-    if not db.is_file():
-        raise Ens3Error(f"{db}: no such database")
-    try:
-        con = sqlite3.connect(f"file:{db.resolve()}?mode=ro", uri=True, timeout=10)
-        con.execute("SELECT id, experiment FROM runs LIMIT 1")
-    except sqlite3.DatabaseError as exc:
-        raise Ens3Error(f"{db}: not an ens3 database ({exc})") from None
-    return con
-
-
 def load_runs(db: Path, campaign: str | None = None
               ) -> tuple[list[RunData], dict[str, Any], dict[int, dict[str, Any]]]:
     """The campaign runs of the DB (of ``campaign``, needed only if it holds several); the
     campaign tag (the newest run's); each run's stored record."""
-    con = _connect(db)
-    try:
-        tagged = [(run_id, status, rec) for run_id, status, rec in (
-            (i, st, json.loads(r)) for i, st, r in con.execute(
-                "SELECT id, status, experiment FROM runs ORDER BY id")) if rec.get("campaign")]
+    with Store.open(db, readonly=True) as store:
+        tagged = [(r.id, r.status, r.experiment) for r in store.runs()
+                  if isinstance(r.experiment, dict) and r.experiment.get("campaign")]
         names = sorted({rec["campaign"]["name"] for _, _, rec in tagged})
         if not names:
             raise Ens3Error(f"{db}: holds no campaign runs (make them with `ens3 campaign`)")
@@ -92,22 +79,17 @@ def load_runs(db: Path, campaign: str | None = None
                             f"{', '.join(map(repr, names))})")
         name = campaign or names[0]
         mine = [(i, st, rec) for i, st, rec in tagged if rec["campaign"]["name"] == name]
-        runs = [_run(con, i, st, rec["campaign"]) for i, st, rec in mine]
-    finally:
-        con.close()
+        runs = [_run(store, i, st, rec["campaign"]) for i, st, rec in mine]
     tag = mine[-1][2]["campaign"]
     validated(StoredHeldOut, tag.get("held_out") or {}, f"{db}: campaign held_out")
     return runs, tag, {i: rec for i, _, rec in mine}
 
 
-def _run(con: sqlite3.Connection, run_id: int, status: str, tag: dict[str, Any]) -> RunData:
-    gens = con.execute("SELECT generation, stats FROM generations WHERE run_id = ? AND "
-                       "completed_at IS NOT NULL ORDER BY generation", (run_id,)).fetchall()
-    counts = dict(con.execute(
-        "SELECT e.generation, count(*) FROM evaluations e JOIN jobs j ON j.id = e.job_id "
-        "WHERE e.run_id = ? AND j.purpose = 'selection' GROUP BY e.generation", (run_id,)))
-    stats = [json.loads(s) for _, s in gens]
-    spent = np.cumsum([counts.get(g, 0) for g, _ in gens]).tolist()
+def _run(store: Store, run_id: int, status: str, tag: dict[str, Any]) -> RunData:
+    points = store.history(run_id)
+    counts = store.read(selection_counts, run_id)
+    stats = [p.stats for p in points]
+    spent = np.cumsum([counts.get(p.generation, 0) for p in points]).tolist()
     last = stats[-1] if stats else {}
     return RunData(run_id, tag["arm"], int(tag["seed"]), status, [float(s["best"]) for s in stats],
                    [int(e) for e in spent], last.get("best_individual"), last.get("best_hidden"),
@@ -134,31 +116,43 @@ def retest(db: Path, runs: list[RunData], records: dict[int, dict[str, Any]],
     worlds = held.worlds
     if not worlds:
         return
-    con = _connect(db)
-    try:
+    champions = _champions(db, runs)
+    for r in runs:
+        if r.champion is None:
+            continue
+        exp = records[r.run_id]["experiment"]
+        task = TaskConfig.model_validate(exp["task"])
+        robot = RobotConfig.model_validate(exp["robot"])
+        genome = champions[r.run_id]
+        steps = held.steps or task.steps
+        episodes = held.episodes
+        for w, world in enumerate(worlds):
+            # one lockstep batch per (champion, world); the same episodes one by one give
+            # the same results (ens3/worker/evaluate.py)
+            seeds = [episode_seed(r.seed, HELD_OUT_GENERATION, w, k) for k in range(episodes)]
+            for ep in evaluate_episodes([genome] * episodes, [world] * episodes, robot,
+                                        task, seeds, steps=[steps] * episodes,
+                                        trace=task.kind == "phototaxis"):
+                r.held_out.append(ep.fitness - cost(genome, task))
+                if task.kind == "phototaxis" and ep.trace is not None:
+                    r.behaviour.append(phototaxis_behaviour(ep, world, robot, steps))
+
+
+def _champions(db: Path, runs: list[RunData]) -> dict[int, Genome]:
+    """Each run's final champion's genome, read before any episode runs (the file is not held
+    open while the re-test computes)."""
+    out = {}
+    with Store.open(db, readonly=True) as store:
         for r in runs:
             if r.champion is None:
                 continue
-            (genome_json,) = con.execute("SELECT genome FROM individuals WHERE run_id = ? AND "
-                                         "number = ?", (r.run_id, r.champion)).fetchone()
-            exp = records[r.run_id]["experiment"]
-            task = TaskConfig.model_validate(exp["task"])
-            robot = RobotConfig.model_validate(exp["robot"])
-            genome = Genome.model_validate(json.loads(genome_json))
-            steps = held.steps or task.steps
-            episodes = held.episodes
-            for w, world in enumerate(worlds):
-                # one lockstep batch per (champion, world); the same episodes one by one give
-                # the same results (ens3/worker/evaluate.py)
-                seeds = [episode_seed(r.seed, HELD_OUT_GENERATION, w, k) for k in range(episodes)]
-                for ep in evaluate_episodes([genome] * episodes, [world] * episodes, robot,
-                                            task, seeds, steps=[steps] * episodes,
-                                            trace=task.kind == "phototaxis"):
-                    r.held_out.append(ep.fitness - cost(genome, task))
-                    if task.kind == "phototaxis" and ep.trace is not None:
-                        r.behaviour.append(phototaxis_behaviour(ep, world, robot, steps))
-    finally:
-        con.close()
+            found = store.individual(r.run_id, r.champion)
+            if found is None:
+                raise Ens3Error(f"{db}: run {r.run_id} has no individual {r.champion} "
+                                "(its champion)")
+            out[r.run_id] = validated(Genome, found.genome,
+                                      f"{db}: run {r.run_id} individual {r.champion}")
+    return out
 
 
 # -- statistics ---------------------------------------------------------------------------------

@@ -29,11 +29,11 @@ from __future__ import annotations
 import signal
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, Concatenate, ParamSpec, TypeVar
 
 from sqlalchemy import Engine, func, insert, select, update
 from sqlalchemy.orm import Session, sessionmaker
@@ -65,6 +65,8 @@ from ens3.coordinator.store.records import (
 
 __all__ = ["Store", "upgrade_db"]
 
+P = ParamSpec("P")
+T = TypeVar("T")
 _DEFERRED = {signal.SIGINT, signal.SIGTERM}
 
 
@@ -130,6 +132,13 @@ class Store:
     def _read(self) -> Iterator[Session]:
         with self._reader() as s, s.begin():
             yield s
+
+    def read(self, query: Callable[Concatenate[Session, P], T], *args: P.args,
+             **kwargs: P.kwargs) -> T:
+        """``query(session, *args)`` in one read transaction: any function of the read model
+        (``ens3.coordinator.store.queries``) through the store's own session."""
+        with self._read() as s:
+            return query(s, *args, **kwargs)
 
     @contextmanager
     def _write(self) -> Iterator[Session]:
