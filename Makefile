@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench clean
+.PHONY: run test lint bench bench-smoke clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 run: $(STAMP)
 	$(BIN)/ens3 run experiments/obstacle_avoidance.toml --workers 2
 
-test: $(STAMP)
+test: $(STAMP)  # the whole suite, tests/test_bench_smoke.py (make bench-smoke) included
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
@@ -27,6 +27,9 @@ bench: $(STAMP)
 	$(BIN)/python bench/sim_speed.py
 	$(BIN)/python bench/dispatch.py
 	$(BIN)/python bench/lineage.py
+
+bench-smoke: $(STAMP)  # every script of bench/ at its tiny size (--smoke)
+	$(BIN)/python -m pytest -q tests/test_bench_smoke.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache

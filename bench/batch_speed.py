@@ -132,13 +132,17 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=128)
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--repeat", type=int, default=2, help="best of R rounds")
+    parser.add_argument("--smoke", action="store_true",
+                        help="a tiny size (seconds): 4 episodes of 30 steps, one round")
     args = parser.parse_args()
+    if args.smoke:
+        args.episodes, args.steps, args.repeat = 4, 30, 1
     seeds = [cli_episode_seed(1, k) for k in range(args.episodes)]
     measure("obstacle avoidance in challenging", load_genome("experiments/braitenberg.json"),
             load_world("challenging"), TaskConfig(steps=args.steps), seeds, args.repeat)
     measure("phototaxis in light_obstacles", lamp_seeker(), load_world("light_obstacles"),
             TaskConfig(kind="phototaxis", steps=args.steps), seeds, args.repeat)
-    physics_only(load_world("challenging"))
+    physics_only(load_world("challenging"), *((8, 30) if args.smoke else ()))
 
 
 if __name__ == "__main__":

@@ -46,9 +46,10 @@ def run(experiment: Path, seed: int, generations: int, out: Path) -> Path:
     return db
 
 
-def retest(genome: Genome, seed: int) -> tuple[float, int]:
+def retest(genome: Genome, seed: int, steps: int | None = None) -> tuple[float, int]:
     """Mean fitness and episodes survived of 10 fresh episodes in `challenging`."""
-    world, robot, task = load_world("challenging"), RobotConfig(), TaskConfig()
+    task = TaskConfig() if steps is None else TaskConfig(steps=steps)
+    world, robot = load_world("challenging"), RobotConfig()
     runs = [evaluate_episode(genome, world, robot, task, cli_episode_seed(1000 + seed, k))
             for k in range(RETESTS)]
     return float(np.mean([r.fitness for r in runs])), sum(r.steps == task.steps for r in runs)
@@ -58,7 +59,7 @@ def is_good(mean: float, survived: int) -> bool:
     return survived >= GOOD_SURVIVED and mean >= GOOD_FITNESS
 
 
-def summarise(seed: int, db: Path) -> str:
+def summarise(seed: int, db: Path, steps: int | None = None) -> str:
     with Store.open(db, readonly=True) as store:
         run_id = store.latest_run().id  # type: ignore[union-attr]
         champions = []
@@ -69,11 +70,11 @@ def summarise(seed: int, db: Path) -> str:
     first_good = None
     for g in range(9, len(champions), 10):
         genome = Genome.model_validate(champions[g].genome)  # type: ignore[union-attr]
-        if is_good(*retest(genome, seed)):
+        if is_good(*retest(genome, seed, steps)):
             first_good = g
             break
     final = Genome.model_validate(champions[-1].genome)  # type: ignore[union-attr]
-    mean, survived = retest(final, seed)
+    mean, survived = retest(final, seed, steps)
     good = "—" if first_good is None else str(first_good)
     return (f"seed {seed}: first good champion at generation {good:>3}   final champion "
             f"{len(final.hidden_ids)} hidden / {len(final.synapses):>2} synapses: mean "
@@ -86,12 +87,18 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--generations", type=int, default=100)
     ap.add_argument("--experiment", type=Path, default=EXPERIMENT)
+    ap.add_argument("--smoke", action="store_true",
+                    help="a tiny size (seconds): one seed, the test suite's tiny experiment")
     a = ap.parse_args()
+    if a.smoke:
+        a.seeds, a.jobs, a.generations = [1], 1, 2
+        a.experiment = ROOT / "tests" / "integration" / "tiny.toml"
+    steps = 30 if a.smoke else None  # the re-tests' episode length (None: the task's)
     with tempfile.TemporaryDirectory() as d, ThreadPoolExecutor(a.jobs) as pool:
         dbs = list(pool.map(lambda s: run(a.experiment, s, a.generations, Path(d)), a.seeds))
         for seed, db in zip(a.seeds, dbs, strict=True):
-            print(summarise(seed, db), flush=True)
-    mean, survived = retest(load_genome(ROOT / "experiments" / "braitenberg.json"), 0)
+            print(summarise(seed, db, steps), flush=True)
+    mean, survived = retest(load_genome(ROOT / "experiments" / "braitenberg.json"), 0, steps)
     print(f"baseline, the hand-made Braitenberg avoider: mean {mean:6.1f}, "
           f"survived {survived}/{RETESTS}")
 

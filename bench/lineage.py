@@ -221,7 +221,11 @@ def main() -> None:
     ap.add_argument("--individuals", type=int, default=1_000_000)
     ap.add_argument("--generations", type=int, default=10_000)
     ap.add_argument("--keep", type=Path, help="build in this directory and keep the file")
+    ap.add_argument("--smoke", action="store_true",
+                    help="a tiny size (seconds): 20,000 individuals over 200 generations")
     args = ap.parse_args()
+    if args.smoke:
+        args.individuals, args.generations = 20_000, 200
     with tempfile.TemporaryDirectory() as tmp:
         path = (args.keep or Path(tmp)) / "lineage-bench.sqlite"
         path.unlink(missing_ok=True)

@@ -131,7 +131,11 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--worlds", default="challenging,simple,open_arena")
     parser.add_argument("--repeat", type=int, default=5, help="best of R runs (others share the CPU)")
+    parser.add_argument("--smoke", action="store_true",
+                        help="a tiny size (seconds): 1 episode of 50 steps in simple, one run")
     args = parser.parse_args()
+    if args.smoke:
+        args.episodes, args.steps, args.worlds, args.repeat = 1, 50, "simple", 1
     task = TaskConfig(steps=args.steps)
     seeds = [cli_episode_seed(1, k) for k in range(args.episodes)]
     print(f"{args.episodes} episodes x up to {args.steps} steps each, obstacle task, {NET}, "

@@ -1,6 +1,6 @@
 """Store job-queue throughput: lease + submit_many of N jobs in batches (prints jobs/s).
 
-    .venv/bin/python bench/store_queue.py [--jobs 10000] [--batch 32] [--payload-kb 3]
+    .venv/bin/python bench/store_queue.py [--jobs 10000] [--batch 32] [--payload-kb 3] [--smoke]
 
 A real SQLite file in a temp dir with the store's production settings (WAL, synchronous=FULL,
 BEGIN IMMEDIATE per call), so every lease and every submit batch is one fsync'd commit. Each
@@ -31,11 +31,14 @@ def _fill(store: Store, jobs: int, payload_kb: int) -> int:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=10_000)
     ap.add_argument("--batch", type=int, default=32)
     ap.add_argument("--payload-kb", type=int, default=3)
+    ap.add_argument("--smoke", action="store_true", help="a tiny size (seconds): 320 jobs")
     a = ap.parse_args()
+    if a.smoke:
+        a.jobs = 320
     with tempfile.TemporaryDirectory() as tmp, Store.open(Path(tmp) / "bench.db") as store:
         _fill(store, a.jobs, a.payload_kb)
         started, cpu, done = time.perf_counter(), time.process_time(), 0
