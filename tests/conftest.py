@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import shutil
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 
@@ -56,3 +58,23 @@ def cli(capsys: pytest.CaptureFixture[str],
         return CliResult(code, out.out, out.err)
 
     return run
+
+
+@pytest.fixture(scope="session")
+def migrated_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An empty store file migrated to head, made once per session: tests copy it
+    (:func:`fresh_db`) instead of running Alembic per test (seconds over a suite)."""
+    from ens3.coordinator.store.sqlite import Store
+
+    path = tmp_path_factory.mktemp("template") / "empty.sqlite"
+    Store.open(path).close()
+    return path
+
+
+@pytest.fixture
+def fresh_db(tmp_path: Path, migrated_template: Path) -> Path:
+    """This test's own empty, migrated store file (``tmp_path / "ens3.db"``), a copy of
+    :func:`migrated_template`."""
+    path = tmp_path / "ens3.db"
+    shutil.copy(migrated_template, path)
+    return path

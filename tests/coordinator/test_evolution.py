@@ -205,3 +205,32 @@ def test_champions_get_robot_jobs_outside_selection() -> None:
     tested = [store._jobs[j.id].spec.number for j in robot]
     assert tested[:2] == [best_g1, best_g1]
     assert lineage(store, run_id) == lineage(*run_to_end(experiment()))
+
+
+class SeedRecordingStore(MemoryStore):
+    """The in-memory store, noting every selection job's (generation, number, episode) → seed."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.seeds: dict[tuple[int, int, int], int] = {}
+
+    def start_generation(self, run_id, index, stage, world, new_individuals, members, jobs,
+                         finish=None):
+        self.seeds.update(((j.generation, j.number, j.episode), j.seed) for j in jobs
+                          if j.purpose == "selection")
+        return super().start_generation(run_id, index, stage, world, new_individuals, members,
+                                        jobs, finish)
+
+
+def test_a_survivor_meets_new_starting_conditions_every_generation() -> None:
+    """The episode seed depends on the generation (docs/design.md §4; the paper: robots "in
+    every generation have to start" from different initial conditions): an individual kept
+    from one generation to the next is evaluated on episodes with other seeds, and within a
+    generation its episodes differ from each other."""
+    store = SeedRecordingStore()
+    run_to_end(experiment(task={"steps": 10, "episodes": 2}), store)
+    kept = [(g, n, e) for g, n, e in store.seeds if (g + 1, n, e) in store.seeds]
+    assert len(kept) >= 5  # survivors exist (elites at least), so the check below is not empty
+    for g, n, e in kept:
+        assert store.seeds[g, n, e] != store.seeds[g + 1, n, e]
+    assert all(store.seeds[g, n, 0] != store.seeds[g, n, 1] for g, n, e in kept)

@@ -1,7 +1,11 @@
-"""The SQLite store: generations written atomically, the job queue's rules, SQLite settings."""
+"""The SQLite store: generations written atomically, the job queue's rules, SQLite settings.
+
+Every test opens its own copy of one migrated template (``fresh_db``, tests/conftest.py).
+"""
 
 from __future__ import annotations
 
+import shutil
 import sqlite3
 import threading
 from collections.abc import Iterator
@@ -29,8 +33,8 @@ OK = EvaluationResult(fitness=1.5, steps=2000, bumped=False, duration_s=0.2, tar
 
 
 @pytest.fixture
-def store(tmp_path: Path) -> Iterator[Store]:
-    with Store.open(tmp_path / "ens3.db") as s:
+def store(fresh_db: Path) -> Iterator[Store]:
+    with Store.open(fresh_db) as s:
         yield s
 
 
@@ -375,9 +379,9 @@ def test_foreign_keys_are_enforced(store: Store, run: int) -> None:
     assert store.generation(run, 0) is None
 
 
-def test_readonly_store_reads_and_refuses_writes(tmp_path: Path) -> None:
+def test_readonly_store_reads_and_refuses_writes(fresh_db: Path) -> None:
     """A read-only store sees committed data and refuses every write with Ens3Error."""
-    db = tmp_path / "ens3.db"
+    db = fresh_db
     with Store.open(db) as w:
         run = w.create_run("r", {}, 1, "v", {})
         start_initial(w, run)
@@ -387,10 +391,10 @@ def test_readonly_store_reads_and_refuses_writes(tmp_path: Path) -> None:
             ro.lease("w", {"sim"}, 1, 1.0, now=0.0)
 
 
-def test_reader_sees_only_committed_data_and_is_not_blocked(tmp_path: Path) -> None:
+def test_reader_sees_only_committed_data_and_is_not_blocked(fresh_db: Path) -> None:
     """While a writer holds an open BEGIN IMMEDIATE transaction, a reader (second connection)
     is not blocked and sees the last committed state, not the half-written one."""
-    db = tmp_path / "ens3.db"
+    db = fresh_db
     with Store.open(db) as w:
         run = w.create_run("r", {}, 1, "v", {})
         start_initial(w, run)
@@ -406,10 +410,10 @@ def test_reader_sees_only_committed_data_and_is_not_blocked(tmp_path: Path) -> N
         assert len(reader.members(run, 0)) == 2
 
 
-def test_concurrent_reader_sees_whole_generations(tmp_path: Path) -> None:
+def test_concurrent_reader_sees_whole_generations(fresh_db: Path) -> None:
     """A reader polling while the writer adds generations never sees a generation without all
     of its members and jobs (each generation is one transaction)."""
-    db = tmp_path / "ens3.db"
+    db = fresh_db
     generations, size, episodes = 30, 4, 2
     with Store.open(db) as w, Store.open(db, readonly=True) as reader:
         run = w.create_run("r", {}, 1, "v", {})
@@ -437,8 +441,11 @@ def test_concurrent_reader_sees_whole_generations(tmp_path: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def shared_store(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Store]:
-    with Store.open(tmp_path_factory.mktemp("prop") / "ens3.db") as s:
+def shared_store(tmp_path_factory: pytest.TempPathFactory,
+                 migrated_template: Path) -> Iterator[Store]:
+    path = tmp_path_factory.mktemp("prop") / "ens3.db"
+    shutil.copy(migrated_template, path)
+    with Store.open(path) as s:
         yield s
 
 
@@ -484,7 +491,7 @@ def test_touch_worker_refreshes_at_most_every_few_seconds(store: Store) -> None:
     assert store.workers()[0].last_seen == 110.0
 
 
-def test_a_signal_during_a_write_waits_for_its_commit(tmp_path: Path) -> None:
+def test_a_signal_during_a_write_waits_for_its_commit(fresh_db: Path) -> None:
     """SIGINT sent to the process (by another thread, as the kernel may hand it to any
     thread) while a write transaction is open is raised only after the commit: the write is
     in the file and no write lock is left behind (a second write goes through at once)."""
@@ -496,7 +503,7 @@ def test_a_signal_during_a_write_waits_for_its_commit(tmp_path: Path) -> None:
 
     from ens3.coordinator.store.models import RunRow
 
-    with Store.open(tmp_path / "s.sqlite") as store:
+    with Store.open(fresh_db) as store:
         run = store.create_run("r", {}, 1, "test", {})
         landed = []
         with pytest.raises(KeyboardInterrupt), store._write() as s:

@@ -7,7 +7,6 @@ fake the unit tests use cannot drift from the store the runs use.
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -31,22 +30,13 @@ from ens3.coordinator.store.sqlite import Store
 NOW = 1_000_000.0
 
 
-@pytest.fixture(scope="module")
-def empty_db(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A migrated, empty file, made once: each case opens its own copy (a migration per case
-    would cost most of the suite's time)."""
-    path = tmp_path_factory.mktemp("contract") / "empty.sqlite"
-    Store.open(path).close()
-    return path
-
-
 @pytest.fixture(params=["sqlite", "memory"])
-def store(request: pytest.FixtureRequest, tmp_path: Path, empty_db: Path) -> Iterator[RunStore]:
+def store(request: pytest.FixtureRequest, fresh_db: Path) -> Iterator[RunStore]:
+    """Each case on the in-memory store and on its own copy of the migrated template."""
     if request.param == "memory":
         yield MemoryStore()
         return
-    shutil.copy(empty_db, tmp_path / "contract.sqlite")
-    with Store.open(tmp_path / "contract.sqlite") as s:
+    with Store.open(fresh_db) as s:
         yield s
 
 
