@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import shutil
-import sys
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+
+from tests.ens3cli import CliResult, ens3
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:
@@ -32,32 +32,11 @@ def _ctrl_c_as_on_a_terminal() -> None:
         signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
-@dataclass
-class CliResult:
-    returncode: int
-    stdout: str
-    stderr: str
-
-
 @pytest.fixture
-def cli(capsys: pytest.CaptureFixture[str],
-        monkeypatch: pytest.MonkeyPatch) -> Callable[..., CliResult]:
-    """The ens3 command run in this process (its real entry point, no child process start-up):
-    ``cli("runs", DB)`` → exit code, stdout, stderr."""
-    from ens3.cli.main import main
-
-    def run(*args: str) -> CliResult:
-        capsys.readouterr()
-        monkeypatch.setattr(sys, "argv", ["ens3", *args])
-        try:
-            main()
-            code = 0
-        except SystemExit as exc:
-            code = exc.code if isinstance(exc.code, int) else 1
-        out = capsys.readouterr()
-        return CliResult(code, out.out, out.err)
-
-    return run
+def cli() -> Callable[..., CliResult]:
+    """The ens3 command run in this process through its real entry point (tests/ens3cli.py,
+    the one way tests run it): ``cli("runs", DB)`` → exit code, stdout, stderr."""
+    return ens3
 
 
 @pytest.fixture(scope="session")

@@ -3,44 +3,25 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
 
-from ens3.cli.main import build_app
 from ens3.cli.netref import resolve_network
 from ens3.common.errors import Ens3Error
 from ens3.common.network import load_genome
 from ens3.coordinator.store.sqlite import Store
 from tests.analysis.images import assert_picture, assert_svg
 from tests.analysis.rundb import build_run_db
+from tests.ens3cli import ens3_error
+from tests.ens3cli import ens3_ok as ens3
 
 ROOT = Path(__file__).resolve().parents[2]
-runner = CliRunner()
-app = build_app()
 
 
 @pytest.fixture(scope="module")
 def db(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return build_run_db(tmp_path_factory.mktemp("cli") / "tiny.sqlite")
-
-
-def ens3(*args: str | Path) -> str:
-    """Run a command in-process; it must succeed; its stdout."""
-    result = runner.invoke(app, [str(a) for a in args])
-    assert result.exit_code == 0, result.output
-    return result.output
-
-
-def ens3_error(*args: str | Path) -> str:
-    """Run a command in-process; it must fail with one Ens3Error line."""
-    result = runner.invoke(app, [str(a) for a in args])
-    assert isinstance(result.exception, Ens3Error), result.output
-    assert "\n" not in str(result.exception)
-    return str(result.exception)
 
 
 def _best(db: Path) -> int:
@@ -153,8 +134,5 @@ def test_replay_activity(db: Path, tmp_path: Path) -> None:
 
 def test_real_entry_point_prints_one_line_and_exits_2(db: Path) -> None:
     """Through the console entry point a bad individual is `ens3: error: …`, exit 2."""
-    proc = subprocess.run([sys.executable, "-c", "from ens3.cli.main import main; main()",
-                           "lineage", str(db), "4242"], capture_output=True, text=True,
-                          cwd=ROOT, timeout=60)
-    assert proc.returncode == 2 and "Traceback" not in proc.stderr
-    assert proc.stderr.strip() == f"ens3: error: {db}: run 1 has no individual 4242"
+    assert (ens3_error("lineage", db, "4242", process=True)
+            == f"{db}: run 1 has no individual 4242")

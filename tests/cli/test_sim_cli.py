@@ -3,47 +3,16 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
 
-from ens3.cli.main import build_app
 from ens3.common.errors import Ens3Error
+from tests.ens3cli import ens3_error
+from tests.ens3cli import ens3_ok as ens3
 
 NET = "experiments/braitenberg.json"
 ROOT = Path(__file__).resolve().parents[2]
-runner = CliRunner()
-app = build_app()
-
-
-def ens3(*args: str) -> str:
-    """Run a command in-process; it must succeed."""
-    result = runner.invoke(app, list(args))
-    assert result.exit_code == 0, result.output
-    return result.output
-
-
-def ens3_error(*args: str) -> str:
-    """Run a command in-process; it must fail with one Ens3Error line (main() prints it)."""
-    result = runner.invoke(app, list(args))
-    assert isinstance(result.exception, Ens3Error), result.output
-    message = str(result.exception)
-    assert "\n" not in message
-    return message
-
-
-def ens3_fails(*args: str) -> str:
-    """Run the real entry point in a process; it must fail with exit 2 and one line, no traceback."""
-    proc = subprocess.run([sys.executable, "-c", "from ens3.cli.main import main; main()", *args],
-                          capture_output=True, text=True, cwd=ROOT, timeout=60)
-    assert proc.returncode == 2, proc.stderr
-    assert "Traceback" not in proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("ens3: error: "), proc.stderr
-    return lines[0]
 
 
 def test_evaluate_json_is_deterministic() -> None:
@@ -95,7 +64,7 @@ def test_world_file_error_is_one_line(tmp_path: Path) -> None:
     bad.write_text('name = "b"\narena = {width = 500, height = 500}\n'
                    "boxes = [{center = [250, 250], size = [100, -1]}]\n"
                    "starts = [{pose = [100, 100, 0]}]\n")
-    line = ens3_fails("evaluate", NET, "--world", str(bad))
+    line = ens3_error("evaluate", NET, "--world", str(bad), process=True)
     assert "bad.toml: boxes.0" in line and "size" in line
 
 

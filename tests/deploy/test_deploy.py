@@ -17,6 +17,7 @@ import pytest
 from ens3.deployment.plan import init as deployment_init
 from ens3.deployment.secrets import write_private
 from tests.deploy.netns import Lab, why_not
+from tests.ens3cli import COMMAND
 from tests.integration.helpers import (
     canonical_lineage,
     ens3,
@@ -28,7 +29,7 @@ from tests.integration.helpers import (
 pytestmark = pytest.mark.slow
 GENERATIONS = "30"
 RUN = Path(__file__).with_name("run.toml")  # generations long enough to cut a worker off in
-ENS3 = [sys.executable, "-m", "ens3"]
+ENS3 = COMMAND
 
 
 @pytest.fixture

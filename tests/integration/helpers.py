@@ -7,14 +7,16 @@ import signal
 import socket
 import sqlite3
 import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
+from tests.ens3cli import COMMAND, CliResult, child_env
+from tests.ens3cli import ens3 as run_ens3
+
 TINY = Path(__file__).with_name("tiny.toml")
 PACED = Path(__file__).with_name("paced.toml")  # tiny, with generations long enough to signal
-ENS3 = [sys.executable, "-m", "ens3"]
+ENS3 = COMMAND
 
 
 def free_port() -> int:
@@ -23,10 +25,9 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def ens3(*args: str, timeout: float = 120, check: bool = True) -> subprocess.CompletedProcess[str]:
+def ens3(*args: str, timeout: float = 120, check: bool = True) -> CliResult:
     """Run the ens3 CLI to its end in a child process."""
-    out = subprocess.run([*ENS3, *args], capture_output=True, text=True, timeout=timeout,
-                         env=_env())
+    out = run_ens3(*args, process=True, timeout=timeout)
     if check and out.returncode != 0:
         raise AssertionError(f"ens3 {' '.join(args)} failed ({out.returncode}):\n{out.stderr}")
     return out
@@ -53,11 +54,7 @@ def stop(proc: subprocess.Popen[str], sig: int = signal.SIGTERM, timeout: float 
         return proc.wait(timeout)
 
 
-def _env() -> dict[str, str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(Path(__file__).resolve().parents[2])
-    env.pop("COLUMNS", None)
-    return env
+_env = child_env
 
 
 def query(db: Path, sql: str, *params: Any) -> list[tuple]:

@@ -6,12 +6,13 @@ import os
 import select
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+
+from tests.ens3cli import COMMAND
 
 STARTUP = 60.0  # seconds a process may take to import and announce itself (slow CI machines)
 
@@ -38,7 +39,7 @@ class Emulator:
 
 def ens3_command(*args: str) -> list[str]:
     """The argv that runs ``ens3 ARGS`` with this interpreter."""
-    return [sys.executable, "-c", "from ens3.cli.main import main; main()", *args]
+    return [*COMMAND, *args]
 
 
 def read_line(proc: subprocess.Popen[str], timeout: float = STARTUP) -> str:
