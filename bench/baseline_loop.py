@@ -1,4 +1,4 @@
-"""The one-episode loop as it was before lockstep batches (issue 10): the benchmark's baseline.
+"""The one-episode loop as it was before lockstep batches: bench/batch_speed.py's baseline.
 
 Kept here only, verbatim in behaviour: scalar Python sensors with chipmunk ray casts through
 pymunk's cffi handle, ``Network.step`` (two BLAS mat-vecs), one episode at a time. Nothing in

@@ -35,7 +35,9 @@ MAX_COORDINATE_MM = 1e6  # |any coordinate or size| in a world file
 
 # -- wire and files -----------------------------------------------------------------------------
 MAX_MESSAGE_BYTES = 8 * 1024 * 1024  # one zenoh payload; also the zenoh transport's cap
-MAX_JSON_DEPTH = 64  # nesting of any JSON or TOML document we read
+# Nesting of JSON and TOML is bounded by the parsers themselves: pydantic's JSON parser refuses
+# a message nested deeper than its recursion limit, and a file too deep for Python's json/tomllib
+# is one line ("nested too deeply", common/errors.py and common/network.py catch RecursionError).
 MAX_ID = 2**63 - 1  # SQLite INTEGER: job ids, seeds, individual numbers
 MAX_TEXT = 10_000  # an error string in a result, a value in `ens3 set`
 MAX_CHANGES = 64  # keys in one `ens3 set`
@@ -45,7 +47,7 @@ def fitness_bound(task: dict[str, Any], steps: int) -> float:
     """The largest |episode fitness| the task can produce in ``steps`` steps.
 
     * obstacle, eq. (2): per step ``k1·(m1+m2) − k2·|m1−m2|`` with ``m_i ∈ [0, 1]``, so at most
-      ``2·|k1| + 2·|k2|`` (the issue's bound ``steps · (2·k1 + 2·k2)``);
+      ``2·|k1| + 2·|k2|`` (a bound of ``steps · (2·|k1| + 2·|k2|)``);
     * phototaxis, eq. (3): per step ``k3·in_f + k4·|in_f − in_r|`` with ``in_f ∈ [−4, 0]``
       (four light inputs in [−1, 0]) and ``in_r ∈ [−2, 0]``, so ``|in_f − in_r| ≤ 4`` and the
       term is at most ``4·|k3| + 4·|k4|``.
@@ -69,21 +71,6 @@ def check_fitness(fitness: float, steps: int, job_steps: int, task: dict[str, An
     if abs(fitness) > bound:
         return f"|fitness| {abs(fitness):.6g} exceeds what {steps} steps can score ({bound:.6g})"
     return None
-
-
-def json_depth(data: Any, limit: int = MAX_JSON_DEPTH) -> int:
-    """Nesting depth of decoded JSON/TOML data, counting up to ``limit + 1`` only (iterative:
-    a 100,000-deep document cannot exhaust the stack here)."""
-    deepest, stack = 0, [(data, 1)]
-    while stack:
-        item, depth = stack.pop()
-        if not isinstance(item, dict | list):
-            continue
-        deepest = max(deepest, depth)
-        if depth > limit:
-            return depth
-        stack.extend((v, depth + 1) for v in (item.values() if isinstance(item, dict) else item))
-    return deepest
 
 
 def count_over(items: Any, limit: int, what: str) -> str | None:

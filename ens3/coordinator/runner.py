@@ -293,7 +293,8 @@ def open_transport(stack: ExitStack, t: Transport) -> zenoh.Session | None:
     """The zenoh session of ``t`` (None inline), its local workers started; all closed by
     ``stack`` (the session first, then the workers, as they were opened the other way).
 
-    Local workers on loopback get a per-run secret (issue 9): no other local user can join.
+    Local workers on loopback get a per-run secret (docs/design.md §8): no other local user
+    can join.
     They are stopped with a short grace: once the session is closed, what they are evaluating
     can no longer be delivered (their leases go back to pending on resume)."""
     if t.inline:

@@ -517,3 +517,17 @@ def test_a_signal_during_a_write_waits_for_its_commit(fresh_db: Path) -> None:
         assert store.run(run).status == "interrupted"
         store.set_run_status(run, "running")  # no lock left: this is immediate
         assert store.run(run).status == "running"
+
+
+def test_the_poison_scan_of_every_writable_open_reads_only_open_generations(
+        fresh_db: Path) -> None:
+    """Opening a file to write scans it for poisoned runs (ens3/coordinator/store/repair.py);
+    on a big file that must not read every evaluation: the scan goes from the unfinished runs
+    to their open generation's evaluations through indexes, never a scan of evaluations."""
+    from ens3.coordinator.store.repair import _OPEN_EVALUATIONS
+
+    with closing(sqlite3.connect(fresh_db)) as con:
+        plan = [row[3] for row in con.execute("EXPLAIN QUERY PLAN " + _OPEN_EVALUATIONS)]
+    assert plan[0] == "SCAN r", plan
+    assert all(step.startswith("SEARCH") for step in plan[1:]), plan
+    assert any("ix_evaluations_run_generation_number" in step for step in plan), plan

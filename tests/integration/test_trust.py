@@ -1,4 +1,5 @@
-"""Issue 9's attacks, performed by a hostile zenoh peer against a live coordinator: each fails.
+"""Attacks on the trust of docs/design.md §8, performed by a hostile zenoh peer against a live
+coordinator: each fails.
 
 Every attack here succeeded against the coordinator before lease tokens, fitness bounds,
 worker-blamed errors and bounded messages. Afterwards the run completes with honest workers

@@ -1,5 +1,5 @@
-"""Runs poisoned by an older ens3: found when the DB is opened for writing, fixed by ``ens3 db
-repair``.
+"""Runs poisoned by an older ens3: found when the DB is opened for writing (a scan of the open
+generations only, through indexes), fixed by ``ens3 db repair``.
 
 Before results were bounded, a peer could store a fitness no episode can score (+1e308 for
 both episodes of an individual: the mean is inf and selection fails on every resume), and
@@ -33,12 +33,17 @@ from ens3.common.task import TaskConfig
 SECTIONS: dict[str, type[BaseModel]] = {"variation": VariationParams,
                                         "selection": SelectionParams, "task": TaskConfig}
 
+# Run on every writable open, so it must stay cheap on a 1,000,000-evaluation file: CROSS JOIN
+# fixes SQLite's join order (unfinished runs → their open generation → its evaluations through
+# ix_evaluations_run_generation_number), and only the two fields the check needs leave the
+# payload (json_extract in C, not a genome decoded in Python per evaluation).
 _OPEN_EVALUATIONS = """
-SELECT e.id, e.job_id, e.run_id, e.fitness, e.steps, j.payload
-FROM evaluations e
+SELECT e.id, e.job_id, e.run_id, e.fitness, e.steps,
+       json_extract(j.payload, '$.steps'), json_extract(j.payload, '$.task')
+FROM runs r
+CROSS JOIN generations g ON g.run_id = r.id
+CROSS JOIN evaluations e ON e.run_id = g.run_id AND e.generation = g.generation
 JOIN jobs j ON j.id = e.job_id
-JOIN runs r ON r.id = e.run_id
-JOIN generations g ON g.run_id = e.run_id AND g.generation = e.generation
 WHERE r.status != 'finished' AND g.completed_at IS NULL
 """
 
@@ -57,10 +62,10 @@ def find(conn: sqlite3.Connection) -> list[Poison]:
     """Everything in unfinished runs that would stop them: impossible results in open
     generations, and live parameters that do not validate."""
     found = []
-    for eid, job_id, run_id, fitness, steps, payload in conn.execute(_OPEN_EVALUATIONS):
-        spec = json.loads(payload)
+    for eid, job_id, run_id, fitness, steps, job_steps, task in conn.execute(_OPEN_EVALUATIONS):
+        task = json.loads(task) if isinstance(task, str) else {}
         why = limits.check_fitness(float("nan") if fitness is None else float(fitness),
-                                   int(steps), int(spec.get("steps", 0)), spec.get("task", {}))
+                                   int(steps), int(job_steps or 0), task)
         if why:
             found.append(Poison(run_id, f"job {job_id}", why, eid, job_id))
     runs = conn.execute("SELECT id, params, experiment FROM runs WHERE status != 'finished'")
