@@ -27,13 +27,14 @@ from ens3.common.network import Genome
 from ens3.common.seeding import breeding_rng, episode_seed
 from ens3.common.task import TaskConfig
 from ens3.coordinator.algorithms.registry import make_strategy
-from ens3.coordinator.algorithms.strategy import Batch, Strategy
+from ens3.coordinator.algorithms.strategy import Proposal, Strategy
 from ens3.coordinator.store.records import (
     EvaluationInfo,
     FinishedGeneration,
     MemberInfo,
     NewIndividual,
     NewJob,
+    NewMember,
     RunStore,
 )
 
@@ -135,6 +136,49 @@ def transfer_jobs(
     return jobs
 
 
+# -- proposals into rows ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Numbered:
+    """A generation's proposals as the loop numbers them: ``numbers[i]`` is proposal ``i``'s
+    (a kept one keeps its parent's, new ones count on from ``first``), and the rows to write."""
+
+    numbers: list[int]
+    individuals: list[NewIndividual]
+    roster: list[NewMember]
+
+
+def number(proposals: Sequence[Proposal], previous: Sequence[int], first: int,
+           generation: int) -> Numbered:
+    """Number ``proposals`` of ``generation``; ``previous``: the numbers of the proposals told
+    last (parents are indices into it); ``first``: the first free number of the run."""
+    numbers: list[int] = []
+    individuals: list[NewIndividual] = []
+    roster: list[NewMember] = []
+    for p in proposals:
+        parent = None if p.parent is None else previous[p.parent]
+        if p.kept:
+            assert parent is not None, "a kept proposal names the member it keeps"
+            numbers.append(parent)
+            roster.append(NewMember(parent, "elite" if p.elite else "survivor"))
+            continue
+        n = first + len(individuals)
+        numbers.append(n)
+        individuals.append(_row(n, p, parent, generation))
+        role = "child" if parent is not None or generation > 0 else "initial"
+        roster.append(NewMember(n, role))
+    return Numbered(numbers, individuals, roster)
+
+
+def _row(n: int, p: Proposal, parent: int | None, generation: int) -> NewIndividual:
+    """The lineage row of a new individual."""
+    return NewIndividual(number=n, genome=p.genome.model_dump(exclude_none=True),
+                         parent_number=parent, birth_generation=generation,
+                         mutations=list(p.mutations), hidden=len(p.genome.hidden_ids),
+                         synapses=len(p.genome.synapses))
+
+
 # -- the loop ---------------------------------------------------------------------------------
 
 
@@ -159,8 +203,9 @@ class Evolution:
         self.module = module
         self.on_generation = on_generation
         self.clear_stage_request = clear_stage_request
-        self.strategy: Strategy = strategy or make_strategy(experiment, module)
-        self.state: Any = None
+        self.strategy: Strategy[Any] = strategy or make_strategy(experiment, module)
+        self.state: Any = None  # the strategy's, of its own type: the loop only hands it on
+        self.numbers: list[int] = []  # the numbers of the proposals asked last, in order
 
     def run(self) -> None:
         """Evaluate, select, vary until the configured number of generations is done."""
@@ -182,32 +227,38 @@ class Evolution:
     def _create_initial(self) -> None:
         p = self.params()
         self.state = self.strategy.init(p)
-        batch = self._ask(0, p)
-        self.store.start_generation(self.run_id, 0, 0, self._world_name(0), batch.individuals,
-                                    batch.roster, self._jobs(0, 0, batch.individuals, p))
+        rows = self._ask(0, p, first=0)
+        self.store.start_generation(self.run_id, 0, 0, self._world_name(0), rows.individuals,
+                                    rows.roster, self._jobs(0, 0, rows.individuals, p))
 
-    def _ask(self, g: int, p: LiveParams) -> Batch:
-        batch, self.state = self.strategy.ask(self.state, g, p, breeding_rng(self.exp.seed, g),
-                                              self.store.next_number(self.run_id))
-        return batch
+    def _ask(self, g: int, p: LiveParams, first: int) -> Numbered:
+        proposals, self.state = self.strategy.ask(self.state, p, breeding_rng(self.exp.seed, g))
+        rows = number(proposals, self.numbers, first, g)
+        self.numbers = rows.numbers
+        return rows
+
+    def _tell(self, fitness: dict[int, float]) -> None:
+        self.state = self.strategy.tell(self.state, [fitness[n] for n in self.numbers])
 
     def _restore(self, g: int) -> Any:
         """The strategy state as it was when generation ``g`` was asked for (module docstring
         of ens3/coordinator/algorithms/strategy.py: re-derived from the DB, not pickled)."""
         p = self.params()
-        state = self.strategy.init(p)
+        stored = self.store.members(self.run_id, g)
         if not self.strategy.replays:
-            return state
+            self.numbers = [m.number for m in stored]
+            return self.strategy.restore(p, [Genome.model_validate(m.genome) for m in stored])
+        self.state, first = self.strategy.init(p), 0
         for h in range(g + 1):
-            batch, state = self.strategy.ask(state, h, p, breeding_rng(self.exp.seed, h), 0)
+            rows = self._ask(h, p, first)
+            first += len(rows.individuals)
             stored = self.store.members(self.run_id, h)
-            if sorted(m.number for m in batch.roster) != sorted(m.number for m in stored):
+            if sorted(rows.numbers) != sorted(m.number for m in stored):
                 raise Ens3Error(f"run {self.run_id}: replaying {self.strategy.name} does not give "
                                 f"the stored generation {h}; the DB was made by other code")
             if h < g:
-                fitness = {m.number: float(m.fitness) for m in stored if m.fitness is not None}
-                state = self.strategy.tell(state, h, stored, fitness)
-        return state
+                self._tell({m.number: float(m.fitness) for m in stored if m.fitness is not None})
+        return self.state
 
     def _step(self, g: int) -> int | None:
         started = time.monotonic()
@@ -237,9 +288,9 @@ class Evolution:
         new_stage = next_stage(self.exp, stage, g + 1, stats["best"])
         if p.stage is not None:  # a stage asked for with `ens3 set stage=K`
             new_stage = min(max(p.stage, 0), len(self.exp.stages) - 1)
-        self.state = self.strategy.tell(self.state, g, members, fitness)
-        batch = self._ask(g + 1, p)
-        children, roster = batch.individuals, batch.roster
+        self._tell(fitness)
+        rows = self._ask(g + 1, p, self.store.next_number(self.run_id))
+        children, roster = rows.individuals, rows.roster
         genomes: dict[int, MemberInfo | NewIndividual] = {m.number: m for m in members}
         genomes.update((c.number, c) for c in children)
         evaluated = [genomes[r.number] for r in roster]

@@ -14,8 +14,11 @@ from ens3.common.live import LiveParams
 from ens3.common.network import Network, load_genome
 from ens3.common.seeding import breeding_rng
 from ens3.coordinator.algorithms.cmaes_strategy import CmaesStrategy, synapse_pairs
+from ens3.coordinator.algorithms.ens3_strategy import Ens3Strategy
 from ens3.coordinator.algorithms.neat_strategy import NeatStrategy, neat_config, to_genome
+from ens3.coordinator.algorithms.strategy import Proposal, keep
 from ens3.coordinator.evolution import Evolution
+from ens3.coordinator.evolution import number as number_proposals
 from ens3.coordinator.store.memory import MemoryStore
 from tests.coordinator.test_evolution import (
     WORLDS,
@@ -102,7 +105,8 @@ def test_neat_leaves_the_global_random_state_alone() -> None:
     strategy = NeatStrategy(exp)
     p = LiveParams.initial(exp)
     before = random.getstate()
-    strategy.ask(strategy.init(p), 0, p, breeding_rng(1, 0), 0)
+    proposals, state = strategy.ask(strategy.init(p), p, breeding_rng(1, 0))
+    strategy.ask(strategy.tell(state, [1.0] * len(proposals)), p, breeding_rng(1, 1))
     assert random.getstate() == before
 
 
@@ -113,9 +117,9 @@ def test_cmaes_network_is_fully_recurrent_at_the_outputs() -> None:
     exp = experiment(**PEERS["cmaes"])
     p = LiveParams.initial(exp)
     strategy = CmaesStrategy(exp)
-    batch, _ = strategy.ask(strategy.init(p), 0, p, breeding_rng(1, 0), 0)
-    assert len(batch.individuals) == 8
-    assert all(i.synapses == 20 and i.hidden == 0 for i in batch.individuals)
+    proposals, _ = strategy.ask(strategy.init(p), p, breeding_rng(1, 0))
+    assert len(proposals) == 8
+    assert all(len(q.genome.synapses) == 20 and not q.genome.hidden_ids for q in proposals)
 
 
 MODULE_A = Path(__file__).resolve().parents[2] / "experiments" / "modular" / "module_a.json"
@@ -149,3 +153,34 @@ def test_module_expansion_runs_end_to_end_through_the_loop(mode: str) -> None:
     assert m.genome["inputs"] == 16 and grew
     assert kept_structure == (mode != "free")
     assert kept_weights == (mode == "restricted")
+
+
+def test_the_loop_numbers_proposals_kept_ones_keep_their_parents_number() -> None:
+    """The loop, not the strategy, numbers: a kept proposal is its parent (same number, role
+    elite or survivor, no new row); new ones count on from the first free number in proposal
+    order, naming their parent's number; parentless ones are initial in generation 0."""
+    g = load_genome(Path(__file__).resolve().parents[2] / "experiments" / "braitenberg.json")
+    first = number_proposals([Proposal(g), Proposal(g)], [], 0, 0)
+    assert first.numbers == [0, 1] and [m.role for m in first.roster] == ["initial"] * 2
+    proposals = [keep(g, 1, elite=True), keep(g, 0), Proposal(g, 1, ("w 0->8 +0.1",))]
+    rows = number_proposals(proposals, [4, 7], 9, 3)
+    assert rows.numbers == [7, 4, 9]
+    assert [(m.number, m.role) for m in rows.roster] == [(7, "elite"), (4, "survivor"),
+                                                         (9, "child")]
+    (child,) = rows.individuals
+    assert (child.number, child.parent_number, child.birth_generation, child.mutations) == (
+        9, 7, 3, ["w 0->8 +0.1"])
+
+
+def test_ens3_ask_is_a_function_of_state_params_and_rng() -> None:
+    """ENS³'s state is a value: asking twice from the same state with equal RNGs proposes the
+    same generation, and neither ask nor tell changes the state it was given."""
+    exp = experiment()
+    strategy = Ens3Strategy(exp, None)
+    p = LiveParams.initial(exp)
+    proposals, asked = strategy.ask(strategy.init(p), p, breeding_rng(1, 0))
+    told = strategy.tell(asked, [float(i % 5) for i in range(len(proposals))])
+    assert asked.fitness is None
+    a, _ = strategy.ask(told, p, breeding_rng(1, 1))
+    b, _ = strategy.ask(told, p, breeding_rng(1, 1))
+    assert a == b and any(q.kept for q in a) and any(not q.kept for q in a)

@@ -6,8 +6,8 @@ no hidden neurons, biases 0 (ENS³'s default). CMA-ES searches those weights (a 
 order of :func:`synapse_pairs`); each candidate is written as an ``ens3.network/1`` genome and
 evaluated by ens3's workers like any individual. ``cma`` minimises, so it is told −fitness.
 
-Every candidate is a new individual (numbered ``generation·λ + i``, no parent: CMA-ES has a
-distribution, not parents). Determinism: ``cma`` samples through its ``randn`` option, which
+Every candidate is a new individual (the loop numbers them ``generation·λ + i``), with no
+parent: CMA-ES has a distribution, not parents. Determinism: ``cma`` samples through its ``randn`` option, which
 here draws from the generation's ``breeding_rng`` (:class:`_Randn`), never from numpy's global
 state; its own ``seed`` option is therefore unused.
 """
@@ -17,18 +17,15 @@ from __future__ import annotations
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import cma
 import numpy as np
 
 from ens3.common.experiment import Experiment
+from ens3.common.live import LiveParams
 from ens3.common.network import Genome
-from ens3.coordinator.algorithms.strategy import Batch, new_individual
-from ens3.coordinator.store.records import MemberInfo, NewMember
-
-if TYPE_CHECKING:
-    from ens3.common.live import LiveParams
+from ens3.coordinator.algorithms.strategy import Proposal
 
 
 def synapse_pairs(inputs: int, outputs: int) -> list[tuple[int, int]]:
@@ -54,11 +51,14 @@ class _Randn:
         return self.rng.standard_normal(shape)
 
 
-@dataclass
+@dataclass(frozen=True)
 class CmaesState:
+    """``cma``'s strategy object (mean, step size, covariance: mutable, consumed by the next
+    call), its sampler, and the candidates asked last."""
+
     es: Any
     randn: _Randn
-    asked: list[np.ndarray]
+    asked: tuple[np.ndarray, ...] = ()
 
 
 class CmaesStrategy:
@@ -79,31 +79,23 @@ class CmaesStrategy:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # cma warns about options it will not use
             es = cma.CMAEvolutionStrategy(np.zeros(n), p.sigma0, opts)
-        return CmaesState(es, randn, [])
+        return CmaesState(es, randn)
 
-    def ask(
-        self, state: CmaesState, generation: int, params: LiveParams, rng: np.random.Generator,
-        next_number: int,
-    ) -> tuple[Batch, CmaesState]:
+    def ask(self, state: CmaesState, params: LiveParams,
+            rng: np.random.Generator) -> tuple[list[Proposal], CmaesState]:
         state.randn.rng = rng
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            state.asked = [np.asarray(x, dtype=float) for x in state.es.ask()]
+            asked = tuple(np.asarray(x, dtype=float) for x in state.es.ask())
         inputs, outputs = params.task.inputs, self.exp.outputs
-        lam = self.exp.cmaes.popsize
-        inds = [new_individual(generation * lam + i, to_genome(x, inputs, outputs), None,
-                               generation, [])
-                for i, x in enumerate(state.asked)]
-        role = "initial" if generation == 0 else "child"
-        return Batch(inds, [NewMember(i.number, role) for i in inds]), state
+        return ([Proposal(to_genome(x, inputs, outputs)) for x in asked],
+                CmaesState(state.es, state.randn, asked))
 
-    def tell(
-        self, state: CmaesState, generation: int, members: Sequence[MemberInfo],
-        fitness: dict[int, float],
-    ) -> CmaesState:
-        lam = self.exp.cmaes.popsize
-        losses = [-fitness[generation * lam + i] for i in range(len(state.asked))]
+    def tell(self, state: CmaesState, fitnesses: Sequence[float]) -> CmaesState:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            state.es.tell(state.asked, losses)
-        return state
+            state.es.tell(list(state.asked), [-float(f) for f in fitnesses])  # cma minimises
+        return CmaesState(state.es, state.randn)
+
+    def restore(self, params: LiveParams, population: Sequence[Genome]) -> CmaesState:
+        raise NotImplementedError("CMA-ES's state is replayed, not restored")

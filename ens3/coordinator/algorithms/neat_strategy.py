@@ -8,9 +8,15 @@ network classes are not used, so its ``activation``/``aggregation``/``response``
 (``tanh``, ``sum``, 1.0) and only weights, biases and structure evolve.
 
 Mapping: NEAT input key ``-i-1`` → ens3 input ``i``; output key ``j`` → ``inputs + j``; hidden
-keys in ascending order → ``inputs + outputs + rank``; disabled connections are left out. The
-ens3 individual number is the NEAT genome key, so elites (carried over unchanged by
-neat-python) keep their number, and a child's ``parent_number`` is its first NEAT parent.
+keys in ascending order → ``inputs + outputs + rank``; disabled connections are left out. A
+generation's proposals are its NEAT genomes by key: elites (carried over unchanged by
+neat-python) are kept proposals and keep their ens3 number; a child's parent is its first NEAT
+parent, its record "neat crossover" or "neat mutation".
+
+neat-python runs through its public API: ``neat.Population(config)`` makes the first
+generation, and each later one is ``Population.run(fitness_function, 1)`` with a fitness
+function that hands over the values ens3 was told (evaluate, reproduce, speciate: one NEAT
+generation).
 
 Determinism: neat-python draws from Python's global ``random`` module. Every call into it runs
 inside :func:`_seeded` — the global state saved, seeded from the generation's ``breeding_rng``,
@@ -25,20 +31,17 @@ import contextlib
 import os
 import random
 import tempfile
-from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
 
 import neat
 import numpy as np
 
 from ens3.common.experiment import Experiment
+from ens3.common.live import LiveParams
 from ens3.common.network import Genome
-from ens3.coordinator.algorithms.strategy import Batch, new_individual
-from ens3.coordinator.store.records import MemberInfo, NewIndividual, NewMember
-
-if TYPE_CHECKING:
-    from ens3.common.live import LiveParams
+from ens3.coordinator.algorithms.strategy import Proposal, keep
 
 CONFIG = """\
 [NEAT]
@@ -154,13 +157,16 @@ def to_genome(g: Any, inputs: int, outputs: int) -> Genome:
                                   "synapses": synapses})
 
 
-@dataclass
+@dataclass(frozen=True)
 class NeatState:
-    """neat-python's population object (genomes, species, innovation numbers), mutable."""
+    """neat-python's population (genomes, species, innovation numbers: mutable, consumed by
+    the next call), the NEAT keys of the proposals asked last, in proposal order, and their
+    fitness once told."""
 
-    population: Any
-    config: Any
-    told: set[int] = field(default_factory=set)  # keys already scored: kept ones are no news
+    population: Any = None  # a neat.Population; None before the first ask
+    config: Any = None
+    keys: tuple[int, ...] = ()
+    fitness: tuple[float, ...] | None = None
 
 
 class NeatStrategy:
@@ -170,61 +176,58 @@ class NeatStrategy:
     def __init__(self, exp: Experiment):
         self.exp = exp
 
-    def init(self, params: LiveParams) -> NeatState | None:
-        return None  # the population is made in ask(0), from that generation's RNG
+    def init(self, params: LiveParams) -> NeatState:
+        return NeatState()  # the population is made in the first ask, from that generation's RNG
 
-    def ask(
-        self, state: NeatState | None, generation: int, params: LiveParams,
-        rng: np.random.Generator, next_number: int,
-    ) -> tuple[Batch, NeatState]:
-        inputs = params.task.inputs
+    def ask(self, state: NeatState, params: LiveParams,
+            rng: np.random.Generator) -> tuple[list[Proposal], NeatState]:
         with _seeded(rng):
-            if state is None:
-                config = neat_config(self.exp, inputs)
-                state = NeatState(neat.Population(config), config)
+            if state.population is None:
+                config = neat_config(self.exp, params.task.inputs)
+                pop = neat.Population(config)
             else:
-                _reproduce(state, generation)
-        pop = state.population
-        ancestors = pop.reproduction.ancestors
-        individuals: list[NewIndividual] = []
-        roster: list[NewMember] = []
-        for key in sorted(pop.population):
-            if key in state.told:
-                roster.append(NewMember(key, "elite"))
-                continue
-            parents = ancestors.get(key, ())
-            genome = to_genome(pop.population[key], inputs, self.exp.outputs)
-            individuals.append(new_individual(key, genome, parents[0] if parents else None,
-                                              generation, _records(parents)))
-            roster.append(NewMember(key, "child" if parents else "initial"))
-        return Batch(individuals, roster), state
+                config, pop = state.config, state.population
+                pop.run(_told(dict(zip(state.keys, _fitness(state), strict=True))), 1)
+        index = {key: i for i, key in enumerate(state.keys)}
+        keys = tuple(sorted(pop.population))
+        proposals = [self._proposal(pop, key, index, params.task.inputs) for key in keys]
+        return proposals, NeatState(pop, config, keys)
 
-    def tell(
-        self, state: NeatState, generation: int, members: Sequence[MemberInfo],
-        fitness: dict[int, float],
-    ) -> NeatState:
-        pop = state.population
-        for key, g in pop.population.items():
-            g.fitness = fitness[key]
-        state.told = set(pop.population)
-        return state
+    def _proposal(self, pop: Any, key: int, told: dict[int, int], inputs: int) -> Proposal:
+        genome = to_genome(pop.population[key], inputs, self.exp.outputs)
+        if key in told:  # carried over unchanged by neat-python: an elite
+            return keep(genome, told[key], elite=True)
+        parents = pop.reproduction.ancestors.get(key, ())
+        if not parents:  # a first population, or a fresh one after complete extinction
+            return Proposal(genome)
+        return Proposal(genome, told[parents[0]], _records(parents))
+
+    def tell(self, state: NeatState, fitnesses: Sequence[float]) -> NeatState:
+        return NeatState(state.population, state.config, state.keys,
+                         tuple(float(f) for f in fitnesses))
+
+    def restore(self, params: LiveParams, population: Sequence[Genome]) -> NeatState:
+        raise NotImplementedError("NEAT's state is replayed, not restored")
 
 
-def _reproduce(state: NeatState, generation: int) -> None:
-    """neat-python's Population.run body after the evaluation, for one generation."""
-    pop, config = state.population, state.config
-    pop.population = pop.reproduction.reproduce(config, pop.species, config.pop_size,
-                                                generation - 1)
-    if not pop.species.species:  # complete extinction: neat-python starts afresh
-        pop.population = pop.reproduction.create_new(config.genome_type, config.genome_config,
-                                                     config.pop_size)
-    pop.species.speciate(config, pop.population, generation)
-    pop.generation = generation
+def _fitness(state: NeatState) -> tuple[float, ...]:
+    if state.fitness is None:
+        raise ValueError("NEAT: ask before the last generation was told")
+    return state.fitness
 
 
-def _records(parents: tuple[int, ...]) -> list[str]:
-    if not parents:
-        return []
+def _told(fitness: dict[int, float]) -> Callable[[list[tuple[int, Any]], Any], None]:
+    """neat-python's fitness function for ``Population.run``: the values ens3's workers
+    scored, looked up by NEAT key (evaluation happened outside, before ``tell``)."""
+
+    def evaluate(genomes: list[tuple[int, Any]], config: Any) -> None:
+        for key, genome in genomes:
+            genome.fitness = fitness[key]
+
+    return evaluate
+
+
+def _records(parents: tuple[int, ...]) -> tuple[str, ...]:
     if len(parents) == 2 and parents[0] != parents[1]:
-        return [f"neat crossover {parents[0]}x{parents[1]}"]
-    return [f"neat mutation of {parents[0]}"]
+        return ("neat crossover",)  # the second parent is another NEAT genome of the generation
+    return ("neat mutation",)

@@ -7,12 +7,14 @@ only when their strategy is asked for.
 
 from __future__ import annotations
 
+from typing import Any
+
 from ens3.common.experiment import Experiment
 from ens3.common.network import Genome
 from ens3.coordinator.algorithms.strategy import Strategy
 
 
-def make_strategy(exp: Experiment, module: Genome | None) -> Strategy:
+def make_strategy(exp: Experiment, module: Genome | None) -> Strategy[Any]:
     """The experiment's ``algorithm``; the peers' libraries load only when they are used."""
     if exp.algorithm == "neat":
         from ens3.coordinator.algorithms.neat_strategy import NeatStrategy
