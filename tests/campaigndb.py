@@ -1,13 +1,15 @@
 """A real campaign database for in-process tests: tests/integration/campaign/campaign.toml
 (ENS³, NEAT and CMA-ES, one seed, three tiny generations), its runs evaluated inline by the
-campaign runner (no zenoh, no worker processes: a few seconds)."""
+one run path (no zenoh, no worker processes: a few seconds)."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from ens3.common.campaign import load_campaign
-from ens3.coordinator.campaign import CampaignRunner, read_cells
+from ens3.coordinator.campaign import read_cells, runs_to_drive
+from ens3.coordinator.runner import Transport, coordinate
 from ens3.coordinator.store.sqlite import Store
 
 CAMPAIGN = Path(__file__).resolve().parent / "integration" / "campaign" / "campaign.toml"
@@ -16,5 +18,15 @@ CAMPAIGN = Path(__file__).resolve().parent / "integration" / "campaign" / "campa
 def build_campaign_db(path: Path, campaign: Path = CAMPAIGN) -> Path:
     cells = read_cells(campaign, load_campaign(campaign))
     with Store.open(path) as store:
-        CampaignRunner(store, cells, {}, concurrent=1, session=None).run()
+        coordinate(store, runs_to_drive(store, cells, {}), Transport(inline=True),
+                   watch=Quiet())
     return path
+
+
+class Quiet:
+    """A watch that shows nothing."""
+
+    def generation(self, coord: Any, report: Any) -> None: ...
+    def tick(self, coord: Any) -> None: ...
+    def run_done(self, coord: Any) -> None: ...
+    def close(self) -> None: ...

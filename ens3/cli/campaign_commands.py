@@ -8,15 +8,22 @@ import sys
 import threading
 from collections.abc import Callable
 from contextlib import ExitStack
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from ens3.cli.main import raise_interrupt, signals_handled
 from ens3.cli.service_commands import Insecure, ZenohConfig, open_store
 from ens3.common.errors import Ens3Error
+
+if TYPE_CHECKING:
+    from ens3.common.campaign import Campaign
+    from ens3.coordinator.campaign import Cell, Slot
+    from ens3.coordinator.evolution import GenerationReport
+    from ens3.coordinator.runner import Coordinator, Transport
 
 
 def campaign(
@@ -67,16 +74,27 @@ def _campaign(campaign_file: Path, workers: int, db: Path | None, resume: bool,
             print(f"campaign {spec.name}: all {len(cells)} runs already finished; db {path}")
             return
         lock = None if existed else partial(held.enter_context, exclusive_use(path, "campaign"))
-        _drive(campaign_file, spec, cells, path, todo, run_ids, lock,
-               workers, listen, zenoh_config, insecure)
+        transport = _transport(workers, listen, zenoh_config, insecure)
+        _drive(_Todo(campaign_file, spec, cells, path, todo, run_ids), lock, transport)
 
 
-def _drive(campaign_file: Path, spec: Any, cells: list[Any], path: Path, todo: list[Any],
-           run_ids: dict[Any, int], lock: Callable[[], None] | None, workers: int,
-           listen: list[str] | None,
-           zenoh_config: Path | None, insecure: bool) -> None:
-    from ens3.coordinator.campaign import CampaignRunner
-    from ens3.coordinator.runner import Transport, open_transport
+@dataclass(frozen=True)
+class _Todo:
+    """A campaign read and checked against its DB: what is left to run."""
+
+    file: Path
+    spec: Campaign
+    cells: list[Cell]
+    path: Path
+    todo: list[Cell]
+    run_ids: dict[Slot, int]
+
+
+def _transport(workers: int, listen: list[str] | None, zenoh_config: Path | None,
+               insecure: bool) -> Transport:
+    """The campaign's zenoh transport: --listen (default a free loopback port) or the zenoh
+    config's endpoints, with ``workers`` local workers; exposure checked."""
+    from ens3.coordinator.runner import Transport
     from ens3.deployment.exposure import check_exposure
     from ens3.worker.pool import loopback_endpoint
 
@@ -85,37 +103,43 @@ def _drive(campaign_file: Path, spec: Any, cells: list[Any], path: Path, todo: l
                         "give --workers 0 and start workers with `ens3 worker --zenoh-config`")
     endpoints = listen or ([] if zenoh_config else [loopback_endpoint()])
     check_exposure(endpoints, zenoh_config, insecure)
-    transport = Transport(listen=tuple(endpoints), config_file=zenoh_config,
-                          local_workers=workers)
+    return Transport(listen=tuple(endpoints), config_file=zenoh_config, local_workers=workers)
+
+
+def _drive(t: _Todo, lock: Callable[[], None] | None, transport: Transport) -> None:
+    """The campaign's runs through the one run path, ``spec.concurrent`` at a time."""
+    from ens3.coordinator.campaign import runs_to_drive
+    from ens3.coordinator.runner import coordinate, open_transport
+
+    spec, endpoints = t.spec, list(transport.listen)
     # from here on SIGTERM is Ctrl-C: the DB is touched, workers are started, all is undone
     with signals_handled([signal.SIGTERM], raise_interrupt), ExitStack() as stack:
         try:
-            session = open_transport(stack, transport)  # a port in use: no DB made
-            path.parent.mkdir(parents=True, exist_ok=True)
-            store = stack.enter_context(open_store(path))
+            link = open_transport(stack, transport)  # a port in use: no DB made
+            t.path.parent.mkdir(parents=True, exist_ok=True)
+            store = stack.enter_context(open_store(t.path))
             if lock is not None:  # a new DB: ours from its creation
                 lock()
-            progress = CampaignProgress(len(cells), len(cells) - len(todo))
-            runner = CampaignRunner(store, todo, run_ids, spec.concurrent, session,
-                                    progress.generation, progress.run_done)
-            where = ", ".join(endpoints) or f"the endpoints of {zenoh_config}"
+            progress = CampaignProgress(len(t.cells), len(t.cells) - len(t.todo))
+            where = ", ".join(endpoints) or f"the endpoints of {transport.config_file}"
             print(f"campaign {spec.name}: {len(spec.arms)} arms × {len(spec.seed_list)} seeds, "
-                  f"{len(todo)} runs to go, {spec.concurrent} at a time; db {path}; listening "
-                  f"on {where}", flush=True)
-            if not workers:
+                  f"{len(t.todo)} runs to go, {spec.concurrent} at a time; db {t.path}; "
+                  f"listening on {where}", flush=True)
+            if not transport.local_workers:
                 print("no local workers (--workers 0): start them with `ens3 worker --connect "
                       f"{endpoints[0] if endpoints else 'ENDPOINT'}`", flush=True)
-            runner.run()
+            coordinate(store, runs_to_drive(store, t.todo, t.run_ids), link,
+                       concurrent=spec.concurrent, watch=progress)
         except KeyboardInterrupt:
             stack.close()  # the workers and the session, before saying it is over
-            if path.exists():
-                print(f"interrupted: campaign {spec.name} is saved in {path}; go on with "
-                      f"`ens3 campaign {campaign_file} --db {path} --resume`", file=sys.stderr)
+            if t.path.exists():
+                print(f"interrupted: campaign {spec.name} is saved in {t.path}; go on with "
+                      f"`ens3 campaign {t.file} --db {t.path} --resume`", file=sys.stderr)
             else:
                 print(f"interrupted before campaign {spec.name} started: nothing stored",
                       file=sys.stderr)
             raise typer.Exit(130) from None
-    print(f"campaign {spec.name}: all {len(cells)} runs finished; db {path}")
+    print(f"campaign {spec.name}: all {len(t.cells)} runs finished; db {t.path}")
 
 
 def _plan(path: Path, campaign_file: Path, cells: list[Any], resume: bool
@@ -136,24 +160,32 @@ def _plan(path: Path, campaign_file: Path, cells: list[Any], resume: bool
 
 
 class CampaignProgress:
-    """One display for the whole campaign: a line per run generation, a count of runs done."""
+    """One display for the whole campaign (a ``runner.Watch``): a line per run generation, a
+    count of runs done."""
 
     def __init__(self, total_runs: int, done: int = 0):
         self.total, self.done = total_runs, done
         self._lock = threading.Lock()
 
-    def generation(self, slot: Any, r: Any) -> None:
-        s = r.stats
+    def generation(self, coord: Coordinator, r: GenerationReport) -> None:
+        s, label = r.stats, coord.label
         with self._lock:
-            print(f"[{self.done}/{self.total} runs done] {slot.label:<24} gen {r.generation:>4} "
+            print(f"[{self.done}/{self.total} runs done] {label:<24} gen {r.generation:>4} "
                   f"stage {r.stage} n={s['size']:<3} best {s['best']:9.2f} mean {s['mean']:9.2f} "
                   f"net {s['best_hidden']}h/{s['best_synapses']}s", flush=True)
 
-    def run_done(self, slot: Any, run_id: int) -> None:
+    def tick(self, coord: Coordinator) -> None:
+        pass
+
+    def run_done(self, coord: Coordinator) -> None:
+        label = coord.label
         with self._lock:
             self.done += 1
-            print(f"[{self.done}/{self.total} runs done] {slot.label} finished (run {run_id})",
+            print(f"[{self.done}/{self.total} runs done] {label} finished (run {coord.run_id})",
                   flush=True)
+
+    def close(self) -> None:
+        pass
 
 
 def compare(

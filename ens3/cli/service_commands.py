@@ -94,7 +94,7 @@ def _coordinate(store: Store, run_id: int, transport: Transport, linger: float =
 
     try:
         with signals_handled([signal.SIGTERM], raise_interrupt):
-            coordinate(store, run_id, transport, linger, announce=_say)
+            coordinate(store, [run_id], transport, linger_s=linger, announce=_say)
     except KeyboardInterrupt:
         print(f"interrupted: run {run_id} is saved in {store.path}; go on with "
               f"`ens3 run --resume {store.path}` (or `ens3 coordinator --resume …`)",

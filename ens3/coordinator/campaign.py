@@ -2,30 +2,21 @@
 
 Each run is an ordinary run (``runs`` row, its own run key, its own seed-determined lineage),
 tagged in its stored record with ``campaign`` = {name, arm, seed, threshold, held_out}: that
-tag is how ``--resume`` finds it again and how ``ens3 compare`` groups the runs. The one
-coordinator process runs up to ``concurrent`` runs at once, one thread per run, each a
-:class:`~ens3.coordinator.runner.Coordinator` with its own dispatcher on the one zenoh
-session; workers (local or on any host) serve whichever run announces work, so while one run
-waits for its generation's last episode the others keep them busy. Runs start in grid order
-(seed-major) and get their ids in that order.
-
-Why threads: each ``Coordinator`` already is a complete, tested serving loop; the work between
-zenoh messages is small, and SQLite serialises the writers (BEGIN IMMEDIATE, busy timeout). A
-run's lineage depends on its seed only, so it cannot depend on which runs share the process.
+tag is how ``--resume`` finds it again and how ``ens3 compare`` groups the runs. The runs go
+through the one run path, ``ens3.coordinator.runner.coordinate``: up to ``concurrent`` at
+once, each a :class:`~ens3.coordinator.runner.Coordinator` with its own dispatcher on the one
+zenoh session; workers (local or on any host) serve whichever run announces work, so while one
+run waits for its generation's last episode the others keep them busy. Runs start in grid
+order (seed-major) and get their ids in that order (:func:`runs_to_drive`).
 """
 
 from __future__ import annotations
 
-import contextlib
-import threading
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 from typing import Any, TypeVar
-
-import zenoh
 
 from ens3.common.campaign import Arm, Campaign, merged
 from ens3.common.errors import Ens3Error, parse_toml, read_text
@@ -33,17 +24,10 @@ from ens3.common.experiment import parse_experiment
 from ens3.common.live import LiveParams
 from ens3.common.network import load_genome
 from ens3.common.world import load_world
-from ens3.coordinator.dispatch.dispatcher import DispatchSettings
-from ens3.coordinator.evolution import GenerationReport
-from ens3.coordinator.runner import CODE_VERSION, Coordinator, Prepared, run_key
+from ens3.coordinator.runner import CODE_VERSION, Prepared, RunRef, run_key
 from ens3.coordinator.store.records import RunInfo, RunStore
-from ens3.coordinator.store.sqlite import Store
 
 T = TypeVar("T")
-
-
-class Stopped(Exception):
-    """Raised inside a run's serving loop when the campaign is asked to stop."""
 
 
 @dataclass(frozen=True)
@@ -174,90 +158,16 @@ def _check_unchanged(path: Path, run: RunInfo, cell: Cell) -> None:
                             f"with ({label}); use a new --db")
 
 
-class CampaignRunner:
-    """Drives a campaign's cells to their end, ``concurrent`` at a time (``plan`` says which
-    cells and which of them already have a run)."""
+def campaign_run(store: RunStore, cell: Cell) -> int:
+    """A new run for ``cell``, tagged with its campaign; its id."""
+    exp = cell.prepared.experiment
+    record = {**cell.prepared.record(run_key(exp.name)), "campaign": cell.tag}
+    return store.create_run(exp.name, record, exp.seed, CODE_VERSION,
+                            LiveParams.initial(exp).to_dict())
 
-    def __init__(
-        self, store: Store, cells: list[Cell], run_ids: dict[Slot, int], concurrent: int,
-        session: zenoh.Session | None,
-        on_generation: Callable[[Slot, GenerationReport], None] | None = None,
-        on_run_done: Callable[[Slot, int], None] | None = None,
-        settings: DispatchSettings = DispatchSettings(),
-    ):
-        self.store, self.cells, self.concurrent, self.session = store, cells, concurrent, session
-        self.on_generation, self.on_run_done, self.settings = on_generation, on_run_done, settings
-        self.stopping = threading.Event()
-        self._lock = threading.Lock()
-        self._errors: list[BaseException] = []
-        self.run_ids = dict(run_ids)
 
-    def run(self, stop_s: float = 10.0) -> None:
-        """Run the cells. Ctrl-C/SIGTERM (KeyboardInterrupt here) stops dispatching at once:
-        each run stops at its next tick (a tenth of a second) as 'interrupted', and this waits
-        for them up to ``stop_s`` in all before re-raising (a run not stopped by then is marked
-        'interrupted' here). The first failing run stops the campaign and re-raises."""
-        cells = iter(self.cells)
-        threads = [threading.Thread(target=self._drive, args=(cells,), daemon=True,
-                                    name=f"campaign-{i}")
-                   for i in range(min(self.concurrent, len(self.cells)))]
-        for t in threads:
-            t.start()
-        try:
-            for t in threads:
-                while t.is_alive():
-                    t.join(0.2)
-        except KeyboardInterrupt:
-            self.stop(threads, stop_s)
-            raise
-        if self._errors:
-            raise self._errors[0]
-
-    def stop(self, threads: list[threading.Thread], stop_s: float) -> None:
-        self.stopping.set()
-        deadline = time.monotonic() + stop_s
-        for t in threads:
-            t.join(max(0.0, deadline - time.monotonic()))
-        with self._lock:
-            for run_id in self.run_ids.values():
-                with contextlib.suppress(Exception):
-                    if self.store.run(run_id).status == "running":
-                        self.store.set_run_status(run_id, "interrupted")
-
-    def _drive(self, cells: Iterator[Cell]) -> None:
-        while not self.stopping.is_set():
-            with self._lock:  # ids in grid order: creation happens in the order cells are taken
-                cell = next(cells, None)
-                if cell is None or self.stopping.is_set():
-                    return
-                run_id = self.run_ids.get(cell.slot) or self._create(cell)
-                self.run_ids[cell.slot] = run_id
-            try:
-                self._serve(cell.slot, run_id)
-            except Stopped:
-                return
-            except BaseException as exc:  # a failing run stops the campaign, loudly
-                self._errors.append(exc)
-                self.stopping.set()
-                return
-            if self.on_run_done:
-                self.on_run_done(cell.slot, run_id)
-
-    def _create(self, cell: Cell) -> int:
-        exp = cell.prepared.experiment
-        record = {**cell.prepared.record(run_key(exp.name)), "campaign": cell.tag}
-        return self.store.create_run(exp.name, record, exp.seed, CODE_VERSION,
-                                     LiveParams.initial(exp).to_dict())
-
-    def _serve(self, slot: Slot, run_id: int) -> None:
-        def tick(_: Coordinator) -> None:
-            if self.stopping.is_set():
-                raise Stopped
-
-        def report(r: GenerationReport) -> None:
-            if self.on_generation:
-                self.on_generation(slot, r)
-
-        coord = Coordinator(self.store, run_id, self.session, self.settings,
-                            on_generation=report, on_tick=tick)
-        coord.run()
+def runs_to_drive(store: RunStore, todo: list[Cell], run_ids: dict[Slot, int]) -> list[RunRef]:
+    """The cells still to run, in grid order, as ``coordinate`` takes them: a cell's stored
+    run, or its creation (when its turn comes, so run ids follow the grid order)."""
+    return [run_ids[c.slot] if c.slot in run_ids else partial(campaign_run, store, c)
+            for c in todo]

@@ -2,8 +2,9 @@
 
 * a store (``ens3.coordinator.store.records.RunStore``: the SQLite store, or the in-memory fake), which
   holds generations, individuals, jobs and evaluations;
-* a job dispatcher (``Dispatcher``: zenoh workers, or inline evaluation), which gets a
-  generation's jobs evaluated and returns when the last one is in.
+* a job dispatcher (``ens3.coordinator.dispatch.protocol.Dispatcher``: zenoh workers, or
+  inline evaluation), which gets a generation's jobs evaluated and returns when the last one
+  is in.
 
 E happens in the workers; S and V happen here, seeded by (run seed, generation), so the lineage
 depends on nothing but the seed and the DB — not on how many workers ran or when the coordinator
@@ -28,6 +29,7 @@ from ens3.common.seeding import breeding_rng, episode_seed
 from ens3.common.task import TaskConfig
 from ens3.coordinator.algorithms.registry import make_strategy
 from ens3.coordinator.algorithms.strategy import Proposal, Strategy
+from ens3.coordinator.dispatch.protocol import Dispatcher
 from ens3.coordinator.store.records import (
     EvaluationInfo,
     FinishedGeneration,
@@ -39,12 +41,6 @@ from ens3.coordinator.store.records import (
 )
 
 TRANSFER_EPISODE = 10_000  # robot episodes are numbered apart from the sim ones
-
-
-class Dispatcher(Protocol):
-    def wait(self, run_id: int, generation: int) -> None:
-        """Return once every selection job of the generation is done or quarantined."""
-        ...
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,10 @@
 """The coordinator: a run's ENS³ loop, its store and its dispatcher, glued — the one run path.
 
-``coordinate`` is the single entry point of ``ens3 run`` (inline, or zenoh with local workers)
-and ``ens3 coordinator``: it sets the run 'running', gives back stale leases, drives the loop,
-shows progress, and leaves the run 'finished' or, if anything stops it early, 'interrupted'.
+``coordinate(store, runs, transport)`` is the single entry point of ``ens3 run`` (inline, or
+zenoh with local workers), ``ens3 coordinator`` and ``ens3 campaign`` (a campaign's runs, several
+at a time on one session): for each run it sets it 'running', gives back stale leases, drives
+the loop, shows progress, and leaves it 'finished' or, if anything stops it early,
+'interrupted'.
 Starting a run records everything it needs in the DB (the experiment with the worlds and
 the seed module resolved), so ``--resume DB`` needs no file but the DB.
 """
@@ -11,10 +13,10 @@ from __future__ import annotations
 
 import contextlib
 import re
+import threading
 import time
 import uuid
-from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +33,7 @@ from ens3.common.network import Genome, load_genome
 from ens3.common.world import load_world
 from ens3.coordinator.dispatch.dispatcher import DispatchSettings, ZenohDispatcher
 from ens3.coordinator.dispatch.inline import InlineDispatcher
+from ens3.coordinator.dispatch.protocol import Dispatcher
 from ens3.coordinator.evolution import Evolution, GenerationReport, transfer_jobs
 from ens3.coordinator.progress import RunProgress
 from ens3.coordinator.steering import apply_changes
@@ -108,26 +111,15 @@ def resumable_run(store: RunStore) -> int:
     return runs[-1].id
 
 
-class RunDispatcher(Protocol):
-    """What the coordinator needs of a dispatcher (zenoh or inline)."""
-
-    workers: dict[str, str]  # alive worker id -> kind
-    counters: Counter[str]
-
-    def wait(self, run_id: int, generation: int) -> None: ...
-    def serve(self, seconds: float) -> None: ...
-    def close(self) -> None: ...
-
-
 class Coordinator:
-    """Runs one stored run to its end, serving workers over the given zenoh session (None:
-    evaluating every job inline, in this process)."""
+    """Runs one stored run to its end, its jobs evaluated through ``link`` (an opened
+    transport: a zenoh session, or inline in this process)."""
 
     def __init__(
         self,
         store: RunStore,
         run_id: int,
-        session: zenoh.Session | None,
+        link: Link,
         settings: DispatchSettings = DispatchSettings(),
         on_generation: Callable[[GenerationReport], None] | None = None,
         on_tick: Callable[[Coordinator], None] | None = None,
@@ -140,14 +132,14 @@ class Coordinator:
         self.started = time.monotonic()
         self.evals_at_start = 0
         tick = (lambda: on_tick(self)) if on_tick else None
-        self.dispatcher: RunDispatcher
-        if session is None:
-            self.dispatcher = InlineDispatcher(store, run_id, on_job=tick)
-        else:
-            self.dispatcher = ZenohDispatcher(session, store, run_id, self.key, settings,
-                                              status=self.status, control=self.control,
-                                              on_tick=tick)
+        self.dispatcher: Dispatcher = link.dispatcher(self, settings, tick)
         self.on_generation = on_generation
+
+    @property
+    def label(self) -> str:
+        """How a display names the run: its campaign cell (ARM/sSEED), else its key."""
+        tag = self.store.run(self.run_id).experiment.get("campaign")
+        return f"{tag['arm']}/s{tag['seed']}" if tag else self.key
 
     def params(self) -> LiveParams:
         return LiveParams.from_dict(self.store.run(self.run_id).params)
@@ -165,7 +157,7 @@ class Coordinator:
             try:
                 evolution.run()
             except BaseException:
-                self.store.set_run_status(self.run_id, "interrupted")
+                mark_interrupted(self.store, self.run_id)
                 raise
             self.linger(linger_s)  # the run is finished: stopping now leaves it so
         finally:
@@ -242,6 +234,15 @@ class Coordinator:
         }
 
 
+def mark_interrupted(store: RunStore, run_id: int) -> None:
+    """The one place a run becomes 'interrupted': stopped before its end (Ctrl-C, SIGTERM, an
+    error, a campaign stopping). A finished run stays finished; a failure to write this is not
+    what the user must see (the failure that stopped the run is), so it is swallowed."""
+    with contextlib.suppress(Exception):
+        if store.run(run_id).status != "finished":
+            store.set_run_status(run_id, "interrupted")
+
+
 # ---- the one run path ---------------------------------------------------------------------------
 
 
@@ -260,45 +261,161 @@ class Transport:
     worker_batch: int = DEFAULT_BATCH
 
 
-def coordinate(store: RunStore, run_id: int, transport: Transport, linger_s: float = 0.0,
-               announce: Callable[[str], None] = print) -> None:
-    """Run ``run_id`` of ``store`` to its end through the coordinator, whatever the transport.
+class InlineLink:
+    """An opened inline transport: every job is evaluated in this process."""
 
-    The run is 'running' while this goes on; it ends 'finished', or 'interrupted' if anything
-    (Ctrl-C, SIGTERM turned into KeyboardInterrupt, an error) stops it first — the exception
-    then propagates. ``announce`` gets the one line saying where a zenoh coordinator listens.
-    """
-    progress = RunProgress(int(store.run(run_id).params["generations"]))
+    where: str | None = None
+
+    def dispatcher(self, coord: Coordinator, settings: DispatchSettings,
+                   tick: Callable[[], None] | None) -> Dispatcher:
+        return InlineDispatcher(coord.store, coord.run_id, on_job=tick)
+
+
+@dataclass(frozen=True)
+class ZenohLink:
+    """An opened zenoh transport: the session every run of the process serves workers on."""
+
+    session: zenoh.Session
+    where: str
+
+    def dispatcher(self, coord: Coordinator, settings: DispatchSettings,
+                   tick: Callable[[], None] | None) -> Dispatcher:
+        return ZenohDispatcher(self.session, coord.store, coord.run_id, coord.key, settings,
+                               status=coord.status, control=coord.control, on_tick=tick)
+
+
+Link = InlineLink | ZenohLink
+# A run to drive: its id, or how to create it (called when its turn comes, so ids follow the
+# order runs start in).
+RunRef = int | Callable[[], int]
+
+
+class Watch(Protocol):
+    """What a display sees of the runs ``coordinate`` drives (called from their threads)."""
+
+    def generation(self, coord: Coordinator, report: GenerationReport) -> None: ...
+    def tick(self, coord: Coordinator) -> None: ...
+    def run_done(self, coord: Coordinator) -> None: ...
+    def close(self) -> None: ...
+
+
+def coordinate(store: RunStore, runs: Sequence[RunRef], transport: Transport | Link, *,
+               concurrent: int = 1, watch: Watch | None = None, linger_s: float = 0.0,
+               announce: Callable[[str], None] | None = None,
+               settings: DispatchSettings = DispatchSettings(), stop_s: float = 10.0) -> None:
+    """Drive ``runs`` of ``store`` to their end, ``concurrent`` at a time, through one
+    transport: a :class:`Transport` is opened here (and closed at the end), a :class:`Link`
+    is one the caller opened. One run or a campaign's many: the same path.
+
+    Each run is 'running' while it goes on and ends 'finished', or 'interrupted'
+    (:func:`mark_interrupted`) if anything stops it first: Ctrl-C (or SIGTERM turned into
+    KeyboardInterrupt) stops every run — concurrent ones at their next tick, waited for up to
+    ``stop_s`` — and propagates; the first run that fails stops the others and its error
+    propagates. ``announce`` gets a line saying where each zenoh run listens. ``watch``
+    (default: the one-run progress view) sees generations, job ticks and finished runs;
+    ``linger_s``: after its last generation a run serves open transfer jobs that long."""
+    watch = watch or RunWatch(store, runs)
+    pool = _Pool(store, list(runs), concurrent, watch, linger_s, announce, settings)
     try:
         with ExitStack() as stack:
-            stack.callback(progress.close)
-            session = open_transport(stack, transport)
-            coord = Coordinator(store, run_id, session,
-                                on_generation=_reporter(progress, store, run_id),
-                                on_tick=_ticker(progress))
-            if session is not None:
-                where = ", ".join(transport.listen) or "zenoh config"
-                announce(f"coordinator: run {coord.key} (id {run_id}) in {store.path}, "
-                         f"listening on {where}")
-            coord.run(linger_s)
+            stack.callback(watch.close)
+            pool.link = (open_transport(stack, transport) if isinstance(transport, Transport)
+                         else transport)
+            pool.run(stop_s)
     except BaseException:
-        # the failure that stopped the run is what the user must see, not a second one here
-        with contextlib.suppress(Exception):
-            if store.run(run_id).status != "finished":
-                store.set_run_status(run_id, "interrupted")
+        for run_id in {*pool.started, *(r for r in runs if isinstance(r, int))}:
+            mark_interrupted(store, run_id)
         raise
 
 
-def open_transport(stack: ExitStack, t: Transport) -> zenoh.Session | None:
-    """The zenoh session of ``t`` (None inline), its local workers started; all closed by
-    ``stack`` (the session first, then the workers, as they were opened the other way).
+class _Stopped(Exception):
+    """Raised inside a run's serving loop when the other runs are asked to stop."""
+
+
+class _Pool:
+    """The runs of one ``coordinate`` call, taken in order by ``concurrent`` drivers (this
+    thread alone when 1). Why threads: each ``Coordinator`` already is a complete serving
+    loop; the work between zenoh messages is small, SQLite serialises the writers, and a run's
+    lineage depends on its seed only, never on which runs share the process."""
+
+    def __init__(self, store: RunStore, runs: list[RunRef], concurrent: int, watch: Watch,
+                 linger_s: float, announce: Callable[[str], None] | None,
+                 settings: DispatchSettings):
+        self.store, self.watch, self.linger_s = store, watch, linger_s
+        self.announce, self.settings = announce, settings
+        self.todo, self.concurrent = iter(runs), max(1, min(concurrent, len(runs)))
+        self.link: Link = InlineLink()
+        self.started: list[int] = []
+        self.stopping = threading.Event()
+        self._lock = threading.Lock()
+        self._errors: list[BaseException] = []
+
+    def run(self, stop_s: float) -> None:
+        if self.concurrent == 1:  # one driver: this thread, where Ctrl-C arrives
+            self._drive()
+            return
+        threads = [threading.Thread(target=self._drive, daemon=True, name=f"run-{i}")
+                   for i in range(self.concurrent)]
+        for t in threads:
+            t.start()
+        try:
+            for t in threads:
+                while t.is_alive():
+                    t.join(0.2)
+        except KeyboardInterrupt:
+            self.stopping.set()
+            deadline = time.monotonic() + stop_s
+            for t in threads:
+                t.join(max(0.0, deadline - time.monotonic()))
+            raise
+        if self._errors:
+            raise self._errors[0]
+
+    def _drive(self) -> None:
+        while not self.stopping.is_set():
+            with self._lock:  # runs are created in the order they are taken
+                ref = next(self.todo, None)
+                if ref is None or self.stopping.is_set():
+                    return
+                run_id = ref if isinstance(ref, int) else ref()
+                self.started.append(run_id)
+            try:
+                self._serve(run_id)
+            except _Stopped:
+                return
+            except BaseException as exc:  # a failing run stops the others, loudly
+                if self.concurrent == 1:
+                    raise
+                self._errors.append(exc)
+                self.stopping.set()
+                return
+
+    def _serve(self, run_id: int) -> None:
+        def tick(coord: Coordinator) -> None:
+            if self.stopping.is_set():
+                raise _Stopped
+            self.watch.tick(coord)
+
+        coord = Coordinator(self.store, run_id, self.link, self.settings,
+                            on_generation=lambda r: self.watch.generation(coord, r),
+                            on_tick=tick)
+        if self.announce and self.link.where is not None:
+            self.announce(f"coordinator: run {coord.key} (id {run_id}) in "
+                          f"{self.store.path}, listening on {self.link.where}")
+        coord.run(self.linger_s)
+        self.watch.run_done(coord)
+
+
+def open_transport(stack: ExitStack, t: Transport) -> Link:
+    """The opened transport ``t``: inline, or a zenoh session with its local workers
+    started; all closed by ``stack`` (the session first, then the workers, as they were opened
+    the other way).
 
     Local workers on loopback get a per-run secret (docs/design.md §8): no other local user
-    can join.
-    They are stopped with a short grace: once the session is closed, what they are evaluating
-    can no longer be delivered (their leases go back to pending on resume)."""
+    can join. They are stopped with a short grace: once the session is closed, what they are
+    evaluating can no longer be delivered (their leases go back to pending on resume)."""
     if t.inline:
-        return None
+        return InlineLink()
     from ens3.deployment.secrets import is_loopback
     from ens3.deployment.zenoh_config import make_config, open_session
     from ens3.worker.pool import spawn_workers, stop_workers
@@ -316,31 +433,34 @@ def open_transport(stack: ExitStack, t: Transport) -> zenoh.Session | None:
     session = open_session(make_config(listen=list(t.listen), connect=list(t.connect),
                                        config_file=config_file))
     stack.callback(session.close)
-    return session
+    return ZenohLink(session, ", ".join(t.listen) or "zenoh config")
 
 
-def _reporter(
-    progress: RunProgress, store: RunStore, run_id: int
-) -> Callable[[GenerationReport], None]:
-    """The per-generation report that feeds the live view (with the evaluations it took)."""
+class RunWatch:
+    """The progress view of one run (``RunProgress``: a bar on a terminal, lines elsewhere)."""
 
-    def report(r: GenerationReport) -> None:
-        progress.generation(r, store.job_counts(run_id, r.generation, "selection")["done"])
+    def __init__(self, store: RunStore, runs: Sequence[RunRef], every_s: float = 0.25):
+        first = next((r for r in runs if isinstance(r, int)), None)
+        total = int(store.run(first).params["generations"]) if first is not None else 0
+        self.progress, self.every_s, self._last = RunProgress(total), every_s, 0.0
 
-    return report
+    def generation(self, coord: Coordinator, r: GenerationReport) -> None:
+        """The per-generation report, with the evaluations it took."""
+        done = coord.store.job_counts(coord.run_id, r.generation, "selection")["done"]
+        self.progress.generation(r, done)
 
-
-def _ticker(progress: RunProgress, every_s: float = 0.25) -> Callable[[Coordinator], None]:
-    """The live view's job counter, refreshed at most every ``every_s`` (a count per tick)."""
-    last = [0.0]
-
-    def tick(coord: Coordinator) -> None:
+    def tick(self, coord: Coordinator) -> None:
+        """The job counter, refreshed at most every ``every_s`` (a count per tick)."""
         now = time.monotonic()
-        if now - last[0] < every_s:
+        if now - self._last < self.every_s:
             return
-        last[0] = now
+        self._last = now
         counts = coord.store.job_counts(coord.run_id, coord.generation, "selection")
-        progress.jobs(coord.generation, counts["done"] + counts["quarantined"],
-                      sum(counts.values()))
+        self.progress.jobs(coord.generation, counts["done"] + counts["quarantined"],
+                           sum(counts.values()))
 
-    return tick
+    def run_done(self, coord: Coordinator) -> None:
+        pass
+
+    def close(self) -> None:
+        self.progress.close()
