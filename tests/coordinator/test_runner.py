@@ -1,0 +1,51 @@
+"""The one run path, ``coordinate(store, runs, transport)``, on real SQLite files with inline
+evaluation (the zenoh transport: tests/integration)."""
+
+from __future__ import annotations
+
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from ens3.coordinator.runner import Transport, coordinate, create_run, prepare
+from ens3.coordinator.store.sqlite import Store
+from tests.campaigndb import Quiet
+from tests.coordinator.test_evolution import lineage
+
+TINY = Path(__file__).resolve().parents[1] / "integration" / "tiny.toml"
+INLINE = Transport(inline=True)
+
+
+def test_several_runs_at_once_have_the_lineages_they_have_alone(fresh_db: Path,
+                                                                tmp_path: Path) -> None:
+    """Two runs driven two at a time, created when their turn comes (ids in order), both end
+    'finished' with the very lineage each has when driven alone."""
+    seeds = (5, 6)
+    with Store.open(fresh_db) as store:
+        runs = [partial(create_run, store, prepare(TINY, s)) for s in seeds]
+        coordinate(store, runs, INLINE, concurrent=2, watch=Quiet())
+        assert [(r.id, r.seed, r.status) for r in store.runs()] == [
+            (1, 5, "finished"), (2, 6, "finished")]
+        together = [lineage(store, r) for r in (1, 2)]
+    for seed, expected in zip(seeds, together, strict=True):
+        with Store.open(tmp_path / f"alone{seed}.sqlite") as alone:
+            run_id = create_run(alone, prepare(TINY, seed))
+            coordinate(alone, [run_id], INLINE, watch=Quiet())
+            assert lineage(alone, run_id) == expected
+
+
+class FailsAtFirstGeneration(Quiet):
+    def generation(self, coord: Any, report: Any) -> None:
+        raise RuntimeError(f"display broke in run {coord.run_id}")
+
+
+def test_a_failing_run_stops_the_others_and_none_is_left_running(fresh_db: Path) -> None:
+    """The first run that fails stops the others; its error propagates and every run it
+    drove is left 'interrupted' (resumable), none 'running'."""
+    with Store.open(fresh_db) as store:
+        runs = [create_run(store, prepare(TINY, s)) for s in (5, 6)]
+        with pytest.raises(RuntimeError, match="display broke"):
+            coordinate(store, runs, INLINE, concurrent=2, watch=FailsAtFirstGeneration())
+        assert [r.status for r in store.runs()] == ["interrupted", "interrupted"]
