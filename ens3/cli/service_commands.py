@@ -56,8 +56,7 @@ def run(
     batch: Annotated[int, typer.Option(min=1, max=1024, help="jobs per lease: episodes a worker steps in lockstep")] = DEFAULT_BATCH,
 ) -> None:
     """Run an experiment: the coordinator on loopback plus local workers, the DB under runs/."""
-    from ens3.coordinator.runner import Transport
-    from ens3.coordinator.runs import create_run, prepare, resumable_run
+    from ens3.coordinator.runner import Transport, create_run, prepare, resumable_run
     from ens3.worker.pool import loopback_endpoint
 
     if resume is not None:
@@ -133,8 +132,7 @@ def coordinator(
     insecure: Insecure = False,
 ) -> None:
     """Run a coordinator alone; workers on any host join with `ens3 worker --connect`."""
-    from ens3.coordinator.runner import Transport
-    from ens3.coordinator.runs import create_run, prepare, resumable_run
+    from ens3.coordinator.runner import Transport, create_run, prepare, resumable_run
     from ens3.deployment.exposure import check_exposure
 
     if resume is not None:

@@ -13,7 +13,7 @@ from pathlib import Path
 from ens3.common.live import LiveParams
 from ens3.coordinator.dispatch.inline import InlineDispatcher
 from ens3.coordinator.evolution import Evolution, GenerationReport
-from ens3.coordinator.runs import create_run, prepare
+from ens3.coordinator.runner import create_run, prepare
 from ens3.coordinator.steering import apply_changes
 from ens3.coordinator.store.sqlite import Store
 

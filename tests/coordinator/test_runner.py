@@ -9,8 +9,7 @@ from typing import Any
 
 import pytest
 
-from ens3.coordinator.runner import Transport, coordinate
-from ens3.coordinator.runs import create_run, prepare
+from ens3.coordinator.runner import Transport, coordinate, create_run, prepare
 from ens3.coordinator.store.sqlite import Store
 from tests.campaigndb import Quiet
 from tests.coordinator.test_evolution import lineage
