@@ -299,13 +299,13 @@ class Watch(Protocol):
     def close(self) -> None: ...
 
 
-def coordinate(store: RunStore, runs: Sequence[RunRef], transport: Transport | Link, *,
+def coordinate(store: RunStore, runs: int | Sequence[RunRef], transport: Transport | Link, *,
                concurrent: int = 1, watch: Watch | None = None, linger_s: float = 0.0,
                announce: Callable[[str], None] | None = None,
                settings: DispatchSettings = DispatchSettings(), stop_s: float = 10.0) -> None:
-    """Drive ``runs`` of ``store`` to their end, ``concurrent`` at a time, through one
-    transport: a :class:`Transport` is opened here (and closed at the end), a :class:`Link`
-    is one the caller opened. One run or a campaign's many: the same path.
+    """Drive ``runs`` of ``store`` (one run id, or a sequence) to their end, ``concurrent`` at
+    a time, through one transport: a :class:`Transport` is opened here (and closed at the
+    end), a :class:`Link` is one the caller opened. One run or a campaign's many: the same path.
 
     Each run is 'running' while it goes on and ends 'finished', or 'interrupted'
     (:func:`mark_interrupted`) if anything stops it first: Ctrl-C (or SIGTERM turned into
@@ -314,8 +314,9 @@ def coordinate(store: RunStore, runs: Sequence[RunRef], transport: Transport | L
     propagates. ``announce`` gets a line saying where each zenoh run listens. ``watch``
     (default: the one-run progress view) sees generations, job ticks and finished runs;
     ``linger_s``: after its last generation a run serves open transfer jobs that long."""
+    runs = [runs] if isinstance(runs, int) else list(runs)
     watch = watch or RunWatch(store, runs)
-    pool = _Pool(store, list(runs), concurrent, watch, linger_s, announce, settings)
+    pool = _Pool(store, runs, concurrent, watch, linger_s, announce, settings)
     try:
         with ExitStack() as stack:
             stack.callback(watch.close)

@@ -32,7 +32,7 @@ def test_several_runs_at_once_have_the_lineages_they_have_alone(fresh_db: Path,
     for seed, expected in zip(seeds, together, strict=True):
         with Store.open(tmp_path / f"alone{seed}.sqlite") as alone:
             run_id = create_run(alone, prepare(TINY, seed))
-            coordinate(alone, [run_id], INLINE, watch=Quiet())
+            coordinate(alone, run_id, INLINE, watch=Quiet())  # one run: its id alone
             assert lineage(alone, run_id) == expected
 
 
