@@ -7,4 +7,4 @@ Khepera bridge), ``deployment`` (zenoh sessions, certificates, access control), 
 ``workbench``, ``cli`` and ``migrations``.
 """
 
-__version__ = "0.1.0"
+from ens3.common.version import __version__ as __version__

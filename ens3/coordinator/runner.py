@@ -24,12 +24,12 @@ from typing import Any, Protocol
 
 import zenoh
 
-from ens3 import __version__
 from ens3.common.errors import Ens3Error
 from ens3.common.experiment import Experiment, load_experiment, parse_experiment
 from ens3.common.live import LiveParams
 from ens3.common.messages import DEFAULT_BATCH, ControlReply, ControlRequest
 from ens3.common.network import Genome, load_genome
+from ens3.common.version import __version__
 from ens3.common.world import load_world
 from ens3.coordinator.dispatch.dispatcher import DispatchSettings, ZenohDispatcher
 from ens3.coordinator.dispatch.inline import InlineDispatcher
