@@ -54,7 +54,7 @@ MAX_EPISODES = 100_000  # of one evaluate call, as ``ens3 evaluate --episodes``
 def load_network(source: str | Path) -> Genome:
     """A network: an ``ens3.network/1`` JSON file, or an individual of a run database named
     ``DB:ID``, ``DB:RUN/ID``, ``DB:best`` or ``DB:RUN/best`` (read-only)."""
-    from ens3.cli.netref import resolve_network
+    from ens3.coordinator.netref import resolve_network
 
     return resolve_network(source)
 
@@ -80,7 +80,7 @@ def _network(network: NetworkArg) -> Genome:
 
 def _task(task: TaskArg, genome: Genome, steps: int | None) -> TaskConfig:
     """The task: a config, a kind, or (None) the one the network's input count implies."""
-    from ens3.cli.netref import task_for
+    from ens3.coordinator.netref import task_for
 
     length = None if steps is None else _count("steps", steps, L.MAX_STEPS)
     if not isinstance(task, TaskConfig):
@@ -240,7 +240,7 @@ class RunDB:
         return self._store.lineage(found_run, me.number, forward=descendants)
 
     def _ref(self, individual: int | str, run: int | None) -> tuple[int | None, int | None]:
-        from ens3.cli.netref import parse_individual
+        from ens3.coordinator.netref import parse_individual
 
         if isinstance(individual, int) and not isinstance(individual, bool):
             return run, individual

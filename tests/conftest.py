@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-import sys
+import shutil
 from collections.abc import Callable
-from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
+
+from tests.ens3cli import CliResult, ens3
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:
@@ -30,29 +32,28 @@ def _ctrl_c_as_on_a_terminal() -> None:
         signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
-@dataclass
-class CliResult:
-    returncode: int
-    stdout: str
-    stderr: str
+@pytest.fixture
+def cli() -> Callable[..., CliResult]:
+    """The ens3 command run in this process through its real entry point (tests/ens3cli.py,
+    the one way tests run it): ``cli("runs", DB)`` → exit code, stdout, stderr."""
+    return ens3
+
+
+@pytest.fixture(scope="session")
+def migrated_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An empty store file migrated to head, made once per session: tests copy it
+    (:func:`fresh_db`) instead of running Alembic per test (seconds over a suite)."""
+    from ens3.coordinator.store.sqlite import Store
+
+    path = tmp_path_factory.mktemp("template") / "empty.sqlite"
+    Store.open(path).close()
+    return path
 
 
 @pytest.fixture
-def cli(capsys: pytest.CaptureFixture[str],
-        monkeypatch: pytest.MonkeyPatch) -> Callable[..., CliResult]:
-    """The ens3 command run in this process (its real entry point, no child process start-up):
-    ``cli("runs", DB)`` → exit code, stdout, stderr."""
-    from ens3.cli.main import main
-
-    def run(*args: str) -> CliResult:
-        capsys.readouterr()
-        monkeypatch.setattr(sys, "argv", ["ens3", *args])
-        try:
-            main()
-            code = 0
-        except SystemExit as exc:
-            code = exc.code if isinstance(exc.code, int) else 1
-        out = capsys.readouterr()
-        return CliResult(code, out.out, out.err)
-
-    return run
+def fresh_db(tmp_path: Path, migrated_template: Path) -> Path:
+    """This test's own empty, migrated store file (``tmp_path / "ens3.db"``), a copy of
+    :func:`migrated_template`."""
+    path = tmp_path / "ens3.db"
+    shutil.copy(migrated_template, path)
+    return path

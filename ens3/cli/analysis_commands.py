@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from ens3.cli.netref import find_individual, resolve_network, task_for
 from ens3.common.errors import Ens3Error
+from ens3.coordinator.netref import find_individual, resolve_network, task_for
 
 if TYPE_CHECKING:
     from ens3.common.network import Genome

@@ -80,8 +80,8 @@ def robot_episode(
     """
     import json
 
-    from ens3.cli.netref import resolve_network, task_for
     from ens3.common.robot import RobotConfig
+    from ens3.coordinator.netref import resolve_network, task_for
     from ens3.worker.robot.episode import run_robot_episode
     from ens3.worker.robot.protocol import KheperaLink, SerialSettings
 

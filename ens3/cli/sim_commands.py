@@ -13,10 +13,10 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from ens3.cli.netref import resolve_network, task_for
 from ens3.common.errors import Ens3Error
 from ens3.common.robot import RobotConfig
 from ens3.common.world import World, builtin_worlds, load_world
+from ens3.coordinator.netref import resolve_network, task_for
 
 if TYPE_CHECKING:
     from ens3.worker.episode import EpisodeResult

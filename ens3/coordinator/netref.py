@@ -1,4 +1,4 @@
-"""Network and individual arguments of the CLI, parsed in one place.
+"""Network and individual arguments (CLI, Python API), parsed in one place.
 
 A network argument (``evaluate``, ``replay``, ``robot-episode``, the analysis commands) is
 
