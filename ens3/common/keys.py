@@ -1,20 +1,44 @@
-"""zenoh key expressions (docs/design.md §5). One place, so both sides agree."""
+"""zenoh key expressions (docs/design.md §5). One place, so both sides agree.
+
+Per-identity key spaces (docs/deploy.md, "Trust model"): a worker leases on
+``ens3/<run>/lease/<identity>``, submits on ``ens3/<run>/submit/<identity>`` and holds its
+liveliness tokens under ``ens3/workers/<identity>/``. With the configs of ``ens3 deploy`` the
+identity is the peer's certificate common name and the coordinator's access control lets each
+certificate use only its own key space, so the coordinator learns who sent a request from the
+key, which the peer cannot choose. The identity's prefix is its role (``worker.``,
+``robot-worker.``, ``operator.``); an identity without one of these prefixes is a sim worker
+(a local ``ens3 run`` without certificates).
+"""
 
 from __future__ import annotations
 
+import re
+
 PREFIX = "ens3"
+ROLES = ("worker", "robot-worker", "operator")
+# Printable, bounded, one key chunk: no '/', '*', '$', '?', '#' or control characters.
+IDENTITY = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,127}")
 
 
 def announce(run: str) -> str:
     return f"{PREFIX}/{run}/announce"
 
 
-def lease(run: str) -> str:
-    return f"{PREFIX}/{run}/lease"
+def lease(run: str, identity: str) -> str:
+    return f"{PREFIX}/{run}/lease/{identity}"
 
 
-def submit(run: str) -> str:
-    return f"{PREFIX}/{run}/submit"
+def submit(run: str, identity: str) -> str:
+    return f"{PREFIX}/{run}/submit/{identity}"
+
+
+def leases(run: str) -> str:
+    """What the coordinator serves: every identity's lease key of the run."""
+    return f"{PREFIX}/{run}/lease/*"
+
+
+def submits(run: str) -> str:
+    return f"{PREFIX}/{run}/submit/*"
 
 
 def status(run: str) -> str:
@@ -25,10 +49,40 @@ def control(run: str) -> str:
     return f"{PREFIX}/{run}/control"
 
 
-def worker_token(kind: str, worker_id: str) -> str:
-    return f"{PREFIX}/workers/{kind}/{worker_id}"
+def worker_token(identity: str, instance: str) -> str:
+    """One worker process's liveliness token (an identity may run several processes)."""
+    return f"{PREFIX}/workers/{identity}/{instance}"
+
+
+def valid_identity(name: str) -> bool:
+    return IDENTITY.fullmatch(name) is not None
+
+
+def identity_of(key: str) -> str | None:
+    """The identity a lease or submit key names (its last chunk), None if it names none."""
+    last = str(key).rsplit("/", 1)[-1]
+    return last if valid_identity(last) else None
+
+
+def token_identity(key: str) -> str | None:
+    """The identity of a liveliness token ``ens3/workers/<identity>/<instance>``."""
+    parts = str(key).split("/")
+    if len(parts) != 4 or parts[:2] != [PREFIX, "workers"] or not valid_identity(parts[3]):
+        return None
+    return parts[2] if valid_identity(parts[2]) else None
+
+
+def role_of(identity: str) -> str:
+    """``worker`` (sim), ``robot-worker`` or ``operator``: the prefix before the first dot;
+    an identity without a known prefix is a sim worker."""
+    prefix = identity.split(".", 1)[0]
+    return prefix if prefix in ROLES and "." in identity else "worker"
+
+
+def target_of(identity: str) -> str | None:
+    """The jobs this identity may lease: 'sim', 'robot', or None (an operator leases none)."""
+    return {"worker": "sim", "robot-worker": "robot"}.get(role_of(identity))
 
 
 WORKERS = f"{PREFIX}/workers/**"
 ALL_ANNOUNCE = f"{PREFIX}/*/announce"
-ALL_LEASE = f"{PREFIX}/*/lease"

@@ -39,24 +39,56 @@ MAX_JSON_DEPTH = 64  # nesting of any JSON or TOML document we read
 MAX_ID = 2**63 - 1  # SQLite INTEGER: job ids, seeds, individual numbers
 MAX_TEXT = 10_000  # an error string in a result, a value in `ens3 set`
 MAX_CHANGES = 64  # keys in one `ens3 set`
+MAX_HEADER_BYTES = 64 * 1024  # a submit's job_id:token attachment (1,024 pairs fit)
+# A submit for jobs that asked no trace: 1,024 results of ~300 bytes fit in 1 MiB; only an
+# identity holding a lease of a trace job (a robot episode, a replay) may send up to 8 MiB.
+MAX_SUBMIT_BYTES = 1024 * 1024
+
+# -- per peer (the coordinator's door, ens3/coordinator/dispatch/admission.py) ---------------
+INBOX_MESSAGES = 256  # requests queued for the coordinator's one thread, all peers together
+INBOX_BYTES = 96 * 1024 * 1024  # their payloads together
+PEER_MESSAGES = 16  # queued requests of one identity
+PEER_BYTES = 24 * 1024 * 1024  # their payloads
+PEER_RATE = 100.0  # requests per second per identity (a token bucket) …
+PEER_BURST = 200.0  # … with this burst
+PEER_BYTES_RATE = 16 * 1024 * 1024  # payload bytes per second per identity …
+PEER_BYTES_BURST = 32 * 1024 * 1024  # … with this burst
+
+
+def step_range(task: dict[str, Any]) -> tuple[float, float]:
+    """[min, max] of one step's fitness term: the task's real range, not a loose bound.
+
+    * obstacle, eq. (2): ``k1·(m1+m2) − k2·|m1−m2|`` with ``m_i = max(0, out_i) ∈ [0, 1]``.
+      It is linear on each half of the unit square (m1 ≥ m2, m1 ≤ m2), so its extremes lie on
+      the corners: 0 at (0, 0), ``2·k1`` at (1, 1), ``k1 − k2`` at (1, 0) and (0, 1). With
+      k1 = k2 = 1: [0, 2] per step, [0, 500] for 250 steps.
+    * phototaxis, eq. (3): ``k3·in_f + k4·|in_f − in_r|`` with ``in_f ∈ [−4, 0]`` (four light
+      inputs in [−1, 0]) and ``in_r ∈ [−2, 0]``; linear on each side of ``in_f = in_r``, so the
+      extremes lie on the box's corners and where that line leaves the box: (0, 0), (−4, 0),
+      (−4, −2), (0, −2), (−2, −2).
+    """
+    if task.get("kind", "obstacle") == "phototaxis":
+        k3, k4 = float(task.get("k3", -1.0)), float(task.get("k4", 0.5))
+        corners = [(0, 0), (-4, 0), (-4, -2), (0, -2), (-2, -2)]
+        values = [k3 * f + k4 * abs(f - r) for f, r in corners]
+    else:
+        k1, k2 = float(task.get("k1", 1.0)), float(task.get("k2", 1.0))
+        values = [0.0, 2 * k1, k1 - k2]
+    return min(values), max(values)
+
+
+def fitness_range(task: dict[str, Any], steps: int) -> tuple[float, float]:
+    """[min, max] episode fitness the task can produce in ``steps`` steps, with a small
+    margin for the float rounding of the worker's sum."""
+    low, high = step_range(task)
+    slack = steps * max(abs(low), abs(high)) * 1e-9 + 1e-9
+    return steps * low - slack, steps * high + slack
 
 
 def fitness_bound(task: dict[str, Any], steps: int) -> float:
-    """The largest |episode fitness| the task can produce in ``steps`` steps.
-
-    * obstacle, eq. (2): per step ``k1·(m1+m2) − k2·|m1−m2|`` with ``m_i ∈ [0, 1]``, so at most
-      ``2·|k1| + 2·|k2|`` (the issue's bound ``steps · (2·k1 + 2·k2)``);
-    * phototaxis, eq. (3): per step ``k3·in_f + k4·|in_f − in_r|`` with ``in_f ∈ [−4, 0]``
-      (four light inputs in [−1, 0]) and ``in_r ∈ [−2, 0]``, so ``|in_f − in_r| ≤ 4`` and the
-      term is at most ``4·|k3| + 4·|k4|``.
-
-    A small relative margin absorbs float rounding of the worker's sum.
-    """
-    if task.get("kind", "obstacle") == "phototaxis":
-        per_step = 4 * abs(float(task.get("k3", -1.0))) + 4 * abs(float(task.get("k4", 0.5)))
-    else:
-        per_step = 2 * abs(float(task.get("k1", 1.0))) + 2 * abs(float(task.get("k2", 1.0)))
-    return steps * per_step * (1 + 1e-9) + 1e-9
+    """The largest |episode fitness| the task can produce in ``steps`` steps."""
+    low, high = fitness_range(task, steps)
+    return max(abs(low), abs(high))
 
 
 def check_fitness(fitness: float, steps: int, job_steps: int, task: dict[str, Any]) -> str | None:
@@ -65,10 +97,28 @@ def check_fitness(fitness: float, steps: int, job_steps: int, task: dict[str, An
         return f"fitness {fitness} is not finite"
     if steps > job_steps:
         return f"steps {steps} exceed the job's {job_steps}"
-    bound = fitness_bound(task, steps)
-    if abs(fitness) > bound:
-        return f"|fitness| {abs(fitness):.6g} exceeds what {steps} steps can score ({bound:.6g})"
+    low, high = fitness_range(task, steps)
+    if not low <= fitness <= high:
+        return (f"fitness {fitness:.6g} is outside what {steps} steps can score "
+                f"([{low:.6g}, {high:.6g}])")
     return None
+
+
+def sim_version() -> str:
+    """What decides a simulated episode's numbers: ens3's own version and the simulator's
+    libraries. A coordinator leases sim jobs only to workers stating the same (docs/limits.md):
+    another version would not give the same lineage."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    from ens3 import __version__
+
+    parts = [f"ens3 {__version__}"]
+    for lib in ("numpy", "numba", "pymunk"):
+        try:
+            parts.append(f"{lib} {version(lib)}")
+        except PackageNotFoundError:
+            parts.append(f"{lib} -")
+    return "; ".join(parts)
 
 
 def json_depth(data: Any, limit: int = MAX_JSON_DEPTH) -> int:

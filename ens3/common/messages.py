@@ -19,6 +19,9 @@ Target = Literal["sim", "robot"]
 Id = Annotated[int, Field(ge=0, le=L.MAX_ID)]
 Name = Annotated[str, Field(min_length=1, max_length=200)]
 Token = Annotated[str, Field(max_length=64)]
+# A worker's identity: printable and bounded, one zenoh key chunk (``keys.IDENTITY``).
+Identity = Annotated[str, Field(min_length=1, max_length=128,
+                                pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")]
 
 
 # Jobs a sim worker leases and runs as one lockstep batch, chosen by measurement
@@ -65,11 +68,17 @@ class Announce(Message):
 
 
 class LeaseRequest(Message):
-    worker_id: Name
-    host: str = Field("", max_length=200)
+    """``worker_id`` must be the identity of the key the request came on; ``kind`` and
+    ``capabilities`` are kept for old workers and ignored: the identity's role decides
+    (``keys.target_of``). ``sim_version``: a coordinator leases sim jobs only to workers of
+    its own simulator (``limits.sim_version``), whose episodes give the same lineage."""
+
+    worker_id: Identity
+    host: str = Field("", max_length=200, pattern=r"^[ -~]*$")
     kind: Target = "sim"
     capabilities: list[Target] = Field(["sim"], max_length=2)
     max_jobs: int = Field(DEFAULT_BATCH, ge=1, le=1024)
+    sim_version: str = Field("", max_length=200, pattern=r"^[ -~]*$")
 
 
 class LeasedJob(BaseModel):
@@ -103,7 +112,7 @@ class Result(BaseModel):
 
 
 class SubmitRequest(Message):
-    worker_id: Name
+    worker_id: Identity
     results: list[Result] = Field(min_length=1, max_length=1024)
 
 
@@ -152,3 +161,28 @@ def decode(model: type[M], payload: bytes | str) -> M:
 
 def encode(message: BaseModel) -> bytes:
     return message.model_dump_json(by_alias=True).encode()
+
+
+def submit_header(results: list[Result]) -> bytes:
+    """The zenoh attachment of a submit: its ``job_id:token`` pairs, so the coordinator can
+    check the tokens before it parses a body of up to 8 MiB (docs/limits.md)."""
+    return ",".join(f"{r.job_id}:{r.token}" for r in results).encode()
+
+
+def read_header(attachment: bytes | None) -> dict[int, str]:
+    """job id → token from a submit's attachment; an Ens3Error if it is absent or malformed."""
+    if not attachment:
+        raise Ens3Error("bad SubmitRequest: no job_id:token header (the zenoh attachment)")
+    if len(attachment) > L.MAX_HEADER_BYTES:
+        raise Ens3Error(f"bad SubmitRequest: header of {len(attachment)} bytes, at most "
+                        f"{L.MAX_HEADER_BYTES} allowed")
+    out: dict[int, str] = {}
+    try:
+        for pair in attachment.decode("ascii").split(","):
+            job, token = pair.split(":")
+            if not job.isdigit() or len(job) > 19 or len(token) > 64 or (token and not token.isalnum()):
+                raise ValueError(pair)
+            out[int(job)] = token
+    except (UnicodeDecodeError, ValueError):
+        raise Ens3Error("bad SubmitRequest: the header is not job_id:token,…") from None
+    return out

@@ -14,6 +14,7 @@ import ipaddress
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from cryptography import x509
 from cryptography.hazmat.primitives import hashes, serialization
@@ -110,6 +111,36 @@ def _alt_name(host: str) -> x509.GeneralName:
 def common_name(cert_pem: bytes) -> str:
     cert = x509.load_pem_x509_certificate(cert_pem)
     return str(cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value)
+
+
+def config_identity(config: Any) -> str | None:
+    """The common name of the client certificate a zenoh config connects with (inline, as
+    ``ens3 deploy`` writes it, or as a file), None without one. That name is the identity the
+    coordinator's access control lets this peer use (``ens3.common.keys``)."""
+    import base64
+    import json
+
+    def get(key: str) -> Any:
+        try:
+            return json.loads(config.get_json(f"transport/link/tls/{key}"))
+        except Exception:  # an absent key: zenoh says so in its own way
+            return None
+
+    pem: bytes | None = None
+    if inline := get("connect_certificate_base64"):
+        pem = base64.b64decode(inline)
+    elif path := get("connect_certificate"):
+        try:
+            pem = Path(path).read_bytes()
+        except OSError as exc:
+            raise Ens3Error(f"{path}: cannot read the client certificate: {exc}") from None
+    if not pem:
+        return None
+    try:
+        return common_name(pem)
+    except (ValueError, IndexError):
+        raise Ens3Error("the zenoh config's client certificate is not a PEM certificate "
+                        "with a common name") from None
 
 
 

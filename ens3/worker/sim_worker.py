@@ -13,6 +13,7 @@ import contextlib
 import dataclasses
 import os
 import queue
+import re
 import signal
 import socket
 import time
@@ -23,7 +24,7 @@ from threading import Event
 
 import zenoh
 
-from ens3.common import keys
+from ens3.common import keys, limits
 from ens3.common.errors import Ens3Error
 from ens3.common.messages import (
     DEFAULT_BATCH,
@@ -37,6 +38,7 @@ from ens3.common.messages import (
     Target,
     decode,
     encode,
+    submit_header,
 )
 from ens3.worker.guard import checked_evaluate
 
@@ -51,12 +53,19 @@ class WorkerSettings:
     capabilities: list[Target] = field(default_factory=lambda: ["sim"])
     query_timeout_s: float = 5.0
     idle_poll_s: float = 1.0  # pub/sub has no backlog: poll known runs this often when idle
-    worker_id: str = ""  # empty: the process names itself host-pid-random when it starts
+    # The identity (``ens3.common.keys``). Empty: its certificate's common name when the zenoh
+    # config has one (the only identity the coordinator's access control lets it use), else
+    # ROLE.host-pid-random, one identity per process (a local run without certificates).
+    worker_id: str = ""
 
-    def named(self) -> WorkerSettings:
+    def named(self, certified: str | None = None) -> WorkerSettings:
+        if certified:
+            return dataclasses.replace(self, worker_id=certified)
         if self.worker_id:
             return self
-        wid = f"{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:4]}"
+        role = "robot-worker" if self.kind == "robot" else "worker"
+        host = re.sub(r"[^A-Za-z0-9_-]", "-", socket.gethostname())[:48] or "host"
+        wid = f"{role}.{host}-{os.getpid()}-{uuid.uuid4().hex[:4]}"
         return dataclasses.replace(self, worker_id=wid)
 
 
@@ -96,8 +105,12 @@ class Worker:
         self._inbox: queue.SimpleQueue[bytes] = queue.SimpleQueue()
         self._announces = session.declare_subscriber(
             keys.ALL_ANNOUNCE, lambda sample: self._inbox.put(sample.payload.to_bytes()))
+        if not keys.valid_identity(settings.worker_id):
+            raise Ens3Error(f"worker id {settings.worker_id!r}: letters, digits, '.', '-' "
+                            "and '_' only, at most 128")
+        self.sim_version = limits.sim_version() if settings.kind == "sim" else ""
         self._token = session.liveliness().declare_token(
-            keys.worker_token(settings.kind, settings.worker_id))
+            keys.worker_token(settings.worker_id, f"{os.getpid()}-{uuid.uuid4().hex[:6]}"))
 
     def close(self) -> None:
         self._token.undeclare()
@@ -151,9 +164,10 @@ class Worker:
 
     def _lease(self, run: str) -> list[LeasedJob]:
         s = self.settings
-        req = LeaseRequest(worker_id=s.worker_id, host=socket.gethostname(), kind=s.kind,
-                           capabilities=s.capabilities, max_jobs=s.batch)
-        reply = self._query(keys.lease(run), encode(req))
+        req = LeaseRequest(worker_id=s.worker_id, host=_printable(socket.gethostname()),
+                           kind=s.kind, capabilities=s.capabilities, max_jobs=s.batch,
+                           sim_version=self.sim_version)
+        reply = self._query(keys.lease(run, s.worker_id), encode(req))
         if reply is None:
             return []
         try:
@@ -164,9 +178,10 @@ class Worker:
     def _submit(self, run: str, results: list[Result]) -> None:
         """Send until acked: the coordinator answers only after its commit."""
         payload = encode(SubmitRequest(worker_id=self.settings.worker_id, results=results))
+        header = submit_header(results)  # the tokens, checked before the body is parsed
         delay, tries = 0.1, 0
         while True:
-            reply = self._query(keys.submit(run), payload)
+            reply = self._query(keys.submit(run, self.settings.worker_id), payload, header)
             if reply is not None:
                 with contextlib.suppress(Ens3Error):
                     decode(SubmitReply, reply)
@@ -178,15 +193,20 @@ class Worker:
             self.stop.wait(delay)
             delay = min(delay * 2, 5.0)
 
-    def _query(self, key: str, payload: bytes) -> bytes | None:
+    def _query(self, key: str, payload: bytes, attachment: bytes | None = None) -> bytes | None:
         try:
-            replies = self.session.get(key, payload=payload, timeout=self.settings.query_timeout_s)
+            replies = self.session.get(key, payload=payload, attachment=attachment,
+                                       timeout=self.settings.query_timeout_s)
             for reply in replies:
                 if reply.ok is not None:
                     return bytes(reply.ok.payload.to_bytes())
         except zenoh.ZError:
             return None
         return None
+
+
+def _printable(text: str) -> str:
+    return re.sub(r"[^ -~]", "?", text)[:200]
 
 
 def install_stop_handlers(stop: Event) -> None:
@@ -198,13 +218,16 @@ def install_stop_handlers(stop: Event) -> None:
 def worker_main(endpoints: list[str], zenoh_config: str | None, settings: WorkerSettings,
                 evaluate: Evaluate = evaluate_in_sim) -> None:
     """Entry point of one worker process (spawned: the zenoh session opens here, after spawn)."""
+    from ens3.deployment.pki import config_identity
     from ens3.deployment.zenoh_config import make_config, open_session
 
     stop = Event()
     install_stop_handlers(stop)
-    session = open_session(make_config(connect=endpoints, config_file=zenoh_config))
+    config = make_config(connect=endpoints, config_file=zenoh_config)
+    certified = config_identity(config)
+    session = open_session(config)
     try:
-        worker = Worker(session, settings.named(), evaluate, stop)
+        worker = Worker(session, settings.named(certified), evaluate, stop)
         try:
             worker.run()
         finally:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from ens3.common import limits
@@ -67,16 +68,33 @@ def test_job_spec_and_submit_bounds() -> None:
         decode(SubmitRequest, b" " * (limits.MAX_MESSAGE_BYTES + 1))
 
 
-def test_fitness_bound_per_task() -> None:
-    """Obstacle: |F| ≤ steps·(2|k1| + 2|k2|); phototaxis: |F| ≤ steps·(4|k3| + 4|k4|)."""
-    obstacle = {"kind": "obstacle", "k1": 1.0, "k2": 0.5}
-    assert limits.check_fitness(300.0, 100, 100, obstacle) is None
-    assert "exceeds" in (limits.check_fitness(300.1, 100, 100, obstacle) or "")
+def test_fitness_range_is_the_tasks_real_range() -> None:
+    """Eq. (2) scores in [min, max] of (0, 2·k1, k1 − k2) per step, eq. (3) in the range of
+    its corners: a result outside what ``steps`` steps can score is refused, and the range is
+    the one the per-step terms really reach (sampled over their inputs)."""
+    obstacle = {"kind": "obstacle", "k1": 1.0, "k2": 1.0}
+    assert limits.fitness_range(obstacle, 250)[1] == pytest.approx(500.0)
+    assert limits.check_fitness(500.0, 250, 250, obstacle) is None
+    assert "outside" in (limits.check_fitness(500.1, 250, 250, obstacle) or "")
+    assert "outside" in (limits.check_fitness(-0.1, 250, 250, obstacle) or "")
     assert "steps" in (limits.check_fitness(1.0, 101, 100, obstacle) or "")
     assert "finite" in (limits.check_fitness(float("inf"), 1, 100, obstacle) or "")
     photo = {"kind": "phototaxis", "k3": -1.0, "k4": 0.5}
-    assert limits.check_fitness(-600.0, 100, 100, photo) is None
-    assert limits.check_fitness(600.1, 100, 100, photo) is not None
+    assert limits.check_fitness(600.0, 100, 100, photo) is None
+    assert limits.check_fitness(-1.0, 100, 100, photo) is not None
+    grid = np.linspace(-1.0, 1.0, 21)  # the wheel outputs are tanh
+    for k1, k2 in ((1.0, 1.0), (1.0, 3.0), (-2.0, 0.5), (0.5, -1.0)):
+        terms = [k1 * (max(0, a) + max(0, b)) - k2 * abs(max(0, a) - max(0, b))
+                 for a in grid for b in grid]
+        low, high = limits.step_range({"k1": k1, "k2": k2})
+        assert (min(terms), max(terms)) == pytest.approx((low, high))
+    lights = np.linspace(-1.0, 0.0, 5)
+    for k3, k4 in ((-1.0, 0.5), (2.0, -1.0)):
+        terms = [k3 * (a + b + c + d) + k4 * abs(a + b + c + d - e - f)
+                 for a in lights for b in lights for c in lights for d in lights
+                 for e in lights for f in lights]
+        low, high = limits.step_range({"kind": "phototaxis", "k3": k3, "k4": k4})
+        assert (min(terms), max(terms)) == pytest.approx((low, high))
 
 
 def test_lease_book_tokens_and_blame() -> None:

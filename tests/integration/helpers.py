@@ -115,7 +115,7 @@ def stranger_answers(port: int) -> tuple[list[Any], list[Any]]:
     try:
         time.sleep(1.0)  # let the session find the router
         answers = [r for r in s.get(keys.status("*"), timeout=2.0) if r.ok is not None]
-        leases = [r for r in s.get(keys.lease("*"), timeout=2.0) if r.ok is not None]
+        leases = [r for r in s.get(keys.leases("*"), timeout=2.0) if r.ok is not None]
     finally:
         s.close()
     return answers, leases

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from ens3.common import keys
+from ens3.common import keys, limits
 from ens3.common.messages import (
     LeaseReply,
     LeaseRequest,
@@ -18,6 +18,7 @@ from ens3.common.messages import (
     SubmitRequest,
     decode,
     encode,
+    submit_header,
 )
 from ens3.deployment.zenoh_config import make_config, open_session
 from tests.integration.helpers import (
@@ -35,8 +36,9 @@ from tests.integration.helpers import (
 pytestmark = pytest.mark.slow
 
 
-def ask(session: zenoh.Session, key: str, payload: bytes) -> tuple[bool, bytes]:
-    for reply in session.get(key, payload=payload, timeout=5.0):
+def ask(session: zenoh.Session, key: str, payload: bytes,
+        attachment: bytes | None = None) -> tuple[bool, bytes]:
+    for reply in session.get(key, payload=payload, attachment=attachment, timeout=5.0):
         if reply.ok is not None:
             return True, bytes(reply.ok.payload.to_bytes())
         return False, bytes(reply.err.payload.to_bytes())
@@ -44,11 +46,11 @@ def ask(session: zenoh.Session, key: str, payload: bytes) -> tuple[bool, bytes]:
 
 
 def submit(session: zenoh.Session, run: str, worker: str, job_id: int, token: str = "") -> str:
+    """The outcome of one result, or 'refused: …' when the whole submit is refused."""
     result = Result(job_id=job_id, fitness=1.0, steps=3, token=token)
     req = SubmitRequest(worker_id=worker, results=[result])
-    ok, body = ask(session, keys.submit(run), encode(req))
-    assert ok
-    return decode(SubmitReply, body).outcomes[0]
+    ok, body = ask(session, keys.submit(run, worker), encode(req), submit_header([result]))
+    return decode(SubmitReply, body).outcomes[0] if ok else f"refused: {body.decode()}"
 
 
 def test_bad_submissions_and_requests_are_rejected_and_counted(tmp_path: Path) -> None:
@@ -76,7 +78,7 @@ def test_bad_submissions_and_requests_are_rejected_and_counted(tmp_path: Path) -
     assert [(k, g) for k, _, g in changes] == [("selection.gamma", 1),
                                                ("variation.weight_change", 1)]
     assert generations_done(db) == 4
-    assert query(db, "SELECT count(*) FROM evaluations WHERE worker_id LIKE 't_'") == [(2,)]
+    assert query(db, "SELECT count(*) FROM evaluations WHERE worker_id = 't1'") == [(2,)]
 
 
 def abuse(session: zenoh.Session, db: Path, endpoint: str) -> None:
@@ -85,22 +87,25 @@ def abuse(session: zenoh.Session, db: Path, endpoint: str) -> None:
     run = json.loads(query(db, "SELECT experiment FROM runs")[0][0])["key"]
     wait_for(lambda: ask_ok(session, run))
 
-    ok, err = ask(session, keys.lease(run), b"{not json")
+    ok, err = ask(session, keys.lease(run, "t1"), b"{not json")
     assert not ok and b"LeaseRequest" in err
-    ok, err = ask(session, keys.submit(run), b'{"schema": 99, "worker_id": "x", "results": []}')
-    assert not ok and b"schema" in err
-    nan = b'{"schema": 1, "worker_id": "t1", "results": [{"job_id": 1, "fitness": NaN}]}'
-    assert not ask(session, keys.submit(run), nan)[0]
-
-    lease = LeaseRequest(worker_id="t1", max_jobs=2)
-    jobs = decode(LeaseReply, ask(session, keys.lease(run), encode(lease))[1]).jobs
+    lease = LeaseRequest(worker_id="t1", max_jobs=2, sim_version=limits.sim_version())
+    jobs = decode(LeaseReply, ask(session, keys.lease(run, "t1"), encode(lease))[1]).jobs
     assert len(jobs) == 2
     (a, ta), (b, tb) = (jobs[0].job_id, jobs[0].token), (jobs[1].job_id, jobs[1].token)
+    header = f"{a}:{ta}".encode()
+    ok, err = ask(session, keys.submit(run, "t1"),
+                  b'{"schema": 99, "worker_id": "t1", "results": []}', header)
+    assert not ok and b"schema" in err
+    nan = f'{{"schema": 1, "worker_id": "t1", "results": [{{"job_id": {a}, "fitness": NaN}}]}}'
+    assert not ask(session, keys.submit(run, "t1"), nan.encode(), header)[0]
+
     assert submit(session, run, "t1", a, ta) == "accepted"
     assert submit(session, run, "t1", a, ta) == "duplicate"
-    assert submit(session, run, "t2", a, ta) == "late"
-    assert submit(session, run, "t1", 10**9, ta) == "rejected"  # no lease of that job
-    assert submit(session, run, "t2", b, tb) == "accepted"  # the token is what counts
+    assert "token" in submit(session, run, "t2", a, ta)  # another identity's lease
+    assert "token" in submit(session, run, "t1", 10**9, ta)  # no lease of that job
+    assert "token" in submit(session, run, "t2", b, tb)  # the token is t1's only
+    assert submit(session, run, "t1", b, tb) == "accepted"
 
     bad = ens3("set", "--connect", endpoint, "selection.gamma=-1", check=False)
     assert bad.returncode == 2 and "selection.gamma" in bad.stderr
@@ -112,8 +117,8 @@ def abuse(session: zenoh.Session, db: Path, endpoint: str) -> None:
 
     status = json.loads(ens3("status", "--connect", endpoint, "--json").stdout)
     counters = status["counters"]
-    assert counters["malformed"] == 3
-    assert (counters["duplicate"], counters["late"], counters["rejected_token"]) == (1, 1, 1)
+    assert counters["malformed"] == 6
+    assert (counters["duplicate"], counters["rejected_token"]) == (1, 3)
     assert counters["control_rejected"] == 2 and counters["control_ok"] == 1
     assert status["params"]["selection"]["gamma"] == 2
     status_names_the_run(endpoint, run)

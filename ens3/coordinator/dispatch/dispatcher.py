@@ -1,15 +1,20 @@
 """The zenoh adapter of the coordinator: leases, submissions, status, control, presence.
 
-zenoh callbacks only put what arrived on a queue; one thread (the caller of ``wait``) takes
-items off it and talks to the store, so the store has a single writer and no callback ever
-blocks or calls zenoh (docs/design.md §5 pitfalls). At-least-once delivery: a lease has a deadline,
-expired leases go back to pending, and the first valid result for a job wins.
+zenoh callbacks only admit what arrived (``admission.Door``: bounded per identity and in all)
+and put it on a queue; one thread (the caller of ``wait``) takes items off it and talks to
+the store, so the store has a single writer and no callback ever blocks (docs/design.md §5
+pitfalls). At-least-once delivery: a lease has a deadline, expired leases go back to pending,
+and the first valid result for a job wins.
 
-Trust (``ens3.coordinator.dispatch.leases``): a result is taken only with its lease's token and only if the
-task could have produced it; an error result counts against the worker that sent it. No message
-can stop the coordinator: each is handled inside a catch-all that answers with an error and
-counts it — except a storage fault (full disk, read-only file), which stops the run with one
-line and leaves it resumable.
+Trust (docs/deploy.md, "Trust model"): who sent a lease or a submit is the identity of the key
+it came on (``keys.identity_of``; with ``ens3 deploy`` credentials the access control lets a
+certificate use only its own key), and a ``worker_id`` in the payload that disagrees is
+refused. The identity's role decides which jobs it gets (sim workers sim jobs, robot-workers
+robot jobs, operators none) and for how long. A result is taken only with its lease's token,
+checked from the submit's header before the body is parsed, and only if the task could have
+produced it (``ens3.coordinator.dispatch.leases``). No message can stop the coordinator: each
+is handled inside a catch-all that answers with an error and counts it — except a storage
+fault (full disk, read-only file), which stops the run with one line and leaves it resumable.
 """
 
 from __future__ import annotations
@@ -39,7 +44,9 @@ from ens3.common.messages import (
     SubmitRequest,
     decode,
     encode,
+    read_header,
 )
+from ens3.coordinator.dispatch.admission import Door
 from ens3.coordinator.dispatch.leases import LeaseBook
 from ens3.coordinator.store.database import StorageFault
 from ens3.coordinator.store.records import EvaluationResult, RunStore, SubmitOutcome
@@ -51,10 +58,15 @@ class DispatchSettings:
     # A robot episode runs in real time (2000 steps = 200 s) after an operator's prompt; a
     # robot-worker that dies is noticed at once by its liveliness token, not by this deadline.
     robot_lease_s: float = 1800.0
-    max_attempts: int = 3  # then the job is quarantined with its last error
-    max_strikes: int = 3  # errors on jobs others then did fine: the worker is quarantined
+    max_attempts: int = 3  # distinct identities failing a job, then it is quarantined
+    max_strikes: int = 3  # errors on jobs others then did fine: the identity is quarantined
     announce_every_s: float = 0.5
     reap_every_s: float = 1.0
+    tokens_per_identity: int = 1024  # liveliness tokens one identity may hold that we track
+
+
+def _payload(item: Any) -> bytes:
+    return item.payload.to_bytes() if item.payload is not None else b""
 
 
 class ZenohDispatcher:
@@ -75,22 +87,23 @@ class ZenohDispatcher:
         self.settings, self.status, self.control, self.on_tick = settings, status, control, on_tick
         self.counters: Counter[str] = Counter()
         self._wave = 0  # most jobs pending at once since the queue was last empty (_share)
-        self._wave_leased: set[str] = set()  # workers that had their first lease of the wave
-        self.workers: dict[str, str] = {}  # alive worker id -> kind
+        self._wave_leased: set[str] = set()  # identities that had their first lease of the wave
+        self.workers: dict[str, str] = {}  # alive identity -> the jobs it runs ('sim', 'robot')
+        self._tokens: dict[str, set[str]] = {}  # alive identity -> its liveliness token keys
         self.book = LeaseBook(settings.max_attempts, settings.max_strikes)
-        self._inbox: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
+        self.door = Door()
+        self.sim_version = limits.sim_version()
+        self._inbox: queue.SimpleQueue[tuple[str, str, int, Any]] = queue.SimpleQueue()
         self._next_reap = self._next_announce = 0.0
-        self._reply_key = {"lease": keys.lease(run_key), "submit": keys.submit(run_key),
-                           "status": keys.status(run_key), "control": keys.control(run_key)}
-        put = self._inbox.put
         self._entities: list[Any] = [
-            session.declare_queryable(keys.lease(run_key), lambda q: put(("lease", q))),
-            session.declare_queryable(keys.submit(run_key), lambda q: put(("submit", q))),
-            session.declare_queryable(keys.status(run_key), lambda q: put(("status", q))),
-            session.declare_queryable(keys.control(run_key), lambda q: put(("control", q))),
+            session.declare_queryable(keys.leases(run_key), lambda q: self._arrive("lease", q)),
+            session.declare_queryable(keys.submits(run_key), lambda q: self._arrive("submit", q)),
+            session.declare_queryable(keys.status(run_key), lambda q: self._arrive("status", q)),
+            session.declare_queryable(keys.control(run_key),
+                                      lambda q: self._arrive("control", q)),
             session.liveliness().declare_subscriber(
-                keys.WORKERS, lambda s: put(("presence", (str(s.key_expr), s.kind))),
-                history=True),
+                keys.WORKERS, lambda s: self._inbox.put(
+                    ("presence", "", 0, (str(s.key_expr), s.kind))), history=True),
         ]
 
     def __enter__(self) -> ZenohDispatcher:
@@ -103,6 +116,23 @@ class ZenohDispatcher:
         for entity in self._entities:
             entity.undeclare()
         self._entities.clear()
+
+    def _arrive(self, kind: str, q: Any) -> None:
+        """A zenoh callback: admit the query to the inbox or drop it unanswered (a flood, a
+        key naming no identity, a body too big for what its identity holds)."""
+        identity = keys.identity_of(str(q.key_expr)) if kind in ("lease", "submit") else f"~{kind}"
+        size = len(q.payload) if q.payload is not None else 0
+        why = None
+        if identity is None:
+            why = "no_identity"
+        elif (kind == "submit" and size > limits.MAX_SUBMIT_BYTES
+              and not self.book.traces.get(identity)):
+            why = "oversized"  # only a holder of a trace job's lease may send a large body
+        elif (why := self.door.admit(identity, size)) is None:
+            self._inbox.put((kind, identity, size, q))
+            return
+        self.counters[f"dropped_{why}"] += 1
+        q.drop()
 
     # -- the Dispatcher seam ------------------------------------------------------------------
 
@@ -118,25 +148,34 @@ class ZenohDispatcher:
         deadline = time.monotonic() + seconds
         while (left := deadline - time.monotonic()) > 0:
             try:
-                kind, item = self._inbox.get(timeout=left)
+                kind, identity, size, item = self._inbox.get(timeout=left)
             except queue.Empty:
                 break
-            self._handle(kind, item)
+            if kind == "presence":
+                self._presence(*item)
+                continue
+            try:
+                self._handle(kind, identity, item)
+            finally:
+                self.door.done(identity, size)
             if kind == "submit":
                 break
         self._housekeeping()
 
     # -- handlers -----------------------------------------------------------------------------
 
-    def _handle(self, kind: str, item: Any) -> None:
-        if kind == "presence":
-            self._presence(*item)
-            return
-        handler = {"lease": self._lease, "submit": self._submit,
-                   "status": self._status, "control": self._control}[kind]
+    def _handle(self, kind: str, identity: str, item: Any) -> None:
         try:
             try:
-                reply = handler(item.payload.to_bytes() if item.payload is not None else b"")
+                if kind == "lease":
+                    reply = self._lease(identity, _payload(item))
+                elif kind == "submit":
+                    attachment = item.attachment.to_bytes() if item.attachment else None
+                    reply = self._submit(identity, _payload(item), attachment)
+                elif kind == "status":
+                    reply = self._status(_payload(item))
+                else:
+                    reply = self._control(_payload(item))
             except StorageFault:
                 raise  # the run stops with one line; nothing half-written, resumable
             except Ens3Error as exc:
@@ -149,66 +188,105 @@ class ZenohDispatcher:
                 item.reply_err(f"internal error: {type(exc).__name__}".encode())
             else:
                 # the concrete key, not the query's: a client asking ens3/*/status learns the run
-                item.reply(self._reply_key[kind], reply)
+                item.reply(self._reply_key(kind, identity), reply)
         except zenoh.ZError:
             self.counters["reply_failed"] += 1  # the asker is gone: nothing to tell
         finally:
             item.drop()
 
-    def _lease(self, payload: bytes) -> bytes:
+    def _reply_key(self, kind: str, identity: str) -> str:
+        if kind == "lease":
+            return keys.lease(self.key, identity)
+        if kind == "submit":
+            return keys.submit(self.key, identity)
+        return keys.status(self.key) if kind == "status" else keys.control(self.key)
+
+    def _lease(self, identity: str, payload: bytes) -> bytes:
         req = decode(LeaseRequest, payload)
-        if req.worker_id in self.book.quarantined:
+        _same_identity(req.worker_id, identity, self.counters)
+        target = keys.target_of(identity)
+        if target is None:
             self.counters["lease_refused"] += 1
-            raise Ens3Error(f"worker {req.worker_id} is quarantined: it reported errors for "
+            raise Ens3Error(f"{identity} is an operator: operators lease no jobs")
+        if identity in self.book.quarantined:
+            self.counters["lease_refused"] += 1
+            raise Ens3Error(f"worker {identity} is quarantined: it reported errors for "
                             f"{self.settings.max_strikes} jobs that other workers evaluated")
+        if target == "sim" and req.sim_version != self.sim_version:
+            self.counters["version_refused"] += 1
+            raise Ens3Error(f"simulator version {req.sim_version or '(none)'!r} is not the "
+                            f"coordinator's ({self.sim_version}): its episodes would not give "
+                            "the same lineage")
         now = time.time()
-        self.store.touch_worker(req.worker_id, req.kind, req.host, now)
-        lease_s = self.settings.robot_lease_s if req.kind == "robot" else self.settings.lease_s
-        jobs = self.store.lease(req.worker_id, set(req.capabilities), self._share(req.max_jobs, req.worker_id),
-                                lease_s, now, self.run_id)
+        self.store.touch_worker(identity, target, req.host, now)
+        # The lease length follows the job's target (an identity runs one target only).
+        lease_s = self.settings.robot_lease_s if target == "robot" else self.settings.lease_s
+        n = self.book.room(identity, time.monotonic(), self._share(req.max_jobs, identity,
+                                                                   target))
+        jobs = (self.store.lease(identity, {target}, n, lease_s, now, self.run_id)
+                if n > 0 else [])
         self.counters["leased"] += len(jobs)
+        deadline = time.monotonic() + lease_s
         leased = [LeasedJob(job_id=j.id, deadline=j.deadline, target=j.target, spec=j.payload,
-                            token=self.book.issue(j.id, req.worker_id, j.payload, j.target))
+                            token=self.book.issue(j.id, identity, j.payload, j.target,
+                                                  deadline))
                   for j in jobs]
         return encode(LeaseReply(run=self.key, jobs=leased))
 
-    def _share(self, asked: int, worker_id: str) -> int:
+    def _share(self, asked: int, identity: str, target: str) -> int:
         """At most a fair share, so no worker sits on the generation's tail while the others
         idle. A worker's first lease of a wave of jobs (since the queue was last empty) gets its
         share of the whole wave — 30 jobs, 2 workers: 15 each, one lockstep batch each —;
         later leases a share of what is still pending (15, 8, 4, …: small batches are slow,
-        but a worker that is away does not hold up the wave)."""
-        alive = max(1, len(self.workers))
+        but a worker that is away does not hold up the wave). Workers are counted by identity:
+        extra liveliness tokens of one identity change nothing."""
+        alive = max(1, sum(1 for t in self.workers.values() if t == target))
         pending = self.store.pending(self.run_id)
         if not pending:
             self._wave, self._wave_leased = 0, set()
             return 1
         self._wave = max(self._wave, pending)
-        if worker_id in self._wave_leased:
+        if identity in self._wave_leased:
             return max(1, min(asked, -(-pending // alive)))
-        self._wave_leased.add(worker_id)
+        self._wave_leased.add(identity)
         return max(1, min(asked, -(-self._wave // alive)))
 
-    def _submit(self, payload: bytes) -> bytes:
+    def _submit(self, identity: str, payload: bytes, attachment: bytes | None) -> bytes:
+        header = read_header(attachment)
+        # The tokens first: a body is parsed only if it carries one lease of this identity.
+        if not any(self.book.holds_token(j, t, identity) for j, t in header.items()):
+            self.counters["rejected_token"] += 1
+            raise Ens3Error(f"no result in this submit carries the token of a lease of "
+                            f"{identity}")
+        if len(payload) > limits.MAX_SUBMIT_BYTES and not any(
+                self.book.wants_trace(j) for j in header):
+            self.counters["oversized"] += 1
+            raise Ens3Error(f"submit of {len(payload)} bytes for jobs that asked no trace "
+                            f"(at most {limits.MAX_SUBMIT_BYTES})")
         req = decode(SubmitRequest, payload)
+        _same_identity(req.worker_id, identity, self.counters)
         now = time.time()
         outcomes = ["rejected"] * len(req.results)
         good: list[tuple[int, Result]] = []
         for i, r in enumerate(req.results):
-            why = self.book.refuse(r.job_id, r.token, r.fitness, r.steps, r.error)
+            why = ("not the token of the header" if header.get(r.job_id) != r.token else
+                   self.book.refuse(r.job_id, r.token, r.fitness, r.steps, r.error, identity))
             if why is not None:
                 self.counters["rejected"] += 1
                 self.counters["rejected_token" if "token" in why else "rejected_result"] += 1
             elif r.error is not None:
-                outcomes[i] = self._fail(r, req.worker_id, now)
+                outcomes[i] = self._fail(r, identity, now)
             else:
+                if r.trace is not None and not self.book.wants_trace(r.job_id):
+                    self.counters["trace_dropped"] += 1  # stored only for jobs that asked
+                    r = r.model_copy(update={"trace": None})
                 good.append((i, r))
-        items = [(r.job_id, req.worker_id, _evaluation(r)) for _, r in good]
+        items = [(r.job_id, identity, _evaluation(r)) for _, r in good]
         for (i, r), outcome in zip(good, self.store.submit_many(items, now), strict=True):
             outcomes[i] = outcome.value
             self.counters[outcome.value] += 1
             if outcome is SubmitOutcome.ACCEPTED:
-                for w in self.book.accepted(r.job_id, req.worker_id):
+                for w in self.book.accepted(r.job_id, identity):
                     self.counters["workers_quarantined"] += 1
                     self.store.release_worker(w)
                     print(f"coordinator: worker {w} quarantined: it reported errors for "
@@ -216,13 +294,13 @@ class ZenohDispatcher:
                           file=sys.stderr, flush=True)
         return encode(SubmitReply(outcomes=outcomes))
 
-    def _fail(self, r: Result, worker_id: str, now: float) -> str:
-        """An error result, counted against the worker (``LeaseBook.failed``)."""
-        kind = self.workers.get(worker_id, r.target)
-        able = sum(1 for k in self.workers.values() if k == kind)
-        quarantine = self.book.failed(r.job_id, worker_id, able, r.target)
+    def _fail(self, r: Result, identity: str, now: float) -> str:
+        """An error result, counted against the identity (``LeaseBook.failed``)."""
+        target = keys.target_of(identity) or r.target
+        able = sum(1 for t in self.workers.values() if t == target)
+        quarantine = self.book.failed(r.job_id, identity, able, target)
         # The store quarantines when attempts reach the bound it is given: 1 (always) or never.
-        state = self.store.fail(r.job_id, worker_id, r.error or "", now,
+        state = self.store.fail(r.job_id, identity, r.error or "", now,
                                 1 if quarantine else limits.MAX_ID)
         if state == "quarantined":
             self.book.forget(r.job_id)
@@ -241,26 +319,37 @@ class ZenohDispatcher:
         return encode(reply)
 
     def _presence(self, key: str, kind: zenoh.SampleKind) -> None:
-        parts = key.split("/")
-        if len(parts) != 4:
+        """Liveliness tokens, counted per identity: an identity is alive while it holds one."""
+        identity = keys.token_identity(key)
+        target = keys.target_of(identity) if identity else None
+        if identity is None or target is None:
             return
-        worker_kind, worker_id = parts[2], parts[3]
+        tokens = self._tokens.setdefault(identity, set())
         if kind == zenoh.SampleKind.DELETE:
-            self.workers.pop(worker_id, None)
-            # a genome that kills every worker running it still ends in quarantine
-            released = self.store.release_worker(worker_id, self.settings.max_attempts)
+            tokens.discard(key)
+            if tokens:
+                return
+            del self._tokens[identity]
+            self.workers.pop(identity, None)
+            # A vanished lease is no failure of its job: back to pending, no attempt used.
+            self.book.vanished(identity)
+            released = self.store.release_worker(identity, None)
             self.counters["released"] += released
             if released:
                 self._next_announce = 0.0  # tell the others at once
-        else:
-            self.workers[worker_id] = worker_kind
-            self.store.touch_worker(worker_id, worker_kind, "", time.time())
+        elif len(tokens) < self.settings.tokens_per_identity:
+            tokens.add(key)
+            if identity not in self.workers:
+                self.workers[identity] = target
+                self.store.touch_worker(identity, target, "", time.time())
 
     def _housekeeping(self) -> None:
         now = time.monotonic()
         if now >= self._next_reap:
-            self.counters["expired"] += self.store.reap_expired(time.time(),
-                                                                self.settings.max_attempts)
+            # Expired leases go back to pending, never to quarantine (a hoarder must not
+            # quarantine jobs); the book benches their identities (``LeaseBook.lapsed``).
+            self.book.lapsed(now, self.settings.lease_s)
+            self.counters["expired"] += self.store.reap_expired(time.time(), limits.MAX_ID)
             self._next_reap = now + self.settings.reap_every_s
         if now >= self._next_announce:
             pending = self.store.pending(self.run_id)
@@ -270,6 +359,14 @@ class ZenohDispatcher:
             self._next_announce = now + self.settings.announce_every_s
         if self.on_tick:
             self.on_tick()
+
+
+def _same_identity(worker_id: str, identity: str, counters: Counter[str]) -> None:
+    """A payload naming another identity than its key is refused (framing)."""
+    if worker_id != identity:
+        counters["impersonation"] += 1
+        raise Ens3Error(f"worker_id {worker_id!r} is not the identity of the key it came on "
+                        f"({identity})")
 
 
 def _evaluation(r: Result) -> EvaluationResult:

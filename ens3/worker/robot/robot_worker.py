@@ -2,7 +2,7 @@
 
 The zenoh loop is the sim worker's (``ens3.worker.sim_worker.Worker``: lease, evaluate, submit until
 acked) with ``kind="robot"``, capability ``robot`` and batches of one; its liveliness token is
-``ens3/workers/robot/<id>``, so a killed robot-worker's lease goes back at once. What differs is
+``ens3/workers/<identity>/<process>``, so a killed robot-worker's lease goes back at once. What differs is
 the evaluation, :class:`RobotEvaluator`: the job's genome runs on the robot behind one serial
 link, opened once and kept (``run_robot_episode``), and the result carries the episode's trace.
 
@@ -218,11 +218,13 @@ def serve(link: KheperaLink, endpoints: list[str], zenoh_config: str | None,
 
 def _serve(link: KheperaLink, endpoints: list[str], zenoh_config: str | None, stop: Event,
            evaluator: RobotEvaluator) -> Outcome:
+    from ens3.deployment.pki import config_identity
     from ens3.deployment.zenoh_config import make_config, open_session
 
-    settings = SETTINGS.named()
+    config = make_config(connect=endpoints, config_file=zenoh_config)
+    settings = SETTINGS.named(config_identity(config))  # its certificate's name, if any
     interrupted: int | None = None
-    session = open_session(make_config(connect=endpoints, config_file=zenoh_config))
+    session = open_session(config)
     try:
         worker = Worker(session, settings, one_at_a_time(evaluator, stop), stop)
         evaluator.out(f"robot-worker {settings.worker_id}: robot on {link.name}, serving robot jobs "
