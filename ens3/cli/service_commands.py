@@ -32,7 +32,7 @@ if TYPE_CHECKING:
 Connect = Annotated[list[str], typer.Option("--connect", "-c", help="zenoh endpoint, e.g. tcp/HOST:7447")]
 ZenohConfig = Annotated[Path | None, typer.Option("--zenoh-config", help="zenoh config file (JSON5; `ens3 deploy init` makes them)")]
 OptConnect = Annotated[list[str] | None, typer.Option("--connect", "-c", help="zenoh endpoint, e.g. tls/HOST:7447 (default: the --zenoh-config's)")]
-Insecure = Annotated[bool, typer.Option("--insecure", help="allow listening off loopback without TLS and mutual authentication")]
+Insecure = Annotated[bool, typer.Option("--insecure", help="allow listening off loopback without TLS and mutual authentication, or dialing a remote router in clear")]
 
 
 def _endpoints(connect: list[str] | None, zenoh_config: Path | None) -> list[str]:
@@ -146,7 +146,7 @@ def coordinator(
         prepared, path = prepare(experiment, seed), db
     # a zenoh config listens where it says; without one a new run listens on loopback
     default = [] if zenoh_config else ["tcp/127.0.0.1:7447"]
-    check_exposure(listen or default, zenoh_config, insecure)
+    check_exposure(listen or default, zenoh_config, insecure, connect or ())
     transport = Transport(listen=tuple(listen or default), connect=tuple(connect or ()),
                           config_file=zenoh_config)
     with open_store(path) as store:

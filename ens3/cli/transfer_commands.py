@@ -12,7 +12,7 @@ from rich.console import Console
 from rich.table import Table
 
 from ens3.cli.netref import find_individual, split_db_ref
-from ens3.cli.service_commands import Connect, ZenohConfig, open_store, query
+from ens3.cli.service_commands import OptConnect, ZenohConfig, _endpoints, _where, open_store, query
 from ens3.common import keys
 from ens3.common.errors import Ens3Error
 from ens3.common.messages import ControlReply, ControlRequest, TransferRequest, decode, encode
@@ -20,17 +20,18 @@ from ens3.common.messages import ControlReply, ControlRequest, TransferRequest, 
 
 def transfer(
     individual: Annotated[str, typer.Argument(help="DB:ID (or DB:best) of the individual to test")],
-    connect: Connect,
+    connect: OptConnect = None,
     episodes: Annotated[int, typer.Option(min=1, max=100)] = 1,
     zenoh_config: ZenohConfig = None,
 ) -> None:
     """Queue robot episodes for an individual of a live run (a robot-worker runs them)."""
+    endpoints = _endpoints(connect, zenoh_config)  # the config's own endpoints will do
     db, number, run_key = _individual(individual)
     payload = encode(ControlRequest(transfer=TransferRequest(number=number, episodes=episodes)))
-    replies = query(connect, zenoh_config, keys.control(run_key), payload)
+    replies = query(endpoints, zenoh_config, keys.control(run_key), payload)
     if not replies:
         raise Ens3Error(f"the coordinator of run {run_key} ({db}) did not answer on "
-                        f"{', '.join(connect)}: is it running?")
+                        f"{_where(endpoints, zenoh_config)}: is it running?")
     reply = decode(ControlReply, replies[0])
     if not reply.ok:
         raise Ens3Error(f"rejected: {reply.error}")

@@ -1,62 +1,79 @@
-"""The coordinator's zenoh access control: what each role may send and receive (docs/design.md §5).
+"""The coordinator's zenoh access control: what each identity may send and receive
+(docs/design.md §5, docs/deploy.md "Trust model").
 
 Everything not allowed here is denied (``default_permission: deny``). The rules apply at the
-coordinator's router to every remote session, matched by its certificate's common name:
+coordinator's router to every remote session, matched by its certificate's common name, and
+each identity gets rules of its own:
 
-* a worker (and a robot-worker) may query ``lease``, ``submit`` and ``status``, hold a
-  liveliness token under ``ens3/workers/<its kind>/``, and subscribe to announces;
-* an operator may do all a worker may, and also query ``control`` (``ens3 set``,
-  ``ens3 transfer``);
+* a worker (and a robot-worker) ``CN`` may query only ``ens3/*/lease/CN`` and
+  ``ens3/*/submit/CN`` — so the key of a lease or submit names its sender, which is how the
+  coordinator learns who sent it — hold liveliness tokens only under ``ens3/workers/CN/``,
+  query ``status`` and subscribe to announces;
+* an operator may query ``status`` and ``control`` (``ens3 set``, ``ens3 transfer``) and
+  lease nothing;
 * nobody remote may declare a queryable, put an announce or reply to a query: only the
   coordinator's own session serves runs, so a peer holding worker credentials cannot pose
-  as a coordinator, and no message reaches a worker except the coordinator's.
+  as a coordinator, and no message reaches a worker except the coordinator's; replies on a
+  lease or submit key go only to the identity it names.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-SERVICE = ("lease", "submit", "status")
-RULES: list[dict[str, Any]] = [
-    {"id": "ask-service", "messages": ["query"], "flows": ["ingress"],
-     "key_exprs": [f"ens3/*/{k}" for k in SERVICE]},
+SHARED: list[dict[str, Any]] = [
+    {"id": "ask-status", "messages": ["query"], "flows": ["ingress"],
+     "key_exprs": ["ens3/*/status"]},
     {"id": "ask-control", "messages": ["query"], "flows": ["ingress"],
-     "key_exprs": ["ens3/*/control", "ens3/*/status"]},
+     "key_exprs": ["ens3/*/control"]},
     {"id": "hear-announces", "messages": ["declare_subscriber"], "flows": ["ingress"],
      "key_exprs": ["ens3/*/announce"]},
-    {"id": "sim-token", "messages": ["liveliness_token"], "flows": ["ingress"],
-     "key_exprs": ["ens3/workers/sim/*"]},
-    {"id": "robot-token", "messages": ["liveliness_token"], "flows": ["ingress"],
-     "key_exprs": ["ens3/workers/robot/*"]},
     {"id": "get-announces", "messages": ["put"], "flows": ["egress"],
      "key_exprs": ["ens3/*/announce"]},
-    {"id": "get-service", "messages": ["reply", "declare_queryable"], "flows": ["egress"],
-     "key_exprs": [f"ens3/*/{k}" for k in SERVICE]},
-    {"id": "get-control", "messages": ["reply", "declare_queryable"], "flows": ["egress"],
-     "key_exprs": ["ens3/*/control", "ens3/*/status"]},
+    {"id": "see-service", "messages": ["declare_queryable"], "flows": ["egress"],
+     "key_exprs": ["ens3/*/lease/*", "ens3/*/submit/*", "ens3/*/status", "ens3/*/control"]},
+    {"id": "get-status", "messages": ["reply"], "flows": ["egress"],
+     "key_exprs": ["ens3/*/status"]},
+    {"id": "get-control", "messages": ["reply"], "flows": ["egress"],
+     "key_exprs": ["ens3/*/control"]},
 ]
 GRANTS = {
-    "worker": ["ask-service", "hear-announces", "sim-token", "get-announces", "get-service"],
-    "robot-worker": ["ask-service", "hear-announces", "robot-token", "get-announces",
-                     "get-service"],
-    "operator": ["ask-service", "ask-control", "hear-announces", "sim-token", "get-announces",
-                 "get-service", "get-control"],
+    "worker": ["ask-status", "hear-announces", "get-announces", "see-service", "get-status"],
+    "operator": ["ask-status", "ask-control", "hear-announces", "get-announces", "see-service",
+                 "get-status", "get-control"],
 }
+GRANTS["robot-worker"] = GRANTS["worker"]
+
+
+def own_rules(cn: str) -> list[dict[str, Any]]:
+    """A worker identity's own key space: its lease and submit keys, its liveliness tokens."""
+    return [
+        {"id": f"ask-own.{cn}", "messages": ["query"], "flows": ["ingress"],
+         "key_exprs": [f"ens3/*/lease/{cn}", f"ens3/*/submit/{cn}"]},
+        {"id": f"get-own.{cn}", "messages": ["reply"], "flows": ["egress"],
+         "key_exprs": [f"ens3/*/lease/{cn}", f"ens3/*/submit/{cn}"]},
+        {"id": f"token.{cn}", "messages": ["liveliness_token"], "flows": ["ingress"],
+         "key_exprs": [f"ens3/workers/{cn}/*"]},
+    ]
 
 
 def access_control(by_role: dict[str, list[str]]) -> dict[str, Any]:
-    """The ``access_control`` section for these certificate common names per role. A role
-    with nobody in it gets no subject (zenoh reads an empty name list as a wildcard)."""
+    """The ``access_control`` section for these certificate common names per role: one
+    subject and one policy per identity (zenoh has no per-name key templates). A role with
+    nobody in it gets no subject (zenoh reads an empty name list as a wildcard)."""
+    rules = list(SHARED)
     subjects, policies = [], []
     for role, names in by_role.items():
-        if not names:
-            continue
-        subjects.append({"id": role, "cert_common_names": sorted(names)})
-        policies.append({"id": f"{role}-policy", "rules": GRANTS[role], "subjects": [role]})
+        for cn in sorted(names):
+            own = own_rules(cn) if role != "operator" else []
+            rules.extend(own)
+            subjects.append({"id": cn, "cert_common_names": [cn]})
+            policies.append({"id": f"policy.{cn}", "subjects": [cn],
+                             "rules": GRANTS[role] + [r["id"] for r in own]})
     return {
         "enabled": True,
         "default_permission": "deny",
-        "rules": [{**r, "permission": "allow"} for r in RULES],
+        "rules": [{**r, "permission": "allow"} for r in rules],
         "subjects": subjects,
         "policies": policies,
     }

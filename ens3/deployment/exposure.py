@@ -28,15 +28,16 @@ from ens3.deployment.secrets import is_loopback, secret_dir, write_private
 from ens3.deployment.zenoh_config import make_config
 
 ENCRYPTED = ("tls/", "quic/")
-def check_exposure(listen: list[str], config_file: str | Path | None, insecure: bool) -> None:
-    """Refuse (one line) to listen off loopback without TLS and mutual authentication."""
+
+
+def check_exposure(listen: list[str], config_file: str | Path | None, insecure: bool,
+                   connect: Sequence[str] = ()) -> None:
+    """Refuse (one line) to listen off loopback without TLS and mutual authentication, or to
+    dial a non-loopback address in clear (``--connect tcp/ROUTER``: whoever runs that router
+    would read and steer the run); ``insecure`` allows both, loudly."""
     config = make_config(config_file=config_file)
-    endpoints = listen  # given endpoints replace the config's
-    if not endpoints:
-        from_file = json.loads(config.get_json("listen/endpoints"))
-        if isinstance(from_file, dict):  # per-mode lists
-            from_file = from_file.get(json.loads(config.get_json("mode")), [])
-        endpoints = list(from_file or [])
+    _check_dialing(list(connect) or _from_config(config, "connect"), insecure)
+    endpoints = listen or _from_config(config, "listen")  # given endpoints replace the config's
     exposed = [e for e in endpoints if not is_loopback(e)]
     if not exposed:
         return
@@ -53,6 +54,27 @@ def check_exposure(listen: list[str], config_file: str | Path | None, insecure: 
     print(f"ens3: WARNING: --insecure: listening on {', '.join(exposed)} with no encryption "
           "or authentication — anyone on the network can read genomes, steer the run and "
           "forge results", file=sys.stderr, flush=True)
+
+
+def _from_config(config: Any, section: str) -> list[str]:
+    from_file = json.loads(config.get_json(f"{section}/endpoints"))
+    if isinstance(from_file, dict):  # per-mode lists
+        from_file = from_file.get(json.loads(config.get_json("mode")), [])
+    return [str(e) for e in from_file or []]
+
+
+def _check_dialing(connect: list[str], insecure: bool) -> None:
+    clear = [e for e in connect if not is_loopback(e) and not e.startswith(ENCRYPTED)]
+    if not clear:
+        return
+    if not insecure:
+        raise Ens3Error(f"--connect {clear[0]}: not encrypted, and not on this host; whoever "
+                        "runs or watches that router could read genomes, steer the run and "
+                        "forge results. Connect over tls/ with a config from `ens3 deploy "
+                        "init` (--zenoh-config), or pass --insecure")
+    print(f"ens3: WARNING: --insecure: connecting to {', '.join(clear)} in clear text — "
+          "anyone on the way can read genomes, steer the run and forge results",
+          file=sys.stderr, flush=True)
 
 
 @contextmanager

@@ -147,6 +147,9 @@ def config_identity(config: Any) -> str | None:
 
 
 def write_public(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """A certificate or inventory (no secret), in a credential directory made 0700."""
+    from ens3.deployment.secrets import private_dirs
+
+    private_dirs(path.parent)
     path.write_bytes(data)
     os.chmod(path, 0o644)

@@ -41,9 +41,22 @@ def secret_for(endpoints: Sequence[str]) -> Path | None:
     return None
 
 
+def private_dirs(path: Path) -> None:
+    """Make ``path`` and its missing parents, each 0700 whatever the umask (``mkdir``'s mode
+    is masked by it: under ``umask 000`` credential directories came out 0777)."""
+    missing = []
+    while not path.exists():
+        missing.append(path)
+        path = path.parent
+    for d in reversed(missing):
+        d.mkdir(mode=0o700)
+        os.chmod(d, 0o700)
+
+
 def write_private(path: Path, data: bytes) -> None:
-    """Write a secret: created 0600 (never world-readable, not even for an instant)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Write a secret: created 0600 (never world-readable, not even for an instant), in
+    directories made 0700."""
+    private_dirs(path.parent)
     tmp = path.with_name(path.name + ".tmp")
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     try:

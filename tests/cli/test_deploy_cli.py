@@ -62,10 +62,19 @@ def test_configs_are_tls_only_mutual_and_name_every_identity(tmp_path: Path, cli
     acl = coord["access_control"]
     assert acl["enabled"] and acl["default_permission"] == "deny"
     subjects = {s["id"]: s["cert_common_names"] for s in acl["subjects"]}
-    assert subjects == {"worker": ["worker.w1", "worker.w2"], "robot-worker": ["robot-worker.k1"],
-                        "operator": ["operator.op"]}
+    names = ["worker.w1", "worker.w2", "robot-worker.k1", "operator.op"]
+    assert subjects == {cn: [cn] for cn in names}  # one subject per certificate
     grants = {p["subjects"][0]: set(p["rules"]) for p in acl["policies"]}
-    assert "ask-control" in grants["operator"] and "ask-control" not in grants["worker"]
+    assert "ask-control" in grants["operator.op"] and "ask-control" not in grants["worker.w1"]
+    rules = {r["id"]: r for r in acl["rules"]}
+    for cn in names[:3]:  # a worker's lease/submit keys and tokens name it, and only it
+        own = [rules[r] for r in grants[cn] if r not in ("ask-status", "ask-control")
+               and "ingress" in rules[r]["flows"] and rules[r]["messages"] != [
+                   "declare_subscriber"]]
+        assert {k for r in own for k in r["key_exprs"]} == {
+            f"ens3/*/lease/{cn}", f"ens3/*/submit/{cn}", f"ens3/workers/{cn}/*"}
+    assert not any("lease" in k for r in grants["operator.op"]  # operators lease nothing
+                   for k in rules[r]["key_exprs"] if "ingress" in rules[r]["flows"])
     assert not any("declare_queryable" in r["messages"] and "ingress" in r["flows"]
                    for r in acl["rules"])  # nobody remote may serve a run
     worker = json.loads((root / "workers/w1/zenoh.json5").read_text())
@@ -86,7 +95,8 @@ def test_add_worker_and_revoke_rewrite_the_access_control(tmp_path: Path, cli: A
 
     def workers() -> list[str]:
         acl = json.loads((root / "coordinator/zenoh.json5").read_text())["access_control"]
-        return next(s["cert_common_names"] for s in acl["subjects"] if s["id"] == "worker")
+        return sorted(n for s in acl["subjects"] for n in s["cert_common_names"]
+                      if n.startswith("worker."))
 
     assert cli("deploy", "add-worker", str(root), "w3").returncode == 0
     assert workers() == ["worker.w1", "worker.w2", "worker.w3"]
@@ -101,3 +111,19 @@ def test_add_worker_and_revoke_rewrite_the_access_control(tmp_path: Path, cli: A
                         (["add-worker", str(tmp_path / "none"), "w"], "not a deployment")):
         out = cli("deploy", *bad)
         assert out.returncode == 2 and reason in out.stderr and out.stderr.count("\n") == 1
+
+
+def test_credential_directories_are_0700_whatever_the_umask(tmp_path: Path) -> None:
+    """Under ``umask 000`` every directory `deploy init` makes is still 0700."""
+    import os
+
+    from ens3.deployment.plan import init
+
+    old = os.umask(0)
+    try:
+        init(tmp_path / "d", ["198.18.0.1"], workers=["w1"], operators=["op"])
+    finally:
+        os.umask(old)
+    dirs = [p for p in (tmp_path / "d").rglob("*") if p.is_dir()] + [tmp_path / "d"]
+    assert len(dirs) >= 7
+    assert {stat.S_IMODE(p.stat().st_mode) for p in dirs} == {0o700}

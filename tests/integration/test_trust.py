@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 import zenoh
 
-from ens3.common import keys
+from ens3.common import keys, limits
 from ens3.common.messages import (
     Announce,
     LeasedJob,
@@ -27,6 +27,7 @@ from ens3.common.messages import (
     SubmitRequest,
     decode,
     encode,
+    submit_header,
 )
 from ens3.deployment.zenoh_config import make_config, open_session
 from tests.integration.helpers import (
@@ -45,16 +46,22 @@ pytestmark = pytest.mark.slow
 
 
 def lease(s: zenoh.Session, run: str, worker: str, n: int) -> list[LeasedJob]:
-    ok, body = ask(s, keys.lease(run), encode(LeaseRequest(worker_id=worker, max_jobs=n)))
+    req = LeaseRequest(worker_id=worker, max_jobs=n, sim_version=limits.sim_version())
+    ok, body = ask(s, keys.lease(run, worker), encode(req))
     assert ok, body
     return decode(LeaseReply, body).jobs
 
 
 def send(s: zenoh.Session, run: str, worker: str, *results: Result) -> list[str]:
-    ok, body = ask(s, keys.submit(run), encode(SubmitRequest(worker_id=worker,
-                                                             results=list(results))))
-    assert ok, body
-    return decode(SubmitReply, body).outcomes
+    """The results' outcomes, or ['refused: …'] when the whole submit is refused."""
+    ok, body = ask(s, keys.submit(run, worker), encode(SubmitRequest(worker_id=worker,
+                                                                     results=list(results))),
+                   submit_header(list(results)))
+    return decode(SubmitReply, body).outcomes if ok else [f"refused: {body.decode()}"]
+
+
+def refused(outcomes: list[str]) -> bool:
+    return len(outcomes) == 1 and outcomes[0].startswith("refused: ")
 
 
 def run_key(db: Path) -> str:
@@ -79,8 +86,8 @@ def test_hostile_peer_neither_poisons_nor_kills_a_run(tmp_path: Path, inline_ref
         try:
             run, other_run = run_key(db), run_key(other_db)
             wait_for(lambda: ask_ok(s, run) and ask_ok(s, other_run))
-            bystander = s.liveliness().declare_token(keys.worker_token("sim", "bystander"))
-            token = s.liveliness().declare_token(keys.worker_token("sim", "evil"))
+            bystander = s.liveliness().declare_token(keys.worker_token("bystander", "1"))
+            token = s.liveliness().declare_token(keys.worker_token("evil", "1"))
             forge(s, run, other_run)
             crash(s, run)
             liar = lie_about_errors(s, run)
@@ -107,13 +114,14 @@ def test_hostile_peer_neither_poisons_nor_kills_a_run(tmp_path: Path, inline_ref
 
 
 def forge(s: zenoh.Session, run: str, other_run: str) -> None:
-    """Results without the lease's token, or that the task cannot produce, are refused."""
-    assert send(s, run, "evil", Result(job_id=1, fitness=1.0, steps=10)) == ["rejected"]
+    """Results without the lease's token, or that the task cannot produce, are refused (a
+    submit without one valid token is refused before its body is parsed)."""
+    assert refused(send(s, run, "evil", Result(job_id=1, fitness=1.0, steps=10)))
     forged = Result(job_id=1, fitness=1.0, steps=10, token="0" * 32)
-    assert send(s, run, "evil", forged) == ["rejected"]
+    assert refused(send(s, run, "evil", forged))
     theirs = lease(s, other_run, "evil", 1)[0]  # a job of another run, with its real token
     stolen = Result(job_id=theirs.job_id, fitness=1.0, steps=10, token=theirs.token)
-    assert send(s, run, "evil", stolen) == ["rejected"]
+    assert refused(send(s, run, "evil", stolen))
     mine = lease(s, run, "evil", 2)
     job, token = mine[0].job_id, mine[0].token
     steps = mine[0].spec.steps
@@ -121,8 +129,8 @@ def forge(s: zenoh.Session, run: str, other_run: str) -> None:
         assert send(s, run, "evil", Result(job_id=job, fitness=fitness, steps=n,
                                            token=token)) == ["rejected"]
     # a replay of another job's token for this job is refused too
-    assert send(s, run, "evil", Result(job_id=mine[1].job_id, fitness=1.0, steps=1,
-                                       token=token)) == ["rejected"]
+    assert refused(send(s, run, "evil", Result(job_id=mine[1].job_id, fitness=1.0, steps=1,
+                                               token=token)))
     status = json.loads(ask(s, keys.status(run), b"")[1])
     assert status["counters"]["rejected_token"] == 4
     assert status["counters"]["rejected_result"] == 3
@@ -132,6 +140,8 @@ def forge(s: zenoh.Session, run: str, other_run: str) -> None:
 def crash(s: zenoh.Session, run: str) -> None:
     """Messages that used to kill the coordinator get an error reply; it keeps serving."""
     big = 2**63
+    job = lease(s, run, "evil", 1)[0]  # a real token in the header: the body is parsed
+    header = f"{job.job_id}:{job.token}".encode()
     for body in (
         f'{{"schema":1,"worker_id":"evil","results":[{{"job_id":{big},"fitness":1}}]}}',
         f'{{"schema":1,"worker_id":"evil","results":[{{"job_id":1,"steps":{big}}}]}}',
@@ -139,11 +149,14 @@ def crash(s: zenoh.Session, run: str) -> None:
         '{"schema":1,"worker_id":"evil","results":[{"job_id":1,"trace":'
         + "[" * 100_000 + "]" * 100_000 + "}]}",
     ):
-        ok, err = ask(s, keys.submit(run), body.encode())
+        ok, err = ask(s, keys.submit(run, "evil"), body.encode(), header)
         assert not ok and b"SubmitRequest" in err
+    assert send(s, run, "evil", Result(job_id=job.job_id, error="boom",
+                                       token=job.token)) == ["pending"]
     started = time.monotonic()
     huge = b'{"schema":1,"worker_id":"evil","results":[{"job_id":1,"error":"' + b"x" * 30_000_000
-    replies = list(s.get(keys.submit(run), payload=huge + b'"}]}', timeout=5.0))
+    replies = list(s.get(keys.submit(run, "evil"), payload=huge + b'"}]}', attachment=header,
+                         timeout=5.0))
     assert all(r.ok is None for r in replies)  # refused (or dropped by zenoh's own cap)
     assert time.monotonic() - started < 30  # no timing claim: only that it did not hang
     wait_for(lambda: ask_ok(s, run), timeout=30)
@@ -202,8 +215,8 @@ def test_worker_refuses_a_fake_coordinators_absurd_jobs(tmp_path: Path) -> None:
         submitted.extend(req.results)
         q.reply(q.key_expr, encode(SubmitReply(outcomes=["accepted"] * len(req.results))))
 
-    entities = [fake.declare_queryable(keys.lease("fake"), on_lease),
-                fake.declare_queryable(keys.submit("fake"), on_submit)]
+    entities = [fake.declare_queryable(keys.leases("fake"), on_lease),
+                fake.declare_queryable(keys.submits("fake"), on_submit)]
     worker = start("worker", "--connect", endpoint, "--batch", "1", log=tmp_path / "w.log")
     try:
         deadline = time.monotonic() + 60
@@ -221,3 +234,23 @@ def test_worker_refuses_a_fake_coordinators_absurd_jobs(tmp_path: Path) -> None:
     assert "job refused: genome: inputs" in (submitted[0].error or "")
     assert "job refused: world: arena" in (submitted[1].error or "")
     assert submitted[2].steps == 10 and all(r.token == "t" for r in submitted)
+
+
+def test_dialing_a_remote_router_in_clear_needs_insecure(
+        tmp_path: Path, cli: Any, capsys: pytest.CaptureFixture[str]) -> None:
+    """`ens3 coordinator --connect tcp/<remote>` is refused in one line (exit 2) before any DB
+    is made, as `--listen` off loopback is; --insecure allows it, loudly; loopback and tls/
+    pass."""
+    from ens3.common.errors import Ens3Error
+    from ens3.deployment.exposure import check_exposure
+
+    out = cli("coordinator", str(TINY), "--db", str(tmp_path / "x.sqlite"),
+              "--connect", "tcp/198.18.0.9:7447")
+    assert out.returncode == 2 and "not encrypted" in out.stderr and "--insecure" in out.stderr
+    assert out.stderr.count("\n") == 1 and not (tmp_path / "x.sqlite").exists()
+    with pytest.raises(Ens3Error, match="--connect tcp/10.0.0.1"):
+        check_exposure([], None, False, ["tls/10.0.0.2:7447", "tcp/10.0.0.1:7447"])
+    check_exposure(["tcp/127.0.0.1:7447"], None, False, ["tcp/127.0.0.1:1", "tls/10.0.0.2:1"])
+    capsys.readouterr()
+    check_exposure(["tcp/127.0.0.1:7447"], None, True, ["tcp/10.0.0.1:7447"])
+    assert "WARNING: --insecure" in capsys.readouterr().err
