@@ -248,9 +248,48 @@ def test_dialing_a_remote_router_in_clear_needs_insecure(
               "--connect", "tcp/198.18.0.9:7447")
     assert out.returncode == 2 and "not encrypted" in out.stderr and "--insecure" in out.stderr
     assert out.stderr.count("\n") == 1 and not (tmp_path / "x.sqlite").exists()
-    with pytest.raises(Ens3Error, match="--connect tcp/10.0.0.1"):
+    with pytest.raises(Ens3Error, match=r"--connect tcp/10\.0\.0\.1"):
         check_exposure([], None, False, ["tls/10.0.0.2:7447", "tcp/10.0.0.1:7447"])
     check_exposure(["tcp/127.0.0.1:7447"], None, False, ["tcp/127.0.0.1:1", "tls/10.0.0.2:1"])
     capsys.readouterr()
     check_exposure(["tcp/127.0.0.1:7447"], None, True, ["tcp/10.0.0.1:7447"])
     assert "WARNING: --insecure" in capsys.readouterr().err
+
+
+def test_plausible_lies_are_caught_discarded_and_run_again(tmp_path: Path,
+                                                           inline_reference: Path) -> None:
+    """A peer with real lease tokens claiming a fitness inside the task's range (near the
+    largest eq. (2) allows) is caught by the coordinator's re-computation before selection:
+    it is quarantined, every result of it is discarded and run again by honest workers, and
+    the run ends with the undisturbed lineage."""
+    db = tmp_path / "l.sqlite"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    coord = start("coordinator", str(TINY), "--db", str(db), "--listen", endpoint,
+                  log=tmp_path / "coord.log")
+    workers = None
+    try:
+        s = open_session(make_config(connect=[endpoint]))
+        try:
+            run = run_key(db)
+            wait_for(lambda: ask_ok(s, run))
+            token = s.liveliness().declare_token(keys.worker_token("liar", "1"))
+            jobs = lease(s, run, "liar", 64)
+            assert jobs  # alone, it gets the whole generation
+            lies = [Result(job_id=j.job_id, fitness=1.99 * j.spec.steps, steps=j.spec.steps,
+                           token=j.token) for j in jobs]
+            assert send(s, run, "liar", *lies) == ["accepted"] * len(jobs)  # plausible
+            workers = start("worker", "--connect", endpoint, "-n", "2")
+            wait_for(lambda: "worker liar quarantined" in (tmp_path / "coord.log").read_text())
+            assert refused(send(s, run, "liar", *lies))  # nothing more from it is taken
+            token.undeclare()
+            assert coord.wait(120) == 0, (tmp_path / "coord.log").read_text()
+        finally:
+            s.close()
+    finally:
+        if workers is not None:
+            stop(workers)
+        stop(coord)
+    assert canonical_lineage(db) == canonical_lineage(inline_reference)
+    assert query(db, "SELECT count(*) FROM evaluations WHERE worker_id = 'liar'") == [(0,)]
+    log = (tmp_path / "coord.log").read_text()
+    assert "re-computed" in log and "Traceback" not in log

@@ -48,6 +48,7 @@ from ens3.common.messages import (
 )
 from ens3.coordinator.dispatch.admission import Door
 from ens3.coordinator.dispatch.leases import LeaseBook
+from ens3.coordinator.dispatch.verify import Verifier
 from ens3.coordinator.store.database import StorageFault
 from ens3.coordinator.store.records import EvaluationResult, RunStore, SubmitOutcome
 
@@ -63,6 +64,7 @@ class DispatchSettings:
     announce_every_s: float = 0.5
     reap_every_s: float = 1.0
     tokens_per_identity: int = 1024  # liveliness tokens one identity may hold that we track
+    verify: bool = True  # re-compute the top and a random share of results (dispatch/verify.py)
 
 
 def _payload(item: Any) -> bytes:
@@ -93,6 +95,7 @@ class ZenohDispatcher:
         self.book = LeaseBook(settings.max_attempts, settings.max_strikes)
         self.door = Door()
         self.sim_version = limits.sim_version()
+        self.verifier = Verifier() if settings.verify else None
         self._inbox: queue.SimpleQueue[tuple[str, str, int, Any]] = queue.SimpleQueue()
         self._next_reap = self._next_announce = 0.0
         self._entities: list[Any] = [
@@ -137,10 +140,39 @@ class ZenohDispatcher:
     # -- the Dispatcher seam ------------------------------------------------------------------
 
     def wait(self, run_id: int, generation: int) -> None:
-        """Serve requests until every selection job of the generation is in."""
+        """Serve requests until every selection job of the generation is in and its results
+        hold up to verification (``verify.Verifier``): a liar's results are discarded and
+        run again by others."""
         self._next_announce = 0.0
-        while not self.store.generation_done(run_id, generation):
-            self.serve(0.1)
+        while True:
+            while not self.store.generation_done(run_id, generation):
+                self.serve(0.1)
+            if self.verifier is None or not self._liars(run_id, generation):
+                return
+
+    def _liars(self, run_id: int, generation: int) -> set[str]:
+        """Verify the generation's results; quarantine each identity caught lying and send
+        all its results of the generation back to pending. The liars."""
+        assert self.verifier is not None
+        before = self.verifier.evaluations
+        lies = self.verifier.check(self.store.done_jobs(run_id, generation))
+        self.counters["verified"] += self.verifier.evaluations - before
+        liars = {lie.worker for lie in lies}
+        for worker in sorted(liars):
+            lie = next(x for x in lies if x.worker == worker)
+            self.book.quarantined.add(worker)
+            self.counters["workers_quarantined"] += 1
+            self.counters["lies"] += sum(x.worker == worker for x in lies)
+            why = (f"result of {worker} discarded: job {lie.job_id} claimed fitness "
+                   f"{lie.claimed[0]:.6g} in {lie.claimed[1]} steps, re-computed "
+                   f"{lie.found[0]:.6g} in {lie.found[1]}")
+            self.counters["discarded"] += self.store.discard(run_id, generation, worker, why)
+            self.store.release_worker(worker)
+            print(f"coordinator: worker {worker} quarantined: {why}", file=sys.stderr,
+                  flush=True)
+        if liars:
+            self._next_announce = 0.0
+        return liars
 
     def serve(self, seconds: float) -> None:
         """Handle what arrives for up to ``seconds`` or until a submission (which may end the
@@ -252,6 +284,9 @@ class ZenohDispatcher:
         return max(1, min(asked, -(-self._wave // alive)))
 
     def _submit(self, identity: str, payload: bytes, attachment: bytes | None) -> bytes:
+        if identity in self.book.quarantined:  # its late results, too, are not taken
+            self.counters["rejected_quarantined"] += 1
+            raise Ens3Error(f"worker {identity} is quarantined: no result of it is taken")
         header = read_header(attachment)
         # The tokens first: a body is parsed only if it carries one lease of this identity.
         if not any(self.book.holds_token(j, t, identity) for j, t in header.items()):

@@ -26,6 +26,7 @@ from sqlalchemy import (
     Table,
     bindparam,
     case,
+    delete,
     func,
     insert,
     select,
@@ -37,6 +38,7 @@ from sqlalchemy.orm import Session
 from ens3.coordinator.store.models import EvaluationRow, JobRow, TraceRow, WorkerRow
 from ens3.coordinator.store.records import (
     JOB_STATES,
+    DoneJobInfo,
     EvaluationInfo,
     EvaluationResult,
     LeasedJobInfo,
@@ -351,3 +353,32 @@ def workers(s: Session) -> list[WorkerInfo]:
     """Every worker ever seen, by id."""
     rows = s.execute(select(WORKERS).order_by(WORKERS.c.id)).mappings()
     return [WorkerInfo(**r) for r in rows]
+
+
+def done_jobs(s: Session, run_id: int, generation: int) -> list[DoneJobInfo]:
+    """The generation's done selection jobs with their accepted results, by job id."""
+    e, j = EVALUATIONS.c, JOBS.c
+    stmt = (select(j.id, j.number, j.episode, j.payload, e.worker_id, e.fitness, e.steps,
+                   e.target)
+            .join(EVALUATIONS, e.job_id == j.id)
+            .where(j.run_id == run_id, j.generation == generation, j.purpose == "selection",
+                   j.state == "done")
+            .order_by(j.id))
+    return [DoneJobInfo(**r) for r in s.execute(stmt).mappings()]
+
+
+def discard(s: Session, run_id: int, generation: int, worker_id: str, why: str) -> int:
+    """Drop ``worker_id``'s accepted results of the generation (their evaluations and traces):
+    the jobs are pending again, to be run by others; how many."""
+    c = JOBS.c
+    ids = list(s.scalars(select(c.id).where(
+        c.run_id == run_id, c.generation == generation, c.state == "done",
+        c.lease_owner == worker_id)))
+    for i in range(0, len(ids), _IN_CHUNK):
+        chunk = ids[i : i + _IN_CHUNK]
+        s.execute(delete(TraceRow).where(TraceRow.job_id.in_(chunk)))
+        s.execute(EVALUATIONS.delete().where(EVALUATIONS.c.job_id.in_(chunk)))
+        s.execute(update(JOBS).where(c.id.in_(chunk)).values(
+            state="pending", lease_owner=None, lease_deadline=None, done_at=None,
+            last_error=why))
+    return len(ids)

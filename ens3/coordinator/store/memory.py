@@ -17,6 +17,7 @@ from ens3.common.errors import Ens3Error
 from ens3.coordinator.store.records import (
     JOB_STATES,
     RUN_STATUSES,
+    DoneJobInfo,
     EvaluationInfo,
     EvaluationResult,
     FinishedGeneration,
@@ -255,6 +256,24 @@ class MemoryStore:
     def reap_expired(self, now: float, max_attempts: int) -> int:
         return self._requeue_where(lambda j: j.deadline is not None and j.deadline < now,
                                    "lease expired", max_attempts)
+
+    def done_jobs(self, run_id: int, generation: int) -> list[DoneJobInfo]:
+        out = []
+        for job_id, (worker, r) in sorted(self._evals.items()):
+            j = self._jobs[job_id]
+            if (j.state == "done" and j.spec.run_id == run_id and j.spec.purpose == "selection"
+                    and j.spec.generation == generation):
+                out.append(DoneJobInfo(job_id, j.spec.number, j.spec.episode, j.spec.payload,
+                                       worker, r.fitness, r.steps, r.target))
+        return out
+
+    def discard(self, run_id: int, generation: int, worker_id: str, why: str) -> int:
+        hit = [j for j in self._jobs.values() if j.state == "done" and j.owner == worker_id
+               and j.spec.run_id == run_id and j.spec.generation == generation]
+        for job in hit:
+            del self._evals[job.id]
+            job.state, job.owner, job.error = "pending", None, why
+        return len(hit)
 
     def pending(self, run_id: int) -> int:
         return sum(j.state == "pending" and j.spec.run_id == run_id for j in self._jobs.values())

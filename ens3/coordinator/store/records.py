@@ -168,6 +168,20 @@ class LeasedJobInfo:
 
 
 @dataclass(frozen=True)
+class DoneJobInfo:
+    """A done selection job with its accepted result: what verification re-computes."""
+
+    id: int
+    number: int
+    episode: int
+    payload: dict[str, Any]
+    worker_id: str
+    fitness: float
+    steps: int
+    target: str
+
+
+@dataclass(frozen=True)
 class WorkerInfo:
     """A row of ``workers``."""
 
@@ -239,6 +253,9 @@ class RunStore(Protocol):
     def generation_done(self, run_id: int, generation: int) -> bool: ...
     def job_counts(self, run_id: int, generation: int | None = None,
                    purpose: str | None = None) -> dict[str, int]: ...
+    # verification (ens3/coordinator/dispatch/verify.py)
+    def done_jobs(self, run_id: int, generation: int) -> list[DoneJobInfo]: ...
+    def discard(self, run_id: int, generation: int, worker_id: str, why: str) -> int: ...
 
     # workers
     def touch_worker(self, worker_id: str, kind: str, host: str, now: float) -> None: ...

@@ -46,6 +46,7 @@ from ens3.coordinator.store.models import IndividualRow, ParamChangeRow, RunRow
 from ens3.coordinator.store.queries import GenerationPoint, Ranked, RunSummary, TransferCount
 from ens3.coordinator.store.records import (
     RUN_STATUSES,
+    DoneJobInfo,
     EvaluationInfo,
     EvaluationResult,
     FinishedGeneration,
@@ -373,6 +374,16 @@ class Store:
         """Jobs by state (pending, leased, done, quarantined — all four keys present)."""
         with self._read() as s:
             return jobqueue.job_counts(s, run_id, generation, purpose)
+
+    def done_jobs(self, run_id: int, generation: int) -> list[DoneJobInfo]:
+        """The generation's done selection jobs and their accepted results (verification)."""
+        with self._read() as s:
+            return jobqueue.done_jobs(s, run_id, generation)
+
+    def discard(self, run_id: int, generation: int, worker_id: str, why: str) -> int:
+        """A liar's accepted results of the generation are dropped, their jobs pending again."""
+        with self._write() as s:
+            return jobqueue.discard(s, run_id, generation, worker_id, why)
 
     def pending(self, run_id: int) -> int:
         """Pending jobs of the run, any generation or purpose (one range of an index)."""
