@@ -10,22 +10,30 @@ In one run of the tiny experiment (tests/integration/tiny.toml, ``--generations 
 * a hostile peer sending at least ``--hostile`` messages: malformed JSON, wrong schema, NaN,
   2^63 ids, impossible fitness with a real lease token, made-up and missing tokens, another
   job's token, lease-then-error, oversize payloads, and replays of valid submits it made
-  earlier (it evaluates a few jobs honestly with the real simulator to have some).
+  earlier (it evaluates a few jobs honestly with the real simulator to have some);
+* and the same peer with working credentials (issue 16): a *liar* leasing jobs and
+  submitting plausible fitness (inside eq. (2)'s range) with their real tokens, a *framer*
+  leasing and reporting errors in an honest worker's name, a *hoarder* leasing as a
+  robot-worker and never submitting (then vanishing), a *flooder* sending 7 MB submits.
 
 It prints the lineage hash of both runs, evaluations lost and duplicated, how the hostile
-messages were answered, and the coordinator's peak memory (VmHWM, the largest of its lives).
+messages were answered, the re-computations verification cost, and the coordinator's peak
+memory (VmHWM, the largest of its lives).
 
     python bench/chaos.py [--generations 240] [--worker-kills 20] [--coordinator-kills 10]
                           [--hostile 10000]
+    python bench/chaos.py --smoke     # a tiny size, for the suite: seconds
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import json
 import os
 import random
+import re
 import signal
 import sqlite3
 import subprocess
@@ -40,7 +48,7 @@ from typing import Any
 
 import zenoh
 
-from ens3.common import keys
+from ens3.common import keys, limits
 from ens3.common.messages import (
     LeasedJob,
     LeaseReply,
@@ -50,6 +58,7 @@ from ens3.common.messages import (
     SubmitRequest,
     decode,
     encode,
+    submit_header,
 )
 from ens3.deployment.zenoh_config import make_config, open_session
 
@@ -132,16 +141,19 @@ class Hostile(threading.Thread):
         self.endpoint, self.db, self.total, self.stop = endpoint, db, total, stop
         self.sent = 0
         self.answers: Counter[str] = Counter()
-        self.replays: list[bytes] = []
+        self.replays: list[tuple[str, bytes, bytes]] = []
+        self.hoarders: list[tuple[float, Any]] = []  # (vanish at, its liveliness token)
+        self.hold_s, self.flood = 40.0, 40
 
-    def ask(self, s: zenoh.Session, key: str, payload: bytes) -> str:
+    def ask(self, s: zenoh.Session, key: str, payload: bytes,
+            attachment: bytes | None = None) -> str:
         self.sent += 1
         try:
-            for reply in s.get(key, payload=payload, timeout=1.0):
+            for reply in s.get(key, payload=payload, attachment=attachment, timeout=1.0):
                 if reply.ok is None:
                     return "error reply"
                 body = bytes(reply.ok.payload.to_bytes())
-                if key.endswith("/submit"):
+                if "/submit/" in key:
                     return "submit: " + ",".join(sorted(set(decode(SubmitReply, body).outcomes)))
                 return "ok reply"
         except zenoh.ZError:
@@ -149,11 +161,19 @@ class Hostile(threading.Thread):
         time.sleep(0.1)  # the coordinator is down: wait for it rather than spend the budget
         return "no reply (coordinator down)"
 
-    def lease(self, s: zenoh.Session, run: str, worker: str, n: int) -> list[LeasedJob]:
+    def submit(self, s: zenoh.Session, run: str, who: str, results: list[Result],
+               name: str | None = None) -> str:
+        """A submit as ``who`` (its key), naming ``name`` in the payload, with the header."""
+        body = encode(SubmitRequest(worker_id=name or who, results=results))
+        return self.ask(s, keys.submit(run, who), body, submit_header(results))
+
+    def lease(self, s: zenoh.Session, run: str, worker: str, n: int, name: str | None = None,
+              kind: str = "sim") -> list[LeasedJob]:
         self.sent += 1
+        req = LeaseRequest(worker_id=name or worker, max_jobs=n, kind=kind,
+                           capabilities=[kind], sim_version=limits.sim_version())
         try:
-            for reply in s.get(keys.lease(run), timeout=1.0,
-                               payload=encode(LeaseRequest(worker_id=worker, max_jobs=n))):
+            for reply in s.get(keys.lease(run, worker), timeout=1.0, payload=encode(req)):
                 if reply.ok is not None:
                     return decode(LeaseReply, bytes(reply.ok.payload.to_bytes())).jobs
         except zenoh.ZError:
@@ -173,23 +193,27 @@ class Hostile(threading.Thread):
             s.close()
 
     def round(self, s: zenoh.Session, run: str) -> None:
-        """One of each kind of attack (about 20 messages)."""
+        """One of each kind of attack (about 25 messages)."""
         who = f"evil-{self.sent // 200}"  # a new name now and then: a quarantined one is refused
-        sub = keys.submit(run)
+        sub = keys.submit(run, who)
+        valid = b""
+        if jobs := self.lease(s, run, who, 1):  # a real token: bodies past it are parsed
+            valid = f"{jobs[0].job_id}:{jobs[0].token}".encode()
         for body in (b"{not json", b'{"schema": 99}', b"",
                      b'{"schema":1,"worker_id":"e","results":[{"job_id":1,"fitness":NaN}]}',
                      b'{"schema":1,"worker_id":"e","results":[{"job_id":%d}]}' % 2**63,
                      b'{"schema":1,"worker_id":"e","results":[{"job_id":1,"steps":%d}]}'
                      % 2**63, b"[" * 5000 + b"]" * 5000):
-            self.answers[self.ask(s, sub, body)] += 1
-        self.answers[self.ask(s, keys.lease(run), b'{"schema":1,"worker_id":""}')] += 1
+            self.answers[self.ask(s, sub, body, valid or None)] += 1
+        self.answers[self.ask(s, keys.lease(run, who), b'{"schema":1,"worker_id":""}')] += 1
         self.answers[self.ask(s, keys.control(run), b'{"schema":1,"changes":{"task.k1":"NaN"}}')] += 1
         for r in (Result(job_id=1, fitness=1.0, steps=1),
                   Result(job_id=2, fitness=1.0, steps=1, token="ab" * 16)):
-            self.answers[self.ask(s, sub, encode(SubmitRequest(worker_id=who, results=[r])))] += 1
-        if self.sent % 2000 < 20:
-            big = b'{"schema":1,"worker_id":"e","results":[{"job_id":1,"error":"' + b"x" * 9_000_000
-            self.answers[self.ask(s, sub, big + b'"}]}')] += 1
+            self.answers[self.submit(s, run, who, [r])] += 1
+        if jobs:  # give it back as an error (lease-then-error)
+            err = Result(job_id=jobs[0].job_id, error="boom", token=jobs[0].token)
+            self.answers["lease-then-error: " + self.submit(s, run, who, [err])] += 1
+        self.insiders(s, run)
         jobs = self.lease(s, run, who, 2)
         if len(jobs) == 2:
             a, b = jobs
@@ -198,22 +222,52 @@ class Hostile(threading.Thread):
                              token=a.token),
                       Result(job_id=b.job_id, fitness=1.0, steps=1, token=a.token)]
             for r in forged:
-                self.answers[self.ask(s, sub, encode(SubmitRequest(worker_id=who,
-                                                                   results=[r])))] += 1
+                self.answers[self.submit(s, run, who, [r])] += 1
             if len(self.replays) < 5:  # an honest result, to replay for ever after
                 from ens3.worker.job import run_jobs
 
                 results = run_jobs([(b.job_id, b.spec)])
-                valid = encode(SubmitRequest(worker_id=who, results=[
-                    results[0].model_copy(update={"token": b.token})]))
-                self.answers["honest: " + self.ask(s, sub, valid)] += 1
-                self.replays.append(valid)
+                honest = [results[0].model_copy(update={"token": b.token})]
+                self.answers["honest: " + self.submit(s, run, who, honest)] += 1
+                self.replays.append((who, encode(SubmitRequest(worker_id=who, results=honest)),
+                                     submit_header(honest)))
             else:
                 err = Result(job_id=b.job_id, error="boom", token=b.token)  # lease-then-error
-                self.answers[self.ask(s, sub, encode(SubmitRequest(worker_id=who,
-                                                                   results=[err])))] += 1
-        for old in self.replays:
-            self.answers["replay: " + self.ask(s, sub, old)] += 1
+                self.answers[self.submit(s, run, who, [err])] += 1
+        for name, old, header in self.replays:
+            self.answers["replay: " + self.ask(s, keys.submit(run, name), old, header)] += 1
+
+    def insiders(self, s: zenoh.Session, run: str) -> None:
+        """Peers with working credentials: a liar, a framer, a hoarder, a flooder."""
+        n = self.sent // 100
+        liar = f"liar-{n}"  # caught and quarantined at its generation's end: a new one
+        if jobs := self.lease(s, run, liar, 2):
+            lies = [Result(job_id=j.job_id, fitness=1.99 * j.spec.steps, steps=j.spec.steps,
+                           token=j.token) for j in jobs]
+            self.answers["liar: " + self.submit(s, run, liar, lies)] += 1
+        victim = "worker.victim"  # the framer writes another identity's name
+        self.answers[f"framer lease: {len(self.lease(s, run, 'framer', 4, name=victim))} jobs"] += 1
+        frame = Result(job_id=1, error="boom", token="ab" * 16)
+        self.answers["framer error: " + self.submit(s, run, "framer", [frame], name=victim)] += 1
+        if self.sent % 1000 < 25:  # a hoarder: asks for 1,024 jobs as a robot-worker
+            hoarder = f"hoarder-{self.sent // 1000}"
+            token = s.liveliness().declare_token(keys.worker_token(hoarder, "0"))
+            time.sleep(0.3)
+            got = self.lease(s, run, hoarder, 1024, kind="robot")
+            self.answers[f"hoarder: {len(got)} jobs, targets "
+                         f"{sorted({j.target for j in got})}"] += 1
+            self.hoarders.append((time.monotonic() + self.hold_s, token))
+        while self.hoarders and self.hoarders[0][0] < time.monotonic():
+            self.hoarders.pop(0)[1].undeclare()  # it vanishes: its leases go back
+        if self.sent % 500 < 25:  # a flooder: 7 MB submits as fast as they go
+            big = b'{"schema":1,"worker_id":"flooder","results":[{"job_id":1,"error":"' \
+                  + b"x" * 7_000_000 + b'"}]}'
+            for _ in range(self.flood):
+                self.sent += 1
+                with contextlib.suppress(zenoh.ZError):
+                    s.get(keys.submit(run, "flooder"), payload=big, attachment=b"1:ab",
+                          timeout=0.5)
+            self.answers["flood: 7 MB submits sent"] += self.flood
 
 
 def main() -> None:
@@ -223,7 +277,13 @@ def main() -> None:
     ap.add_argument("--coordinator-kills", type=int, default=10)
     ap.add_argument("--hostile", type=int, default=10_000)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--smoke", action="store_true",
+                    help="a tiny size for the suite: 8 generations, 2 worker kills, 1 "
+                         "coordinator kill, 400 hostile messages, short hoards and floods")
     args = ap.parse_args()
+    if args.smoke:
+        args.generations, args.worker_kills, args.coordinator_kills = 8, 2, 1
+        args.hostile = 400
     WANTED.update(worker=args.worker_kills, coordinator=args.coordinator_kills)
     rng = random.Random(args.seed)
     gens = str(args.generations)
@@ -246,6 +306,8 @@ def main() -> None:
         workers = [spawn(["worker", "--connect", endpoint], log) for _ in range(2)]
         stop = threading.Event()
         hostile = Hostile(endpoint, db, args.hostile, stop)
+        if args.smoke:
+            hostile.hold_s, hostile.flood = 1.0, 5
         hostile.start()
         kills = Counter[str]()
         peak = 0
@@ -283,19 +345,32 @@ def main() -> None:
             for p in (*workers, coord):
                 kill(p)
             hostile.join(30)
+            verified = verifications(log)
         chaos_s = time.monotonic() - started
         if not finished(db):
             raise SystemExit(f"the chaos run did not finish; its log:\n{log.read_text()[-3000:]}")
-        report(ref, db, kills, hostile, peak, undisturbed_s, chaos_s)
+        report(ref, db, kills, hostile, peak, undisturbed_s, chaos_s, verified)
+
+
+def verifications(log: Path) -> tuple[int, int, int]:
+    """(liars caught, results re-computed, results accepted) over the coordinators' lives,
+    from their logs (a SIGKILLed life's figures are lost)."""
+    text = log.read_text(errors="replace")
+    found = re.findall(r"verification re-computed (\d+) of (\d+) accepted", text)
+    return (text.count("quarantined: result of"), sum(int(a) for a, _ in found),
+            sum(int(b) for _, b in found))
 
 
 def report(ref: Path, db: Path, kills: Counter[str], hostile: Hostile, peak_kb: int,
-           undisturbed_s: float, chaos_s: float) -> None:
+           undisturbed_s: float, chaos_s: float, verified: tuple[int, int, int]) -> None:
     expected = query(ref, "SELECT count(*) FROM evaluations")[0][0]
     got, distinct = query(db, "SELECT count(*), count(DISTINCT job_id) FROM evaluations")[0]
     slots = query(db, "SELECT count(*) FROM (SELECT DISTINCT generation, number, episode "
                       "FROM evaluations)")[0][0]
     evil = query(db, "SELECT count(*) FROM evaluations WHERE worker_id LIKE 'evil-%'")[0][0]
+    insiders = query(db, "SELECT count(*) FROM evaluations WHERE worker_id LIKE 'liar-%' "
+                         "OR worker_id LIKE 'hoarder-%' OR worker_id IN ('framer', "
+                         "'worker.victim', 'flooder')")[0][0]
     quarantined = query(db, "SELECT count(*) FROM jobs WHERE state = 'quarantined'")[0][0]
     same = lineage_hash(ref) == lineage_hash(db)
     if kills["worker"] < WANTED["worker"] or kills["coordinator"] < WANTED["coordinator"]:
@@ -310,7 +385,11 @@ def report(ref: Path, db: Path, kills: Counter[str], hostile: Hostile, peak_kb: 
           f"{kills['coordinator']}, hostile messages {hostile.sent}")
     print(f"evaluations lost {expected - slots}, duplicated {got - distinct}, "
           f"quarantined jobs {quarantined}, accepted from the hostile peer {evil} "
-          f"(its honest results only)")
+          f"(its honest results only), from the liar/framer/hoarder/flooder {insiders}")
+    caught, recomputed, accepted = verified
+    print(f"liars caught by re-computation and quarantined: {caught}; re-computed "
+          f"{recomputed} of {accepted} accepted results ({100 * recomputed / max(1, accepted):.1f} %"
+          f", the lives that ended normally)")
     print("hostile messages answered:")
     for what, n in hostile.answers.most_common():
         print(f"  {n:>7}  {what}")

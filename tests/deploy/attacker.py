@@ -4,9 +4,13 @@ Prints one JSON object: what each attempt got. Modes:
 
 * ``nocreds ENDPOINT FOREIGN_CONFIG``: status queries with no credentials over tls/ and tcp/,
   and with a certificate from another CA;
-* ``worker CONFIG ENDPOINT``: with a real worker's credentials, submit without a lease token,
-  with a made-up one, and an impossible fitness with the real one; then pose as a
-  coordinator (a queryable for a fake run's leases, announces) for ``SECONDS``.
+* ``liar CONFIG``: with a stolen worker certificate (identity ``worker.mallory``): frame
+  another worker (lease, error and submit as it), Sybil 1,000 liveliness tokens, flood 7 MB
+  submits, then lease jobs and submit plausible lies with their real tokens, and pose as a
+  coordinator;
+* ``hoarder CONFIG``: with another stolen certificate (``worker.trudy``): lease everything
+  it can as a robot-worker and never submit, ask again once the lease expired, then lease
+  and vanish and report errors under made-up ids.
 """
 
 from __future__ import annotations
@@ -18,9 +22,10 @@ from typing import Any
 
 import zenoh
 
-from ens3.common import keys
+from ens3.common import keys, limits
 from ens3.common.messages import (
     Announce,
+    LeasedJob,
     LeaseReply,
     LeaseRequest,
     Result,
@@ -28,14 +33,20 @@ from ens3.common.messages import (
     SubmitRequest,
     decode,
     encode,
+    submit_header,
 )
 from ens3.deployment.zenoh_config import make_config, open_session
 
+VICTIM = "worker.w1"
 
-def ask(s: zenoh.Session, key: str, payload: bytes = b"") -> list[bytes]:
+
+def ask(s: zenoh.Session, key: str, payload: bytes = b"", attachment: bytes | None = None,
+        timeout: float = 3.0) -> list[bytes]:
+    """Every reply: its payload, or b'ERR:' + the error."""
     out = []
-    for reply in s.get(key, payload=payload, timeout=3.0):
-        out.append(bytes(reply.ok.payload.to_bytes()) if reply.ok else b"ERR")
+    for reply in s.get(key, payload=payload, attachment=attachment, timeout=timeout):
+        out.append(bytes(reply.ok.payload.to_bytes()) if reply.ok
+                   else b"ERR:" + bytes(reply.err.payload.to_bytes()))
     return out
 
 
@@ -46,7 +57,7 @@ def status_replies(endpoint: str, config: str | None) -> int:
         return -1 if "cannot" in str(exc) else -2
     try:
         time.sleep(1.0)
-        return len([r for r in ask(s, keys.status("*")) if r != b"ERR"])
+        return len([r for r in ask(s, keys.status("*")) if not r.startswith(b"ERR")])
     finally:
         s.close()
 
@@ -58,36 +69,129 @@ def nocreds(endpoint: str, foreign: str) -> dict[str, Any]:
             "foreign_ca": status_replies(endpoint, foreign)}
 
 
-def worker(config: str, endpoint: str, seconds: float) -> dict[str, Any]:
-    s = open_session(make_config(connect=[endpoint], config_file=config))
-    # Held like a real worker's: when we leave, the coordinator takes our lease back at once.
-    token = s.liveliness().declare_token(keys.worker_token("sim", "mallory"))
+def status(s: zenoh.Session) -> dict[str, Any]:
+    replies = [json.loads(r) for r in ask(s, keys.status("*")) if not r.startswith(b"ERR")]
+    return replies[0] if replies else {}
+
+
+def lease(s: zenoh.Session, run: str, me: str, key_as: str | None = None, **kw: Any
+          ) -> list[bytes]:
+    req = LeaseRequest(worker_id=kw.pop("worker_id", me), sim_version=limits.sim_version(), **kw)
+    return ask(s, keys.lease(run, key_as or me), encode(req))
+
+
+def jobs_of(replies: list[bytes]) -> list[LeasedJob]:
+    return decode(LeaseReply, replies[0]).jobs if replies and not replies[0].startswith(
+        b"ERR") else []
+
+
+def submit(s: zenoh.Session, run: str, me: str, results: list[Result],
+           key_as: str | None = None, worker_id: str | None = None) -> list[bytes]:
+    body = encode(SubmitRequest(worker_id=worker_id or me, results=results))
+    return ask(s, keys.submit(run, key_as or me), body, submit_header(results))
+
+
+def lease_some(s: zenoh.Session, run: str, me: str, **kw: Any) -> list[LeasedJob]:
+    for _ in range(300):  # the honest workers may hold every pending job for a moment
+        jobs = jobs_of(lease(s, run, me, **kw))
+        if jobs:
+            return jobs
+        time.sleep(0.05)
+    return []
+
+
+def liar(config: str) -> dict[str, Any]:
+    me = "worker.mallory"
+    s = open_session(make_config(config_file=config))
+    token = s.liveliness().declare_token(keys.worker_token(me, "0"))
     out: dict[str, Any] = {}
     try:
         time.sleep(1.0)
-        statuses = [json.loads(r) for r in ask(s, keys.status("*")) if r != b"ERR"]
-        out["status_readable"] = len(statuses)
-        run = statuses[0]["run"]
-        req = LeaseRequest(worker_id="mallory", max_jobs=1)
-        for _ in range(100):  # the honest workers may hold every pending job for a moment
-            jobs = decode(LeaseReply, ask(s, keys.lease(run), encode(req))[0]).jobs
-            if jobs:
+        st = status(s)
+        run = st["run"]
+        out["status_workers"] = sorted(st["workers"])
+        # framing: the victim's keys are not ours; our key with its name is refused
+        out["lease_as_victim_key"] = len(lease(s, run, me, key_as=VICTIM, worker_id=VICTIM))
+        out["lease_wildcard_key"] = len(ask(s, f"ens3/{run}/lease/*", encode(LeaseRequest(
+            worker_id=me, sim_version=limits.sim_version()))))
+        named = lease(s, run, me, worker_id=VICTIM)
+        out["lease_victim_name"] = named[0].decode(errors="replace")[:120] if named else ""
+        error = Result(job_id=1, error="boom", token="ab" * 16)
+        out["error_as_victim_key"] = len(submit(s, run, me, [error], key_as=VICTIM,
+                                                worker_id=VICTIM))
+        # Sybil: 1,000 tokens of ours, and some in the victim's space
+        sybil = [s.liveliness().declare_token(keys.worker_token(me, f"s{i}"))
+                 for i in range(1000)]
+        sybil += [s.liveliness().declare_token(keys.worker_token(f"worker.fake{i}", "0"))
+                  for i in range(20)]
+        time.sleep(2.0)
+        out["workers_with_sybil"] = sorted(status(s)["workers"])
+        # flood: 7 MB submits as fast as we can send them for a few seconds
+        jobs = lease_some(s, run, me, max_jobs=1)
+        header = submit_header([Result(job_id=j.job_id, token=j.token) for j in jobs])
+        big = b'{"schema":1,"worker_id":"' + me.encode() + b'","results":[{"job_id":1,' \
+            b'"error":"' + b"x" * 7_000_000 + b'"}]}'
+        sent, answered, end = 0, 0, time.monotonic() + 4.0
+        while time.monotonic() < end:
+            s.get(keys.submit(run, me), payload=big, attachment=header, timeout=1.0)
+            sent += 1
+            if sent % 20 == 0:
+                answered += bool(status(s))
+        out["flood_sent"], out["status_during_flood"] = sent, answered
+        # plausible lies with real tokens, near the largest fitness eq. (2) allows
+        jobs += lease_some(s, run, me, max_jobs=8)
+        lies = [Result(job_id=j.job_id, fitness=1.99 * j.spec.steps, steps=j.spec.steps,
+                       token=j.token) for j in jobs]
+        outcome = submit(s, run, me, lies)
+        out["lies"] = decode(SubmitReply, outcome[0]).outcomes if outcome and not outcome[
+            0].startswith(b"ERR") else [r.decode(errors="replace")[:80] for r in outcome]
+        for t in sybil:
+            t.undeclare()
+        out["fake_queries"] = pose_as_coordinator(s, 2.0)
+        deadline = time.monotonic() + 120  # the coordinator checks the lies at generation end
+        while time.monotonic() < deadline:
+            again = lease(s, run, me)
+            if again and b"quarantined" in again[0]:
+                out["lease_after_lies"] = again[0].decode(errors="replace")[:120]
                 break
-            time.sleep(0.05)
-        out["leased"] = len(jobs)
-        job = jobs[0]
-        attempts = {"no_token": Result(job_id=job.job_id, fitness=1.0, steps=1),
-                    "made_up_token": Result(job_id=job.job_id, fitness=1.0, steps=1,
-                                            token="ab" * 16),
-                    "impossible": Result(job_id=job.job_id, fitness=99999.0,
-                                         steps=job.spec.steps, token=job.token)}
-        for name, result in attempts.items():
-            body = ask(s, keys.submit(run), encode(SubmitRequest(worker_id="mallory",
-                                                                 results=[result])))
-            out[name] = decode(SubmitReply, body[0]).outcomes[0]
-        out["fake_queries"] = pose_as_coordinator(s, seconds)
+            time.sleep(0.5)
     finally:
         token.undeclare()
+        s.close()
+    return out
+
+
+def hoarder(config: str, lease_s: float) -> dict[str, Any]:
+    me = "worker.trudy"
+    s = open_session(make_config(config_file=config))
+    out: dict[str, Any] = {"vanished_with": 0, "errors": []}
+    try:
+        time.sleep(1.0)
+        run = status(s)["run"]
+        for i in range(3):  # lease and vanish: a token, a lease, an error, the token gone
+            token = s.liveliness().declare_token(keys.worker_token(me, f"v{i}"))
+            time.sleep(0.5)
+            jobs = lease_some(s, run, me, max_jobs=64)
+            out["vanished_with"] += len(jobs)
+            if jobs and i < 2:  # two errors: strikes, but not the three that quarantine us
+                err = Result(job_id=jobs[0].job_id, error="boom", token=jobs[0].token)
+                out["errors"] += [r.decode(errors="replace")[:80]
+                                  for r in submit(s, run, me, [err])]
+            token.undeclare()
+            time.sleep(1.0)
+        made_up = [r.decode(errors="replace")[:80] for i in range(3) for r in submit(
+            s, run, me, [Result(job_id=1, error="boom", token="ab" * 16)],
+            worker_id=f"worker.made-up{i}")]
+        out["errors_under_made_up_ids"] = made_up
+        token = s.liveliness().declare_token(keys.worker_token(me, "h"))
+        asked = time.time()
+        jobs = lease_some(s, run, me, kind="robot", capabilities=["robot"], max_jobs=1024)
+        out["hoarded"], out["targets"] = len(jobs), sorted({j.target for j in jobs})
+        out["lease_s"] = max((j.deadline for j in jobs), default=0.0) - asked
+        time.sleep(lease_s + 3.0)  # never submit: the lease expires
+        out["after_expiry"] = len(jobs_of(lease(s, run, me, max_jobs=1024)))
+        token.undeclare()
+    finally:
         s.close()
     return out
 
@@ -95,7 +199,7 @@ def worker(config: str, endpoint: str, seconds: float) -> dict[str, Any]:
 def pose_as_coordinator(s: zenoh.Session, seconds: float) -> int:
     """Serve a fake run; how many lease queries reached us."""
     asked = []
-    q = s.declare_queryable(keys.lease("fake-run"), lambda q: asked.append(1))
+    q = s.declare_queryable(keys.leases("fake-run"), lambda q: asked.append(1))
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
         s.put(keys.announce("fake-run"), encode(Announce(run="fake-run", pending=5)))
@@ -106,5 +210,6 @@ def pose_as_coordinator(s: zenoh.Session, seconds: float) -> int:
 
 if __name__ == "__main__":
     mode, *args = sys.argv[1:]
-    result = nocreds(*args) if mode == "nocreds" else worker(args[0], args[1], float(args[2]))
+    result = (nocreds(*args) if mode == "nocreds" else liar(args[0]) if mode == "liar"
+              else hoarder(args[0], float(args[1])))
     print(json.dumps(result), flush=True)

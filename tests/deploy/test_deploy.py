@@ -1,16 +1,17 @@
-"""ens3 across real network boundaries: a coordinator (its zenoh router), two workers, an
-operator and an attacker, each in its own Linux network namespace on one bridge, all on the
-configs `ens3 deploy init` makes. Root only (CI runs as root); skipped with the reason
-elsewhere."""
+"""ens3 across real network boundaries: a coordinator (its zenoh router) on one subnet; two
+workers, an operator and an attacker holding two stolen worker certificates on another, behind
+a router namespace; each in its own Linux network namespace, all on the configs `ens3 deploy
+init` makes. Every attack of issue 16 is performed in the one run (the suite stays short).
+Root only (CI runs as root); skipped with the reason elsewhere."""
 
 from __future__ import annotations
 
 import json
 import shutil
-import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -38,78 +39,105 @@ def lab() -> Lab:
         pytest.skip(reason)
     if shutil.which("tcpdump") is None:
         pytest.skip("tcpdump is not installed (.ci/run installs it)")
-    lab = Lab({"coord": 1, "w1": 11, "w2": 12, "op": 21, "atk": 66})
+    lab = Lab({"coord": 1}, far={"w1": 11, "w2": 12, "op": 21, "atk": 66})
     yield lab
     lab.close()
 
 
+COORD = "198.18.0.1"
+LEASE_S = 30.0  # DispatchSettings.lease_s: the hoarder waits this out
+
+
 def deployment(tmp: Path) -> Path:
     """What `ens3 deploy init` writes for the coordinator's address (its CLI is tested in
-    tests/cli), with a shorter zenoh link lease (1 s) so a cut link is noticed quickly; and
-    a second deployment, whose CA the coordinator does not know."""
+    tests/cli), with a shorter zenoh link lease (1 s) so a cut link is noticed quickly; two
+    stolen worker certificates (mallory, trudy); and a second deployment, whose CA the
+    coordinator does not know."""
     root = tmp / "deploy"
-    deployment_init(root, ["198.18.0.1"], workers=["w1", "w2", "mallory"], operators=["op"])
+    deployment_init(root, [COORD], workers=["w1", "w2", "mallory", "trudy"], operators=["op"])
     for cfg in root.glob("*/**/zenoh.json5"):
         data = json.loads(cfg.read_text())
         data["transport"]["link"]["tx"] = {"lease": 1000, "keep_alive": 4}
         write_private(cfg, json.dumps(data).encode())
-    deployment_init(tmp / "foreign", ["198.18.0.1"], workers=["x"])
+    deployment_init(tmp / "foreign", [COORD], workers=["x"])
     return root
 
 
-def worker_id(lab: Lab, host: str, db: Path) -> str:
-    """The id (host-pid-random) of the worker running in ``host``, from its evaluations."""
-    pids = subprocess.run(["ip", "netns", "pids", lab.ns[host]], capture_output=True,
-                          text=True).stdout.split()
-    ids = {w for (w,) in query(db, "SELECT DISTINCT worker_id FROM evaluations")
-           if any(f"-{p}-" in w for p in pids)}
-    assert len(ids) == 1, ids
-    return ids.pop()
+def peak_rss_mib(pid: int) -> float:
+    """The process's peak resident memory (VmHWM) in MiB."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+    raise AssertionError(f"no VmHWM for {pid}")
 
 
-def test_a_run_across_namespaces_is_private_authenticated_and_whole(lab: Lab,
-                                                                   tmp_path: Path) -> None:
-    """Over the deploy configs: the run ends with the `--inline` lineage; no-credential and
-    foreign-CA peers cannot connect; worker credentials cannot `set`, submit without the
-    lease's token, or serve jobs as a fake coordinator, while the operator's can `set`; a
-    worker whose link is cut loses its leases to pending and rejoins when it is back; the
-    bridge never carries a genome in clear text; nothing is lost or counted twice."""
+def last_json(log: Path) -> dict[str, Any]:
+    lines = log.read_text().splitlines()
+    assert lines, f"{log} is empty"
+    try:
+        return dict(json.loads(lines[-1]))
+    except json.JSONDecodeError:
+        raise AssertionError(log.read_text()[-3000:]) from None
+
+
+@pytest.mark.timeout(420)
+def test_a_run_across_a_router_survives_stolen_worker_certificates(lab: Lab,
+                                                                  tmp_path: Path) -> None:
+    """Over the deploy configs, workers behind a router: the run ends with the `--inline`
+    lineage, although
+    * no-credential and foreign-CA peers cannot connect, worker credentials cannot `set` or
+      serve jobs, while the operator's can `set` and queue a transfer with --zenoh-config
+      alone; `coordinator --connect tcp/<router>` is refused;
+    * a stolen worker certificate cannot frame another worker (its keys are denied, its name
+      in our payload refused), its 1,000 liveliness tokens count as one worker, its 7 MB
+      submit flood leaves the coordinator under 500 MiB and status answering, and its
+      plausible lies are re-computed, discarded and get it quarantined;
+    * another one, leasing as a robot-worker, gets sim jobs for the sim lease only, is benched
+      once its lease expired, and lease-and-vanish or errors quarantine no job;
+    * a worker whose link is cut loses its leases to pending and rejoins;
+    the bridges never carry a genome in clear text; nothing is lost or counted twice."""
     ref = tmp_path / "ref.sqlite"
     ens3("run", str(RUN), "--inline", "--db", str(ref), "--generations", GENERATIONS)
     root = deployment(tmp_path)
     db, logs = tmp_path / "run.sqlite", tmp_path
-    cap = lab.capture(tmp_path / "bridge.pcap")
+    clear = lab.run("coord", [*ENS3, "coordinator", str(RUN), "--db", str(tmp_path / "x.db"),
+                              "--connect", "tcp/198.18.0.254:7447"])
+    assert clear.returncode == 2 and "--insecure" in clear.stderr, clear.stderr
+    cap = lab.capture(tmp_path / "bridge.pcap", "br1")
     coord = lab.start("coord", [*ENS3, "coordinator", str(RUN), "--db", str(db),
                                 "--generations", GENERATIONS, "--listen", "tls/0.0.0.0:7447",
                                 "--zenoh-config", str(root / "coordinator/zenoh.json5")],
                       logs / "coord.log")
-    connect = ["--connect", "tls/198.18.0.1:7447"]
-    workers = [lab.start(w, [*ENS3, "worker", *connect, "--zenoh-config",
+    connect = ["--connect", f"tls/{COORD}:7447"]
+    workers = [lab.start(w, [*ENS3, "worker", "--zenoh-config",
                              str(root / f"workers/{w}/zenoh.json5")], logs / f"{w}.log")
                for w in ("w1", "w2")]
-    mallory_cfg = str(root / "workers/mallory/zenoh.json5")
+    op = ["--zenoh-config", str(root / "operators/op/zenoh.json5")]
     attack = [sys.executable, "-m", "tests.deploy.attacker"]
+    w2 = "worker.w2"
     rejoined = "SELECT count(*) FROM evaluations WHERE worker_id = ? AND created_at > ?"
     try:
         wait_for(lambda: generations_done(db) >= 1 or coord.poll() is not None, timeout=90)
         assert coord.poll() is None, (logs / "coord.log").read_text()
-        w2 = worker_id(lab, "w2", db)
+        transfer = lab.run("op", [*ENS3, "transfer", f"{db}:best", *op])  # robot jobs queued
+        assert transfer.returncode == 0, transfer.stderr
+        attackers = {
+            "liar": lab.start("atk", [*attack, "liar", str(root / "workers/mallory/zenoh.json5")],
+                              logs / "liar.log"),
+            "hoarder": lab.start("atk", [*attack, "hoarder",
+                                         str(root / "workers/trudy/zenoh.json5"), str(LEASE_S)],
+                                 logs / "hoarder.log"),
+            "strangers": lab.start("atk", [*attack, "nocreds", f"tls/{COORD}:7447",
+                                           str(tmp_path / "foreign/workers/x/zenoh.json5")],
+                                   logs / "strangers.log"),
+            "steer": lab.start("atk", [*ENS3, "set", *connect, "--zenoh-config",
+                                       str(root / "workers/mallory/zenoh.json5"),
+                                       "generations=99"], logs / "steer.log"),
+        }
         leased = "SELECT id FROM jobs WHERE state = 'leased' AND lease_owner = ?"
         wait_for(lambda: bool(query(db, leased, w2)), timeout=60, every=0.01)
         lab.link("w2", up=False)  # zenoh's lease ends: its token goes, its leases go back
         held = [j for (j,) in query(db, leased, w2)]
-        attackers = {
-            "mallory": lab.start("atk", [*attack, "worker", mallory_cfg, "tls/198.18.0.1:7447",
-                                         "3"], logs / "mallory.log"),
-            "strangers": lab.start("atk", [*attack, "nocreds", "tls/198.18.0.1:7447",
-                                           str(tmp_path / "foreign/workers/x/zenoh.json5")],
-                                   logs / "strangers.log"),
-            "steer": lab.start("atk", [*ENS3, "set", *connect, "--zenoh-config", mallory_cfg,
-                                       "generations=99"], logs / "steer.log"),
-            "operator": lab.start("op", [*ENS3, "set", *connect, "--zenoh-config",
-                                         str(root / "operators/op/zenoh.json5"),
-                                         f"generations={GENERATIONS}"], logs / "operator.log"),
-        }
         # every job w2 held is given back (its last error names w2) — unless w2's submit of it
         # had reached the coordinator before the cut and was still being written when `held`
         # was read: then w2's evaluation of it is stored (batches take milliseconds now)
@@ -124,10 +152,14 @@ def test_a_run_across_namespaces_is_private_authenticated_and_whole(lab: Lab,
         assert query(db, given_back, f"%{w2}%")[0][0] > 0, "no lease of w2 went back"
         lab.link("w2", up=True)
         back = time.time()
+        operator = lab.run("op", [*ENS3, "set", *op, f"generations={GENERATIONS}"])
+        wait_for(lambda: attackers["liar"].poll() is not None, timeout=180)
+        status = lab.run("op", [*ENS3, "status", *op, "--json"])
+        peak = peak_rss_mib(coord.pid)
         wait_for(lambda: query(db, rejoined, w2, back)[0][0] > 0 or coord.poll() is not None,
                  timeout=60, every=0.2)
-        codes = {name: p.wait(90) for name, p in attackers.items()}
-        assert coord.wait(180) == 0, (logs / "coord.log").read_text()
+        codes = {name: p.wait(180) for name, p in attackers.items()}
+        assert coord.wait(240) == 0, (logs / "coord.log").read_text()[-3000:]
     finally:
         for p in (*workers, coord):
             if p.poll() is None:
@@ -136,24 +168,52 @@ def test_a_run_across_namespaces_is_private_authenticated_and_whole(lab: Lab,
         cap.terminate()
         cap.wait(10)
 
+    print(f"coordinator peak RSS {peak:.0f} MiB")
     assert query(db, rejoined, w2, back)[0][0] > 0, "the worker did no job once it was back"
-    assert codes["operator"] == 0, (logs / "operator.log").read_text()
+    assert operator.returncode == 0, operator.stderr
     assert codes["steer"] == 2 and "no coordinator answered" in (logs / "steer.log").read_text()
-    strangers = (logs / "strangers.log").read_text().splitlines()[-1]
-    assert json.loads(strangers) == {"tls_no_creds": 0, "tcp": 0, "foreign_ca": 0}
-    mallory = json.loads((logs / "mallory.log").read_text().splitlines()[-1])
-    assert mallory["status_readable"] == 1 and mallory["leased"] == 1
-    assert (mallory["no_token"], mallory["made_up_token"], mallory["impossible"]) == (
-        "rejected", "rejected", "rejected")
-    assert mallory["fake_queries"] == 0
+    assert last_json(logs / "strangers.log") == {"tls_no_creds": 0, "tcp": 0, "foreign_ca": 0}
+
+    liar = last_json(logs / "liar.log")
+    assert codes["liar"] == 0 and set(liar["status_workers"]) <= {
+        "worker.w1", "worker.w2", "worker.mallory", "worker.trudy"}  # identities only
+    assert liar["lease_as_victim_key"] == liar["lease_wildcard_key"] == 0  # denied by the ACL
+    assert liar["error_as_victim_key"] == 0
+    assert "not the identity" in liar["lease_victim_name"]
+    assert set(liar["workers_with_sybil"]) <= set(liar["status_workers"]) | {"worker.mallory",
+                                                                             "worker.trudy"}
+    assert liar["flood_sent"] > 10 and liar["status_during_flood"] > 0
+    assert liar["lies"] and set(liar["lies"]) == {"accepted"}  # plausible: taken at first …
+    assert "quarantined" in liar["lease_after_lies"]  # … then caught
+    assert liar["fake_queries"] == 0
+    assert peak < 500, f"coordinator peak RSS {peak:.0f} MiB during the flood"
+    assert status.returncode == 0 and json.loads(status.stdout)["run"]
+
+    hoard = last_json(logs / "hoarder.log")
+    assert codes["hoarder"] == 0 and hoard["vanished_with"] > 0
+    assert all("pending" in e for e in hoard["errors"])  # an error quarantines no job
+    assert all("not the identity" in e for e in hoard["errors_under_made_up_ids"])
+    assert hoard["targets"] in ([], ["sim"]) and hoard["lease_s"] <= LEASE_S + 5
+    assert hoard["after_expiry"] == 0  # benched for a lease period after letting one lapse
 
     assert canonical_lineage(db) == canonical_lineage(ref)
-    jobs, done = query(db, "SELECT count(*), sum(state = 'done') FROM jobs")[0]
-    evals, distinct = query(db, "SELECT count(*), count(DISTINCT job_id) FROM evaluations")[0]
+    sel = "FROM jobs WHERE purpose = 'selection'"
+    jobs, done = query(db, f"SELECT count(*), sum(state = 'done') {sel}")[0]
+    evals, distinct = query(db, "SELECT count(*), count(DISTINCT e.job_id) FROM evaluations e "
+                                "JOIN jobs j ON j.id = e.job_id WHERE j.purpose = 'selection'")[0]
     assert jobs == done == evals == distinct  # nothing lost, nothing counted twice
-    assert query(db, "SELECT count(*) FROM evaluations WHERE worker_id = 'mallory'") == [(0,)]
+    assert query(db, "SELECT count(*) FROM jobs WHERE state = 'quarantined'") == [(0,)]
+    stolen = "SELECT count(*) FROM evaluations WHERE worker_id IN ('worker.mallory', " \
+             "'worker.trudy')"
+    assert query(db, stolen) == [(0,)]
+    assert query(db, "SELECT count(*) FROM evaluations WHERE target = 'robot'") == [(0,)]
+    assert query(db, "SELECT count(*) FROM traces") == [(0,)]
+    assert {w for (w,) in query(db, "SELECT id FROM workers")} <= {
+        "worker.w1", "worker.w2", "worker.mallory", "worker.trudy"}  # one row per identity
+    log = (logs / "coord.log").read_text()
+    assert "worker worker.mallory quarantined" in log and "Traceback" not in log
 
     pcap = (tmp_path / "bridge.pcap").read_bytes()
     assert len(pcap) > 50_000  # the run's traffic was captured …
-    for clear in (b"ens3.network/1", b'"synapses"', b'"neurons"', b"worker_id"):
-        assert clear not in pcap  # … and none of it is readable
+    for clear_text in (b"ens3.network/1", b'"synapses"', b'"neurons"', b"worker_id"):
+        assert clear_text not in pcap  # … and none of it is readable

@@ -118,6 +118,11 @@ class ZenohDispatcher:
     def close(self) -> None:
         for entity in self._entities:
             entity.undeclare()
+        if self._entities and self.counters["verified"]:
+            c = self.counters
+            print(f"coordinator: verification re-computed {c['verified']} of "
+                  f"{c['accepted']} accepted results ({100 * c['verified'] / max(1, c['accepted']):.1f} %), "
+                  f"caught {c['lies']} lies", file=sys.stderr, flush=True)
         self._entities.clear()
 
     def _arrive(self, kind: str, q: Any) -> None:
