@@ -14,7 +14,15 @@ from ens3.common.messages import LeaseRequest, Result, read_header, submit_heade
 from ens3.coordinator.dispatch.admission import Door
 from ens3.coordinator.dispatch.leases import LeaseBook
 from ens3.coordinator.dispatch.verify import Verifier, agrees
-from ens3.coordinator.store.records import DoneJobInfo
+from ens3.coordinator.store.records import DoneJobInfo, RunStore
+from tests.coordinator.test_store_contract import (  # the contract suite's stores
+    NOW,
+    _generation0,
+    _result,
+    empty_db,  # noqa: F401
+    run,  # noqa: F401
+    store,  # noqa: F401
+)
 
 PAYLOAD = {"steps": 10, "task": {"kind": "obstacle"}}
 
@@ -111,3 +119,21 @@ def test_verification_checks_the_top_and_a_random_share() -> None:
     assert v.choose(done) == []
     assert agrees(100.0, 10, 100.0 + 1e-5, 10) and not agrees(100.0, 10, 100.1, 10)
     assert not agrees(100.0, 10, 100.0, 9)
+
+
+def test_a_liars_results_are_discarded_and_run_again(store: RunStore, run: int) -> None:  # noqa: F811
+    """``done_jobs`` lists a generation's accepted results with who sent them; ``discard``
+    drops one identity's results of the generation (evaluations gone, jobs pending again),
+    the others' stay — in the SQLite store and the in-memory fake alike."""
+    _generation0(store, run, size=3, episodes=2)
+    a = store.lease("worker.a", {"sim"}, 4, 60.0, NOW, run)
+    b = store.lease("worker.b", {"sim"}, 4, 60.0, NOW, run)
+    store.submit_many([(j.id, "worker.a", _result(5.0)) for j in a]
+                      + [(j.id, "worker.b", _result(1.0)) for j in b], NOW)
+    done = store.done_jobs(run, 0)
+    assert sorted(d.worker_id for d in done) == ["worker.a"] * 4 + ["worker.b"] * 2
+    assert {d.fitness for d in done if d.worker_id == "worker.a"} == {5.0}
+    assert store.discard(run, 0, "worker.a", "lied") == 4
+    assert [d.worker_id for d in store.done_jobs(run, 0)] == ["worker.b"] * 2
+    assert {e.worker_id for e in store.evaluations(run, 0)} == {"worker.b"}
+    assert store.pending(run) == 4 and not store.generation_done(run, 0)
