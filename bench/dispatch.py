@@ -26,7 +26,7 @@ from pathlib import Path
 
 from ens3.common.messages import LeasedJob, Result
 from ens3.common.network import Genome
-from ens3.coordinator.dispatch.dispatcher import ZenohDispatcher
+from ens3.coordinator.dispatch.dispatcher import DispatchSettings, ZenohDispatcher
 from ens3.coordinator.store.records import EvaluationResult, NewIndividual, NewJob, NewMember
 from ens3.coordinator.store.sqlite import Store
 
@@ -73,7 +73,9 @@ def end_to_end(n_jobs: int, workers: int, batch: int) -> float:
                                                         WorkerSettings(batch=batch), noop))
                  for _ in range(workers)]
         run_id = store.create_run("bench", {}, 1, "bench", {})
-        with ZenohDispatcher(session, store, run_id, "bench") as dispatcher:
+        # the workers' results are made up (noop): nothing to verify, only the transport timed
+        settings = DispatchSettings(verify=False)
+        with ZenohDispatcher(session, store, run_id, "bench", settings) as dispatcher:
             for p in procs:
                 p.start()
             while len(dispatcher.workers) < workers:  # all connected before the clock starts

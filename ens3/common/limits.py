@@ -47,7 +47,7 @@ MAX_SUBMIT_BYTES = 1024 * 1024
 # -- per peer (the coordinator's door, ens3/coordinator/dispatch/admission.py) ---------------
 INBOX_MESSAGES = 256  # requests queued for the coordinator's one thread, all peers together
 INBOX_BYTES = 96 * 1024 * 1024  # their payloads together
-PEER_MESSAGES = 16  # queued requests of one identity
+PEER_MESSAGES = 64  # queued requests of one identity (a host may run one worker per core)
 PEER_BYTES = 24 * 1024 * 1024  # their payloads
 PEER_RATE = 100.0  # requests per second per identity (a token bucket) …
 PEER_BURST = 200.0  # … with this burst

@@ -5,9 +5,9 @@ Prints one JSON object: what each attempt got. Modes:
 * ``nocreds ENDPOINT FOREIGN_CONFIG``: status queries with no credentials over tls/ and tcp/,
   and with a certificate from another CA;
 * ``liar CONFIG``: with a stolen worker certificate (identity ``worker.mallory``): frame
-  another worker (lease, error and submit as it), Sybil 1,000 liveliness tokens, flood 7 MB
-  submits, then lease jobs and submit plausible lies with their real tokens, and pose as a
-  coordinator;
+  another worker (lease, error and submit as it), Sybil 1,000 liveliness tokens, lease jobs
+  and submit plausible lies with their real tokens, pose as a coordinator, and once caught
+  flood 7 MB submits;
 * ``hoarder CONFIG``: with another stolen certificate (``worker.trudy``): lease everything
   it can as a robot-worker and never submit, ask again once the lease expired, then lease
   and vanish and report errors under made-up ids.
@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import sys
+import threading
 import time
 from typing import Any
 
@@ -45,8 +46,8 @@ def ask(s: zenoh.Session, key: str, payload: bytes = b"", attachment: bytes | No
     """Every reply: its payload, or b'ERR:' + the error."""
     out = []
     for reply in s.get(key, payload=payload, attachment=attachment, timeout=timeout):
-        out.append(bytes(reply.ok.payload.to_bytes()) if reply.ok
-                   else b"ERR:" + bytes(reply.err.payload.to_bytes()))
+        out.append(bytes(reply.ok.payload.to_bytes()) if reply.ok else
+                   b"ERR:" + bytes(reply.err.payload.to_bytes()) if reply.err else b"ERR:")
     return out
 
 
@@ -91,10 +92,16 @@ def submit(s: zenoh.Session, run: str, me: str, results: list[Result],
     return ask(s, keys.submit(run, key_as or me), body, submit_header(results))
 
 
+SEEN: dict[str, int] = {}  # what lease_some's replies were: for the report
+
+
 def lease_some(s: zenoh.Session, run: str, me: str, **kw: Any) -> list[LeasedJob]:
     for _ in range(300):  # the honest workers may hold every pending job for a moment
-        jobs = jobs_of(lease(s, run, me, **kw))
-        if jobs:
+        replies = lease(s, run, me, **kw)
+        what = (replies[0][:60].decode(errors="replace") if replies and replies[0].startswith(
+            b"ERR") else "jobs" if jobs_of(replies) else "none" if replies else "no reply")
+        SEEN[what] = SEEN.get(what, 0) + 1
+        if jobs := jobs_of(replies):
             return jobs
         time.sleep(0.05)
     return []
@@ -126,20 +133,8 @@ def liar(config: str) -> dict[str, Any]:
                   for i in range(20)]
         time.sleep(2.0)
         out["workers_with_sybil"] = sorted(status(s)["workers"])
-        # flood: 7 MB submits as fast as we can send them for a few seconds
-        jobs = lease_some(s, run, me, max_jobs=1)
-        header = submit_header([Result(job_id=j.job_id, token=j.token) for j in jobs])
-        big = b'{"schema":1,"worker_id":"' + me.encode() + b'","results":[{"job_id":1,' \
-            b'"error":"' + b"x" * 7_000_000 + b'"}]}'
-        sent, answered, end = 0, 0, time.monotonic() + 4.0
-        while time.monotonic() < end:
-            s.get(keys.submit(run, me), payload=big, attachment=header, timeout=1.0)
-            sent += 1
-            if sent % 20 == 0:
-                answered += bool(status(s))
-        out["flood_sent"], out["status_during_flood"] = sent, answered
         # plausible lies with real tokens, near the largest fitness eq. (2) allows
-        jobs += lease_some(s, run, me, max_jobs=8)
+        jobs = lease_some(s, run, me, max_jobs=8)
         lies = [Result(job_id=j.job_id, fitness=1.99 * j.spec.steps, steps=j.spec.steps,
                        token=j.token) for j in jobs]
         outcome = submit(s, run, me, lies)
@@ -155,6 +150,31 @@ def liar(config: str) -> dict[str, Any]:
                 out["lease_after_lies"] = again[0].decode(errors="replace")[:120]
                 break
             time.sleep(0.5)
+        # flood: 7 MB submits as fast as we can send them for a few seconds
+        header = b"1:" + b"ab" * 16
+        big = b'{"schema":1,"worker_id":"' + me.encode() + b'","results":[{"job_id":1,' \
+            b'"error":"' + b"x" * 7_000_000 + b'"}]}'
+        sent: list[int] = []
+        end = time.monotonic() + 4.0
+
+        def flood() -> None:  # each waits out its own timeout: the coordinator drops these
+            while time.monotonic() < end:
+                list(s.get(keys.submit(run, me), payload=big, attachment=header, timeout=0.3))
+                sent.append(1)
+
+        threads = [threading.Thread(target=flood) for _ in range(8)]
+        for th in threads:
+            th.start()
+        answered, slowest = 0, 0.0
+        while time.monotonic() < end:
+            asked = time.monotonic()
+            answered += bool(status(s))
+            slowest = max(slowest, time.monotonic() - asked)
+        for th in threads:
+            th.join()
+        sent_n = len(sent)
+        out["flood_sent"], out["status_during_flood"] = sent_n, answered
+        out["status_slowest_s"] = round(slowest, 3)  # reported, not asserted
     finally:
         token.undeclare()
         s.close()
@@ -190,6 +210,8 @@ def hoarder(config: str, lease_s: float) -> dict[str, Any]:
         out["lease_s"] = max((j.deadline for j in jobs), default=0.0) - asked
         time.sleep(lease_s + 3.0)  # never submit: the lease expires
         out["after_expiry"] = len(jobs_of(lease(s, run, me, max_jobs=1024)))
+        out["lease_replies"] = SEEN
+        out["counters"] = status(s).get("counters", {})
         token.undeclare()
     finally:
         s.close()

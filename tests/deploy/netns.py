@@ -57,6 +57,7 @@ class Lab:
         self.addr = {h: f"{SUBNET}.{n}" for h, n in hosts.items()}
         self.addr.update({h: f"{FAR}.{n}" for h, n in far.items()})
         self._made: list[str] = []
+        self._gateway: dict[str, str] = {}
         try:
             self._netns(self.switch)
             for br in ("br0", "br1") if far else ("br0",):
@@ -92,6 +93,7 @@ class Lab:
         self._netns(self.ns[h])
         self._veth(self.ns[h], "eth0", bridge, self.addr[h])
         if gateway:
+            self._gateway[h] = gateway
             _ip("-n", self.ns[h], "route", "add", "default", "via", gateway)
 
     def _veth(self, ns: str, name: str, bridge: str, addr: str) -> None:
@@ -108,8 +110,11 @@ class Lab:
         _ip("-n", self.switch, "link", "set", outer, "up")
 
     def link(self, h: str, up: bool) -> None:
-        """Cut (or restore) a host's only link."""
+        """Cut (or restore) a host's only link (and its default route, which the kernel drops
+        with the link)."""
         _ip("-n", self.ns[h], "link", "set", "eth0", "up" if up else "down")
+        if up and h in self._gateway:
+            _ip("-n", self.ns[h], "route", "replace", "default", "via", self._gateway[h])
 
     def run(self, h: str, argv: list[str], **kw: Any) -> subprocess.CompletedProcess[str]:
         return subprocess.run(["ip", "netns", "exec", self.ns[h], *argv], capture_output=True,

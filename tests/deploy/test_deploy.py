@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import json
 import shutil
+import sqlite3
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -20,20 +22,20 @@ from ens3.deployment.secrets import write_private
 from tests.deploy.netns import Lab, why_not
 from tests.integration.helpers import (
     canonical_lineage,
+    ens3,
     generations_done,
     query,
-    start,
     wait_for,
 )
 
 pytestmark = pytest.mark.slow
-GENERATIONS = "16"
+MANY = "1000"  # the attacked run goes on until the operator ends it (`ens3 set generations`)
 RUN = Path(__file__).with_name("run.toml")  # generations long enough to cut a worker off in
 ENS3 = [sys.executable, "-m", "ens3"]
 
 
 @pytest.fixture
-def lab() -> Lab:
+def lab() -> Iterator[Lab]:
     reason = why_not()
     if reason:
         pytest.skip(reason)
@@ -61,6 +63,15 @@ def deployment(tmp: Path) -> Path:
         write_private(cfg, json.dumps(data).encode())
     deployment_init(tmp / "foreign", [COORD], workers=["x"])
     return root
+
+
+def polled(db: Path, sql: str, *params: Any) -> int:
+    """A count for a wait: 0 while the file cannot be opened read-only for a moment (a
+    WAL database between its writer's connections has no -shm to map)."""
+    try:
+        return int(query(db, sql, *params)[0][0])
+    except sqlite3.OperationalError:
+        return 0
 
 
 def peak_rss_mib(pid: int) -> float:
@@ -96,9 +107,6 @@ def test_a_run_across_a_router_survives_stolen_worker_certificates(lab: Lab,
       once its lease expired, and lease-and-vanish or errors quarantine no job;
     * a worker whose link is cut loses its leases to pending and rejoins;
     the bridges never carry a genome in clear text; nothing is lost or counted twice."""
-    ref = tmp_path / "ref.sqlite"  # the undisturbed lineage, computed meanwhile
-    reference = start("run", str(RUN), "--inline", "--db", str(ref), "--generations",
-                      GENERATIONS, log=tmp_path / "ref.log")
     root = deployment(tmp_path)
     db, logs = tmp_path / "run.sqlite", tmp_path
     clear = lab.run("coord", [*ENS3, "coordinator", str(RUN), "--db", str(tmp_path / "x.db"),
@@ -106,7 +114,7 @@ def test_a_run_across_a_router_survives_stolen_worker_certificates(lab: Lab,
     assert clear.returncode == 2 and "--insecure" in clear.stderr, clear.stderr
     cap = lab.capture(tmp_path / "bridge.pcap", "br1")
     coord = lab.start("coord", [*ENS3, "coordinator", str(RUN), "--db", str(db),
-                                "--generations", GENERATIONS, "--listen", "tls/0.0.0.0:7447",
+                                "--generations", MANY, "--listen", "tls/0.0.0.0:7447",
                                 "--zenoh-config", str(root / "coordinator/zenoh.json5")],
                       logs / "coord.log")
     connect = ["--connect", f"tls/{COORD}:7447"]
@@ -136,7 +144,10 @@ def test_a_run_across_a_router_survives_stolen_worker_certificates(lab: Lab,
                                        "generations=99"], logs / "steer.log"),
         }
         leased = "SELECT id FROM jobs WHERE state = 'leased' AND lease_owner = ?"
-        wait_for(lambda: bool(query(db, leased, w2)), timeout=60, every=0.01)
+        # a lease w2 took a moment ago: it is still computing that batch when its link goes
+        fresh = leased + " AND lease_deadline > ?"
+        wait_for(lambda: polled(db, fresh.replace("SELECT id", "SELECT count(*)"), w2,
+                                time.time() + LEASE_S - 0.5) > 0, timeout=60, every=0.01)
         lab.link("w2", up=False)  # zenoh's lease ends: its token goes, its leases go back
         held = [j for (j,) in query(db, leased, w2)]
         # every job w2 held is given back (its last error names w2) — unless w2's submit of it
@@ -147,35 +158,38 @@ def test_a_run_across_a_router_survives_stolen_worker_certificates(lab: Lab,
                    "AND (j.state != 'leased' OR j.lease_owner != ?) AND (j.last_error LIKE ? "
                    "OR EXISTS (SELECT 1 FROM evaluations e WHERE e.job_id = j.id "
                    "AND e.worker_id = ?))")
-        wait_for(lambda: query(db, settled, w2, f"%{w2}%", w2)[0][0] == len(held),
+        wait_for(lambda: polled(db, settled, w2, f"%{w2}%", w2) == len(held),
                  timeout=60, every=0.2)
         given_back = (f"SELECT count(*) FROM jobs WHERE id IN ({ids}) AND last_error LIKE ?")
         assert query(db, given_back, f"%{w2}%")[0][0] > 0, "no lease of w2 went back"
         lab.link("w2", up=True)
         back = time.time()
-        operator = lab.run("op", [*ENS3, "set", *op, f"generations={GENERATIONS}"])
         wait_for(lambda: attackers["liar"].poll() is not None, timeout=180)
         peak = peak_rss_mib(coord.pid)
-        wait_for(lambda: query(db, rejoined, w2, back)[0][0] > 0 or coord.poll() is not None,
+        wait_for(lambda: polled(db, rejoined, w2, back) > 0 or coord.poll() is not None,
                  timeout=60, every=0.2)
         codes = {name: p.wait(180) for name, p in attackers.items()}
+        # the operator ends the run a little after the attacks
+        generations = max(generations_done(db) for _ in range(3)) + 3  # 0 if not readable
+        operator = lab.run("op", [*ENS3, "set", *op, f"generations={generations}"])
         assert coord.wait(240) == 0, (logs / "coord.log").read_text()[-3000:]
-        assert reference.wait(300) == 0, (tmp_path / "ref.log").read_text()[-3000:]
     finally:
-        for p in (*workers, coord, reference):
+        for p in (*workers, coord):
             if p.poll() is None:
                 p.terminate()
                 p.wait(20)
         cap.terminate()
         cap.wait(10)
 
-    print(f"coordinator peak RSS {peak:.0f} MiB")
+    liar = last_json(logs / "liar.log")
+    print(f"coordinator peak RSS {peak:.0f} MiB; during the flood ({liar['flood_sent']} "
+          f"7 MB submits) status answered {liar['status_during_flood']} times, slowest "
+          f"{liar['status_slowest_s']} s")
     assert query(db, rejoined, w2, back)[0][0] > 0, "the worker did no job once it was back"
     assert operator.returncode == 0, operator.stderr
     assert codes["steer"] == 2 and "no coordinator answered" in (logs / "steer.log").read_text()
     assert last_json(logs / "strangers.log") == {"tls_no_creds": 0, "tcp": 0, "foreign_ca": 0}
 
-    liar = last_json(logs / "liar.log")
     assert codes["liar"] == 0 and set(liar["status_workers"]) <= {
         "worker.w1", "worker.w2", "worker.mallory", "worker.trudy"}  # identities only
     assert liar["lease_as_victim_key"] == liar["lease_wildcard_key"] == 0  # denied by the ACL
@@ -192,10 +206,15 @@ def test_a_run_across_a_router_survives_stolen_worker_certificates(lab: Lab,
     hoard = last_json(logs / "hoarder.log")
     assert codes["hoarder"] == 0 and hoard["vanished_with"] > 0
     assert all("pending" in e for e in hoard["errors"])  # an error quarantines no job
-    assert all("not the identity" in e for e in hoard["errors_under_made_up_ids"])
-    assert hoard["targets"] in ([], ["sim"]) and hoard["lease_s"] <= LEASE_S + 5
+    assert all("not the identity" in e or "token of a lease of worker.trudy" in e
+               for e in hoard["errors_under_made_up_ids"])
+    assert hoard["hoarded"] >= 1 and hoard["targets"] == ["sim"]  # asked as a robot-worker
+    assert hoard["lease_s"] <= LEASE_S + 5  # the sim job's lease, not a robot's 30 min
     assert hoard["after_expiry"] == 0  # benched for a lease period after letting one lapse
 
+    ref = tmp_path / "ref.sqlite"
+    ens3("run", str(RUN), "--inline", "--db", str(ref), "--generations", str(generations),
+         timeout=300)
     assert canonical_lineage(db) == canonical_lineage(ref)
     sel = "FROM jobs WHERE purpose = 'selection'"
     jobs, done = query(db, f"SELECT count(*), sum(state = 'done') {sel}")[0]

@@ -106,11 +106,14 @@ def _done(number: int, episode: int, fitness: float, worker: str = "worker.a") -
     return DoneJobInfo(number * 10 + episode, number, episode, {}, worker, fitness, 10, "sim")
 
 
-def test_verification_checks_the_top_and_a_random_share() -> None:
-    """Every episode of the 3 best individuals is re-computed, and about 5 % of the rest;
-    nothing already confirmed for the same worker is re-computed again."""
+def test_verification_checks_newcomers_the_top_and_a_random_share() -> None:
+    """Every result of an identity on probation is re-computed; then every episode of the 3
+    best individuals, and about 5 % of the rest; nothing already confirmed for the same
+    worker is re-computed again."""
     done = [_done(n, e, float(n)) for n in range(100) for e in range(2)]
     v = Verifier(rng=random.Random(1))
+    assert v.choose(done) == done  # worker.a is new: everything
+    v.held["worker.a"] = v.probation
     chosen = v.choose(done)
     top = {d.id for d in chosen if d.number >= 97}
     assert top == {d.id for d in done if d.number >= 97}

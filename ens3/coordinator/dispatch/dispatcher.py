@@ -96,6 +96,7 @@ class ZenohDispatcher:
         self.door = Door()
         self.sim_version = limits.sim_version()
         self.verifier = Verifier() if settings.verify else None
+        self._quarantined: dict[str, str] = {}  # identity → why, when not for its errors
         self._inbox: queue.SimpleQueue[tuple[str, str, int, Any]] = queue.SimpleQueue()
         self._next_reap = self._next_announce = 0.0
         self._entities: list[Any] = [
@@ -120,9 +121,10 @@ class ZenohDispatcher:
             entity.undeclare()
         if self._entities and self.counters["verified"]:
             c = self.counters
+            share = 100 * c["verified"] / max(1, c["accepted"])
             print(f"coordinator: verification re-computed {c['verified']} of "
-                  f"{c['accepted']} accepted results ({100 * c['verified'] / max(1, c['accepted']):.1f} %), "
-                  f"caught {c['lies']} lies", file=sys.stderr, flush=True)
+                  f"{c['accepted']} accepted results ({share:.1f} %), caught {c['lies']} lies",
+                  file=sys.stderr, flush=True)
         self._entities.clear()
 
     def _arrive(self, kind: str, q: Any) -> None:
@@ -166,6 +168,7 @@ class ZenohDispatcher:
         for worker in sorted(liars):
             lie = next(x for x in lies if x.worker == worker)
             self.book.quarantined.add(worker)
+            self._quarantined[worker] = "its results disagreed with re-computation"
             self.counters["workers_quarantined"] += 1
             self.counters["lies"] += sum(x.worker == worker for x in lies)
             why = (f"result of {worker} discarded: job {lie.job_id} claimed fitness "
@@ -247,8 +250,9 @@ class ZenohDispatcher:
             raise Ens3Error(f"{identity} is an operator: operators lease no jobs")
         if identity in self.book.quarantined:
             self.counters["lease_refused"] += 1
-            raise Ens3Error(f"worker {identity} is quarantined: it reported errors for "
-                            f"{self.settings.max_strikes} jobs that other workers evaluated")
+            raise Ens3Error(f"worker {identity} is quarantined: " + self._quarantined.get(
+                identity, f"it reported errors for {self.settings.max_strikes} jobs that "
+                          "other workers evaluated"))
         if target == "sim" and req.sim_version != self.sim_version:
             self.counters["version_refused"] += 1
             raise Ens3Error(f"simulator version {req.sim_version or '(none)'!r} is not the "

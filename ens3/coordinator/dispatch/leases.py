@@ -51,7 +51,8 @@ class LeaseBook:
     max_strikes: int = 3
     _leases: dict[int, _Lease] = field(default_factory=dict)
     _failures: dict[int, list[str]] = field(default_factory=dict)  # job → workers that failed it
-    _done: OrderedDict[int, tuple[str, str]] = field(default_factory=OrderedDict)  # job → (token, worker)
+    # job → (token, worker) of its accepted result
+    _done: OrderedDict[int, tuple[str, str]] = field(default_factory=OrderedDict)
     strikes: Counter[str] = field(default_factory=Counter)
     quarantined: set[str] = field(default_factory=set)
     seen: dict[str, set[str]] = field(default_factory=dict)  # target → workers that leased

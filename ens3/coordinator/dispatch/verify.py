@@ -5,6 +5,9 @@ result in a lockstep batch of its own (``ens3.worker.job.run_jobs``, the workers
 When every selection job of a generation is in, and before selection makes anyone a parent,
 an elite or the champion, ``Verifier.check`` re-computes
 
+* every result of an identity on probation: one this coordinator process has not yet seen
+  give ``probation`` results that held (a new or stolen certificate lies from its first
+  result, or never: it cannot lie its way into a lineage unseen);
 * every episode of the ``top`` individuals by mean episode fitness (the elites and the
   individuals with most offspring under Poisson ranking: a liar must claim a high fitness to
   matter, and so lands here), and
@@ -21,7 +24,7 @@ from __future__ import annotations
 
 import random
 import secrets
-from collections import defaultdict
+from collections import Counter, defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -30,6 +33,7 @@ from ens3.coordinator.store.records import DoneJobInfo
 
 TOP = 3  # individuals per generation whose episodes are all re-computed
 SPOT_RATE = 0.05  # share of the other episodes re-computed at random
+PROBATION = 32  # every result of an identity is re-computed until this many held
 # Same code, same inputs: bit-identical in practice; the margin covers a different CPU's libm.
 TOLERANCE = 1e-6
 
@@ -47,7 +51,9 @@ class Verifier:
     top: int = TOP
     spot_rate: float = SPOT_RATE
     rng: random.Random = field(default_factory=lambda: random.Random(secrets.randbits(64)))
+    probation: int = PROBATION
     checked: dict[int, str] = field(default_factory=dict)  # job → the worker whose result held
+    held: Counter[str] = field(default_factory=Counter)  # worker → its results that held
     evaluations: int = 0  # episodes re-computed so far
 
     def choose(self, done: Sequence[DoneJobInfo]) -> list[DoneJobInfo]:
@@ -58,7 +64,8 @@ class Verifier:
             episodes[d.number].append(d.fitness)
         means = {n: sum(f) / len(f) for n, f in episodes.items()}
         best = set(sorted(means, key=lambda n: (-means[n], n))[: self.top])
-        chosen = [d for d in sim if d.number in best or self.rng.random() < self.spot_rate]
+        chosen = [d for d in sim if d.number in best or self.held[d.worker_id] < self.probation
+                  or self.rng.random() < self.spot_rate]
         return [d for d in chosen if self.checked.get(d.id) != d.worker_id]
 
     def check(self, done: Sequence[DoneJobInfo]) -> list[Lie]:
@@ -74,6 +81,7 @@ class Verifier:
         for d, r in zip(chosen, found, strict=True):
             if r.error is None and agrees(d.fitness, d.steps, r.fitness, r.steps):
                 self.checked[d.id] = d.worker_id
+                self.held[d.worker_id] += 1
             else:
                 lies.append(Lie(d.id, d.worker_id, (d.fitness, d.steps), (r.fitness, r.steps)))
         if len(self.checked) > 1_000_000:  # old generations' jobs are never asked again
