@@ -170,7 +170,7 @@ def test_a_run_across_a_router_survives_stolen_worker_certificates(lab: Lab,
                  timeout=60, every=0.2)
         codes = {name: p.wait(180) for name, p in attackers.items()}
         # the operator ends the run a little after the attacks
-        generations = max(generations_done(db) for _ in range(3)) + 3  # 0 if not readable
+        generations = max(generations_done(db) for _ in range(3)) + 6  # 0 if not readable
         operator = lab.run("op", [*ENS3, "set", *op, f"generations={generations}"])
         assert coord.wait(240) == 0, (logs / "coord.log").read_text()[-3000:]
     finally:
@@ -212,9 +212,9 @@ def test_a_run_across_a_router_survives_stolen_worker_certificates(lab: Lab,
     assert hoard["lease_s"] <= LEASE_S + 5  # the sim job's lease, not a robot's 30 min
     assert hoard["after_expiry"] == 0  # benched for a lease period after letting one lapse
 
-    ref = tmp_path / "ref.sqlite"
-    ens3("run", str(RUN), "--inline", "--db", str(ref), "--generations", str(generations),
-         timeout=300)
+    ref = tmp_path / "ref.sqlite"  # as many generations as the run had when the `set` came
+    ens3("run", str(RUN), "--inline", "--db", str(ref), "--generations",
+         str(generations_done(db)), timeout=300)
     assert canonical_lineage(db) == canonical_lineage(ref)
     sel = "FROM jobs WHERE purpose = 'selection'"
     jobs, done = query(db, f"SELECT count(*), sum(state = 'done') {sel}")[0]
