@@ -78,7 +78,10 @@ def test_bad_submissions_and_requests_are_rejected_and_counted(tmp_path: Path) -
     assert [(k, g) for k, _, g in changes] == [("selection.gamma", 1),
                                                ("variation.weight_change", 1)]
     assert generations_done(db) == 4
-    assert query(db, "SELECT count(*) FROM evaluations WHERE worker_id = 't1'") == [(2,)]
+    # t1's two accepted results were made up (fitness 1 in 3 steps): re-computation before
+    # selection discards them, and the real workers' take their place
+    assert query(db, "SELECT count(*) FROM evaluations WHERE worker_id = 't1'") == [(0,)]
+    assert "worker t1 quarantined" in (tmp_path / "coord.log").read_text()
 
 
 def abuse(session: zenoh.Session, db: Path, endpoint: str) -> None:
