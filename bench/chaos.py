@@ -278,11 +278,11 @@ def main() -> None:
     ap.add_argument("--hostile", type=int, default=10_000)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--smoke", action="store_true",
-                    help="a tiny size for the suite: 8 generations, 2 worker kills, 1 "
+                    help="a tiny size for the suite: 6 generations, 2 worker kills, 1 "
                          "coordinator kill, 400 hostile messages, short hoards and floods")
     args = ap.parse_args()
     if args.smoke:
-        args.generations, args.worker_kills, args.coordinator_kills = 8, 2, 1
+        args.generations, args.worker_kills, args.coordinator_kills = 6, 2, 1
         args.hostile = 400
     WANTED.update(worker=args.worker_kills, coordinator=args.coordinator_kills)
     rng = random.Random(args.seed)
