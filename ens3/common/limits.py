@@ -112,7 +112,7 @@ def sim_version() -> str:
     another version would not give the same lineage."""
     from importlib.metadata import PackageNotFoundError, version
 
-    from ens3 import __version__
+    from ens3.common.version import __version__
 
     parts = [f"ens3 {__version__}"]
     for lib in ("numpy", "numba", "pymunk"):
