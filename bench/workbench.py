@@ -1,12 +1,14 @@
 """How fast the workbench's pages load on a 1,000,000-individual database.
 
     .venv/bin/python bench/workbench.py [--individuals 1000000] [--generations 10000] [--repeat 7]
+    .venv/bin/python bench/workbench.py --smoke      # a tiny size: 2,000 individuals, 2 loads
 
 Builds the synthetic lineage database of ``bench/lineage.py`` (its ``build``: 10,000
 generations of 100, one line of descent 10,000 deep) and, as the baseline, the same generator
 at 1 % of the size (10,000 individuals, 100 generations); serves both read-only from one
-workbench (the app of ``ens3 ui``, under uvicorn on a loopback port, in this process); then
-times, best and median of several loads:
+workbench (the app of ``ens3 ui``, under uvicorn on a loopback port, in this process, logged
+in as a script is: ``Authorization: Bearer TOKEN``); then times, best and median of several
+loads:
 
 * over HTTP: the runs list (``/api/runs``: both files), a run page (its HTML and the JSON it
   loads: all 10,000 curve points, the population, stages, changes), the individual page of the
@@ -36,8 +38,10 @@ from typing import Any
 
 import uvicorn
 
-from ens3.coordinator.store.sqlite import Store
+from ens3.workbench.access import Database
 from ens3.workbench.app import Workbench, create_app
+from ens3.workbench.guard import Access, new_token
+from ens3.workbench.work import Work
 
 CHROMIUM = Path("/usr/bin/chromium")
 ARGS = ["--no-sandbox", "--headless", "--disable-gpu", "--disable-background-networking",
@@ -54,16 +58,24 @@ def _lineage_bench() -> Any:
     return module
 
 
+TOKEN = new_token()
+LOGIN = {"Authorization": f"Bearer {TOKEN}"}
+
+
 @contextmanager
 def serving(dbs: list[Path]) -> Iterator[str]:
     """The workbench app over ``dbs`` on a free loopback port; its base URL."""
     with ExitStack() as stack:
-        stores = [stack.enter_context(Store.open(db, readonly=True)) for db in dbs]
+        databases = [Database(db) for db in dbs]
+        for d in databases:
+            stack.callback(d.close)
         sock = stack.enter_context(socket.socket())
         sock.bind(("127.0.0.1", 0))
         sock.listen(64)
-        server = uvicorn.Server(uvicorn.Config(create_app(Workbench(stores, Path("."))),
-                                               log_level="warning"))
+        access = Access(TOKEN, frozenset({"127.0.0.1"}), sock.getsockname()[1])
+        # no episode is run here: the fork server's warm-up would only steal the timed core
+        app = create_app(Workbench(databases, Path("."), work=Work(prestart=False)), access)
+        server = uvicorn.Server(uvicorn.Config(app, log_level="warning"))
         thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
         thread.start()
         while not server.started:
@@ -90,7 +102,8 @@ def fetch(*urls: str) -> Callable[[], int]:
     def load() -> int:
         size = 0
         for url in urls:
-            with urllib.request.urlopen(url, timeout=60) as r:
+            with urllib.request.urlopen(urllib.request.Request(url, headers=LOGIN),
+                                        timeout=60) as r:
                 size += len(r.read())
         return size
     return load
@@ -121,6 +134,7 @@ def browser_rows(url: str, big: int, small: int,
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
         page = browser.new_page(viewport={"width": 1400, "height": 1000})
+        page.goto(f"{url}/?token={TOKEN}")  # the login: the cookie for every later load
 
         def load(path: str) -> Callable[[], None]:
             def go() -> None:
@@ -148,7 +162,11 @@ def main() -> None:
     ap.add_argument("--individuals", type=int, default=1_000_000)
     ap.add_argument("--generations", type=int, default=10_000)
     ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--smoke", action="store_true",
+                    help="a tiny size (2,000 individuals, 200 generations, 2 loads)")
     args = ap.parse_args()
+    if args.smoke:
+        args.individuals, args.generations, args.repeat = 2_000, 200, 2
     lineage = _lineage_bench()
     with tempfile.TemporaryDirectory() as tmp:
         big, small = Path(tmp) / "big.sqlite", Path(tmp) / "small.sqlite"

@@ -1,11 +1,13 @@
 """The workbench's ASGI app (Starlette): pages, JSON endpoints and the live event stream.
 
-Pages are static HTML files whose ES modules fetch the JSON endpoints below. Every database is
-opened read-only (``Store.open(readonly=True)``: SQLite ``mode=ro``, the writer's WAL read as
-it grows); edited networks are written as new files in ``save_dir``, never into a database.
-Blocking work (SQLite reads, simulated episodes, zenoh queries) runs in the thread pool so the
-event loop keeps serving. A user error anywhere is ``{"error": "ens3: error: …"}`` with status
-400 (404 for a database, run or individual that is not there): the CLI's one line.
+Pages are static HTML files whose ES modules fetch the JSON endpoints below; ``guard.Guard``
+stands in front of all of them (login, host names, same origin, no framing). Every database is
+opened read-only, leaving no file beside it (``access.Database``); edited networks and world
+files are written as new files in ``save_dir``, never into a database. Blocking reads and zenoh
+queries run in the thread pool so the event loop keeps serving; simulated episodes run in
+child processes, bounded and killed when their client leaves (``work.Work``). A user error
+anywhere is ``{"error": "ens3: error: …"}`` with status 400 (404 for a database, run or
+individual that is not there, 429 when every episode slot is busy): the CLI's one line.
 """
 
 from __future__ import annotations
@@ -14,7 +16,8 @@ import asyncio
 import json
 import math
 from collections.abc import AsyncIterator, Awaitable, Callable
-from dataclasses import dataclass
+from contextlib import asynccontextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -27,11 +30,14 @@ from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
 from ens3.common.errors import Ens3Error, describe
-from ens3.common.world import builtin_worlds
+from ens3.common.world import World, builtin_worlds
 from ens3.coordinator.store.sqlite import Store
 from ens3.workbench import episodes, queries
+from ens3.workbench.access import Database, resolve_world, stage_worlds, world_choices, write_world
+from ens3.workbench.guard import Access, Guard
 from ens3.workbench.live import Live
 from ens3.workbench.netview import network_view, save_new
+from ens3.workbench.work import Busy, Crashed, Gone, Work
 
 STATIC = Path(__file__).with_name("static")
 MAX_BODY = 4 * 1024 * 1024  # bytes of one request: a network document is a few kB
@@ -46,32 +52,27 @@ class NotFound(Ens3Error):
 @dataclass
 class Workbench:
     """What the app serves: the open databases, where edits go, the live connection (their
-    owner, ``ens3 ui``, closes them)."""
+    owner, ``ens3 ui``, closes them), the episode slots."""
 
-    stores: list[Store]
+    databases: list[Database]
     save_dir: Path
     live: Live | None = None
+    work: Work = field(default_factory=Work)
 
     def store(self, db: int) -> Store:
-        if not 0 <= db < len(self.stores):
-            raise NotFound(f"no database {db} (this workbench has {len(self.stores)})")
-        return self.stores[db]
-
-    def stored_worlds(self) -> dict[str, dict[str, Any]]:
-        """Every world stored with a run in any of the databases, by name."""
-        out: dict[str, dict[str, Any]] = {}
-        for store in self.stores:
-            for run in store.runs():
-                record = run.experiment if isinstance(run.experiment, dict) else {}
-                for w in record.get("worlds") or []:
-                    if isinstance(w, dict) and isinstance(w.get("name"), str):
-                        out.setdefault(w["name"], w)
-        return out
+        if not 0 <= db < len(self.databases):
+            raise NotFound(f"no database {db} (this workbench has {len(self.databases)})")
+        return self.databases[db].current()
 
 
 class SteerRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    assignments: list[str] = Field(min_length=1, max_length=100)
+    assignments: list[str] = Field(max_length=100)
+
+
+class WorldFileRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    stage: int = Field(ge=0, le=10_000)
 
 
 class SaveRequest(BaseModel):
@@ -81,7 +82,8 @@ class SaveRequest(BaseModel):
 
 
 def _error(exc: Exception) -> JSONResponse:
-    status = 404 if isinstance(exc, NotFound) else 400
+    codes: dict[type[Exception], int] = {NotFound: 404, Busy: 429, Crashed: 500}
+    status = codes.get(type(exc), 400)
     return JSONResponse({"error": f"ens3: error: {exc}"}, status)
 
 
@@ -110,6 +112,8 @@ def api(fn: Callable[..., Awaitable[Any]]) -> Handler:
             return _json(await fn(request, request.app.state.bench))
         except Ens3Error as exc:
             return _error(exc)
+        except Gone:  # nobody is listening any more
+            return Response(status_code=499)
     return endpoint
 
 
@@ -144,8 +148,8 @@ def _run(request: Request, bench: Workbench) -> tuple[Store, int]:
 
 async def runs(request: Request, bench: Workbench) -> Any:
     def load() -> list[dict[str, Any]]:
-        return [{"db": k, "path": str(s.path), "runs": queries.runs_list(s)}
-                for k, s in enumerate(bench.stores)]
+        return [{"db": k, "path": str(d.path), "runs": queries.runs_list(bench.store(k))}
+                for k, d in enumerate(bench.databases)]
     return {"databases": await run_in_threadpool(load), "live": bench.live is not None}
 
 
@@ -165,11 +169,8 @@ async def individual(request: Request, bench: Workbench) -> Any:
         raise NotFound(str(exc)) from None
     genome = episodes.checked_genome(data["genome"])
     header = await run_in_threadpool(queries.run_header, store, run_id)
-    return {**data, "view": network_view(genome), "run": header, "worlds": _worlds(bench)}
-
-
-def _worlds(bench: Workbench) -> list[str]:
-    return builtin_worlds() + sorted(set(bench.stored_worlds()) - set(builtin_worlds()))
+    worlds = await run_in_threadpool(world_choices, store, run_id)
+    return {**data, "view": network_view(genome), "run": header, "worlds": worlds}
 
 
 async def trace(request: Request, bench: Workbench) -> Any:
@@ -183,19 +184,53 @@ async def trace(request: Request, bench: Workbench) -> Any:
 
 
 async def worlds(request: Request, bench: Workbench) -> Any:
-    return {"worlds": await run_in_threadpool(_worlds, bench)}
+    return {"worlds": builtin_worlds()}
+
+
+def _world(bench: Workbench, req: episodes.EpisodeRequest) -> World:
+    """The world a request names: ``stage:K`` of its run (db, run), or a built-in."""
+    store = None
+    if req.db is not None and req.run is not None:
+        store = bench.store(req.db)
+        if req.run not in {r.id for r in store.runs()}:
+            raise NotFound(f"{store.path}: no run {req.run}")
+    return resolve_world(req.world, store, req.run)
 
 
 async def episode(request: Request, bench: Workbench) -> Any:
+    """One traced episode, checked here (a bad or too costly one is refused before any child
+    starts), run in a child process (``work.Work``)."""
     req = await _body(request, episodes.EpisodeRequest)
-    stored = await run_in_threadpool(bench.stored_worlds)
-    return await run_in_threadpool(episodes.think, req, stored)
+    episodes.check_episode(req)
+    world = await run_in_threadpool(_world, bench, req)
+    return await bench.work.run(request, episodes.think, req, world)
 
 
 async def lesion(request: Request, bench: Workbench) -> Any:
     req = await _body(request, episodes.EpisodeRequest)
-    stored = await run_in_threadpool(bench.stored_worlds)
-    return await run_in_threadpool(episodes.lesion_table, req, stored)
+    episodes.check_lesion(req)
+    world = await run_in_threadpool(_world, bench, req)
+    return await bench.work.run(request, episodes.lesion_table, req, world)
+
+
+async def work(request: Request, bench: Workbench) -> Any:
+    """The episode slots: how many, and the counters of what ran."""
+    return {"slots": bench.work.slots, **bench.work.counts}
+
+
+async def world_file(request: Request, bench: Workbench) -> Any:
+    """Write the world a run's stage stored as a TOML file in ``save_dir``: what
+    ``ens3 evaluate NET --world FILE`` needs to replay a stored world."""
+    store, run_id = _run(request, bench)
+    req = await _body(request, WorldFileRequest)
+
+    def write() -> Path:
+        stored = stage_worlds(store, run_id)
+        if req.stage >= len(stored):
+            raise Ens3Error(f"run {run_id} has {len(stored)} stage world(s)")
+        world = resolve_world(f"stage:{req.stage}", store, run_id)
+        return write_world(world, bench.save_dir, run_id, req.stage)
+    return {"path": str(await run_in_threadpool(write))}
 
 
 async def validate(request: Request, bench: Workbench) -> Any:
@@ -213,6 +248,8 @@ async def save(request: Request, bench: Workbench) -> Any:
 async def steer(request: Request, bench: Workbench) -> Any:
     store, run_id = _run(request, bench)
     req = await _body(request, SteerRequest)
+    if not [a for a in req.assignments if a.strip()]:
+        raise Ens3Error("nothing to set: give one KEY=VALUE per line, e.g. selection.gamma=1.5")
     if bench.live is None:
         raise Ens3Error("not connected: start the workbench with `ens3 ui DB --connect "
                         "ENDPOINT` to steer a live run")
@@ -248,12 +285,15 @@ async def _stream(request: Request, bench: Workbench, store: Store, run_id: int,
 
 async def _events(request: Request, bench: Workbench, store: Store, run_id: int,
                   after: int) -> AsyncIterator[str]:
+    """A run that is not running gets its update once and an ``end`` event (the page then
+    closes the stream): nothing is polled for a run that cannot move."""
     seen: tuple[Any, ...] | None = None
     key = (await run_in_threadpool(store.run, run_id)).experiment.get("key")
     next_status = 0.0
     loop = asyncio.get_running_loop()
     yield ": connected\n\n"
     while not await request.is_disconnected():
+        store = bench.store(_int(request, "db"))  # reopened if a writer appeared
         now = await run_in_threadpool(queries.version, store, run_id)
         if now != seen:
             seen = now
@@ -261,6 +301,9 @@ async def _events(request: Request, bench: Workbench, store: Store, run_id: int,
             if update["curve"]:
                 after = update["curve"][-1][0]
             yield _event("update", update)
+        if now[2] != "running":
+            yield _event("end", {"status": now[2]})
+            return
         if bench.live is not None and loop.time() >= next_status:
             next_status = loop.time() + STATUS_EVERY_S
             yield _event("status", await run_in_threadpool(_status, bench.live, key))
@@ -292,8 +335,9 @@ def page(name: str) -> Callable[[Request], Awaitable[Response]]:
     return endpoint
 
 
-def create_app(bench: Workbench) -> Starlette:
-    """The app serving ``bench``; ``app.state.bench`` holds it."""
+def create_app(bench: Workbench, access: Access) -> Guard:
+    """The app serving ``bench`` behind the guard of ``access``; ``app.state.bench`` holds
+    ``bench``."""
     run = "/api/runs/{db:int}/{run:int}"
     routes = [
         Route("/", page("runs.html")),
@@ -306,6 +350,8 @@ def create_app(bench: Workbench) -> Starlette:
         Route(f"{run}/individuals/{{number:int}}", api(individual)),
         Route(f"{run}/traces/{{job:int}}", api(trace)),
         Route(f"{run}/steer", api(steer), methods=["POST"]),
+        Route(f"{run}/worlds", api(world_file), methods=["POST"]),
+        Route("/api/work", api(work)),
         Route("/api/worlds", api(worlds)),
         Route("/api/episode", api(episode), methods=["POST"]),
         Route("/api/lesion", api(lesion), methods=["POST"]),
@@ -313,6 +359,13 @@ def create_app(bench: Workbench) -> Starlette:
         Route("/api/networks", api(save), methods=["POST"]),
         Mount("/static", StaticFiles(directory=STATIC), name="static"),
     ]
-    app = Starlette(routes=routes)
+
+    @asynccontextmanager
+    async def lifespan(_: Starlette) -> AsyncIterator[None]:
+        warm = asyncio.ensure_future(bench.work.start())
+        yield
+        warm.cancel()
+
+    app = Starlette(routes=routes, lifespan=lifespan)
     app.state.bench = bench
-    return app
+    return Guard(app, access)

@@ -23,7 +23,7 @@ from ens3.common.network import Genome, parse_genome
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
 from ens3.common.task import TaskConfig
-from ens3.common.world import World, builtin_worlds, load_world, parse_world
+from ens3.common.world import World, parse_world
 from ens3.worker.evaluate import evaluate_episode
 from ens3.worker.fitness import step_fitness
 from ens3.worker.robot.tracejson import trace_from_dict, trace_to_dict
@@ -33,6 +33,12 @@ MAX_SEED = 2**63 - 1
 MAX_STEPS = 20_000  # ten times a paper episode: a bound on what one request may cost
 KINDS = {8: "obstacle", 16: "phototaxis"}
 MAX_LESIONS = 100  # synapses a lesion study from a page may take apart (one episode set each)
+# What one request may cost, in synapse-steps (steps × (synapses + neurons) × episodes run):
+# about 5 s of one core for a traced episode (~230 ns each here), more for a lesion study,
+# whose episodes run in lockstep. A paper network's episode is ~2·10^5.
+MAX_EPISODE_WORK = 20_000_000
+MAX_LESION_WORK = 100_000_000
+MAX_TRACE_CELLS = 2_000_000  # steps × (inputs + neurons) of one trace: ~40 MB of JSON
 
 
 class EpisodeRequest(BaseModel):
@@ -45,6 +51,8 @@ class EpisodeRequest(BaseModel):
     episode: int = Field(0, ge=0, le=10_000)
     steps: int | None = Field(None, ge=1, le=MAX_STEPS)
     episodes: int = Field(3, ge=1, le=20)  # lesion studies only
+    db: int | None = Field(None, ge=0, le=10_000)  # the run whose stored worlds ``stage:K`` means
+    run: int | None = Field(None, ge=0, le=MAX_SEED)
 
 
 def checked_genome(data: dict[str, Any]) -> Genome:
@@ -61,20 +69,42 @@ def task_for(genome: Genome, steps: int | None) -> TaskConfig:
     return TaskConfig(kind=kind, steps=steps or TaskConfig().steps)
 
 
-def world_for(name: str, stored: dict[str, dict[str, Any]]) -> World:
-    """A built-in world, or one of the worlds stored with the runs (by name). No file paths:
-    a page must not make the server read files."""
-    if name in builtin_worlds():
-        return load_world(name)
-    if name in stored:
-        return parse_world(stored[name], f"stored world {name}")
-    raise Ens3Error(f"unknown world {name!r}: built-ins are {', '.join(builtin_worlds())}")
+def check_cost(genome: Genome, task: TaskConfig, runs: int, limit: int, traced: bool) -> None:
+    """Refuse (one line) a request that would cost more than ``limit`` synapse-steps over its
+    ``runs`` episodes, or a trace too big to send: before any work starts."""
+    per_step = len(genome.synapses) + len(genome.neurons)
+    work = task.steps * per_step * runs
+    if work > limit:
+        raise Ens3Error(f"too much work for one request: {task.steps} steps × "
+                        f"{per_step} synapses and neurons × {runs} episode(s) = {work:,} > "
+                        f"{limit:,}; use fewer steps (or the CLI: `ens3 evaluate`, `ens3 lesion`)")
+    cells = task.steps * (genome.inputs + len(genome.neurons))
+    if traced and cells > MAX_TRACE_CELLS:
+        raise Ens3Error(f"trace too big: {task.steps} steps × {genome.inputs + len(genome.neurons)}"
+                        f" values = {cells:,} > {MAX_TRACE_CELLS:,}; use fewer steps")
 
 
-def think(req: EpisodeRequest, stored: dict[str, dict[str, Any]]) -> dict[str, Any]:
-    """Run one episode with its trace; everything the page animates, as JSON."""
+def check_episode(req: EpisodeRequest) -> None:
+    """An episode request within the bounds (before it goes to a child process)."""
     genome = checked_genome(req.genome)
-    world = world_for(req.world, stored)
+    check_cost(genome, task_for(genome, req.steps), 1, MAX_EPISODE_WORK, traced=True)
+
+
+def check_lesion(req: EpisodeRequest) -> None:
+    """A lesion study within the bounds (before it goes to a child process)."""
+    genome = checked_genome(req.genome)
+    if len(genome.synapses) > MAX_LESIONS:
+        raise Ens3Error(f"network has {len(genome.synapses)} synapses; a lesion study here takes "
+                        f"at most {MAX_LESIONS} (`ens3 lesion` takes any)")
+    variants = 1 + sum(1 if s.source != s.target else 3 for s in genome.synapses)
+    check_cost(genome, task_for(genome, req.steps), variants * req.episodes, MAX_LESION_WORK,
+               traced=False)
+
+
+def think(req: EpisodeRequest, world: World) -> dict[str, Any]:
+    """Run one episode with its trace; everything the page animates, as JSON."""
+    check_episode(req)
+    genome = checked_genome(req.genome)
     task = task_for(genome, req.steps)
     robot = RobotConfig()
     result = evaluate_episode(genome, world, robot, task, cli_episode_seed(req.seed, req.episode),
@@ -107,19 +137,16 @@ def stored_episode(record: dict[str, Any]) -> dict[str, Any]:
             "robot": robot_json(RobotConfig())}
 
 
-def lesion_table(req: EpisodeRequest, stored: dict[str, dict[str, Any]]) -> dict[str, Any]:
+def lesion_table(req: EpisodeRequest, world: World) -> dict[str, Any]:
     """``ens3 lesion``: every synapse removed, every self-loop scaled, on the same seeds."""
+    check_lesion(req)
     genome = checked_genome(req.genome)
-    if len(genome.synapses) > MAX_LESIONS:
-        raise Ens3Error(f"network has {len(genome.synapses)} synapses; a lesion study here takes "
-                        f"at most {MAX_LESIONS} (`ens3 lesion` takes any)")
     task = task_for(genome, req.steps)
-    setting = Setting(world_for(req.world, stored), RobotConfig(), task,
-                      episode_seeds(req.seed, req.episodes))
+    setting = Setting(world, RobotConfig(), task, episode_seeds(req.seed, req.episodes))
     intact, rows = study(genome, setting)
     return {"intact": {"fitness": intact.fitness, "episodes": intact.episodes,
                        "bumped": intact.bumped},
-            "rows": [r.__dict__ for r in rows]}
+            "episodes": req.episodes, "rows": [r.__dict__ for r in rows]}
 
 
 def world_json(world: World) -> dict[str, Any]:

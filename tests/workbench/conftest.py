@@ -6,8 +6,12 @@
   process on a loopback zenoh port) with 1000 generations — and ``ens3 ui`` serving it and the
   finished DB with ``--connect`` to that coordinator. Both are real processes; both stop at the
   end of the session.
-* ``browser``: Debian's chromium driven by Playwright (never a downloaded browser). Where
-  there is none the browser tests skip and say why.
+  It runs with a known login token (``TOKEN``, as ``--token``) and one episode slot
+  (``--jobs 1``, so the tests can fill it); ``get_json``/``post_json`` log in as a script does
+  (``Authorization: Bearer``), the ``page`` fixture as a person does (the URL with the token).
+* ``browser``: Debian's chromium driven by Playwright (never a downloaded browser), resolving
+  ``rebind.example`` and ``evil.example`` to 127.0.0.1 (a DNS rebinding, and another site on
+  this machine). Where there is none the browser tests skip and say why.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ import hashlib
 import json
 import os
 import shutil
+import sqlite3
 import urllib.error
 import urllib.request
 from collections.abc import Iterator
@@ -38,7 +43,10 @@ from tests.integration.helpers import TINY, free_port, generations_done, start, 
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--no-sandbox", "--headless", "--disable-gpu", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+                 "--disable-component-update", "--disable-sync", "--no-first-run",
+                 "--host-resolver-rules=MAP rebind.example 127.0.0.1, MAP evil.example 127.0.0.1"]
+TOKEN = "workbench-tests-" + hashlib.sha256(str(os.getpid()).encode()).hexdigest()[:24]
+LOGIN = {"Authorization": f"Bearer {TOKEN}"}
 SCREENSHOTS = "ENS3_SCREENSHOTS"  # a folder: the browser tests save their screenshots there
 
 
@@ -51,6 +59,7 @@ class Live:
     finished_digest: str  # its hash before the workbench opened it
     trace_job: int
     save_dir: Path
+    log: Path  # the workbench's output: its refusals, one line each
 
 
 def add_stored_trace(db: Path) -> int:
@@ -106,10 +115,12 @@ def live(tmp_path_factory: pytest.TempPathFactory,
         wait_for(lambda: generations_done(db) >= 1, timeout=90)
         ui_port = free_port()
         ui = start("ui", str(db), str(finished_db[0]), "--port", str(ui_port), "--connect",
-                   endpoint, "--save-dir", str(tmp / "networks"), log=tmp / "ui.log")
+                   endpoint, "--save-dir", str(tmp / "networks"), "--token", TOKEN,
+                   "--jobs", "1", log=tmp / "ui.log")
         url = f"http://127.0.0.1:{ui_port}"
         wait_for(lambda: _answers(url), timeout=60, every=0.2)
-        yield Live(url, endpoint, db, finished_db[0], before, finished_db[1], tmp / "networks")
+        yield Live(url, endpoint, db, finished_db[0], before, finished_db[1], tmp / "networks",
+                   tmp / "ui.log")
     finally:
         if ui is not None:
             stop(ui)
@@ -118,25 +129,41 @@ def live(tmp_path_factory: pytest.TempPathFactory,
 
 def _answers(url: str) -> bool:
     try:
-        with urllib.request.urlopen(url + "/api/runs", timeout=2) as r:
+        with urllib.request.urlopen(urllib.request.Request(url + "/api/runs", headers=LOGIN),
+                                    timeout=2) as r:
             return bool(r.status == 200)
     except OSError:
         return False
 
 
-def get_json(url: str) -> tuple[int, Any]:
-    """(status, decoded body) of a GET."""
+def quiet_query(db: Path, sql: str, *params: Any) -> list[tuple[Any, ...]]:
+    """Rows of ``sql`` on a database no writer has open, read ``immutable=1``: unlike a
+    ``mode=ro`` read it leaves no ``-wal``/``-shm`` beside the file (which the tests check the
+    workbench does not leave either)."""
+    con = sqlite3.connect(f"file:{db}?mode=ro&immutable=1", uri=True)
     try:
-        with urllib.request.urlopen(url, timeout=30) as r:
+        return con.execute(sql, params).fetchall()
+    finally:
+        con.close()
+
+
+def get_json(url: str, headers: dict[str, str] | None = None) -> tuple[int, Any]:
+    """(status, decoded body) of a GET, logged in (or with exactly ``headers``)."""
+    req = urllib.request.Request(url, headers=LOGIN if headers is None else headers)
+    try:
+        with urllib.request.urlopen(req, timeout=30) as r:
             return r.status, json.loads(r.read())
     except urllib.error.HTTPError as exc:
         return exc.code, json.loads(exc.read())
 
 
-def post_json(url: str, body: Any, raw: bytes | None = None) -> tuple[int, Any]:
-    """(status, decoded body) of a POST of ``body`` as JSON (or of ``raw`` bytes)."""
+def post_json(url: str, body: Any, raw: bytes | None = None,
+              headers: dict[str, str] | None = None) -> tuple[int, Any]:
+    """(status, decoded body) of a POST of ``body`` as JSON (or of ``raw`` bytes), logged in
+    (or with exactly ``headers``)."""
     data = raw if raw is not None else json.dumps(body).encode()
-    req = urllib.request.Request(url, data=data, headers={"Content-Type": "application/json"})
+    req = urllib.request.Request(url, data=data, headers={"Content-Type": "application/json",
+                                                          **LOGIN} if headers is None else headers)
     try:
         with urllib.request.urlopen(req, timeout=60) as r:
             return r.status, json.loads(r.read())
@@ -162,12 +189,13 @@ def browser() -> Iterator[Any]:
 
 
 @pytest.fixture
-def page(browser: Any) -> Iterator[Any]:
-    """A fresh page that records every console error and uncaught exception in
-    ``page.errors``."""
+def page(browser: Any, live: Live) -> Iterator[Any]:
+    """A fresh page, logged in (the URL with the token, once), that records every console
+    error and uncaught exception in ``page.errors``."""
     context = browser.new_context(viewport={"width": 1400, "height": 1000},
                                   accept_downloads=True)
     pg = context.new_page()
+    pg.goto(f"{live.url}/?token={TOKEN}")
     pg.errors = []
     pg.on("console", lambda m: pg.errors.append(m.text) if m.type == "error" else None)
     pg.on("pageerror", lambda e: pg.errors.append(str(e)))

@@ -11,7 +11,8 @@ from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
 from ens3.common.task import TaskConfig
 from ens3.common.world import load_world
-from ens3.workbench.episodes import EpisodeRequest, think, world_for
+from ens3.workbench.access import resolve_world
+from ens3.workbench.episodes import EpisodeRequest, think
 from ens3.worker.evaluate import evaluate_episode
 
 
@@ -34,7 +35,8 @@ def test_the_fitness_so_far_ends_at_the_fitness_of_ens3_evaluate(inputs: int, wo
     and the default task of the network's inputs; the running sum of the step terms ends
     exactly at its fitness and never skips a step."""
     genome = _random_genome(inputs, 7)
-    data = think(EpisodeRequest(genome=genome, world=world, seed=9, episode=2, steps=400), {})
+    data = think(EpisodeRequest(genome=genome, world=world, seed=9, episode=2, steps=400),
+                 load_world(world))
     expected = evaluate_episode(Genome.model_validate(genome), load_world(world), RobotConfig(),
                                 TaskConfig(kind=kind, steps=400), cli_episode_seed(9, 2),
                                 trace=True)
@@ -47,10 +49,10 @@ def test_the_fitness_so_far_ends_at_the_fitness_of_ens3_evaluate(inputs: int, wo
 
 
 def test_worlds_are_built_ins_or_stored_never_paths() -> None:
-    """A page may name a built-in world or one stored with a run; a path is an unknown world."""
-    assert world_for("simple", {}).name == "simple"
-    stored = load_world("open_arena").model_dump(mode="json", by_alias=True)
-    stored["name"] = "lab"
-    assert world_for("lab", {"lab": stored}).name == "lab"
+    """A page may name a built-in world (or ``stage:K`` of its run, tests/workbench/
+    test_access.py); a path is an unknown world."""
+    assert resolve_world("simple", None, None).name == "simple"
     with pytest.raises(Ens3Error, match=r"unknown world 'experiments/x\.toml'"):
-        world_for("experiments/x.toml", {})
+        resolve_world("experiments/x.toml", None, None)
+    with pytest.raises(Ens3Error, match=r"needs the run"):
+        resolve_world("stage:0", None, None)

@@ -53,10 +53,11 @@ class StorageFault(Ens3Error):
     """The file cannot be written (or read) now; nothing of the failed transaction is kept."""
 
 
-def make_engine(path: Path, readonly: bool = False) -> Engine:
-    """An engine for the file at ``path`` with the house pragmas and explicit BEGIN."""
+def make_engine(path: Path, readonly: bool = False, watched: bool = False) -> Engine:
+    """An engine for the file at ``path`` with the house pragmas and explicit BEGIN
+    (``watched``: see ``readonly_uri``)."""
     if readonly:  # mode=ro: SQLite itself refuses writes, and never creates the file
-        url = URL.create("sqlite", database=readonly_uri(path), query={"uri": "true"})
+        url = URL.create("sqlite", database=readonly_uri(path, watched), query={"uri": "true"})
     else:
         url = URL.create("sqlite", database=str(path))
     engine = create_engine(url, connect_args={"timeout": BUSY_TIMEOUT_S})
@@ -66,16 +67,20 @@ def make_engine(path: Path, readonly: bool = False) -> Engine:
     return engine
 
 
-def readonly_uri(path: Path) -> str:
+def readonly_uri(path: Path, watched: bool = False) -> str:
     """``file:…?mode=ro``, plus ``immutable=1`` when the directory is not writable (a read-only
     filesystem or mount) and no WAL is left beside the file: SQLite then reads the file as it
     is, without the WAL index it could not create there. Nothing can write it meanwhile on a
     read-only mount. A WAL left behind (a writer was killed) holds committed transactions that
-    ``immutable`` would ignore; plain ``mode=ro`` reads it, using the ``-shm`` left with it."""
+    ``immutable`` would ignore; plain ``mode=ro`` reads it, using the ``-shm`` left with it.
+    ``watched``: ``immutable=1`` whenever no WAL holds data, writable directory or not — for a
+    reader that watches the file and reopens it when a writer appears (the workbench): a
+    ``mode=ro`` open in a writable directory leaves ``-wal`` and ``-shm`` files behind."""
     resolved = path.resolve()
     uri = f"file:{quote(str(resolved))}?mode=ro"
     wal = resolved.with_name(resolved.name + "-wal")
-    if not os.access(resolved.parent, os.W_OK) and not (wal.exists() and wal.stat().st_size):
+    quiet = watched or not os.access(resolved.parent, os.W_OK)
+    if quiet and not (wal.exists() and wal.stat().st_size):
         uri += "&immutable=1"
     return uri
 
@@ -136,7 +141,7 @@ def _known_revisions() -> set[str]:
     return {s.revision for s in ScriptDirectory.from_config(alembic_config()).walk_revisions()}
 
 
-def current_revision(path: Path) -> str | None:
+def current_revision(path: Path, watched: bool = False) -> str | None:
     """The file's Alembic revision; None for a missing or empty database. Never writes."""
     if not path.exists() or (path.is_file() and path.stat().st_size == 0):
         return None
@@ -146,13 +151,13 @@ def current_revision(path: Path) -> str | None:
         if f.read(len(SQLITE_MAGIC)) != SQLITE_MAGIC:
             raise Ens3Error(f"{path}: not an SQLite database")
     try:
-        return _read_revision(path)
+        return _read_revision(path, watched)
     except sqlite3.DatabaseError as exc:
         raise Ens3Error(f"{path}: cannot read the database: {exc}") from None
 
 
-def _read_revision(path: Path) -> str | None:
-    uri = readonly_uri(path)
+def _read_revision(path: Path, watched: bool = False) -> str | None:
+    uri = readonly_uri(path, watched)
     with closing(sqlite3.connect(uri, uri=True, timeout=BUSY_TIMEOUT_S)) as conn:
         tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         if not tables:
@@ -200,18 +205,19 @@ def upgrade_db(path: Path | str, check_poison: bool = True) -> tuple[str | None,
     return revisions
 
 
-def open_readonly(path: Path) -> Engine:
-    """Check ``path`` is an ens3 database at head and return a read-only engine on it."""
+def open_readonly(path: Path, watched: bool = False) -> Engine:
+    """Check ``path`` is an ens3 database at head and return a read-only engine on it
+    (``watched``: see ``readonly_uri``)."""
     if not path.is_file():
         raise Ens3Error(f"{path}: no such database")
-    revision = current_revision(path)
+    revision = current_revision(path, watched)
     check_revision(path, revision)
     if revision != head_revision():
         raise Ens3Error(
             f"{path}: database is at schema revision {revision!r}, not {head_revision()!r}; "
             f"run `ens3 db upgrade {path}`"
         )
-    return make_engine(path, readonly=True)
+    return make_engine(path, readonly=True, watched=watched)
 
 
 @contextmanager

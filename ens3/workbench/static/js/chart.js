@@ -1,7 +1,8 @@
 // Line charts in plain SVG, in the manner of the paper's fig. 3: one generation axis, several
 // series, vertical markers for stage changes and live parameter changes. Points arrive in
 // batches (the run page's event stream) and the chart redraws whole: 10,000 points are one
-// polyline per series, cheap to rebuild.
+// polyline per series, cheap to rebuild. Hovering shows the generation under the pointer and
+// every series' value there.
 import {svg} from "./util.js";
 
 const W = 640, H = 220, M = {left: 54, right: 12, top: 26, bottom: 30};
@@ -73,6 +74,36 @@ export class Chart {
                                    class: "series"}));
     }
     this.legend();
+    this.hover(sx, x0, x1);
+  }
+
+  /** A transparent layer over the plot: the pointer's generation and its values. */
+  hover(sx, x0, x1) {
+    const pw = W - M.left - M.right, ph = H - M.top - M.bottom;
+    const area = svg("rect", {x: M.left, y: M.top, width: pw, height: ph, fill: "transparent",
+                              class: "hover-area"});
+    const line = svg("line", {y1: M.top, y2: H - M.bottom, class: "hover-line", visibility: "hidden"});
+    const label = svg("text", {y: M.top + 10, class: "hover-text", visibility: "hidden"});
+    area.addEventListener("mousemove", (e) => {
+      if (!this.points.length) return;
+      const at = new DOMPoint(e.clientX, e.clientY).matrixTransform(this.root.getScreenCTM().inverse());
+      const p = nearest(this.points, x0 + (at.x - M.left) / pw * (x1 - x0));
+      const x = sx(p[0]);
+      const values = this.series.map((s) => `${s.label} ${Number.isFinite(p[s.index]) ? +p[s.index].toPrecision(5) : "—"}`);
+      label.textContent = `generation ${p[0]}: ${values.join(", ")}`;
+      label.setAttribute("x", x < M.left + pw / 2 ? x + 4 : x - 4);
+      label.setAttribute("text-anchor", x < M.left + pw / 2 ? "start" : "end");
+      line.setAttribute("x1", x);
+      line.setAttribute("x2", x);
+      line.setAttribute("visibility", "visible");
+      label.setAttribute("visibility", "visible");
+      this.root.dataset.hover = label.textContent;
+    });
+    area.addEventListener("mouseleave", () => {
+      line.setAttribute("visibility", "hidden");
+      label.setAttribute("visibility", "hidden");
+    });
+    this.root.append(line, label, area);
   }
 
   /** In the top margin, beside the title: it never hides a curve. */
@@ -123,6 +154,16 @@ function thin(xy) {
   }
   flush();
   return out;
+}
+
+/** The point whose generation is nearest ``g`` (points are in generation order). */
+function nearest(points, g) {
+  let lo = 0, hi = points.length - 1;
+  while (lo < hi) {
+    const mid = (lo + hi) >> 1;
+    if (points[mid][0] < g) lo = mid + 1; else hi = mid;
+  }
+  return lo > 0 && g - points[lo - 1][0] < points[lo][0] - g ? points[lo - 1] : points[lo];
 }
 
 function text(x, y, content, attrs = {}) {

@@ -18,12 +18,16 @@ export class EpisodeView {
     this.playing = false;
     this.speed = 50;  // steps per second
     this.wheels = this.trace.pose ? wheelPaths(this.trace.pose, data.robot.wheel_base) : null;
-    this.arena = el("canvas", {id: "arena", width: 560, height: 560});
-    this.activity = el("canvas", {id: "activity", width: 900, height: 10});
+    this.arena = el("canvas", {id: "arena", width: 560, height: 560, role: "img",
+                               "aria-label": "the arena: robot, sensor rays and wheel paths"});
+    this.activity = el("canvas", {id: "activity", width: 900, height: 10, role: "img",
+                                  "aria-label": "inputs, neuron activities and motor outputs over time"});
     this.slider = el("input", {type: "range", min: 0, max: Math.max(0, this.T - 1), value: 0,
-                               id: "scrub", oninput: (e) => this.seek(Number(e.target.value))});
+                               id: "scrub", "aria-label": "step",
+                               oninput: (e) => this.seek(Number(e.target.value))});
     this.playButton = el("button", {id: "play", onclick: () => this.toggle()}, "▶ play");
-    const speed = el("select", {id: "speed", onchange: (e) => { this.speed = Number(e.target.value); }},
+    const speed = el("select", {id: "speed", "aria-label": "speed",
+                                onchange: (e) => { this.speed = Number(e.target.value); }},
       [10, 50, 200, 1000].map((v) => el("option", {value: v, selected: v === 50}, `${v} steps/s`)));
     this.readout = el("span", {id: "step-readout", class: "big"});
     this.values = el("div", {id: "values", class: "muted"});

@@ -5,7 +5,7 @@ import {api, el, fmt, pathIds, showError, table} from "./util.js";
 
 const {db, run, number} = pathIds();
 const $ = (id) => document.getElementById(id);
-let editor, data, edited = false;
+let editor, data, edited = false, savedPath = null, worldFile = null, lastEpisode = null;
 
 function markEdited() {
   edited = JSON.stringify(editor.genome) !== JSON.stringify(data.view.genome);
@@ -23,29 +23,55 @@ function panelError(err) {
   $("selection").append(el("p", {class: "error"}, err.message));
 }
 
-function showSelection(sel) {
+function announce(text) { $("announce").textContent = text; }
+
+/** Enter in a field presses its button; Escape goes back to the synapse or neuron. */
+function fieldKeys(input, button, sel) {
+  input.addEventListener("keydown", (e) => {
+    if (e.key === "Enter") { e.preventDefault(); button.click(); }
+    else if (e.key === "Escape") { e.preventDefault(); editor.focus(sel); }
+  });
+}
+
+function showSelection(sel, byKeyboard = false) {
   const panel = $("selection");
   panel.className = "";
   if (!sel) { panel.replaceChildren("nothing selected"); return; }
+  let input;
   if (sel.kind === "synapse") {
-    const s = editor.synapse(sel.edge), input = el("input", {type: "number", step: "0.01",
-      id: "weight", value: s.weight});
+    const s = editor.synapse(sel.edge);
+    input = el("input", {type: "number", step: "0.01", id: "weight", value: s.weight});
+    const set = el("button", {id: "set-weight", onclick: () => {
+      try {
+        editor.setWeight(sel.edge, numberFrom(input, "weight")); markEdited(); showSelection(sel);
+        announce(`synapse ${s.source} to ${s.target}: weight ${s.weight}`);
+        editor.focus(sel);
+      } catch (err) { panelError(err); } }}, "set weight");
+    fieldKeys(input, set, sel);
     panel.replaceChildren(el("b", {}, `synapse ${s.source}->${s.target}`),
       el("label", {}, "weight ", input),
-      el("div", {class: "controls"},
-        el("button", {id: "set-weight", onclick: () => {
-          try { editor.setWeight(sel.edge, numberFrom(input, "weight")); markEdited(); showSelection(sel); }
-          catch (err) { panelError(err); } }}, "set weight"),
+      el("div", {class: "controls"}, set,
         el("button", {id: "delete-synapse", onclick: () => {
-          editor.deleteSynapse(sel.edge); markEdited(); showSelection(null); }}, "delete synapse")));
+          editor.deleteSynapse(sel.edge); deleted(sel.edge); editor.focus(sel); }}, "delete synapse")));
   } else {
     const n = editor.genome.neurons.find((x) => x.id === sel.id);
-    const input = el("input", {type: "number", step: "0.01", id: "bias", value: n.bias ?? 0});
-    panel.replaceChildren(el("b", {}, `neuron ${n.id}`), el("label", {}, "bias ", input),
-      el("button", {id: "set-bias", onclick: () => {
-        try { editor.setBias(sel.id, numberFrom(input, "bias")); markEdited(); showSelection(sel); }
-        catch (err) { panelError(err); } }}, "set bias"));
+    input = el("input", {type: "number", step: "0.01", id: "bias", value: n.bias ?? 0});
+    const set = el("button", {id: "set-bias", onclick: () => {
+      try {
+        editor.setBias(sel.id, numberFrom(input, "bias")); markEdited(); showSelection(sel);
+        announce(`neuron ${n.id}: bias ${n.bias}`);
+        editor.focus(sel);
+      } catch (err) { panelError(err); } }}, "set bias");
+    fieldKeys(input, set, sel);
+    panel.replaceChildren(el("b", {}, `neuron ${n.id}`), el("label", {}, "bias ", input), set);
   }
+  if (byKeyboard) { input.focus(); input.select(); }
+}
+
+function deleted(edge) {
+  markEdited();
+  showSelection(null);
+  announce(`synapse ${edge[0]} to ${edge[1]} deleted`);
 }
 
 function setupAdd(genome) {
@@ -69,7 +95,9 @@ function setupSave() {
     const out = $("save-result");
     try {
       const reply = await api("/api/networks", {genome: editor.genome, name: $("save-name").value});
-      out.replaceChildren(el("p", {class: "ok", id: "saved-path"}, `saved: ${reply.path}`));
+      out.replaceChildren(el("p", {class: "ok", id: "saved-path", role: "status"}, `saved: ${reply.path}`));
+      savedPath = reply.path;
+      showHint();
     } catch (err) { out.replaceChildren(el("p", {class: "error"}, err.message)); }
   });
   $("download").addEventListener("click", async () => {
@@ -84,8 +112,30 @@ function setupSave() {
   $("reset").addEventListener("click", () => { editor.reset(); markEdited(); showSelection(null); });
 }
 
-function worldOptions(select, worlds, preferred) {
-  select.replaceChildren(...worlds.map((w) => el("option", {value: w, selected: w === preferred}, w)));
+function worldOptions(select, worlds) {
+  select.replaceChildren(...worlds.options.map((w) =>
+    el("option", {value: w.value, selected: w.value === worlds.default}, w.label)));
+}
+
+/** The command that gives the fitness shown: the saved file (or NET) in the world file
+ * (a stored world, written out on request) or the built-in. */
+function showHint() {
+  const cli = $("think-cli"), e = lastEpisode;
+  if (!e) return;
+  const stored = e.world.startsWith("stage:");
+  const world = stored ? (worldFile && worldFile.stage === e.world ? worldFile.path : "WORLD.toml") : e.world;
+  cli.textContent = `ens3 evaluate ${savedPath ?? "NET"} --world ${world} --seed ${e.seed}` +
+    (e.steps ? ` --steps ${e.steps}` : "") + (e.episode ? ` (episode ${e.episode})` : "");
+  $("world-file").hidden = !stored || (worldFile && worldFile.stage === e.world);
+}
+
+async function writeWorld() {
+  try {
+    const stage = lastEpisode.world;
+    const reply = await api(`/api/runs/${db}/${run}/worlds`, {stage: Number(stage.slice(6))});
+    worldFile = {stage, path: reply.path};
+    showHint();
+  } catch (err) { $("think-result").className = "error"; $("think-result").textContent = err.message; }
 }
 
 async function think(event) {
@@ -96,7 +146,7 @@ async function think(event) {
   const genome = $("think-net").value === "edited" ? editor.genome : data.view.genome;
   const steps = $("think-steps").value.trim();
   try {
-    const body = {genome, world: $("think-world").value,
+    const body = {genome, world: $("think-world").value, db, run,
                   seed: numberFrom($("think-seed"), "seed"),
                   episode: numberFrom($("think-episode"), "episode")};
     if (steps) body.steps = numberFrom($("think-steps"), "steps");
@@ -104,8 +154,8 @@ async function think(event) {
     new EpisodeView($("episode"), episode);
     out.className = "";
     out.textContent = `fitness ${episode.fitness.toFixed(2)}`;
-    $("think-cli").textContent = `ens3 evaluate NET --world ${body.world} --seed ${body.seed}` +
-      (body.steps ? ` --steps ${body.steps}` : "") + (body.episode ? ` (episode ${body.episode})` : "");
+    lastEpisode = body;
+    showHint();
     document.body.dataset.episodes = String(Number(document.body.dataset.episodes || 0) + 1);
   } catch (err) { out.className = "error"; out.textContent = err.message; }
 }
@@ -115,13 +165,16 @@ async function lesion(event) {
   const out = $("lesions");
   out.replaceChildren(el("p", {class: "muted"}, "running every lesion…"));
   try {
-    const reply = await api("/api/lesion", {genome: editor.genome, world: $("lesion-world").value,
+    const which = $("lesion-net").value;
+    const genome = which === "edited" ? editor.genome : data.view.genome;
+    const reply = await api("/api/lesion", {genome, world: $("lesion-world").value, db, run,
       seed: numberFrom($("lesion-seed"), "seed"),
       episodes: numberFrom($("lesion-episodes"), "episodes")});
-    out.replaceChildren(el("p", {}, `intact: fitness ${fmt(reply.intact.fitness)}, bumped ${reply.intact.bumped}`),
+    const n = reply.episodes;
+    out.replaceChildren(el("p", {}, `the network ${which === "edited" ? "as edited" : "as stored"}, intact: fitness ${fmt(reply.intact.fitness)}, bumped ${reply.intact.bumped}/${n}`),
       table(["lesion", "weight", "new", "fitness", "Δ", "bumped"], reply.rows.map((r) =>
         [r.lesion, Number(r.weight.toFixed(3)), r.new_weight === null ? "removed" : Number(r.new_weight.toFixed(3)),
-         Number(r.fitness.toFixed(2)), Number(r.delta.toFixed(2)), r.bumped]), {id: "lesion-table"}));
+         Number(r.fitness.toFixed(2)), Number(r.delta.toFixed(2)), `${r.bumped}/${n}`]), {id: "lesion-table"}));
   } catch (err) { showError(out, err); }
 }
 
@@ -143,12 +196,12 @@ try {
   $("run-link").href = `/runs/${db}/${run}`;
   document.title = `ens3 — individual ${number}`;
   $("net").classList.remove("muted");
-  editor = new NetEditor($("net"), data.view, showSelection);
+  editor = new NetEditor($("net"), data.view, showSelection, deleted);
   setupAdd(data.view.genome);
   setupSave();
-  const world = data.run.world && data.worlds.includes(data.run.world) ? data.run.world : data.worlds[0];
-  worldOptions($("think-world"), data.worlds, world);
-  worldOptions($("lesion-world"), data.worlds, world);
+  worldOptions($("think-world"), data.worlds);
+  worldOptions($("lesion-world"), data.worlds);
+  $("world-file").addEventListener("click", writeWorld);
   $("think-form").addEventListener("submit", think);
   $("lesion-form").addEventListener("submit", lesion);
   showAncestry(data.ancestry, data.ancestry_more);

@@ -3,6 +3,8 @@
 // synapses red with an arrow, inhibitory blue with a bar, width by |w|, self-loops as loops.
 // Positions come from the server (the same layout function as the PNGs). Clicking a synapse
 // or a neuron selects it; the page's panel edits the selection through the methods below.
+// Keyboard: every synapse and neuron is a focusable button (Tab, with a visible focus ring);
+// Enter selects it and moves to its weight or bias field; Delete removes a focused synapse.
 import {svg} from "./util.js";
 
 const S = 64;            // pixels per layout unit (inputs are one unit apart)
@@ -10,17 +12,19 @@ const EXC = "#c0392b", INH = "#1f5fa8";
 const FILL = {input: "#f4f4f4", hidden: "#ffffff", output: "#fff4d6"};
 
 export class NetEditor {
-  constructor(container, view, onSelect) {
+  constructor(container, view, onSelect, onDelete = () => {}) {
     this.view = view;
     this.genome = structuredClone(view.genome);
     this.onSelect = onSelect;
+    this.onDelete = onDelete;
     this.selected = null;  // {kind: "synapse", edge: [s, t]} | {kind: "neuron", id}
     const xs = Object.values(view.places).map((p) => p.x);
     const ys = Object.values(view.places).map((p) => p.y);
     this.box = {x0: Math.min(...xs) - 1.2, x1: Math.max(...xs) + 1.2,
                 y0: Math.min(...ys) - 0.9, y1: Math.max(...ys) + 1.3};
     this.root = svg("svg", {viewBox: `0 0 ${(this.box.x1 - this.box.x0) * S} ${(this.box.y1 - this.box.y0) * S}`,
-                            id: "net-svg", role: "img", "aria-label": "network"});
+                            id: "net-svg", role: "group",
+                            "aria-label": "network editor: Tab to a synapse or neuron, Enter to edit, Delete to remove a synapse"});
     container.replaceChildren(this.root);
     this.draw();
   }
@@ -50,10 +54,11 @@ export class NetEditor {
 
   reset() { this.genome = structuredClone(this.view.genome); this.selected = null; this.draw(); }
 
-  select(sel) { this.selected = sel; this.draw(); this.onSelect(sel); }
+  select(sel, byKeyboard = false) { this.selected = sel; this.draw(); this.onSelect(sel, byKeyboard); }
 
   draw() {
     const root = this.root, places = this.view.places;
+    const focused = root.contains(document.activeElement) ? document.activeElement.dataset : null;
     root.replaceChildren(this.defs());
     const scale = this.genome.synapses.reduce((m, s) => Math.max(m, Math.abs(s.weight)), 1e-9);
     const pairs = new Set(this.genome.synapses.map((s) => `${s.source}->${s.target}`));
@@ -66,18 +71,35 @@ export class NetEditor {
       const sel = this.selected?.kind === "synapse" && this.selected.edge[0] === s.source &&
                   this.selected.edge[1] === s.target;
       const g = svg("g", {class: "synapse" + (sel ? " selected" : ""),
-                          "data-edge": `${s.source}->${s.target}`, "data-weight": s.weight});
+                          "data-edge": `${s.source}->${s.target}`, "data-weight": s.weight,
+                          tabindex: 0, role: "button", "aria-pressed": sel ? "true" : "false",
+                          "aria-label": `synapse ${s.source} to ${s.target}, weight ${s.weight}`});
       g.append(svg("path", {d, fill: "none", stroke: "transparent", "stroke-width": 12}));
       g.append(svg("path", {d, fill: "none", stroke: exc ? EXC : INH, "stroke-width": width,
                             opacity: 0.85, "marker-end": `url(#${exc ? "arrow" : "bar"})`}));
       const title = svg("title");
       title.textContent = `${s.source}->${s.target}  w = ${s.weight}`;
       g.append(title);
-      g.addEventListener("click", () => this.select({kind: "synapse", edge: [s.source, s.target]}));
+      const edge = [s.source, s.target];
+      g.addEventListener("click", () => this.select({kind: "synapse", edge}));
+      g.addEventListener("keydown", (e) => {
+        if (e.key === "Enter" || e.key === " ") { e.preventDefault(); this.select({kind: "synapse", edge}, true); }
+        else if (e.key === "Delete" || e.key === "Backspace") { e.preventDefault(); this.deleteSynapse(edge); this.onDelete(edge); }
+      });
       root.append(g);
     }
     for (const [id, p] of Object.entries(places)) root.append(this.neuron(Number(id), p));
     this.labels();
+    if (focused) this.focus(focused.edge ? {kind: "synapse", edge: focused.edge.split("->").map(Number)}
+                                         : {kind: "neuron", id: Number(focused.id)});
+  }
+
+  /** Give the keyboard focus to a synapse or neuron (after a redraw, or back from the panel);
+   * a deleted synapse passes it to the next one, or to the drawing. */
+  focus(sel) {
+    const q = sel.kind === "synapse" ? `g.synapse[data-edge="${sel.edge[0]}->${sel.edge[1]}"]`
+                                     : `g.neuron[data-id="${sel.id}"]`;
+    (this.root.querySelector(q) || this.root.querySelector("g.synapse, g.neuron"))?.focus();
   }
 
   defs() {
@@ -115,8 +137,12 @@ export class NetEditor {
   neuron(id, p) {
     const [x, y] = this.px(p), r = this.view.radius * S;
     const sel = this.selected?.kind === "neuron" && this.selected.id === id;
+    const bias = this.genome.neurons.find((n) => n.id === id)?.bias;
+    const what = p.kind === "input" ? `input ${id} (no bias to edit)`
+      : `${p.kind === "output" ? "motor" : "hidden"} neuron ${id}, bias ${bias ?? 0}`;
     const g = svg("g", {class: "neuron" + (sel ? " selected" : ""), "data-id": id,
-                        "data-kind": p.kind});
+                        "data-kind": p.kind, tabindex: 0, role: p.kind === "input" ? "img" : "button",
+                        "aria-label": what});
     const shape = p.kind === "input"
       ? svg("rect", {x: x - r, y: y - r, width: 2 * r, height: 2 * r})
       : svg("circle", {cx: x, cy: y, r});
@@ -125,11 +151,15 @@ export class NetEditor {
     shape.setAttribute("stroke-width", p.kind === "output" ? 2 : 1.2);
     const label = svg("text", {x, y: y + 4, "text-anchor": "middle", "font-size": 12});
     label.textContent = String(id);
-    const bias = this.genome.neurons.find((n) => n.id === id)?.bias;
     const title = svg("title");
     title.textContent = p.kind === "input" ? `input ${id}` : `neuron ${id}  bias = ${bias}`;
     g.append(shape, label, title);
-    if (p.kind !== "input") g.addEventListener("click", () => this.select({kind: "neuron", id}));
+    if (p.kind !== "input") {
+      g.addEventListener("click", () => this.select({kind: "neuron", id}));
+      g.addEventListener("keydown", (e) => {
+        if (e.key === "Enter" || e.key === " ") { e.preventDefault(); this.select({kind: "neuron", id}, true); }
+      });
+    }
     return g;
   }
 

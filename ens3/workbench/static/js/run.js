@@ -30,12 +30,21 @@ function showRun(r) {
   $("summary").classList.remove("muted");
   $("summary").replaceChildren(grid({},
     "status", el("b", {id: "run-status"}, r.status),
-    "generation", el("span", {id: "run-generation"},
-      `${r.generation ?? "—"} of ${r.params?.generations ?? "?"}`),
+    "generation", el("span", {id: "run-generation"}, progress(r)),
     "world", r.world ?? "—", "seed", String(r.seed),
     "stages", (r.stages || []).join(" → ") || "—",
     "zenoh key", r.key ?? "—"));
   showKeys(r.params || {});
+}
+
+/** Where the run is, in words: "generation 12 of 40" while it runs, "finished after 40
+ * generations" when it is done (generations count from 0). */
+function progress(r) {
+  const of = r.params?.generations ?? "?";
+  if (r.generation === null || r.generation === undefined) return `none yet of ${of}`;
+  if (r.status === "finished") return `finished after ${r.generation + 1} generations`;
+  if (r.status === "running") return `generation ${r.generation} of ${of}`;
+  return `${r.status} at generation ${r.generation} of ${of}`;
 }
 
 /** A two-column grid of label, value, label, value…: each cell its own element (bare text
@@ -103,8 +112,13 @@ function showKeys(params) {
   }
   rows.push(["generations", JSON.stringify(params.generations)]);
   rows.push(["stage", JSON.stringify(params.stage ?? null)]);
-  $("keys").replaceChildren(el("table", {class: "keys"}, el("tbody", {}, rows.map(([k, v]) =>
-    el("tr", {onclick: () => insertKey(k, v)}, el("td", {}, k), el("td", {}, v))))));
+  $("keys").replaceChildren(el("table", {class: "keys"},
+    el("thead", {}, el("tr", {}, el("th", {}, "key"), el("th", {}, "value"))),
+    el("tbody", {}, rows.map(([k, v]) =>
+      el("tr", {tabindex: 0, "aria-label": `${k} = ${v}: Enter inserts it`,
+                onclick: () => insertKey(k, v),
+                onkeydown: (e) => { if (e.key === "Enter" || e.key === " ") { e.preventDefault(); insertKey(k, v); } }},
+        el("td", {}, k), el("td", {}, v))))));
 }
 
 function insertKey(key, value) {
@@ -142,6 +156,10 @@ function listen(after) {
     document.body.dataset.updates = String(Number(document.body.dataset.updates || 0) + 1);
   });
   source.addEventListener("status", (e) => showStatus(JSON.parse(e.data)));
+  source.addEventListener("end", () => {  // the run is not running: nothing more will come
+    source.close();
+    document.body.dataset.streamEnded = "1";
+  });
   source.addEventListener("fault", (e) => {  // the database failed under the server
     source.close();
     showError($("summary"), new Error(JSON.parse(e.data).error));
