@@ -235,7 +235,7 @@ def _login_page(path: str, wrong: bool) -> Response:
 <p>Open the URL <code>ens3 ui</code> printed (it ends in <code>?token=…</code>), or paste its
 token here.</p>
 <form method="get" action="{escape(path)}"><label for="token">token</label>
-<input id="token" name="token" type="password" autocomplete="off" required>
+<input id="token" name="token" type="password" autocomplete="off" required autofocus>
 <button type="submit">log in</button></form></section></main></body></html>
 """
     return Response(html, 401, media_type="text/html", headers={"Cache-Control": "no-store"})
