@@ -44,8 +44,8 @@ class Database:
             raise Ens3Error(f"{self.path}: empty file: not an ens3 database")
         if self.path.is_file() and current_revision(self.path, watched=True) is None:
             raise Ens3Error(f"{self.path}: an SQLite file with no tables: not an ens3 database")
+        engine = open_readonly(self.path, watched=True)  # "no such database" and the checks
         self._seen = self._stamp()
-        engine = open_readonly(self.path, watched=True)
         self.immutable = "immutable=1" in (engine.url.database or "")
         return Store(engine, self.path, readonly=True)
 

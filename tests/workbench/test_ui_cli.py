@@ -1,17 +1,24 @@
-"""`ens3 ui` refuses what it cannot serve with one line and exit code 2, before listening.
+"""`ens3 ui` refuses what it cannot serve with one line and exit code 2, before listening; off
+loopback it wants TLS or says loudly that it has none.
 
-In-process (``ens3.cli.main.main`` with its argv): the same entry point as the console script,
-without the start-up cost of a child process."""
+The refusals run in-process (``ens3.cli.main.main`` with its argv): the same entry point as
+the console script, without the start-up cost of a child process. What serves runs as a real
+child process."""
 
 from __future__ import annotations
 
+import http.client
+import re
 import socket
+import ssl
+import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
 from ens3.cli.main import main
+from tests.integration.helpers import ENS3, ens3, free_port, stop, wait_for
 
 
 def _ens3(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str]:
@@ -51,3 +58,87 @@ def test_a_taken_port_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
         code, err = _ens3(capsys, "ui", "--port", str(port))
     assert code == 2 and err.count("\n") == 1
     assert err.startswith(f"ens3: error: --host/--port: cannot listen on 127.0.0.1:{port}: ")
+
+
+def test_an_empty_file_is_no_database(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A 0-byte file is named for what it is, not sent to `ens3 db upgrade`."""
+    empty = tmp_path / "empty.sqlite"
+    empty.touch()
+    code, err = _ens3(capsys, "ui", str(empty), "--port", "0")
+    assert (code, err) == (2, f"ens3: error: {empty}: empty file: not an ens3 database\n")
+
+
+@pytest.mark.parametrize(("args", "words"), [
+    (["--host", "0.0.0.0"], "--host 0.0.0.0: listening off loopback needs TLS"),
+    (["--token", "short"], "--token: a token is 16 to 256 characters"),
+    (["--token", "x" * 20 + "\"<script>"], "--token: a token is 16 to 256 characters"),
+    (["--certfile", "cert.pem"], "--certfile and --keyfile go together"),
+    (["--certfile", "nope.pem", "--keyfile", "nope.key"], "nope.pem: no such file"),
+])
+def test_unsafe_or_bad_listening_options_are_one_line(
+        capsys: pytest.CaptureFixture[str], args: list[str], words: str) -> None:
+    """Off loopback without TLS (and without --insecure), a weak or odd token, half a TLS
+    pair, a missing certificate: one line, exit 2, nothing listens."""
+    code, err = _ens3(capsys, "ui", "--port", "0", *args)
+    assert code == 2 and err.count("\n") == 1 and words in err, err
+
+
+def _end(proc: subprocess.Popen[str]) -> None:
+    stop(proc)
+    assert proc.stdout is not None
+    proc.stdout.close()
+
+
+def _first_lines(proc: subprocess.Popen[str], count: int) -> list[str]:
+    assert proc.stdout is not None
+    return [proc.stdout.readline() for _ in range(count)]
+
+
+def test_insecure_off_loopback_says_so_loudly(tmp_path: Path) -> None:
+    """``--host 0.0.0.0 --insecure`` serves, after a warning that the token goes in clear;
+    the URL it prints carries the fresh token."""
+    proc = subprocess.Popen([*ENS3, "ui", "--host", "0.0.0.0", "--port", "0", "--insecure"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    try:
+        warning, url = _first_lines(proc, 2)
+    finally:
+        _end(proc)
+    assert warning.startswith("ens3: WARNING: --insecure: the workbench listens on 0.0.0.0 "
+                              "without TLS")
+    assert re.match(r"workbench: http://0\.0\.0\.0:\d+/\?token=[A-Za-z0-9_-]{40,} ", url), url
+
+
+def test_tls_with_a_deploy_certificate(tmp_path: Path) -> None:
+    """The coordinator certificate of `ens3 deploy init` serves the workbench over https:
+    a client trusting the deployment's CA gets in with the token, and the login cookie is
+    Secure (never sent in clear)."""
+    ens3("deploy", "init", str(tmp_path / "lab"), "--coordinator", "127.0.0.1")
+    coord = tmp_path / "lab" / "coordinator"
+    port = free_port()
+    proc = subprocess.Popen([*ENS3, "ui", "--port", str(port), "--token", "t" * 20,
+                             "--certfile", str(coord / "coordinator.pem"),
+                             "--keyfile", str(coord / "coordinator.key")],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    try:
+        (line,) = _first_lines(proc, 1)
+        assert line.startswith(f"workbench: https://127.0.0.1:{port}/ ")
+        tls = ssl.create_default_context(cafile=str(coord / "ca.pem"))
+        wait_for(lambda: _login(port, tls) is not None, timeout=30, every=0.2)
+        cookie = _login(port, tls)
+    finally:
+        _end(proc)
+    assert cookie is not None and "Secure" in cookie and "HttpOnly" in cookie
+
+
+def _login(port: int, tls: ssl.SSLContext) -> str | None:
+    """The Set-Cookie of ``/?token=…`` over https, or None if the server is not up yet."""
+    conn = http.client.HTTPSConnection("127.0.0.1", port, context=tls, timeout=10)
+    try:
+        conn.request("GET", "/?token=" + "t" * 20)
+        return conn.getresponse().getheader("Set-Cookie")
+    except OSError:
+        return None
+    finally:
+        conn.close()
