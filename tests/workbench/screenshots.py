@@ -19,7 +19,7 @@ from playwright.sync_api import sync_playwright
 
 from ens3.coordinator.store.sqlite import Store
 from tests.integration.helpers import free_port, start, stop, wait_for
-from tests.workbench.conftest import CHROMIUM, CHROMIUM_ARGS, _answers
+from tests.workbench.conftest import CHROMIUM, CHROMIUM_ARGS, TOKEN, _answers
 
 
 def main() -> None:
@@ -34,13 +34,14 @@ def main() -> None:
         assert last is not None, "the run has no completed generation"
         champion = store.ranked(1, last, 1)[0].number
     port = free_port()
-    ui = start("ui", str(args.db), "--port", str(port), "--save-dir", "/tmp")
+    ui = start("ui", str(args.db), "--port", str(port), "--save-dir", "/tmp", "--token", TOKEN)
     url = f"http://127.0.0.1:{port}"
     try:
         wait_for(lambda: _answers(url), timeout=60, every=0.2)
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
             page = browser.new_page(viewport={"width": 1400, "height": 1000})
+            page.goto(f"{url}/?token={TOKEN}")  # the login
             page.goto(f"{url}/runs/0/1")
             page.wait_for_selector("body[data-ready]")
             page.locator("main").screenshot(path=args.out / "workbench-makerun.png")

@@ -13,7 +13,7 @@ import numpy as np
 from matplotlib.image import imread
 
 from tests.integration.helpers import ens3, query
-from tests.workbench.conftest import Live, screenshot
+from tests.workbench.conftest import Live, quiet_query, screenshot
 
 READY = "body[data-ready]"
 
@@ -62,8 +62,8 @@ def test_the_live_curve_gains_points_while_the_run_writes(live: Live, page: Any)
     _open(page, live.url + "/runs/0/1")
     first = int(page.get_attribute("#fitness-svg", "data-points") or 0)
     assert first >= 1
-    page.wait_for_function(
-        f"Number(document.querySelector('#fitness-svg').dataset.points) > {first + 1}",
+    page.wait_for_function(  # a function, not a string: the pages' CSP forbids eval
+        f"() => Number(document.querySelector('#fitness-svg').dataset.points) > {first + 1}",
         timeout=60_000)
     done = query(live.db, "SELECT COUNT(*) FROM generations WHERE completed_at IS NOT NULL")[0][0]
     shown = int(page.get_attribute("#fitness-svg", "data-points") or 0)
@@ -87,7 +87,7 @@ def test_steering_from_the_form_lands_in_param_changes(live: Live, page: Any) ->
     rows = query(live.db, "SELECT key, json(new) FROM param_changes ORDER BY id")
     assert ("selection.gamma", "1.7") in rows
     assert ("variation.weight_step", "[-0.3,0.3]") in rows
-    page.wait_for_function("document.querySelector('#changes-table').innerText"
+    page.wait_for_function("() => document.querySelector('#changes-table').innerText"
                            ".includes('selection.gamma')", timeout=30_000)
 
     assert page.errors == []
@@ -197,8 +197,42 @@ def test_a_deleted_synapse_is_missing_from_the_saved_file(live: Live, page: Any)
 def test_screenshots_of_the_run_page(live: Live, page: Any) -> None:
     """The curves of the live run are drawn (not blank)."""
     _open(page, live.url + "/runs/0/1")
-    page.wait_for_function("Number(document.querySelector('#fitness-svg').dataset.points) > 2",
+    page.wait_for_function("() => Number(document.querySelector('#fitness-svg').dataset.points) > 2",
                            timeout=60_000)
     _not_blank(screenshot(page.locator("#fitness-svg")), "curves")
     screenshot(page.locator("main"), "workbench-run.png")
+    assert page.errors == []
+
+
+def test_a_finished_run_reads_as_finished_and_is_not_polled(live: Live, page: Any) -> None:
+    """The finished run says "finished after 4 generations" (not "generation 3 of 4"); its
+    event stream sends one update and ends, and the page closes it (no polling of a run that
+    cannot move); hovering a curve shows the generation and the values under the pointer."""
+    _open(page, live.url + "/runs/1/1")
+    assert page.inner_text("#run-generation") == "finished after 4 generations"
+    page.wait_for_selector("body[data-stream-ended]", timeout=30_000)
+    box = page.locator("#fitness-svg").bounding_box()
+    assert box is not None
+    page.mouse.move(box["x"] + box["width"] * 0.95, box["y"] + box["height"] * 0.5)
+    hover = page.get_attribute("#fitness-svg", "data-hover") or ""
+    best = quiet_query(live.finished, "SELECT json_extract(stats, '$.best') FROM generations "
+                                "WHERE generation = 3")[0][0]
+    assert hover.startswith("generation 3: best ") and f"{best:.5g}"[:5] in hover, hover
+    assert page.errors == []
+
+
+def test_the_lesion_table_says_which_network_and_counts_bumps_of_episodes(live: Live,
+                                                                          page: Any) -> None:
+    """The lesion study runs the network as stored unless asked for the edited one, and its
+    bumped column reads as `ens3 lesion`'s: bumps / episodes."""
+    number = _best(live.db)
+    _open(page, live.url + f"/runs/0/1/individuals/{number}")
+    assert page.input_value("#lesion-net") == "stored"
+    page.fill("#lesion-episodes", "2")
+    page.click("#lesion")
+    page.wait_for_selector("#lesion-table", timeout=60_000)
+    assert "as stored" in page.inner_text("#lesions p")
+    cells = page.eval_on_selector_all("#lesion-table tbody tr td:last-child",
+                                      "tds => tds.map(td => td.textContent)")
+    assert cells and all(re.fullmatch(r"[0-2]/2", c) for c in cells), cells
     assert page.errors == []

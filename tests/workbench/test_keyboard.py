@@ -80,7 +80,7 @@ def test_edit_delete_save_and_evaluate_from_the_keyboard_alone(live: Live, page:
     assert page.input_value("#think-world").startswith("stage:")  # the run's own world
     _tab_to(page, "#world-file")
     page.keyboard.press("Enter")
-    page.wait_for_function("!document.querySelector('#think-cli').textContent"
+    page.wait_for_function("() => !document.querySelector('#think-cli').textContent"
                            ".includes('WORLD.toml')", timeout=30_000)
     _tab_to(page, "#save-name")
     _replace(page, f"keyboard-{number}.json")
