@@ -24,7 +24,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from starlette.applications import Starlette
 from starlette.concurrency import run_in_threadpool
-from starlette.requests import Request
+from starlette.requests import ClientDisconnect, Request
 from starlette.responses import FileResponse, JSONResponse, Response, StreamingResponse
 from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
@@ -112,7 +112,7 @@ def api(fn: Callable[..., Awaitable[Any]]) -> Handler:
             return _json(await fn(request, request.app.state.bench))
         except Ens3Error as exc:
             return _error(exc)
-        except Gone:  # nobody is listening any more
+        except (Gone, ClientDisconnect):  # nobody is listening any more
             return Response(status_code=499)
     return endpoint
 
