@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 
 from tests.integration.helpers import ens3
-from tests.workbench.conftest import Live
+from tests.workbench.conftest import Live, quiet_query
 from tests.workbench.test_browser import READY, _best
 
 AXE = Path(__file__).with_name("node_modules") / "axe-core" / "axe.min.js"
@@ -96,6 +96,32 @@ def test_edit_delete_save_and_evaluate_from_the_keyboard_alone(live: Live, page:
     assert gone not in kept and kept[edge] == weight
     out = ens3(*command[1:], "--json")
     assert json.loads(out.stdout)["mean_fitness"] == shown
+    assert page.errors == []
+
+
+def test_a_hidden_neuron_is_removed_from_the_keyboard(live: Live, page: Any) -> None:
+    """Tab to a hidden neuron, Delete: it and every synapse to or from it are gone, in the
+    drawing and in the file saved (by keyboard); `ens3 evaluate` takes that file."""
+    number = quiet_query(live.finished, "SELECT number FROM individuals WHERE hidden >= 1 "
+                                        "ORDER BY number LIMIT 1")[0][0]
+    page.goto(live.url + f"/runs/1/1/individuals/{number}")
+    page.wait_for_selector(READY, timeout=30_000)
+    _tab_to(page, 'g.neuron[data-kind="hidden"]')
+    hidden = int(_focused(page, "data-id"))
+    page.keyboard.press("Delete")
+    assert page.locator(f'g.neuron[data-id="{hidden}"]').count() == 0
+    edges = page.eval_on_selector_all("g.synapse", "gs => gs.map(g => g.dataset.edge)")
+    assert all(str(hidden) not in e.split("->") for e in edges)
+    _tab_to(page, "#save-name")
+    _replace(page, f"no-hidden-{number}.json")
+    _tab_to(page, "#save")
+    page.keyboard.press("Enter")
+    page.wait_for_selector("#saved-path", timeout=30_000)
+    saved = Path(page.inner_text("#saved-path").removeprefix("saved: "))
+    doc = json.loads(saved.read_text())
+    assert hidden not in [n["id"] for n in doc["neurons"]]
+    assert sorted(f"{s['source']}->{s['target']}" for s in doc["synapses"]) == sorted(edges)
+    ens3("evaluate", str(saved), "--world", "simple", "--steps", "50")
     assert page.errors == []
 
 

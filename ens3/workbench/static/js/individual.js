@@ -63,15 +63,19 @@ function showSelection(sel, byKeyboard = false) {
         editor.focus(sel);
       } catch (err) { panelError(err); } }}, "set bias");
     fieldKeys(input, set, sel);
-    panel.replaceChildren(el("b", {}, `neuron ${n.id}`), el("label", {}, "bias ", input), set);
+    const kind = data.view.places[String(n.id)]?.kind;
+    panel.replaceChildren(el("b", {}, `neuron ${n.id}`), el("label", {}, "bias ", input), set,
+      kind === "hidden" ? el("button", {id: "delete-neuron", onclick: () => {
+        editor.deleteNeuron(sel.id); deleted(null, sel.id); editor.focus(sel); }}, "delete neuron") : "");
   }
   if (byKeyboard) { input.focus(); input.select(); }
 }
 
-function deleted(edge) {
+function deleted(edge, neuron = null) {
   markEdited();
   showSelection(null);
-  announce(`synapse ${edge[0]} to ${edge[1]} deleted`);
+  announce(edge ? `synapse ${edge[0]} to ${edge[1]} deleted`
+                : `neuron ${neuron} and its synapses deleted`);
 }
 
 function setupAdd(genome) {

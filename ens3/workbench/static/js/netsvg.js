@@ -4,7 +4,8 @@
 // Positions come from the server (the same layout function as the PNGs). Clicking a synapse
 // or a neuron selects it; the page's panel edits the selection through the methods below.
 // Keyboard: every synapse and neuron is a focusable button (Tab, with a visible focus ring);
-// Enter selects it and moves to its weight or bias field; Delete removes a focused synapse.
+// Enter selects it and moves to its weight or bias field; Delete removes a focused synapse, or
+// a hidden neuron with its synapses (inputs and motor neurons stay: the task needs them).
 import {svg} from "./util.js";
 
 const S = 64;            // pixels per layout unit (inputs are one unit apart)
@@ -44,11 +45,22 @@ export class NetEditor {
   }
 
   addSynapse(source, target, weight) {
+    for (const id of [source, target]) if (!this.has(id)) throw new Error(`ens3: error: neuron ${id} was removed`);
     if (this.synapse([source, target])) throw new Error(`synapse ${source}->${target} exists; select it to change its weight`);
     this.genome.synapses.push({source, target, weight});
     this.selected = {kind: "synapse", edge: [source, target]};
     this.draw();
   }
+
+  /** Remove hidden neuron ``id`` and every synapse to or from it. */
+  deleteNeuron(id) {
+    this.genome.neurons = this.genome.neurons.filter((n) => n.id !== id);
+    this.genome.synapses = this.genome.synapses.filter((s) => s.source !== id && s.target !== id);
+    this.selected = null;
+    this.draw();
+  }
+
+  has(id) { return id < this.genome.inputs || this.genome.neurons.some((n) => n.id === id); }
 
   setBias(id, bias) { this.genome.neurons.find((n) => n.id === id).bias = bias; this.draw(); }
 
@@ -88,7 +100,9 @@ export class NetEditor {
       });
       root.append(g);
     }
-    for (const [id, p] of Object.entries(places)) root.append(this.neuron(Number(id), p));
+    for (const [id, p] of Object.entries(places)) {
+      if (this.has(Number(id))) root.append(this.neuron(Number(id), p));
+    }
     this.labels();
     if (focused) this.focus(focused.edge ? {kind: "synapse", edge: focused.edge.split("->").map(Number)}
                                          : {kind: "neuron", id: Number(focused.id)});
@@ -158,6 +172,11 @@ export class NetEditor {
       g.addEventListener("click", () => this.select({kind: "neuron", id}));
       g.addEventListener("keydown", (e) => {
         if (e.key === "Enter" || e.key === " ") { e.preventDefault(); this.select({kind: "neuron", id}, true); }
+        else if ((e.key === "Delete" || e.key === "Backspace") && p.kind === "hidden") {
+          e.preventDefault();
+          this.deleteNeuron(id);
+          this.onDelete(null, id);
+        }
       });
     }
     return g;
