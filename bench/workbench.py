@@ -14,7 +14,10 @@ loads:
   loads: all 10,000 curve points, the population, stages, changes), the individual page of the
   deepest individual (its genome and its 10,000-step ancestry with fitness);
 * in headless Chromium, when there is one: the runs list and the run page, from navigation to
-  the page saying it is ready (tables filled, curves drawn).
+  the page saying it is ready (tables filled, curves drawn);
+* the price of running each page's episode in its own child process (``work.Work``: killed
+  when its client leaves): a 300-step episode over HTTP beside the same episode computed in
+  this process (``episodes.think``).
 
 The goal (issue 12) is < 1 s for the runs list and a run page on the big file; it is printed,
 never asserted.
@@ -24,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import socket
 import statistics
 import sys
@@ -38,6 +42,8 @@ from typing import Any
 
 import uvicorn
 
+from ens3.common.world import load_world
+from ens3.workbench import episodes
 from ens3.workbench.access import Database
 from ens3.workbench.app import Workbench, create_app
 from ens3.workbench.guard import Access, new_token
@@ -150,6 +156,26 @@ def browser_rows(url: str, big: int, small: int,
     return rows
 
 
+def episode_row(url: str, repeat: int) -> tuple[float, float]:
+    """(best ms over HTTP, best ms in this process) of one 300-step episode of a small net."""
+    genome = {"format": "ens3.network/1", "inputs": 8, "outputs": 2,
+              "neurons": [{"id": 8, "bias": 0.1}, {"id": 9, "bias": 0.1}],
+              "synapses": [{"source": s, "target": t, "weight": 0.3 * (-1) ** s}
+                           for s in range(8) for t in (8, 9)]}
+    body = {"genome": genome, "world": "open_arena", "seed": 1, "steps": 300}
+    data = json.dumps(body).encode()
+
+    def over_http() -> None:
+        req = urllib.request.Request(f"{url}/api/episode", data=data,
+                                     headers={"Content-Type": "application/json", **LOGIN})
+        with urllib.request.urlopen(req, timeout=120) as r:
+            r.read()
+
+    def here() -> None:
+        episodes.think(episodes.EpisodeRequest.model_validate(body), load_world("open_arena"))
+    return timed(over_http, repeat)[0], timed(here, repeat)[0]
+
+
 def report(rows: list[tuple[str, tuple[float, float], tuple[float, float]]]) -> None:
     print(f"  {'load':46s} {'1M best':>9s} {'median':>8s} {'10k best':>9s} {'median':>8s} "
           f"{'ratio':>6s}")
@@ -184,8 +210,11 @@ def main() -> None:
                 rows += browser_rows(url, 0, 1, args.repeat)
             else:
                 print("no /usr/bin/chromium: browser loads not measured", file=sys.stderr)
+            child, here = episode_row(url, args.repeat)
     print("times in ms; ratio = 1M file / 10k file")
     report(rows)
+    print(f"  episode of 300 steps: over HTTP in a child process {child:.1f} ms best, in this "
+          f"process {here:.1f} ms best: ratio {child / here:.1f}")
     for what, (best, _), _ in rows:
         if what.startswith(("runs list", "run page", "browser")):
             verdict = "met" if best < 1000 else "MISSED"

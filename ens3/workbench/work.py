@@ -26,7 +26,10 @@ from starlette.requests import Request
 
 from ens3.common.errors import Ens3Error
 
-PRELOAD = ["ens3.workbench.episodes", "ens3.workbench.warm"]  # imported once, in the server
+# Imported once, in the fork server: the simulator with its kernels loaded (``warm``), and what
+# the program's main script imports (the ``ens3`` console script, a bench), which each child
+# re-imports when it re-runs that script (Python 3.11's forkserver ignores "__main__" here).
+PRELOAD = ["ens3.cli.main", "uvicorn", "ens3.workbench.app", "ens3.workbench.warm"]
 
 
 class Busy(Ens3Error):
