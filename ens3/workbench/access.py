@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +38,7 @@ class Database:
 
     def __init__(self, path: Path):
         self.path = path
+        self._lock = threading.Lock()  # requests ask from several threads; one reopens
         self.store = self._open()
 
     def _open(self) -> Store:
@@ -56,10 +58,11 @@ class Database:
 
     def current(self) -> Store:
         """The store to read now (reopened if a writer changed an immutable-opened file)."""
-        if self.immutable and self._stamp() != self._seen:
-            self.store.close()
-            self.store = self._open()
-        return self.store
+        with self._lock:
+            if self.immutable and self._stamp() != self._seen:
+                self.store.close()
+                self.store = self._open()
+            return self.store
 
     def close(self) -> None:
         self.store.close()
