@@ -201,14 +201,14 @@ async def episode(request: Request, bench: Workbench) -> Any:
     """One traced episode, checked here (a bad or too costly one is refused before any child
     starts), run in a child process (``work.Work``)."""
     req = await _body(request, episodes.EpisodeRequest)
-    episodes.check_episode(req)
+    await run_in_threadpool(episodes.check_episode, req)  # parsing a big network takes a while
     world = await run_in_threadpool(_world, bench, req)
     return await bench.work.run(request, episodes.think, req, world)
 
 
 async def lesion(request: Request, bench: Workbench) -> Any:
     req = await _body(request, episodes.EpisodeRequest)
-    episodes.check_lesion(req)
+    await run_in_threadpool(episodes.check_lesion, req)
     world = await run_in_threadpool(_world, bench, req)
     return await bench.work.run(request, episodes.lesion_table, req, world)
 

@@ -84,18 +84,35 @@ def check_cost(genome: Genome, task: TaskConfig, runs: int, limit: int, traced: 
                         f" values = {cells:,} > {MAX_TRACE_CELLS:,}; use fewer steps")
 
 
+def _raw_cost(req: EpisodeRequest, runs: int, limit: int) -> None:
+    """The cost bound on the document's own counts, before the network is parsed: a
+    70,000-synapse request is refused without validating 70,000 synapses first."""
+    synapses, neurons = req.genome.get("synapses"), req.genome.get("neurons")
+    if isinstance(synapses, list) and isinstance(neurons, list):
+        per_step = len(synapses) + len(neurons)
+        steps = req.steps or TaskConfig().steps
+        if steps * per_step * runs > limit:
+            raise Ens3Error(f"too much work for one request: {steps} steps × {per_step} synapses "
+                            f"and neurons × {runs} episode(s) = {steps * per_step * runs:,} > "
+                            f"{limit:,}; use fewer steps (or the CLI: `ens3 evaluate`, "
+                            "`ens3 lesion`)")
+
+
 def check_episode(req: EpisodeRequest) -> None:
     """An episode request within the bounds (before it goes to a child process)."""
+    _raw_cost(req, 1, MAX_EPISODE_WORK)
     genome = checked_genome(req.genome)
     check_cost(genome, task_for(genome, req.steps), 1, MAX_EPISODE_WORK, traced=True)
 
 
 def check_lesion(req: EpisodeRequest) -> None:
     """A lesion study within the bounds (before it goes to a child process)."""
-    genome = checked_genome(req.genome)
-    if len(genome.synapses) > MAX_LESIONS:
-        raise Ens3Error(f"network has {len(genome.synapses)} synapses; a lesion study here takes "
+    raw = req.genome.get("synapses")
+    count = len(raw) if isinstance(raw, list) else 0
+    if count > MAX_LESIONS:  # counted before parsing: a huge list is refused unread
+        raise Ens3Error(f"network has {count} synapses; a lesion study here takes "
                         f"at most {MAX_LESIONS} (`ens3 lesion` takes any)")
+    genome = checked_genome(req.genome)
     variants = 1 + sum(1 if s.source != s.target else 3 for s in genome.synapses)
     check_cost(genome, task_for(genome, req.steps), variants * req.episodes, MAX_LESION_WORK,
                traced=False)
