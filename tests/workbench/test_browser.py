@@ -229,8 +229,10 @@ def test_the_lesion_table_says_which_network_and_counts_bumps_of_episodes(live: 
     _open(page, live.url + f"/runs/0/1/individuals/{number}")
     assert page.input_value("#lesion-net") == "stored"
     page.fill("#lesion-episodes", "2")
+    page.fill("#lesion-steps", "200")
     page.click("#lesion")
-    page.wait_for_selector("#lesion-table", timeout=60_000)
+    page.wait_for_selector("#lesion-table, #lesions .error", timeout=60_000)
+    assert page.locator("#lesions .error").count() == 0, page.inner_text("#lesions")
     assert "as stored" in page.inner_text("#lesions p")
     cells = page.eval_on_selector_all("#lesion-table tbody tr td:last-child",
                                       "tds => tds.map(td => td.textContent)")

@@ -168,7 +168,9 @@ def test_no_page_has_a_serious_accessibility_violation(live: Live, page: Any) ->
             page.click("#think")
             page.wait_for_selector("#episode-fitness", timeout=60_000)
             page.fill("#lesion-episodes", "1")
+            page.fill("#lesion-steps", "200")
             page.click("#lesion")
-            page.wait_for_selector("#lesion-table", timeout=60_000)
+            page.wait_for_selector("#lesion-table, #lesions .error", timeout=60_000)
+            assert page.locator("#lesions .error").count() == 0, page.inner_text("#lesions")
             problems["individual, episode and lesions shown"] = _serious(page)
     assert problems == {name: [] for name in problems}

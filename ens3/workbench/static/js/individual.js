@@ -171,9 +171,11 @@ async function lesion(event) {
   try {
     const which = $("lesion-net").value;
     const genome = which === "edited" ? editor.genome : data.view.genome;
-    const reply = await api("/api/lesion", {genome, world: $("lesion-world").value, db, run,
+    const body = {genome, world: $("lesion-world").value, db, run,
       seed: numberFrom($("lesion-seed"), "seed"),
-      episodes: numberFrom($("lesion-episodes"), "episodes")});
+      episodes: numberFrom($("lesion-episodes"), "episodes")};
+    if ($("lesion-steps").value.trim()) body.steps = numberFrom($("lesion-steps"), "steps");
+    const reply = await api("/api/lesion", body);
     const n = reply.episodes;
     out.replaceChildren(el("p", {}, `the network ${which === "edited" ? "as edited" : "as stored"}, intact: fitness ${fmt(reply.intact.fitness)}, bumped ${reply.intact.bumped}/${n}`),
       table(["lesion", "weight", "new", "fitness", "Δ", "bumped"], reply.rows.map((r) =>
