@@ -224,9 +224,11 @@ def test_a_finished_run_reads_as_finished_and_is_not_polled(live: Live, page: An
 def test_the_lesion_table_says_which_network_and_counts_bumps_of_episodes(live: Live,
                                                                           page: Any) -> None:
     """The lesion study runs the network as stored unless asked for the edited one, and its
-    bumped column reads as `ens3 lesion`'s: bumps / episodes."""
-    number = _best(live.db)
-    _open(page, live.url + f"/runs/0/1/individuals/{number}")
+    bumped column reads as `ens3 lesion`'s: bumps / episodes. (The finished run's champion:
+    the live run's grows past the 100 synapses a lesion study here takes.)"""
+    number = quiet_query(live.finished, "SELECT number FROM members WHERE fitness IS NOT NULL "
+                                        "ORDER BY fitness DESC LIMIT 1")[0][0]
+    _open(page, live.url + f"/runs/1/1/individuals/{number}")
     assert page.input_value("#lesion-net") == "stored"
     page.fill("#lesion-episodes", "2")
     page.fill("#lesion-steps", "200")

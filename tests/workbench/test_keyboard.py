@@ -139,6 +139,11 @@ def test_the_key_table_rows_insert_from_the_keyboard(live: Live, page: Any) -> N
     assert page.evaluate("document.activeElement.id") == "assignments"
 
 
+def _finished_best(live: Live) -> int:
+    return int(quiet_query(live.finished, "SELECT number FROM members WHERE fitness IS NOT NULL "
+                                          "ORDER BY fitness DESC LIMIT 1")[0][0])
+
+
 def _serious(page: Any) -> list[str]:
     """axe-core's serious and critical violations on the page, one line each."""
     page.evaluate(AXE.read_text())
@@ -155,8 +160,9 @@ def test_no_page_has_a_serious_accessibility_violation(live: Live, page: Any) ->
     if not AXE.is_file():
         pytest.skip(f"no axe-core: {AXE} is missing (npm install --prefix tests/workbench "
                     "axe-core; .ci/run does it)")
-    number = _best(live.db)
-    pages = {"runs": "/", "run": "/runs/0/1", "individual": f"/runs/0/1/individuals/{number}",
+    # the finished run's champion: the live run's grows past what a lesion study here takes
+    number = _finished_best(live)
+    pages = {"runs": "/", "run": "/runs/0/1", "individual": f"/runs/1/1/individuals/{number}",
              "trace": f"/runs/1/1/traces/{live.trace_job}"}
     problems = {}
     for name, path in pages.items():
