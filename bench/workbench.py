@@ -1,18 +1,23 @@
 """How fast the workbench's pages load on a 1,000,000-individual database.
 
     .venv/bin/python bench/workbench.py [--individuals 1000000] [--generations 10000] [--repeat 7]
+    .venv/bin/python bench/workbench.py --smoke      # a tiny size: 2,000 individuals, 2 loads
 
 Builds the synthetic lineage database of ``bench/lineage.py`` (its ``build``: 10,000
 generations of 100, one line of descent 10,000 deep) and, as the baseline, the same generator
 at 1 % of the size (10,000 individuals, 100 generations); serves both read-only from one
-workbench (the app of ``ens3 ui``, under uvicorn on a loopback port, in this process); then
-times, best and median of several loads:
+workbench (the app of ``ens3 ui``, under uvicorn on a loopback port, in this process, logged
+in as a script is: ``Authorization: Bearer TOKEN``); then times, best and median of several
+loads:
 
 * over HTTP: the runs list (``/api/runs``: both files), a run page (its HTML and the JSON it
   loads: all 10,000 curve points, the population, stages, changes), the individual page of the
   deepest individual (its genome and its 10,000-step ancestry with fitness);
 * in headless Chromium, when there is one: the runs list and the run page, from navigation to
-  the page saying it is ready (tables filled, curves drawn).
+  the page saying it is ready (tables filled, curves drawn);
+* the price of running each page's episode in its own child process (``work.Work``: killed
+  when its client leaves): a 300-step episode over HTTP beside the same episode computed in
+  this process (``episodes.think``).
 
 The goal (issue 12) is < 1 s for the runs list and a run page on the big file; it is printed,
 never asserted.
@@ -22,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import socket
 import statistics
 import sys
@@ -36,8 +42,12 @@ from typing import Any
 
 import uvicorn
 
-from ens3.coordinator.store.sqlite import Store
+from ens3.common.world import load_world
+from ens3.workbench import episodes
+from ens3.workbench.access import Database
 from ens3.workbench.app import Workbench, create_app
+from ens3.workbench.guard import Access, new_token
+from ens3.workbench.work import Work
 
 CHROMIUM = Path("/usr/bin/chromium")
 ARGS = ["--no-sandbox", "--headless", "--disable-gpu", "--disable-background-networking",
@@ -54,16 +64,24 @@ def _lineage_bench() -> Any:
     return module
 
 
+TOKEN = new_token()
+LOGIN = {"Authorization": f"Bearer {TOKEN}"}
+
+
 @contextmanager
 def serving(dbs: list[Path]) -> Iterator[str]:
     """The workbench app over ``dbs`` on a free loopback port; its base URL."""
     with ExitStack() as stack:
-        stores = [stack.enter_context(Store.open(db, readonly=True)) for db in dbs]
+        databases = [Database(db) for db in dbs]
+        for d in databases:
+            stack.callback(d.close)
         sock = stack.enter_context(socket.socket())
         sock.bind(("127.0.0.1", 0))
         sock.listen(64)
-        server = uvicorn.Server(uvicorn.Config(create_app(Workbench(stores, Path("."))),
-                                               log_level="warning"))
+        access = Access(TOKEN, frozenset({"127.0.0.1"}), sock.getsockname()[1])
+        # no episode is run here: the fork server's warm-up would only steal the timed core
+        app = create_app(Workbench(databases, Path("."), work=Work(prestart=False)), access)
+        server = uvicorn.Server(uvicorn.Config(app, log_level="warning"))
         thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
         thread.start()
         while not server.started:
@@ -90,7 +108,8 @@ def fetch(*urls: str) -> Callable[[], int]:
     def load() -> int:
         size = 0
         for url in urls:
-            with urllib.request.urlopen(url, timeout=60) as r:
+            with urllib.request.urlopen(urllib.request.Request(url, headers=LOGIN),
+                                        timeout=60) as r:
                 size += len(r.read())
         return size
     return load
@@ -121,6 +140,7 @@ def browser_rows(url: str, big: int, small: int,
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
         page = browser.new_page(viewport={"width": 1400, "height": 1000})
+        page.goto(f"{url}/?token={TOKEN}")  # the login: the cookie for every later load
 
         def load(path: str) -> Callable[[], None]:
             def go() -> None:
@@ -136,6 +156,26 @@ def browser_rows(url: str, big: int, small: int,
     return rows
 
 
+def episode_row(url: str, repeat: int) -> tuple[float, float]:
+    """(best ms over HTTP, best ms in this process) of one 300-step episode of a small net."""
+    genome = {"format": "ens3.network/1", "inputs": 8, "outputs": 2,
+              "neurons": [{"id": 8, "bias": 0.1}, {"id": 9, "bias": 0.1}],
+              "synapses": [{"source": s, "target": t, "weight": 0.3 * (-1) ** s}
+                           for s in range(8) for t in (8, 9)]}
+    body = {"genome": genome, "world": "open_arena", "seed": 1, "steps": 300}
+    data = json.dumps(body).encode()
+
+    def over_http() -> None:
+        req = urllib.request.Request(f"{url}/api/episode", data=data,
+                                     headers={"Content-Type": "application/json", **LOGIN})
+        with urllib.request.urlopen(req, timeout=120) as r:
+            r.read()
+
+    def here() -> None:
+        episodes.think(episodes.EpisodeRequest.model_validate(body), load_world("open_arena"))
+    return timed(over_http, repeat)[0], timed(here, repeat)[0]
+
+
 def report(rows: list[tuple[str, tuple[float, float], tuple[float, float]]]) -> None:
     print(f"  {'load':46s} {'1M best':>9s} {'median':>8s} {'10k best':>9s} {'median':>8s} "
           f"{'ratio':>6s}")
@@ -148,7 +188,11 @@ def main() -> None:
     ap.add_argument("--individuals", type=int, default=1_000_000)
     ap.add_argument("--generations", type=int, default=10_000)
     ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--smoke", action="store_true",
+                    help="a tiny size (2,000 individuals, 200 generations, 2 loads)")
     args = ap.parse_args()
+    if args.smoke:
+        args.individuals, args.generations, args.repeat = 2_000, 200, 2
     lineage = _lineage_bench()
     with tempfile.TemporaryDirectory() as tmp:
         big, small = Path(tmp) / "big.sqlite", Path(tmp) / "small.sqlite"
@@ -166,8 +210,11 @@ def main() -> None:
                 rows += browser_rows(url, 0, 1, args.repeat)
             else:
                 print("no /usr/bin/chromium: browser loads not measured", file=sys.stderr)
+            child, here = episode_row(url, args.repeat)
     print("times in ms; ratio = 1M file / 10k file")
     report(rows)
+    print(f"  episode of 300 steps: over HTTP in a child process {child:.1f} ms best, in this "
+          f"process {here:.1f} ms best: ratio {child / here:.1f}")
     for what, (best, _), _ in rows:
         if what.startswith(("runs list", "run page", "browser")):
             verdict = "met" if best < 1000 else "MISSED"
