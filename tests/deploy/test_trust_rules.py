@@ -19,7 +19,6 @@ from tests.coordinator.test_store_contract import (  # the contract suite's stor
     NOW,
     _generation0,
     _result,
-    empty_db,  # noqa: F401
     run,  # noqa: F401
     store,  # noqa: F401
 )
