@@ -1,13 +1,22 @@
-"""Dispatch benchmark: coordinator + zenoh + SQLite end to end, and the scaling of a real run.
+"""Dispatch benchmark: coordinator + zenoh + SQLite end to end, with 2 to 64 no-op workers.
 
-1. No-op throughput: K worker processes that return a result at once, against the real
-   dispatcher and store (evaluations/s). Baseline in the same run: the store alone, leasing and
-   submitting in one process with no transport — the ratio is what zenoh and the processes cost.
-2. Scaling: the default run (experiments/obstacle_avoidance.toml, 6 generations) with 1 and with
-   2 workers; efficiency = T1 / (2 · T2) from the generations' evaluation times (generation 0
-   excluded: it includes worker start-up).
+1. No-op throughput: K worker processes that answer every leased job at once, against the
+   real dispatcher and store (evaluations/s), directly or through a zenoh router process
+   (``--router``). Baselines measured in the same run: the store alone (lease + submit in one
+   process, no transport) and the same path with 2 workers — ``ratio_to_2_workers`` says how
+   flat the rate stays as workers are added. Printed beside it: Jain's fairness index over the
+   workers' identities, lease round trip p50/p99 as the workers saw it, the coordinator's CPU
+   per evaluation and RSS, bytes on the wire and in SQLite per evaluation, the workers table.
+2. Scaling (unless ``--no-scaling``): the default run (experiments/obstacle_avoidance.toml,
+   6 generations) with 1 and with 2 real workers; efficiency = T1 / (2 · T2).
 
-    python bench/dispatch.py [--jobs 20000] [--workers 2]
+A no-op worker (``--worker lean``, the default) speaks the real protocol — its liveliness
+token, LeaseRequest, SubmitRequest with the lease tokens, waiting for the ack — but only
+reads the job ids and tokens out of a lease reply: the coordinator is what is measured.
+``--worker real`` runs the sim worker's own loop (``ens3.worker.sim_worker.Worker``: it
+validates every job it gets, ``ens3.worker.guard``) around a no-op evaluator.
+
+    python bench/dispatch.py [--jobs 20000] [--workers 2] [--router] [--json] [--smoke]
 """
 
 from __future__ import annotations
@@ -15,35 +24,50 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing
+import os
+import resource
+import signal
 import sqlite3
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import closing
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
-from ens3.common.messages import LeasedJob, Result
+from ens3.common import keys
+from ens3.common.messages import LeasedJob, LeaseRequest, Result, SubmitRequest, encode
 from ens3.common.network import Genome
 from ens3.coordinator.dispatch.dispatcher import ZenohDispatcher
 from ens3.coordinator.store.records import EvaluationResult, NewIndividual, NewJob, NewMember
 from ens3.coordinator.store.sqlite import Store
 
 ROOT = Path(__file__).resolve().parents[1]
+RUN_KEY = "bench"
+# A job the real worker's guard accepts (so --worker real works), and small: the transport
+# and the store are measured, not JSON of worlds (docs/scale.md gives the real payload's size).
+WORLD = {"name": "noop", "arena": {"width": 1000, "height": 1000}, "starts": [{"pose": [500, 500, 0]}]}
 
 
-def noop(job: LeasedJob) -> Result:
-    return Result(job_id=job.job_id, fitness=1.0, steps=1)
+def noop(jobs: list[LeasedJob]) -> list[Result]:
+    """The real worker's evaluator, doing nothing (the worker's guard adds the tokens)."""
+    return [Result(job_id=j.job_id, fitness=1.0, steps=1) for j in jobs]
+
+
+def payload() -> dict[str, Any]:
+    return {"genome": Genome.empty(8, 2).model_dump(mode="json"), "world": WORLD, "robot": {},
+            "task": {}, "seed": 0, "steps": 1, "start": None, "trace": False}
 
 
 def fill(store: Store, run_id: int, n_jobs: int, per_individual: int = 100) -> int:
-    genome = Genome.empty(8, 2).model_dump()
-    payload = {"genome": genome, "world": {"name": "x"}, "robot": {}, "task": {}, "seed": 0,
-               "steps": 1, "start": None, "trace": False}
+    spec = payload()
     n_ind = max(1, n_jobs // per_individual)
-    inds = [NewIndividual(i, genome, None, 0, [], 0, 0) for i in range(n_ind)]
-    jobs = [NewJob(run_id, 0, i, e, 0, "sim", "selection", payload)
+    inds = [NewIndividual(i, spec["genome"], None, 0, [], 0, 0) for i in range(n_ind)]
+    jobs = [NewJob(run_id, 0, i, e, 0, "sim", "selection", spec)
             for i in range(n_ind) for e in range(per_individual)]
     store.start_generation(run_id, 0, 0, "x", inds, [NewMember(i, "initial") for i in range(n_ind)],
                            jobs)
@@ -51,40 +75,181 @@ def fill(store: Store, run_id: int, n_jobs: int, per_individual: int = 100) -> i
 
 
 def store_only(n_jobs: int, batch: int) -> float:
+    """Evaluations/s of the store alone: lease and submit batches in one process."""
     with tempfile.TemporaryDirectory() as d, Store.open(Path(d) / "b.sqlite") as store:
-        n = fill(store, store.create_run("bench", {}, 1, "bench", {}), n_jobs)
+        run = store.create_run("bench", {}, 1, "bench", {})
+        n = fill(store, run, n_jobs)
         t = time.perf_counter()
-        while jobs := store.lease("w", {"sim"}, batch, 60.0, time.time()):
+        while jobs := store.lease("w", {"sim"}, batch, 60.0, time.time(), run):
             store.submit_many([(j.id, "w", EvaluationResult(1.0, 1, False, 0.0)) for j in jobs],
                               time.time())
         return n / (time.perf_counter() - t)
 
 
-def end_to_end(n_jobs: int, workers: int, batch: int) -> float:
+# ---- processes: a router, no-op workers ----------------------------------------------------
+
+
+def router_main(listen: str) -> None:
+    """A zenoh router: a Python session in router mode (no zenohd needed), until SIGTERM."""
+    from ens3.deployment.zenoh_config import make_config, open_session
+
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    config = make_config(listen=[listen])
+    config.insert_json5("mode", '"router"')
+    session = open_session(config)
+    stop.wait()
+    session.close()
+
+
+def _client_config(endpoint: str, router: bool) -> Any:
+    from ens3.deployment.zenoh_config import make_config
+
+    config = make_config(connect=[endpoint], config_file=None)
+    if router:  # a client talks through its router only, never peer to peer
+        config.insert_json5("mode", '"client"')
+    return config
+
+
+def lean_worker(endpoint: str, router: bool, wid: str, batch: int, out: str) -> None:
+    """A no-op worker: lease, answer every job at once, submit until acked; on SIGTERM write
+    its lease round trips and bytes to ``out``."""
+    import zenoh
+
+    from ens3.deployment.zenoh_config import open_session
+
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    session = open_session(_client_config(endpoint, router))
+    token = session.liveliness().declare_token(keys.worker_token("sim", wid))
+    wake = threading.Event()
+    sub = session.declare_subscriber(keys.announce(RUN_KEY), lambda _s: wake.set())
+    ask = encode(LeaseRequest(worker_id=wid, host="bench", max_jobs=batch))
+    rtts: list[float] = []
+    wire = [0, 0]  # bytes, evaluations
+
+    def query(key: str, body: bytes) -> bytes | None:
+        try:
+            for reply in session.get(key, payload=body, timeout=10.0):
+                if reply.ok is not None:
+                    return bytes(reply.ok.payload.to_bytes())
+        except zenoh.ZError:
+            pass
+        return None
+
+    while not stop.is_set():
+        t = time.perf_counter()
+        reply = query(keys.lease(RUN_KEY), ask)
+        jobs = json.loads(reply)["jobs"] if reply else []
+        if not jobs:
+            wake.wait(0.05)
+            wake.clear()
+            continue
+        rtts.append(time.perf_counter() - t)
+        results = [Result(job_id=j["job_id"], fitness=1.0, steps=1, token=j["token"]) for j in jobs]
+        body = encode(SubmitRequest(worker_id=wid, results=results))
+        while query(keys.submit(RUN_KEY), body) is None and not stop.is_set():
+            time.sleep(0.05)
+        wire[0] += len(ask) + len(reply or b"") + len(body)
+        wire[1] += len(jobs)
+    Path(out).write_text(json.dumps({"rtt": rtts, "bytes": wire[0], "evals": wire[1]}))
+    sub.undeclare()
+    token.undeclare()
+    session.close()
+
+
+def real_worker(endpoint: str, router: bool, wid: str, batch: int, out: str) -> None:
+    """The sim worker's own loop (its guard validates every job) with a no-op evaluator."""
+    from ens3.deployment.zenoh_config import open_session
+    from ens3.worker.sim_worker import Worker, WorkerSettings, install_stop_handlers
+
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    session = open_session(_client_config(endpoint, router))
+    worker = Worker(session, WorkerSettings(batch=batch, worker_id=wid), noop, stop)
+    worker.run()
+    worker.close()
+    Path(out).write_text(json.dumps({"rtt": [], "bytes": 0, "evals": 0}))
+    session.close()
+
+
+# ---- one end-to-end measurement ------------------------------------------------------------
+
+
+@dataclass
+class Measured:
+    workers: int
+    evals_per_s: float
+    jain: float
+    rtt_ms: tuple[float, float]  # p50, p99
+    cpu_us_per_eval: float
+    rss_mb: float
+    wire_bytes_per_eval: float
+    sqlite_bytes_per_eval: float
+    table: list[Any] = field(default_factory=list)
+
+
+def jain(xs: list[float]) -> float:
+    """Jain's fairness index: 1 when every identity got the same share, 1/n when one got all."""
+    return sum(xs) ** 2 / (len(xs) * sum(x * x for x in xs)) if xs and any(xs) else 0.0
+
+
+def _rss_mb() -> float:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return 0.0
+
+
+def end_to_end(n_jobs: int, workers: int, batch: int, router: bool, kind: str) -> Measured:
     from ens3.deployment.zenoh_config import make_config, open_session
     from ens3.worker.pool import loopback_endpoint, stop_workers
-    from ens3.worker.sim_worker import WorkerSettings, worker_main
 
+    ctx = multiprocessing.get_context("spawn")
     endpoint = loopback_endpoint()
-    with tempfile.TemporaryDirectory() as d, Store.open(Path(d) / "b.sqlite") as store:
-        session = open_session(make_config(listen=[endpoint]))
-        ctx = multiprocessing.get_context("spawn")
-        procs = [ctx.Process(target=worker_main, args=([endpoint], None,
-                                                        WorkerSettings(batch=batch), noop))
-                 for _ in range(workers)]
-        run_id = store.create_run("bench", {}, 1, "bench", {})
-        with ZenohDispatcher(session, store, run_id, "bench") as dispatcher:
-            for p in procs:
-                p.start()
-            while len(dispatcher.workers) < workers:  # all connected before the clock starts
-                dispatcher.serve(0.1)
-            n = fill(store, run_id, n_jobs)
-            t = time.perf_counter()
-            dispatcher.wait(run_id, 0)
-            rate = n / (time.perf_counter() - t)
+    with tempfile.TemporaryDirectory() as d:
+        db = Path(d) / "b.sqlite"
+        hub = ctx.Process(target=router_main, args=(endpoint,)) if router else None
+        if hub is not None:
+            hub.start()
+            session = open_session(_client_config(endpoint, True))
+        else:
+            session = open_session(make_config(listen=[endpoint]))
+        target = lean_worker if kind == "lean" else real_worker
+        procs = [ctx.Process(target=target, args=(endpoint, router, f"w{k:02d}", batch,
+                                                  f"{d}/w{k}.json")) for k in range(workers)]
+        with Store.open(db) as store:
+            run_id = store.create_run("bench", {}, 1, "bench", {})
+            with ZenohDispatcher(session, store, run_id, RUN_KEY) as dispatcher:
+                for p in procs:
+                    p.start()
+                while len(dispatcher.workers) < workers:  # all connected before the clock starts
+                    dispatcher.serve(0.1)
+                n = fill(store, run_id, n_jobs)
+                cpu0, t = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+                dispatcher.wait(run_id, 0)
+                took, cpu1 = time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF)
+                rss = _rss_mb()
+            table = [w for w in store.workers() if w.jobs_done]
         stop_workers(procs)
         session.close()
-        return rate
+        if hub is not None:
+            stop_workers([hub])
+        stats = [json.loads(Path(f"{d}/w{k}.json").read_text()) for k in range(workers)
+                 if Path(f"{d}/w{k}.json").exists()]
+        sqlite_bytes = db.stat().st_size
+    cpu = (cpu1.ru_utime + cpu1.ru_stime) - (cpu0.ru_utime + cpu0.ru_stime)
+    rtts = sorted(r for s in stats for r in s["rtt"])
+    pct = (lambda q: 1e3 * rtts[min(len(rtts) - 1, int(q * len(rtts)))]) if rtts else (lambda q: 0.0)
+    evals = sum(s["evals"] for s in stats)
+    return Measured(
+        workers, n / took, jain([float(w.jobs_done) for w in table]
+                                + [0.0] * (workers - len(table))),
+        (pct(0.5), pct(0.99)), 1e6 * cpu / n, rss,
+        sum(s["bytes"] for s in stats) / evals if evals else 0.0, sqlite_bytes / n, table)
+
+
+# ---- the real run's scaling (unchanged from the first version of this bench) ---------------
 
 
 def scaling() -> tuple[float, float]:
@@ -127,24 +292,69 @@ def hardware_scaling() -> float:
     return two / (2 * one)
 
 
+# ---- the report ----------------------------------------------------------------------------
+
+
+def _show(m: Measured, base: float, table: bool) -> None:
+    print(f"no-op evaluations/s, zenoh + {m.workers:2d} workers: {m.evals_per_s:10.0f}"
+          f"   {m.evals_per_s / base:.2f} of the store alone")
+    print(f"   fairness (Jain, {m.workers} identities) {m.jain:.3f}; lease round trip p50 "
+          f"{m.rtt_ms[0]:.1f} ms, p99 {m.rtt_ms[1]:.1f} ms; coordinator {m.cpu_us_per_eval:.1f} "
+          f"us CPU/evaluation, RSS {m.rss_mb:.0f} MB; {m.wire_bytes_per_eval:.0f} B/evaluation "
+          f"on the wire, {m.sqlite_bytes_per_eval:.0f} B in SQLite")
+    if table:
+        print("   workers table (id: jobs done):", ", ".join(f"{w.id}: {w.jobs_done}"
+                                                          for w in m.table))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=20_000)
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--workers", type=int, default=2, help="no-op worker processes (2 to 64)")
     ap.add_argument("--batch", type=int, default=64)
-    ap.add_argument("--no-scaling", action="store_true")
+    ap.add_argument("--router", action="store_true", help="through a zenoh router process")
+    ap.add_argument("--worker", choices=("lean", "real"), default="lean")
+    ap.add_argument("--no-scaling", action="store_true", help="skip the real run's scaling")
+    ap.add_argument("--json", action="store_true", help="last line: the figures as one object")
+    ap.add_argument("--smoke", action="store_true", help="tiny: 2 workers, 600 jobs, seconds")
     a = ap.parse_args()
+    if a.smoke:
+        a.jobs, a.workers, a.no_scaling = 600, 2, True
+    if not 1 <= a.workers <= 64 or a.jobs < 1 or not 1 <= a.batch <= 1024:
+        ap.error("--workers must be 1 to 64, --jobs at least 1, --batch 1 to 1024")
+    load = os.getloadavg()
     base = store_only(a.jobs, a.batch)
-    e2e = end_to_end(a.jobs, a.workers, a.batch)
+    main_run = end_to_end(a.jobs, a.workers, a.batch, a.router, a.worker)
+    two = main_run if a.workers == 2 else end_to_end(a.jobs, 2, a.batch, a.router, a.worker)
+    path = "through a zenoh router" if a.router else "direct"
+    print(f"load average {load[0]:.1f} before, {os.getloadavg()[0]:.1f} after; {a.jobs} jobs, "
+          f"batches of {a.batch}, {a.worker} no-op workers, {path}")
     print(f"no-op evaluations/s, store alone (baseline): {base:10.0f}")
-    print(f"no-op evaluations/s, zenoh + {a.workers} workers:      {e2e:10.0f}"
-          f"   ratio {e2e / base:.2f} of the store alone")
+    _show(main_run, base, True)
+    if two is not main_run:
+        _show(two, base, False)
+        print(f"{a.workers} workers give {main_run.evals_per_s / two.evals_per_s:.2f}x the rate "
+              "of 2 workers")
     if not a.no_scaling:
         hw = hardware_scaling()
         t1, t2 = scaling()
         print(f"bare simulator in 2 processes (baseline): scaling efficiency {hw:.0%}")
         print(f"real run, evaluation time of gens 1-5: 1 worker {t1:.2f} s, 2 workers {t2:.2f} s"
               f"   scaling efficiency {t1 / (2 * t2):.0%}, {t1 / (2 * t2) / hw:.2f} of the baseline")
+    if a.json:
+        print(json.dumps({
+            "workers": a.workers, "evals_per_s": round(main_run.evals_per_s),
+            "store_alone_per_s": round(base), "evals_per_s_2_workers": round(two.evals_per_s),
+            "ratio_to_2_workers": round(main_run.evals_per_s / two.evals_per_s, 3),
+            "router": a.router, "worker": a.worker, "jobs": a.jobs, "batch": a.batch,
+            "jain": round(main_run.jain, 4), "lease_rtt_ms_p50": round(main_run.rtt_ms[0], 2),
+            "lease_rtt_ms_p99": round(main_run.rtt_ms[1], 2),
+            "coordinator_cpu_us_per_eval": round(main_run.cpu_us_per_eval, 1),
+            "coordinator_rss_mb": round(main_run.rss_mb, 1),
+            "wire_bytes_per_eval": round(main_run.wire_bytes_per_eval),
+            "sqlite_bytes_per_eval": round(main_run.sqlite_bytes_per_eval),
+            "loadavg": [round(x, 2) for x in (load[0], os.getloadavg()[0])],
+        }))
 
 
 if __name__ == "__main__":

@@ -153,7 +153,7 @@ def test_failed_generation_write_leaves_nothing(store: Store, run: int) -> None:
     bad = jobs_for(run, 1, [3])
     bad.append(NewJob(run, 1, 3, 9, 1, "sim", "selection", {"x": object()}))  # not JSON
     finish = FinishedGeneration(0, {"best": 1.0}, {0: 1.0, 1: 1.0, 2: 1.0})
-    with pytest.raises(StatementError, match="not JSON serializable"):
+    with pytest.raises((StatementError, TypeError), match="not JSON serializable"):
         store.start_generation(run, 1, 0, "open", [individual(3, 0, 1)],
                                [NewMember(3, "child")], bad, finish)
     assert store.generation(run, 1) is None

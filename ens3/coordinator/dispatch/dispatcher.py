@@ -1,9 +1,12 @@
 """The zenoh adapter of the coordinator: leases, submissions, status, control, presence.
 
-zenoh callbacks only put what arrived on a queue; one thread (the caller of ``wait``) takes
-items off it and talks to the store, so the store has a single writer and no callback ever
-blocks or calls zenoh (docs/design.md §5 pitfalls). At-least-once delivery: a lease has a deadline,
-expired leases go back to pending, and the first valid result for a job wins.
+zenoh callbacks decode what arrived (the message models: CPU only, off the store thread) and put
+it on a queue; one thread (the caller of ``wait``) takes items off it and talks to the store, so
+the store has a single writer and no callback ever blocks or calls zenoh (docs/design.md §5
+pitfalls). That thread takes every request waiting (up to ``BURST``) at once and answers the
+burst in one store transaction (``Store.batch``: one commit, one fsync), replying only after the
+commit — a result acknowledged is a result on disk. At-least-once delivery: a lease has a
+deadline, expired leases go back to pending, and the first valid result for a job wins.
 
 Trust (``ens3.coordinator.dispatch.leases``): a result is taken only with its lease's token and only if the
 task could have produced it; an error result counts against the worker that sent it. No message
@@ -21,6 +24,7 @@ import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import zenoh
@@ -28,11 +32,10 @@ import zenoh
 from ens3.common import keys, limits
 from ens3.common.errors import Ens3Error
 from ens3.common.messages import (
+    SCHEMA,
     Announce,
     ControlReply,
     ControlRequest,
-    LeasedJob,
-    LeaseReply,
     LeaseRequest,
     Result,
     SubmitReply,
@@ -42,7 +45,16 @@ from ens3.common.messages import (
 )
 from ens3.coordinator.dispatch.leases import LeaseBook
 from ens3.coordinator.store.database import StorageFault
-from ens3.coordinator.store.records import EvaluationResult, RunStore, SubmitOutcome
+from ens3.coordinator.store.records import (
+    EvaluationResult,
+    LeasedJobInfo,
+    RunStore,
+    SubmitOutcome,
+)
+
+BURST = 256  # requests answered in one store transaction at most
+_MODELS: dict[str, type[Any]] = {"lease": LeaseRequest, "submit": SubmitRequest,
+                                 "control": ControlRequest}
 
 
 @dataclass(frozen=True)
@@ -78,18 +90,16 @@ class ZenohDispatcher:
         self._wave_leased: set[str] = set()  # workers that had their first lease of the wave
         self.workers: dict[str, str] = {}  # alive worker id -> kind
         self.book = LeaseBook(settings.max_attempts, settings.max_strikes)
-        self._inbox: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
+        self._inbox: queue.SimpleQueue[tuple[str, Any, Any]] = queue.SimpleQueue()
         self._next_reap = self._next_announce = 0.0
         self._reply_key = {"lease": keys.lease(run_key), "submit": keys.submit(run_key),
                            "status": keys.status(run_key), "control": keys.control(run_key)}
         put = self._inbox.put
         self._entities: list[Any] = [
-            session.declare_queryable(keys.lease(run_key), lambda q: put(("lease", q))),
-            session.declare_queryable(keys.submit(run_key), lambda q: put(("submit", q))),
-            session.declare_queryable(keys.status(run_key), lambda q: put(("status", q))),
-            session.declare_queryable(keys.control(run_key), lambda q: put(("control", q))),
+            *(session.declare_queryable(self._reply_key[kind], partial(self._arrived, kind))
+              for kind in ("lease", "submit", "status", "control")),
             session.liveliness().declare_subscriber(
-                keys.WORKERS, lambda s: put(("presence", (str(s.key_expr), s.kind))),
+                keys.WORKERS, lambda s: put(("presence", (str(s.key_expr), s.kind), None)),
                 history=True),
         ]
 
@@ -118,45 +128,83 @@ class ZenohDispatcher:
         deadline = time.monotonic() + seconds
         while (left := deadline - time.monotonic()) > 0:
             try:
-                kind, item = self._inbox.get(timeout=left)
+                burst = [self._inbox.get(timeout=left)]
             except queue.Empty:
                 break
-            self._handle(kind, item)
-            if kind == "submit":
+            while len(burst) < BURST:
+                try:
+                    burst.append(self._inbox.get_nowait())
+                except queue.Empty:
+                    break
+            self._handle(burst)
+            if any(kind == "submit" for kind, *_ in burst):
                 break
         self._housekeeping()
 
     # -- handlers -----------------------------------------------------------------------------
 
-    def _handle(self, kind: str, item: Any) -> None:
-        if kind == "presence":
-            self._presence(*item)
-            return
-        handler = {"lease": self._lease, "submit": self._submit,
-                   "status": self._status, "control": self._control}[kind]
-        try:
+    def _arrived(self, kind: str, query: Any) -> None:
+        """A zenoh callback: decode here, on zenoh's thread, and queue the message (or why it
+        could not be decoded) for the store thread."""
+        payload = query.payload.to_bytes() if query.payload is not None else b""
+        message: Any = payload
+        if kind in _MODELS:
             try:
-                reply = handler(item.payload.to_bytes() if item.payload is not None else b"")
-            except StorageFault:
-                raise  # the run stops with one line; nothing half-written, resumable
+                message = decode(_MODELS[kind], payload)
             except Ens3Error as exc:
-                self.counters["malformed"] += 1
-                item.reply_err(str(exc).encode())
-            except Exception as exc:  # a message must never kill the coordinator
-                self.counters["internal_error"] += 1
-                print(f"ens3: coordinator: {kind} request failed: {type(exc).__name__}: "
-                      f"{str(exc)[:200]}", file=sys.stderr, flush=True)
-                item.reply_err(f"internal error: {type(exc).__name__}".encode())
-            else:
+                message = exc
+        self._inbox.put((kind, query, message))
+
+    def _handle(self, burst: list[tuple[str, Any, Any]]) -> None:
+        """Answer a burst of requests in one store transaction; reply once it is committed."""
+        answers = []
+        try:
+            with self.store.batch():
+                for kind, item, message in burst:
+                    if kind == "presence":
+                        self._presence(*item)
+                    else:
+                        answers.append((kind, item, self._answer(kind, message)))
+        except BaseException:
+            for _, item, _ in answers:
+                item.drop()  # nothing of the burst is stored: no one is told it is
+            raise
+        for kind, item, (ok, reply) in answers:
+            self._reply(kind, item, ok, reply)
+
+    def _answer(self, kind: str, message: Any) -> tuple[bool, bytes]:
+        """(ok, reply) for one request; a failed one changes nothing in the store."""
+        handler: dict[str, Callable[[Any], bytes]] = {
+            "lease": self._lease, "submit": self._submit, "status": self._status,
+            "control": self._control}
+        try:
+            if isinstance(message, Ens3Error):
+                raise message
+            return True, handler[kind](message)
+        except StorageFault:
+            raise  # the run stops with one line; nothing half-written, resumable
+        except Ens3Error as exc:
+            self.counters["malformed"] += 1
+            return False, str(exc).encode()
+        except Exception as exc:  # a message must never kill the coordinator
+            self.counters["internal_error"] += 1
+            print(f"ens3: coordinator: {kind} request failed: {type(exc).__name__}: "
+                  f"{str(exc)[:200]}", file=sys.stderr, flush=True)
+            return False, f"internal error: {type(exc).__name__}".encode()
+
+    def _reply(self, kind: str, item: Any, ok: bool, reply: bytes) -> None:
+        try:
+            if ok:
                 # the concrete key, not the query's: a client asking ens3/*/status learns the run
                 item.reply(self._reply_key[kind], reply)
+            else:
+                item.reply_err(reply)
         except zenoh.ZError:
             self.counters["reply_failed"] += 1  # the asker is gone: nothing to tell
         finally:
             item.drop()
 
-    def _lease(self, payload: bytes) -> bytes:
-        req = decode(LeaseRequest, payload)
+    def _lease(self, req: LeaseRequest) -> bytes:
         if req.worker_id in self.book.quarantined:
             self.counters["lease_refused"] += 1
             raise Ens3Error(f"worker {req.worker_id} is quarantined: it reported errors for "
@@ -167,10 +215,8 @@ class ZenohDispatcher:
         jobs = self.store.lease(req.worker_id, set(req.capabilities), self._share(req.max_jobs, req.worker_id),
                                 lease_s, now, self.run_id)
         self.counters["leased"] += len(jobs)
-        leased = [LeasedJob(job_id=j.id, deadline=j.deadline, target=j.target, spec=j.payload,
-                            token=self.book.issue(j.id, req.worker_id, j.payload, j.target))
-                  for j in jobs]
-        return encode(LeaseReply(run=self.key, jobs=leased))
+        tokens = [self.book.issue(j.id, req.worker_id, j.payload, j.target) for j in jobs]
+        return lease_reply(self.key, jobs, tokens)
 
     def _share(self, asked: int, worker_id: str) -> int:
         """At most a fair share, so no worker sits on the generation's tail while the others
@@ -189,8 +235,7 @@ class ZenohDispatcher:
         self._wave_leased.add(worker_id)
         return max(1, min(asked, -(-self._wave // alive)))
 
-    def _submit(self, payload: bytes) -> bytes:
-        req = decode(SubmitRequest, payload)
+    def _submit(self, req: SubmitRequest) -> bytes:
         now = time.time()
         outcomes = ["rejected"] * len(req.results)
         good: list[tuple[int, Result]] = []
@@ -232,8 +277,7 @@ class ZenohDispatcher:
     def _status(self, payload: bytes) -> bytes:
         return json.dumps(self.status()).encode()
 
-    def _control(self, payload: bytes) -> bytes:
-        req = decode(ControlRequest, payload)
+    def _control(self, req: ControlRequest) -> bytes:
         if self.control is None:
             raise Ens3Error("this coordinator takes no parameter changes")
         reply = self.control(req)
@@ -270,6 +314,17 @@ class ZenohDispatcher:
             self._next_announce = now + self.settings.announce_every_s
         if self.on_tick:
             self.on_tick()
+
+
+def lease_reply(run: str, jobs: list[LeasedJobInfo], tokens: list[str]) -> bytes:
+    """``encode(LeaseReply(...))`` of these jobs, with each job's spec spliced in as the JSON
+    text the store holds: validating and dumping every spec again cost more than the rest of
+    a lease (the worker validates what it receives: ``LeaseReply``, then its guard)."""
+    parts = [f'{{"job_id": {j.id}, "deadline": {json.dumps(j.deadline)}, '
+             f'"target": {json.dumps(j.target)}, "spec": {j.payload_json or json.dumps(j.payload)}, '
+             f'"token": {json.dumps(t)}}}' for j, t in zip(jobs, tokens, strict=True)]
+    return (f'{{"schema": {SCHEMA}, "run": {json.dumps(run)}, "jobs": [{", ".join(parts)}]}}'
+            .encode())
 
 
 def _evaluation(r: Result) -> EvaluationResult:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -286,6 +287,10 @@ class MemoryStore:
 
     def workers(self) -> list[WorkerInfo]:
         return [w for _, w in sorted(self._workers.items())]
+
+    def batch(self) -> AbstractContextManager[None]:
+        """Nothing to group here: every call is already atomic and instant."""
+        return nullcontext()
 
 
 if TYPE_CHECKING:  # mypy checks that both stores fill the one protocol

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import enum
 from collections.abc import Sequence
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -165,6 +166,7 @@ class LeasedJobInfo:
     payload: dict[str, Any]
     deadline: float
     target: str = "sim"
+    payload_json: str = ""  # the payload as stored (JSON text), when the store has it
 
 
 @dataclass(frozen=True)
@@ -242,4 +244,5 @@ class RunStore(Protocol):
 
     # workers
     def touch_worker(self, worker_id: str, kind: str, host: str, now: float) -> None: ...
+    def batch(self) -> AbstractContextManager[None]: ...
     def workers(self) -> list[WorkerInfo]: ...
