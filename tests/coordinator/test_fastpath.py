@@ -162,7 +162,8 @@ def _plan(store: Store, stmt: object) -> str:
 def test_the_fast_paths_queries_use_an_index(tmp_path: Path) -> None:
     """EXPLAIN QUERY PLAN: loading a run's open jobs, reaping expired leases and giving back a
     run's leases search an index of ``jobs``, never scan the table (whose done jobs grow
-    without bound in a long run)."""
+    without bound in a long run); leasing and marking jobs done find them by primary key,
+    never through an index holding every pending job."""
     from sqlalchemy import select, update
 
     with Store.open(tmp_path / "e.sqlite") as store:
@@ -175,3 +176,9 @@ def test_the_fast_paths_queries_use_an_index(tmp_path: Path) -> None:
         for stmt in (load, reap, give_back):
             plan = _plan(store, stmt)
             assert "USING" in plan and "INDEX" in plan, plan
+        with closing(sqlite3.connect(store.path)) as con:
+            lease = con.execute(f"EXPLAIN QUERY PLAN {jobqueue.lease_sql(3)}",
+                                ("w", 1.0, 1, 2, 3)).fetchall()
+            done = con.execute(f"EXPLAIN QUERY PLAN {jobqueue._MARK_DONE}", (1.0, "w", 1)).fetchall()
+        for plan in (lease, done):  # by id: not a range of pending or leased jobs
+            assert "INTEGER PRIMARY KEY" in " | ".join(r[-1] for r in plan), plan

@@ -105,14 +105,19 @@ def lease(s: Session, jobs: Sequence[OpenJob], worker_id: str, deadline: float) 
     ids = [j.id for j in jobs]
     for i in range(0, len(ids), _IN_CHUNK):
         chunk = ids[i : i + _IN_CHUNK]
-        marks = ",".join("?" * len(chunk))
-        done = s.connection().exec_driver_sql(
-            "UPDATE jobs SET state = 'leased', lease_owner = ?, lease_deadline = ?, "
-            f"attempts = attempts + 1 WHERE state = 'pending' AND id IN ({marks})",
-            (worker_id, deadline, *chunk))
+        done = s.connection().exec_driver_sql(lease_sql(len(chunk)),
+                                              (worker_id, deadline, *chunk))
         if done.rowcount != len(chunk):  # the file is the truth: never lease behind its back
             raise RuntimeError(f"{len(chunk) - done.rowcount} jobs held as pending in memory "
                                "are not pending in the file (a second writer?)")
+
+
+def lease_sql(n: int) -> str:
+    """The UPDATE leasing ``n`` jobs by id. ``+state``: the unary plus keeps SQLite from
+    searching the (state, target) index for 'pending' — every pending job of the file — instead
+    of looking the n ids up by primary key (EXPLAIN QUERY PLAN; tests/coordinator/test_fastpath.py)."""
+    return ("UPDATE jobs SET state = 'leased', lease_owner = ?, lease_deadline = ?, "
+            f"attempts = attempts + 1 WHERE +state = 'pending' AND id IN ({','.join('?' * n)})")
 
 
 def traces(s: Session, job_id: int | None = None, run_id: int | None = None,
