@@ -320,11 +320,17 @@ def lease_reply(run: str, jobs: list[LeasedJobInfo], tokens: list[str]) -> bytes
     """``encode(LeaseReply(...))`` of these jobs, with each job's spec spliced in as the JSON
     text the store holds: validating and dumping every spec again cost more than the rest of
     a lease (the worker validates what it receives: ``LeaseReply``, then its guard)."""
-    parts = [f'{{"job_id": {j.id}, "deadline": {json.dumps(j.deadline)}, '
-             f'"target": {json.dumps(j.target)}, "spec": {j.payload_json or json.dumps(j.payload)}, '
-             f'"token": {json.dumps(t)}}}' for j, t in zip(jobs, tokens, strict=True)]
+    # A token is hex and a target a word: neither needs escaping; a deadline is a finite float,
+    # whose repr is its JSON. Dumping each per job cost more than the rest of the reply.
+    parts = [f'{{"job_id": {j.id}, "deadline": {float(j.deadline)!r}, "target": "{j.target}", '
+             f'"spec": {j.payload_json or json.dumps(j.payload)}, "token": {_quoted(t)}}}'
+             for j, t in zip(jobs, tokens, strict=True)]
     return (f'{{"schema": {SCHEMA}, "run": {json.dumps(run)}, "jobs": [{", ".join(parts)}]}}'
             .encode())
+
+
+def _quoted(token: str) -> str:
+    return f'"{token}"' if token.isalnum() else json.dumps(token)
 
 
 def _evaluation(r: Result) -> EvaluationResult:
