@@ -102,13 +102,23 @@ def router_main(listen: str) -> None:
     session.close()
 
 
-def _client_config(endpoint: str, router: bool) -> Any:
-    from ens3.deployment.zenoh_config import make_config
+def _open_client(endpoint: str, router: bool) -> Any:
+    """A session connected to ``endpoint``; through a router as a zenoh client (it talks
+    through its router only, never peer to peer), which needs the router up: retried."""
+    from ens3.common.errors import Ens3Error
+    from ens3.deployment.zenoh_config import make_config, open_session
 
-    config = make_config(connect=[endpoint], config_file=None)
-    if router:  # a client talks through its router only, never peer to peer
-        config.insert_json5("mode", '"client"')
-    return config
+    deadline = time.monotonic() + 60
+    while True:
+        config = make_config(connect=[endpoint], config_file=None)
+        if router:
+            config.insert_json5("mode", '"client"')
+        try:
+            return open_session(config)
+        except Ens3Error:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.2)
 
 
 def lean_worker(endpoint: str, router: bool, wid: str, batch: int, out: str) -> None:
@@ -116,11 +126,9 @@ def lean_worker(endpoint: str, router: bool, wid: str, batch: int, out: str) -> 
     its lease round trips and bytes to ``out``."""
     import zenoh
 
-    from ens3.deployment.zenoh_config import open_session
-
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    session = open_session(_client_config(endpoint, router))
+    session = _open_client(endpoint, router)
     token = session.liveliness().declare_token(keys.worker_token("sim", wid))
     wake = threading.Event()
     sub = session.declare_subscriber(keys.announce(RUN_KEY), lambda _s: wake.set())
@@ -160,12 +168,11 @@ def lean_worker(endpoint: str, router: bool, wid: str, batch: int, out: str) -> 
 
 def real_worker(endpoint: str, router: bool, wid: str, batch: int, out: str) -> None:
     """The sim worker's own loop (its guard validates every job) with a no-op evaluator."""
-    from ens3.deployment.zenoh_config import open_session
     from ens3.worker.sim_worker import Worker, WorkerSettings, install_stop_handlers
 
     stop = threading.Event()
     install_stop_handlers(stop)
-    session = open_session(_client_config(endpoint, router))
+    session = _open_client(endpoint, router)
     worker = Worker(session, WorkerSettings(batch=batch, worker_id=wid), noop, stop)
     worker.run()
     worker.close()
@@ -209,15 +216,16 @@ def end_to_end(n_jobs: int, workers: int, batch: int, router: bool, kind: str) -
     endpoint = loopback_endpoint()
     with tempfile.TemporaryDirectory() as d:
         db = Path(d) / "b.sqlite"
-        hub = ctx.Process(target=router_main, args=(endpoint,)) if router else None
+        hub = ctx.Process(target=router_main, args=(endpoint,), daemon=True) if router else None
         if hub is not None:
             hub.start()
-            session = open_session(_client_config(endpoint, True))
+            session = _open_client(endpoint, True)
         else:
             session = open_session(make_config(listen=[endpoint]))
         target = lean_worker if kind == "lean" else real_worker
-        procs = [ctx.Process(target=target, args=(endpoint, router, f"w{k:02d}", batch,
-                                                  f"{d}/w{k}.json")) for k in range(workers)]
+        procs: list[Any] = [ctx.Process(target=target, args=(endpoint, router, f"w{k:02d}", batch,
+                                                  f"{d}/w{k}.json"), daemon=True)
+                 for k in range(workers)]
         with Store.open(db) as store:
             run_id = store.create_run("bench", {}, 1, "bench", {})
             with ZenohDispatcher(session, store, run_id, RUN_KEY) as dispatcher:
