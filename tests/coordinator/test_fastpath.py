@@ -182,3 +182,33 @@ def test_the_fast_paths_queries_use_an_index(tmp_path: Path) -> None:
             done = con.execute(f"EXPLAIN QUERY PLAN {jobqueue._MARK_DONE}", (1.0, "w", 1)).fetchall()
         for plan in (lease, done):  # by id: not a range of pending or leased jobs
             assert "INTEGER PRIMARY KEY" in " | ".join(r[-1] for r in plan), plan
+
+
+def test_a_batch_belongs_to_its_thread(tmp_path: Path) -> None:
+    """A campaign drives runs from several threads over one store: a write from another thread
+    while a batch is open is its own transaction (it waits for the batch, and is kept when
+    that batch rolls back), never a part of the other thread's batch."""
+    import threading
+
+    with Store.open(tmp_path / "f.sqlite") as store:
+        run = store.create_run("r", {}, 1, "v", {})
+        start(store, run)
+        in_batch, other_called = threading.Event(), threading.Event()
+        made: list[int] = []
+
+        def other() -> None:
+            in_batch.wait()
+            other_called.set()
+            made.append(store.create_run("other", {}, 2, "v", {}))
+
+        t = threading.Thread(target=other)
+        t.start()
+        with pytest.raises(RuntimeError), store.batch():
+            store.lease("w", {"sim"}, 2, 30.0, run_id=run)
+            in_batch.set()
+            other_called.wait()
+            threading.Event().wait(0.2)  # let the other thread reach the store (not asserted)
+            raise RuntimeError("this batch rolls back")
+        t.join()
+        assert [r.name for r in store.runs()] == ["r", "other"] and made
+        assert store.pending(run) == 12 and store.job_counts(run)["leased"] == 0

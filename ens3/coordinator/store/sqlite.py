@@ -104,7 +104,11 @@ class Store:
         self.engine, self.path, self.readonly = engine, path, readonly
         self._reader = sessionmaker(engine, expire_on_commit=False)
         self._writer = sessionmaker(writer(engine), expire_on_commit=False)
-        self._batch: Session | None = None  # the open transaction of ``batch()``
+        # A campaign drives several runs from threads over one store: the write transactions
+        # (and the open jobs they change) are serialized by this lock — SQLite would serialize
+        # them anyway — and a ``batch()`` belongs to the thread that opened it.
+        self._lock = threading.RLock()
+        self._local = threading.local()  # .batch: this thread's open ``batch()`` session
         self._open: OpenJobs | None = None  # the fast path's cache; None: rebuild from the file
         self._touched: dict[str, tuple[str, str, float]] = {}  # worker → kind, host, last write
 
@@ -142,31 +146,33 @@ class Store:
         was rolled back); the next call rebuilds them from the file."""
         if self.readonly:
             raise Ens3Error(f"{self.path}: opened read-only")
-        try:
-            if self._batch is not None:
-                with self._batch.begin_nested():
-                    yield self._batch
-            else:
-                with _signals_deferred(), self._writer() as s, s.begin():
-                    yield s
-        except BaseException:
-            self._open, self._touched = None, {}
-            raise
+        batch: Session | None = getattr(self._local, "batch", None)
+        with self._lock:
+            try:
+                if batch is not None:
+                    with batch.begin_nested():
+                        yield batch
+                else:
+                    with _signals_deferred(), self._writer() as s, s.begin():
+                        yield s
+            except BaseException:
+                self._open, self._touched = None, {}
+                raise
 
     @contextmanager
     def batch(self) -> Iterator[None]:
         """Every write inside is one transaction: one commit, one fsync for all of them (the
         dispatcher answers a burst of lease and submit requests this way, and replies only
         after the batch is committed). Nested calls join the outer batch."""
-        if self._batch is not None:
+        if getattr(self._local, "batch", None) is not None:
             yield
             return
         with self._write() as s:
-            self._batch = s
+            self._local.batch = s
             try:
                 yield
             finally:
-                self._batch = None
+                self._local.batch = None
 
     def _jobs(self, s: Session, run_id: int | None) -> OpenJobs:
         """The open jobs, with run ``run_id`` (None: every run) loaded from the file."""
@@ -185,11 +191,12 @@ class Store:
 
     def _loaded(self, run_id: int) -> OpenJobs:
         """``_jobs`` for a read: no transaction when the run is loaded already."""
-        cache = self._open
-        if cache is not None and (cache.everything or run_id in cache.loaded):
-            return cache
-        with self._write() as s:
-            return self._jobs(s, run_id)
+        with self._lock:
+            cache = self._open
+            if cache is not None and (cache.everything or run_id in cache.loaded):
+                return cache
+            with self._write() as s:
+                return self._jobs(s, run_id)
 
     # ---- runs -----------------------------------------------------------------------------------
 
