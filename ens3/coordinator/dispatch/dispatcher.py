@@ -3,7 +3,10 @@
 zenoh callbacks only admit what arrived (``admission.Door``: bounded per identity and in all)
 and put it on a queue; one thread (the caller of ``wait``) takes items off it and talks to
 the store, so the store has a single writer and no callback ever blocks (docs/design.md §5
-pitfalls). At-least-once delivery: a lease has a deadline, expired leases go back to pending,
+pitfalls). That thread takes every request waiting (up to ``BURST``) at once and answers the
+burst in one store transaction (one commit, one fsync), replying only after the commit. Bodies
+are parsed on that thread, after the submit's tokens (its header) have been checked: decoding
+in the callbacks would parse a flooder's bodies before anything is known of them. At-least-once delivery: a lease has a deadline, expired leases go back to pending,
 and the first valid result for a job wins.
 
 Trust (docs/deploy.md, "Trust model"): who sent a lease or a submit is the identity of the key
@@ -33,11 +36,10 @@ import zenoh
 from ens3.common import keys, limits
 from ens3.common.errors import Ens3Error
 from ens3.common.messages import (
+    SCHEMA,
     Announce,
     ControlReply,
     ControlRequest,
-    LeasedJob,
-    LeaseReply,
     LeaseRequest,
     Result,
     SubmitReply,
@@ -50,7 +52,14 @@ from ens3.coordinator.dispatch.admission import Door
 from ens3.coordinator.dispatch.leases import LeaseBook
 from ens3.coordinator.dispatch.verify import Verifier
 from ens3.coordinator.store.database import StorageFault
-from ens3.coordinator.store.records import EvaluationResult, RunStore, SubmitOutcome
+from ens3.coordinator.store.records import (
+    EvaluationResult,
+    LeasedJobInfo,
+    RunStore,
+    SubmitOutcome,
+)
+
+BURST = 256  # requests answered in one store transaction at most
 
 
 @dataclass(frozen=True)
@@ -188,47 +197,72 @@ class ZenohDispatcher:
         deadline = time.monotonic() + seconds
         while (left := deadline - time.monotonic()) > 0:
             try:
-                kind, identity, size, item = self._inbox.get(timeout=left)
+                burst = [self._inbox.get(timeout=left)]
             except queue.Empty:
                 break
-            if kind == "presence":
-                self._presence(*item)
-                continue
-            try:
-                self._handle(kind, identity, item)
-            finally:
-                self.door.done(identity, size)
-            if kind == "submit":
+            while len(burst) < BURST:
+                try:
+                    burst.append(self._inbox.get_nowait())
+                except queue.Empty:
+                    break
+            self._handle(burst)
+            if any(kind == "submit" for kind, *_ in burst):
                 break
         self._housekeeping()
 
     # -- handlers -----------------------------------------------------------------------------
 
-    def _handle(self, kind: str, identity: str, item: Any) -> None:
+    def _handle(self, burst: list[tuple[str, str, int, Any]]) -> None:
+        """Answer a burst of admitted requests in one store transaction (``Store.batch``: one
+        commit, one fsync) and reply only once it is committed: a result acknowledged is a
+        result on disk."""
+        answers: list[tuple[str, str, Any, bool, bytes]] = []
         try:
-            try:
-                if kind == "lease":
-                    reply = self._lease(identity, _payload(item))
-                elif kind == "submit":
-                    attachment = item.attachment.to_bytes() if item.attachment else None
-                    reply = self._submit(identity, _payload(item), attachment)
-                elif kind == "status":
-                    reply = self._status(_payload(item))
-                else:
-                    reply = self._control(_payload(item))
-            except StorageFault:
-                raise  # the run stops with one line; nothing half-written, resumable
-            except Ens3Error as exc:
-                self.counters["malformed"] += 1
-                item.reply_err(str(exc).encode())
-            except Exception as exc:  # a message must never kill the coordinator
-                self.counters["internal_error"] += 1
-                print(f"ens3: coordinator: {kind} request failed: {type(exc).__name__}: "
-                      f"{str(exc)[:200]}", file=sys.stderr, flush=True)
-                item.reply_err(f"internal error: {type(exc).__name__}".encode())
-            else:
+            with self.store.batch():
+                for kind, identity, size, item in burst:
+                    if kind == "presence":
+                        self._presence(*item)
+                        continue
+                    try:
+                        answers.append((kind, identity, item, *self._answer(kind, identity, item)))
+                    finally:
+                        self.door.done(identity, size)
+        except BaseException:
+            for _, _, item, _, _ in answers:
+                item.drop()  # nothing of the burst is stored: no one is told it is
+            raise
+        for kind, identity, item, ok, reply in answers:
+            self._reply(kind, identity, item, ok, reply)
+
+    def _answer(self, kind: str, identity: str, item: Any) -> tuple[bool, bytes]:
+        """(ok, reply) for one request; a refused one changes nothing in the store."""
+        try:
+            if kind == "lease":
+                return True, self._lease(identity, _payload(item))
+            if kind == "submit":
+                attachment = item.attachment.to_bytes() if item.attachment else None
+                return True, self._submit(identity, _payload(item), attachment)
+            if kind == "status":
+                return True, self._status(_payload(item))
+            return True, self._control(_payload(item))
+        except StorageFault:
+            raise  # the run stops with one line; nothing half-written, resumable
+        except Ens3Error as exc:
+            self.counters["malformed"] += 1
+            return False, str(exc).encode()
+        except Exception as exc:  # a message must never kill the coordinator
+            self.counters["internal_error"] += 1
+            print(f"ens3: coordinator: {kind} request failed: {type(exc).__name__}: "
+                  f"{str(exc)[:200]}", file=sys.stderr, flush=True)
+            return False, f"internal error: {type(exc).__name__}".encode()
+
+    def _reply(self, kind: str, identity: str, item: Any, ok: bool, reply: bytes) -> None:
+        try:
+            if ok:
                 # the concrete key, not the query's: a client asking ens3/*/status learns the run
                 item.reply(self._reply_key(kind, identity), reply)
+            else:
+                item.reply_err(reply)
         except zenoh.ZError:
             self.counters["reply_failed"] += 1  # the asker is gone: nothing to tell
         finally:
@@ -268,11 +302,8 @@ class ZenohDispatcher:
                 if n > 0 else [])
         self.counters["leased"] += len(jobs)
         deadline = time.monotonic() + lease_s
-        leased = [LeasedJob(job_id=j.id, deadline=j.deadline, target=j.target, spec=j.payload,
-                            token=self.book.issue(j.id, identity, j.payload, j.target,
-                                                  deadline))
-                  for j in jobs]
-        return encode(LeaseReply(run=self.key, jobs=leased))
+        tokens = [self.book.issue(j.id, identity, j.payload, j.target, deadline) for j in jobs]
+        return lease_reply(self.key, jobs, tokens)
 
     def _share(self, asked: int, identity: str, target: str) -> int:
         """At most a fair share, so no worker sits on the generation's tail while the others
@@ -403,6 +434,23 @@ class ZenohDispatcher:
             self._next_announce = now + self.settings.announce_every_s
         if self.on_tick:
             self.on_tick()
+
+
+def lease_reply(run: str, jobs: list[LeasedJobInfo], tokens: list[str]) -> bytes:
+    """``encode(LeaseReply(...))`` of these jobs, with each job's spec spliced in as the JSON
+    text the store holds: validating and dumping every spec again cost more than the rest of
+    a lease (the worker validates what it receives: ``LeaseReply``, then its guard)."""
+    # A token is hex and a target a word: neither needs escaping; a deadline is a finite float,
+    # whose repr is its JSON.
+    parts = [f'{{"job_id": {j.id}, "deadline": {float(j.deadline)!r}, "target": "{j.target}", '
+             f'"spec": {j.payload_json or json.dumps(j.payload)}, "token": {_quoted(t)}}}'
+             for j, t in zip(jobs, tokens, strict=True)]
+    return (f'{{"schema": {SCHEMA}, "run": {json.dumps(run)}, "jobs": [{", ".join(parts)}]}}'
+            .encode())
+
+
+def _quoted(token: str) -> str:
+    return f'"{token}"' if token.isalnum() else json.dumps(token)
 
 
 def _same_identity(worker_id: str, identity: str, counters: Counter[str]) -> None:
