@@ -476,7 +476,11 @@ class Store:
     def discard(self, run_id: int, generation: int, worker_id: str, why: str) -> int:
         """A liar's accepted results of the generation are dropped, their jobs pending again."""
         with self._write() as s:
-            return jobqueue.discard(s, run_id, generation, worker_id, why)
+            n = jobqueue.discard(s, run_id, generation, worker_id, why)
+            # Done jobs are not among the open jobs in memory: rebuild those from the file, where
+            # the discarded ones are pending again (a liar caught is rare; a rebuild is cheap).
+            self._open = None
+            return n
 
     def pending(self, run_id: int) -> int:
         """Pending jobs of the run, any generation or purpose (the writer counts its open jobs
