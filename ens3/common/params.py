@@ -24,8 +24,10 @@ class VariationParams(BaseModel):
     weight_change: float = Field(0.3, ge=0, le=1, description="per weight")
     weight_step: Interval = Field((-0.5, 0.5), description="perturbation interval")
     initial_weight: Interval = Field((-1.0, 1.0), description="weight of a new synapse")
-    bias_change: float = Field(0.0, ge=0, le=1, description="per bias; 0 keeps biases at 0")
-    bias_step: Interval = (-0.5, 0.5)
+    # the paper's V_p perturbs "the values of weight and bias terms" (section 2); an experiment
+    # that wants the zero biases of its obstacle-avoidance run sets 0 (obstacle_avoidance.toml)
+    bias_change: float = Field(0.1, ge=0, le=1, description="per bias; 0 keeps biases at 0")
+    bias_step: Interval = Field((-0.5, 0.5), description="bias perturbation interval")
     weight_limit: float = Field(10.0, gt=0, le=L.MAX_PARAM, description="|w| is clipped to this")
     max_hidden: int = Field(10, ge=0, le=L.MAX_HIDDEN, description="cap on hidden neurons")
     max_synapses: int = Field(300, ge=0, le=L.MAX_SYNAPSES, description="cap on synapses")

@@ -98,6 +98,28 @@ def test_restricted_module_survives_variation() -> None:
     assert into_module
 
 
+@pytest.mark.parametrize("mode", ["restricted", "semi-restricted"])
+def test_module_induced_subgraph_never_grows(mode: ModuleMode) -> None:
+    """Paper 2.1: A's architecture stays fixed. Over 300 mutations with a high insertion rate,
+    no synapse appears between two of A's neurons (its neurons and the input it uses: 0 → id 0,
+    module ids 3, 5, 7 after growing to 3 inputs), not even a self-connection; synapses from
+    outside A into A (from inputs 1 and 2, from new hidden neurons) and out of A do appear."""
+    g = expand_module(MODULE, 3, 2, mode)
+    members = {0, 3, 5, 7}
+    inside = {(s.source, s.target) for s in g.synapses}
+    assert inside == {(0, 5), (5, 7), (7, 3), (3, 3)}
+    rng = np.random.default_rng(19)
+    params = VariationParams(insert_synapse=0.3, insert_neuron=0.1, delete_synapse=0.2)
+    into, out_of = False, False
+    for _ in range(300):
+        g, records = mutate(g, params, rng)
+        pairs = {(s.source, s.target) for s in g.synapses}
+        assert {(a, b) for a, b in pairs if a in members and b in members} == inside, records
+        into |= any(a not in members and b in members for a, b in pairs)
+        out_of |= any(a in members and b not in members for a, b in pairs)
+    assert into and out_of
+
+
 def test_too_large_a_module_names_both_numbers() -> None:
     """A module with more inputs or outputs than the task is an Ens3Error with both counts."""
     with pytest.raises(Ens3Error, match=r"2 inputs and 1 outputs.*1 inputs and 1 outputs"):

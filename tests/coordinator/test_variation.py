@@ -220,7 +220,7 @@ def test_certain_deletion_spares_frozen_and_pinned_items() -> None:
 def test_neuron_insertion_feeds_the_chosen_neuron() -> None:
     """insert_neuron = 1 on an empty network: each output gets a new hidden neuron feeding it,
     ids max+1, max+2, ..., each with a synapse from an input or existing neuron."""
-    p = VariationParams(insert_neuron=1, insert_synapse=0, weight_change=0)
+    p = VariationParams(insert_neuron=1, insert_synapse=0, weight_change=0, bias_change=0)
     child, records = mutate(Genome.empty(3, 2), p, np.random.default_rng(7))
     assert child.hidden_ids == [5, 6]
     assert {(s.source, s.target) for s in child.synapses} >= {(5, 3), (6, 4)}
@@ -262,3 +262,17 @@ def test_parse_record_rejects_malformed(text: str) -> None:
     """Anything outside the grammar is a ValueError (unsigned deltas, missing parts)."""
     with pytest.raises(ValueError, match="not a mutation record"):
         parse_record(text)
+
+
+def test_default_variation_perturbs_biases() -> None:
+    """Paper §2: V_p perturbs "weight and bias terms". With the default parameters, 50
+    mutations of a network with two outputs move some bias, each move recorded as "b ID ±x"
+    and within the default bias_step (±0.5, docs/experiment.md)."""
+    p = VariationParams()
+    assert p.bias_change > 0 and p.bias_step == (-0.5, 0.5)
+    g, rng, moves = Genome.empty(3, 2), np.random.default_rng(5), []
+    for _ in range(50):
+        g, records = mutate(g, p, rng)
+        moves += [parse_record(r) for r in records if r.startswith("b ")]
+    assert moves and all(abs(m.value or 0) <= 0.5 for m in moves)
+    assert any(n.bias != 0.0 for n in g.neurons)

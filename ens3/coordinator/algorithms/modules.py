@@ -11,9 +11,11 @@ number of unconnected input and output neurons if task β is demanding it", in o
 * ``free``: nothing fixed → no frozen marks at all (marks the module carried are cleared).
 
 The mode sets the marks of every module item exactly (a stricter mark the module carried is
-not kept). What stays fixed is the module's own items: "modules A will be fixed subnetworks of
-evolving larger networks B which now may use additional connections and internal neurons", so
-variation may add synapses anywhere, into and between module neurons too (ens3/coordinator/variation).
+not kept). What stays fixed in both restricted modes is A's architecture: "modules A will be
+fixed subnetworks of evolving larger networks B which now may use additional connections and
+internal neurons", so variation adds no synapse between two of A's neurons (A's induced subgraph
+is unchanged), only synapses and neurons from or to outside A
+(ens3/coordinator/algorithms/variation.py).
 
 Renumbering (ids: inputs ``0..m-1``, outputs ``m..m+k-1``, hidden after). Growing a module of
 ``m0`` inputs and ``k0`` outputs to ``m`` inputs and ``k`` outputs maps:

@@ -17,7 +17,8 @@ Order of one call (V_s first, then V_p, so new synapses may also be perturbed):
    connections, not by splitting a synapse as NEAT does). Its id is the parent's largest id + 1
    (then + 2, ...): ids stay unique and an id deleted in this call is never reused in it;
 4. insert synapses: each absent, allowed pair ``source->target`` (any source, a non-input
-   target, self-connections allowed), with ``insert_synapse``; weight from ``initial_weight``;
+   target, self-connections allowed, not both in a module A: below), with ``insert_synapse``;
+   weight from ``initial_weight``;
 5. perturb each weight with ``weight_change`` by a draw from ``weight_step``, and each bias
    (outputs and hidden) with ``bias_change`` by a draw from ``bias_step``. New and perturbed
    weights are clipped to ``|w| ≤ weight_limit``; untouched weights are left as they are.
@@ -34,9 +35,12 @@ Frozen parts (module expansion, paper 2.1; ``Neuron.frozen`` / ``Synapse.frozen`
 * ``"all"``: the item is never deleted and its weight or bias never changes;
 * a hidden neuron that is not frozen but carries a frozen synapse is not deleted either (that
   would delete the synapse);
-* new synapses may be added anywhere (into and between frozen neurons too), and, not being
-  frozen, may later vary or be deleted: a module is a fixed *subnetwork* of a larger network
-  that "may use additional connections and internal neurons".
+* A's induced subgraph stays as it was: no synapse is inserted whose source and target are
+  both A's (its frozen neurons, and the inputs that feed one of its frozen synapses) — "the
+  architecture ... of modules A stay fixed". New synapses from outside A into it, from A to
+  outside it, and new neurons between A's neurons (step 3) are allowed: a module is a fixed
+  *subnetwork* of a larger network that "may use additional connections and internal
+  neurons". Not being frozen, they may later vary or be deleted.
 
 Determinism: the offspring is a function of (parent, params, rng state) only; the draws are
 vectorised (one ``rng.random(n) < p`` per operator).
@@ -136,6 +140,16 @@ class _Draft:
         self.w = np.concatenate([self.w, w])
         self.sfz = np.concatenate([self.sfz, np.zeros(len(src), dtype=np.int8)])
 
+    def module_members(self) -> np.ndarray:
+        """Ids of a module A's neurons: the frozen ones and the inputs feeding a frozen synapse.
+
+        An input of A that A never used is not told apart from a new input (the genome does not
+        record A's input count), so it counts as outside A.
+        """
+        frozen = self.sfz != _NONE
+        used_inputs = self.src[frozen & (self.src < self.inputs)]
+        return np.union1d(self.ids[self.nfz != _NONE], used_inputs)
+
     def hidden_mask(self) -> np.ndarray:
         return self.ids >= self.inputs + self.outputs
 
@@ -233,6 +247,8 @@ def _insert_synapses(
     if d.dropped:  # a synapse deleted in this call is not re-inserted in it
         src, tgt = np.array(d.dropped).T
         present[np.searchsorted(sources, src), np.searchsorted(targets, tgt)] = True
+    inside = d.module_members()  # A's induced subgraph gets no new synapse (paper 2.1)
+    present |= np.isin(sources, inside)[:, None] & np.isin(targets, inside)[None, :]
     chosen = np.argwhere((rng.random(present.shape) < params.insert_synapse) & ~present)
     room = max(params.max_synapses - len(d.src), 0)
     if len(chosen) > room:
