@@ -21,6 +21,8 @@ class TaskConfig(BaseModel):
       in_r = l6+l7 on the light inputs, which lie in [−1, 0] and are more negative when
       brighter. k3 < 0 turns "bright in front" into a positive score; k4 > 0 adds the
       front-rear contrast, so facing a lamp scores highest.
+    * phototaxis facing term (not the paper's): + k5·min(−l2, −l3) per step; k5 = 0 (the
+      default) is eq. (3) alone (ens3/worker/fitness.py, docs/phototaxis.md).
     * total = mean over episodes − cost_neuron·hidden − cost_synapse·synapses.
     """
 
@@ -33,6 +35,8 @@ class TaskConfig(BaseModel):
     k2: float = Field(1.0, ge=-L.MAX_PARAM, le=L.MAX_PARAM)
     k3: float = Field(-1.0, ge=-L.MAX_PARAM, le=L.MAX_PARAM)
     k4: float = Field(0.5, ge=-L.MAX_PARAM, le=L.MAX_PARAM)
+    k5: float = Field(0.0, ge=-L.MAX_PARAM, le=L.MAX_PARAM,
+                      description="facing term: k5·min(−l2, −l3) per step; 0 = eq. (3) alone")
     cost_neuron: float = Field(0.0, ge=0, le=L.MAX_PARAM)
     cost_synapse: float = Field(0.0, ge=0, le=L.MAX_PARAM)
 

@@ -11,6 +11,7 @@ poses (or a start region) where a robot would already overlap or nearly touch so
 
 from __future__ import annotations
 
+import itertools
 import math
 from importlib import resources
 from pathlib import Path
@@ -98,11 +99,47 @@ class Cylinder(BaseModel):
     movable: bool = False
 
 
+MAX_WAYPOINTS = 64  # of one lamp's path
+MAX_LAMP_SPEED = 1000.0  # mm/s; the robot's top speed is 80
+
+
+class LampPath(BaseModel):
+    """Where a lamp moves: from its ``position`` through the ``waypoints`` in order and straight
+    back to ``position``, round and round, at ``speed`` mm/s (a closed loop)."""
+
+    model_config = _CONFIG
+    waypoints: list[Vec2] = Field(min_length=1, max_length=MAX_WAYPOINTS)
+    speed: float = Field(gt=0, le=MAX_LAMP_SPEED, description="mm/s along the path")
+
+
 class Light(BaseModel):
-    """A lamp: a point light source (it is not an obstacle)."""
+    """A lamp: a point light source (it is not an obstacle); it stands still, or moves along
+    a ``path``."""
 
     model_config = _CONFIG
     position: Vec2
+    path: LampPath | None = None
+
+    @model_validator(mode="after")
+    def _moves(self) -> Light:
+        if self.path is not None and all(p == self.position for p in self.path.waypoints):
+            raise ValueError("path: every waypoint is the lamp's position; it would not move")
+        return self
+
+    def position_at(self, t: float) -> tuple[float, float]:
+        """Where the lamp is ``t`` seconds into an episode (the same floats for the same ``t``,
+        so an episode's lamps do not depend on its batch)."""
+        if self.path is None:
+            return self.position
+        points = [self.position, *self.path.waypoints, self.position]
+        legs = [math.dist(a, b) for a, b in itertools.pairwise(points)]
+        s = (t * self.path.speed) % sum(legs)
+        for (a, b), leg in zip(itertools.pairwise(points), legs, strict=True):
+            if s <= leg and leg > 0:
+                f = s / leg
+                return a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])
+            s -= leg
+        return self.position  # rounding at the very end of a lap
 
 
 class StartPose(BaseModel):
@@ -163,6 +200,15 @@ class World(BaseModel):
         _check_inside(self)
         _check_starts(self)
         return self
+
+    @property
+    def moving_lamps(self) -> bool:
+        """Does any lamp have a path?"""
+        return any(lamp.path is not None for lamp in self.lights)
+
+    def lamp_positions(self, t: float) -> np.ndarray:
+        """(lamps, 2): every lamp's position ``t`` seconds into an episode."""
+        return np.array([lamp.position_at(t) for lamp in self.lights], dtype=float).reshape(-1, 2)
 
     @property
     def obstacle_count(self) -> int:
@@ -245,6 +291,8 @@ def _check_inside(world: World) -> None:
         points += [(f"cylinders.{i}", (c.center[0] + dx, c.center[1] + dy))
                    for dx, dy in ((r, 0), (-r, 0), (0, r), (0, -r))]
     points += [(f"lights.{i}.position", lamp.position) for i, lamp in enumerate(world.lights)]
+    points += [(f"lights.{i}.path.waypoints.{j}", p) for i, lamp in enumerate(world.lights)
+               if lamp.path is not None for j, p in enumerate(lamp.path.waypoints)]
     w, h = world.arena.width, world.arena.height
     for where, (x, y) in points:
         if not (0 <= x <= w and 0 <= y <= h):

@@ -6,6 +6,10 @@
   ``in_r = l6+l7`` on the light inputs ``l0..l7`` (network inputs 8..15, in [−1, 0], more
   negative when brighter). With k3 < 0 and k4 > 0 (the defaults −1 and 0.5), light in front
   scores positive, and more so when the rear is dark: facing a lamp scores highest.
+* the facing term (ens3's, not the paper's; ``k5``, default 0 = eq. (3) alone), per step:
+  ``k5·min(−l2, −l3)`` — the dimmer of the two sensors straight ahead, so it pays only with a lamp
+  near and dead ahead: nothing for circling a lamp with it at the side or for passing by
+  (docs/phototaxis.md says why). It reads the sensors only, so a real robot can be scored by it.
 * total = mean over an individual's episodes − cost_neuron·hidden − cost_synapse·synapses.
 
 Episode sums are raw (no cost); the cost is taken once per individual by
@@ -40,30 +44,32 @@ def obstacle_term_at(left: float, right: float, k1: float, k2: float) -> float:
 
 
 @jit
-def phototaxis_term_at(light: np.ndarray, k3: float, k4: float) -> float:
-    """Eq. (3) for one step of one robot, from its 8 preprocessed light inputs ``l0..l7``."""
+def phototaxis_term_at(light: np.ndarray, k3: float, k4: float, k5: float) -> float:
+    """Eq. (3) plus the facing term for one step of one robot, from its 8 preprocessed light
+    inputs ``l0..l7``."""
     in_f = light[0] + light[2] + light[3] + light[5]  # FRONT
     in_r = light[6] + light[7]  # REAR
-    return k3 * in_f + k4 * abs(in_f - in_r)
+    return k3 * in_f + k4 * abs(in_f - in_r) + k5 * min(-light[2], -light[3])
 
 
 @jit
-def add_step_terms(kind: int, ka: float, kb: float, out: np.ndarray, inputs: np.ndarray,
-                   fitness: np.ndarray) -> None:
+def add_step_terms(kind: int, ka: float, kb: float, kc: float, out: np.ndarray,
+                   inputs: np.ndarray, fitness: np.ndarray) -> None:
     """Add each robot's step term to its episode sum: eq. (2) from the wheel outputs ``out``
-    (K, 2) with (k1, k2) = (ka, kb), or eq. (3) from the light inputs with (k3, k4)."""
+    (K, 2) with (k1, k2) = (ka, kb), or eq. (3) and the facing term from the light inputs with
+    (k3, k4, k5) = (ka, kb, kc)."""
     for k in range(len(fitness)):
         if kind == OBSTACLE:
             fitness[k] += obstacle_term_at(out[k, 0], out[k, 1], ka, kb)
         else:
-            fitness[k] += phototaxis_term_at(inputs[k, LIGHT_OFFSET:], ka, kb)
+            fitness[k] += phototaxis_term_at(inputs[k, LIGHT_OFFSET:], ka, kb, kc)
 
 
-def task_terms(task: TaskConfig) -> tuple[int, float, float]:
-    """The task as ``add_step_terms`` takes it: kind and its two constants."""
+def task_terms(task: TaskConfig) -> tuple[int, float, float, float]:
+    """The task as ``add_step_terms`` takes it: kind and its constants."""
     if task.kind == "obstacle":
-        return OBSTACLE, task.k1, task.k2
-    return PHOTOTAXIS, task.k3, task.k4
+        return OBSTACLE, task.k1, task.k2, 0.0
+    return PHOTOTAXIS, task.k3, task.k4, task.k5
 
 
 def obstacle_term(left: np.ndarray | float, right: np.ndarray | float,
@@ -73,10 +79,11 @@ def obstacle_term(left: np.ndarray | float, right: np.ndarray | float,
 
 
 def phototaxis_term(light: np.ndarray | Sequence[float], task: TaskConfig) -> np.ndarray:
-    """Eq. (3) for one step, from the 8 preprocessed light inputs (last axis)."""
+    """Eq. (3) and the facing term for one step, from the 8 preprocessed light inputs (last
+    axis)."""
     lt = np.ascontiguousarray(light, dtype=float)
     flat = lt.reshape(-1, 8)
-    terms = np.array([phototaxis_term_at(row, task.k3, task.k4) for row in flat])
+    terms = np.array([phototaxis_term_at(row, task.k3, task.k4, task.k5) for row in flat])
     return terms.reshape(lt.shape[:-1]) if lt.ndim > 1 else terms[0]
 
 

@@ -41,3 +41,26 @@ def test_backing_away_facing_away_or_bumping_is_not_approach_and_stay() -> None:
     assert backwards["reached_at_s"] is None and backwards["fraction_near"] == 0.0
     bump = phototaxis_behaviour(episode([450.0] * 100, bumped=True), WORLD, RobotConfig())
     assert not bump["approach_and_stay"]
+
+
+MOVING = World.model_validate({
+    "name": "m", "arena": {"width": 1000, "height": 1000},
+    "lights": [{"position": [500, 500], "path": {"waypoints": [[900, 500]], "speed": 10}}],
+    "starts": [{"pose": [100, 500, 0]}]})
+
+
+def test_follow_fraction_of_a_moving_lamp_worked_by_hand() -> None:
+    """The lamp leaves x = 500 eastwards at 10 mm/s (1 mm a step; trace row n sees it at
+    500 + (n + 1) mm). A robot parked at x = 450 facing east reaches it at row 0 (51 mm away),
+    is within 100 mm while 51 + n ≤ 100 (rows 0..49: fraction_near 50/200), so it does not
+    stay, and within 150 mm while 51 + n ≤ 150 (rows 0..99): follow_fraction = 100/200."""
+    b = phototaxis_behaviour(episode([450.0] * 200), MOVING, RobotConfig(), 200)
+    assert b["reached_at_s"] == 0.1 and b["follow_fraction"] == 0.5
+    assert not b["approach_and_stay"] and abs(b["fraction_near"] - 50 / 200) < 1e-9
+    chase = [451.0 + k for k in range(200)]  # keeps 50 mm behind it all along
+    b = phototaxis_behaviour(episode(chase), MOVING, RobotConfig(), 200)
+    assert b["follow_fraction"] == 1.0 and b["approach_and_stay"]
+    static = phototaxis_behaviour(episode([450.0] * 200), WORLD, RobotConfig(), 200)
+    assert static["follow_fraction"] == 1.0  # a lamp that stands still: 50 mm all along
+    never = phototaxis_behaviour(episode([100.0] * 200), MOVING, RobotConfig(), 200)
+    assert never["follow_fraction"] is None and never["reached_at_s"] is None

@@ -64,3 +64,17 @@ def test_phototaxis_term_identities(light: list[float], a: float, b: float) -> N
     other = list(light)
     other[1], other[4] = a, b
     assert phototaxis_term(other, task) == pytest.approx(base, abs=1e-12)
+
+
+@pytest.mark.parametrize(("light", "term"), [
+    ([0, 0, -0.8, -0.6, 0, 0, 0, 0], 1.4 * 1.5 + 2 * 0.6),  # lamp dead ahead: the dimmer, 0.6
+    ([-1, 0, -0.2, 0, 0, -1, 0, 0], 2.2 * 1.5),  # lamp at the side (circling): l3 dark, no bonus
+    ([0, 0, 0, 0, 0, 0, -1, -1], 1.0),  # lamp behind: contrast only
+])
+def test_facing_term_worked_by_hand(light: list[float], term: float) -> None:
+    """k5 = 2 adds 2·min(−l2, −l3) to eq. (3): a bonus only when both sensors straight ahead
+    are lit, none for a lamp at the side or behind; k5 = 0 (the default) is eq. (3) alone."""
+    task = TaskConfig(kind="phototaxis", k5=2.0)
+    assert phototaxis_term(light, task) == pytest.approx(term)
+    eq3 = phototaxis_term(light, TaskConfig(kind="phototaxis"))
+    assert TaskConfig().k5 == 0.0 and eq3 == pytest.approx(term - 2 * min(-light[2], -light[3]))

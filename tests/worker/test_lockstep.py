@@ -37,7 +37,14 @@ PUSHY = parse_world({  # a movable box and cylinder next to the start region
     "start_region": {"x": [200, 400], "y": [200, 350]},
 })
 OBSTACLE_WORLDS = [load_world("challenging"), load_world("simple"), PUSHY]
-LIGHT_WORLDS = [load_world("light_obstacles"), load_world("light_open")]
+PASSING = parse_world({  # a lamp that passes in front of the start region and back
+    "name": "passing", "arena": {"width": 600, "height": 600},
+    "walls": [{"from": [100, 500], "to": [250, 500]}],
+    "lights": [{"position": [50, 400], "path": {"waypoints": [[550, 400]], "speed": 60}},
+               {"position": [500, 100]}],
+    "start_region": {"x": [250, 350], "y": [250, 300], "theta": [80, 100]},
+})
+LIGHT_WORLDS = [load_world("light_obstacles"), load_world("light_open"), PASSING]
 
 
 @st.composite
@@ -160,3 +167,21 @@ def test_compiled_rays_and_distances_match_pymunk(name: str) -> None:
         mine = min(geometry.capsule_distance(p[0], p[1], seg, j) for j in range(len(seg)))
         hit = space.point_query_nearest(tuple(p), 200.0, SENSE_FILTER)
         assert (hit is None and mine >= 200.0) or abs(hit.distance - mine) < 1e-9
+
+
+def test_a_moving_lamp_is_seen_passing_in_any_batch() -> None:
+    """A robot standing still at (300, 300) facing north while PASSING's lamp crosses
+    y = 400 from x = 50 to 550 (at 60 mm/s, 8.3 s a way) and back: its front light sensors are
+    dark at first, bright as the lamp passes in front (about 4 s in), dark again after, and
+    bright again on the way back; in a batch with other light worlds it is bit-identical to
+    the episode alone."""
+    task = TaskConfig(kind="phototaxis", steps=200)
+    still = constant_drive(0.0, 0.0, inputs=16)
+    alone = evaluate_episode(still, PASSING, ROBOT, task, 5, start=(300, 300, 90), trace=True)
+    assert alone.trace is not None
+    front = alone.trace.light[:, 2:4].min(axis=1)  # raw: 500 dark, lower is brighter
+    assert front[0] > 450 and front[40] < 250 and front[90] > 450 and front[125] < 250
+    batch = evaluate_episodes([still, lamp_seeker(), still], [LIGHT_WORLDS[1], PASSING, PASSING],
+                              ROBOT, task, [9, 3, 5], [None, None, (300, 300, 90)], trace=True)
+    assert same(batch[2], alone)
+    assert same(batch[1], evaluate_episode(lamp_seeker(), PASSING, ROBOT, task, 3, trace=True))

@@ -71,6 +71,14 @@ def test_bad_toml_is_reported(tmp_path: Path) -> None:
         ("cylinders = [{center = [390, 100], radius = 30}]", r"cylinders\.0: .*outside"),
         ("lights = [{position = [500, 10]}]", r"lights\.0\.position: .*outside"),
         ("walls = [{from = [5, 5], to = [5, 5]}]", r"walls\.0: .*same point"),
+        ("lights = [{position = [50, 50], path = {waypoints = [[450, 50]], speed = 10}}]",
+         r"lights\.0\.path\.waypoints\.0: .*outside"),
+        ("lights = [{position = [50, 50], path = {waypoints = [[50, 50]], speed = 10}}]",
+         r"lights\.0: .*would not move"),
+        ("lights = [{position = [50, 50], path = {waypoints = [[60, 50]], speed = 0}}]",
+         r"lights\.0\.path\.speed: .*greater than 0"),
+        ("lights = [{position = [50, 50], path = {waypoints = [], speed = 5}}]",
+         r"lights\.0\.path\.waypoints: .*at least 1"),
     ],
 )
 def test_field_errors_name_the_field(tmp_path: Path, body: str, pattern: str) -> None:
@@ -172,3 +180,20 @@ def test_start_region_can_keep_starts_in_the_dark() -> None:
                                                           "min_lamp_distance": 0}})
     assert [anywhere.sample_start(np.random.default_rng(k)) for k in range(5)] == \
         [zero.sample_start(np.random.default_rng(k)) for k in range(5)]
+
+
+def test_a_lamp_path_worked_by_hand() -> None:
+    """A lamp at (0, 0) with waypoints (100, 0), (100, 100) at 10 mm/s goes round the closed
+    loop (0,0) → (100,0) → (100,100) → (0,0), 341.4 mm a lap: at 5 s (50, 0), at 15 s (100, 50),
+    at 30 s 100 − 70.7 mm back along the diagonal, and round again after a lap."""
+    from ens3.common.world import Light
+
+    lamp = Light.model_validate({"position": [0, 0],
+                                 "path": {"waypoints": [[100, 0], [100, 100]], "speed": 10}})
+    assert lamp.position_at(0) == (0.0, 0.0) and lamp.position_at(5) == (50.0, 0.0)
+    assert lamp.position_at(15) == (100.0, 50.0)
+    x, y = lamp.position_at(30)
+    assert x == pytest.approx(100 - 100 / 2**0.5) and x == y
+    lap = (200 + 100 * 2**0.5) / 10
+    assert lamp.position_at(lap + 5) == pytest.approx((50.0, 0.0))
+    assert Light.model_validate({"position": [3, 4]}).position_at(99) == (3, 4)

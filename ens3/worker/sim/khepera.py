@@ -11,6 +11,11 @@ tables of ``ens3/worker/sim/geometry.py``: the static capsules of every world in
 side (each robot looks at its own world's rows only) and each robot's movable obstacles at
 their current poses.
 
+Moving lamps (a lamp with a ``path``, docs/worlds.md): every row of a batch is at the same
+control step, so a world's lamps are moved once per step, to where they are ``step · dt`` s
+into the episode (``Light.position_at``), before the light sensors are read: a function of the
+world and the step only, so an episode's lamps do not depend on its batch.
+
 Random numbers: each episode has its own generator (seeded with the episode seed) and draws,
 in this order, its start pose (if none is given) and then blocks of 256 rows of IR noise,
 light noise and wheel noise, a new block of a kind when the last is used up — the same numbers
@@ -90,6 +95,7 @@ class SimBodies:
         self._nearest: np.ndarray | None = None  # at the current poses, once computed
         self._build_physics(worlds, poses)
         self._left, self._right = np.zeros(k), np.zeros(k)
+        self._step = 0  # control steps run; every row of a batch starts together (lockstep)
         self._contact = robot.radius + CONTACT_TOLERANCE
         self._pull_poses()
 
@@ -113,6 +119,7 @@ class SimBodies:
         """(K, 8) raw ambient-light readings (500 dark, lower is brighter)."""
         noise = self._light_noise.row(self.rngs)
         sc = self._scenes
+        sc.move_lamps(self._step * self.config.dt)
         total = np.empty((len(self), self._layout.count))
         kernels.lamp_drops(self.x, self.y, self.angle, self.scene, sc.seg, sc.lo, sc.hi,
                            self._moving.caps, sc.lamps, sc.count, sc.lamp_seg, self._sensors,
@@ -131,6 +138,7 @@ class SimBodies:
         kernels.wheel_velocities(self._left, self._right, noise, self.angle, c.speed_mm, c.dt,
                                  c.wheel_base, v)
         self._drive.step(v[:, 0], v[:, 1], v[:, 2], c.dt)
+        self._step += 1
         self._pull_poses()
 
     def touching(self) -> np.ndarray:
@@ -221,6 +229,20 @@ class _Scenes:
         dist = np.empty((len(flat), len(self.seg)))
         kernels.distances_to(flat[:, 0].copy(), flat[:, 1].copy(), self.seg, dist)
         self.lamp_seg = dist.reshape(len(parts), most, len(self.seg))
+        self.moving = [i for i, w in enumerate(self.worlds) if w.moving_lamps]
+        self._moved_at: float | None = None
+
+    def move_lamps(self, t: float) -> None:
+        """Put the moving lamps of every world where they are ``t`` s into the episode (every
+        row of a batch is at the same step), with their distances to the capsules."""
+        if not self.moving or t == self._moved_at:
+            return
+        for i in self.moving:
+            at = self.worlds[i].lamp_positions(t)
+            self.lamps[i, : len(at)] = at
+            kernels.distances_to(at[:, 0].copy(), at[:, 1].copy(), self.seg,
+                                 self.lamp_seg[i, : len(at)])
+        self._moved_at = t
 
 
 class _Moving:
