@@ -4,8 +4,14 @@ Reads the DB read-only with sqlite3 (the schema is documented in docs/schema.md)
 the best fitness of each generation, the selection evaluations spent up to it, and its final
 champion (the best of the last generation). Per arm: medians and quartiles over its runs.
 Between arms: the two-sided Mann–Whitney U test (``scipy.stats.mannwhitneyu``) and its effect
-size as the rank-biserial correlation ``r = 2·U/(n1·n2) − 1`` (= P(A > B) − P(A < B); −1..1),
-with a Bonferroni-adjusted p over the pairs compared on the same measure.
+size as the rank-biserial correlation ``r = 2·U/(n1·n2) − 1`` (= P(A > B) − P(A < B); −1..1).
+The p-value is exact (the null distribution of U) when there are no ties and both arms have at
+most :data:`EXACT_MAX_N` runs, else the normal approximation with the tie correction — scipy's
+own ``method="auto"`` stops being exact above 8 runs, where the approximation is still off (at
+n = 10: 0.0211 for an exact 0.0185); each test says which it used. The family for the multiple
+comparison correction is every test of the report (all measures × all pairs): Holm–Bonferroni
+over all of them. Champion sizes are not compared against an arm whose topology is fixed
+(:data:`FIXED_TOPOLOGY`): its sizes are a setting, not a result.
 
 The re-test runs each champion for fresh episodes (seeds no evolution used: generation
 :data:`HELD_OUT_GENERATION`) in the held-out worlds the campaign file names, on this machine's
@@ -37,6 +43,9 @@ from ens3.worker.evaluate import evaluate_episodes
 from ens3.worker.fitness import cost
 
 HELD_OUT_GENERATION = 1_000_000  # never a real generation: fresh episode seeds
+EXACT_MAX_N = 30  # runs per arm up to which a tie-free U test is exact (scipy computes it fast)
+FIXED_TOPOLOGY = {"cmaes"}  # algorithms that evolve the weights of a fixed network only
+SIZE_MEASURES = ("champion_synapses", "champion_hidden")
 
 
 @dataclass
@@ -121,7 +130,7 @@ class StoredHeldOut(BaseModel):
     model_config = ConfigDict(extra="ignore", frozen=True)
 
     worlds: list[World] = Field(default_factory=list, max_length=MAX_HELD_OUT_WORLDS)
-    episodes: int = Field(5, ge=1, le=MAX_HELD_OUT_EPISODES)
+    episodes: int = Field(20, ge=1, le=MAX_HELD_OUT_EPISODES)
     steps: int | None = Field(None, ge=1, le=MAX_HELD_OUT_STEPS)
 
 
@@ -171,15 +180,33 @@ def quartiles(values: list[float]) -> dict[str, float | None]:
     return {"median": float(med), "q1": float(q1), "q3": float(q3)}
 
 
-def mann_whitney(a: list[float], b: list[float], pairs: int) -> dict[str, Any] | None:
-    """Two-sided U test of arm A against arm B, with the rank-biserial effect size."""
+def mann_whitney(a: list[float], b: list[float]) -> dict[str, Any] | None:
+    """Two-sided U test of arm A against arm B (exact or asymptotic, module docstring), with
+    the rank-biserial effect size; ``p_adjusted`` is filled in by :func:`holm`."""
     if len(a) < 2 or len(b) < 2:
         return None
-    res = mannwhitneyu(a, b, alternative="two-sided")
+    ties = len(set(a) | set(b)) < len(a) + len(b)
+    method = "exact" if not ties and max(len(a), len(b)) <= EXACT_MAX_N else "asymptotic"
+    res = mannwhitneyu(a, b, alternative="two-sided", method=method)
     u = float(res.statistic)
     r = 2.0 * u / (len(a) * len(b)) - 1.0
-    return {"U": u, "p": float(res.pvalue), "p_bonferroni": min(1.0, float(res.pvalue) * pairs),
-            "r": r, "n": [len(a), len(b)]}
+    p = float(res.pvalue)
+    return {"U": u, "p": p, "p_adjusted": p, "method": method, "r": r, "n": [len(a), len(b)]}
+
+
+def holm(tests: list[dict[str, Any]]) -> None:
+    """Holm–Bonferroni over the family ``tests``: the i-th smallest p (from 0) is multiplied
+    by ``m − i``, then made non-decreasing in that order, capped at 1 (sets ``p_adjusted``)."""
+    m, running = len(tests), 0.0
+    for i, t in enumerate(sorted(tests, key=lambda t: t["p"])):
+        running = max(running, min(1.0, (m - i) * t["p"]))
+        t["p_adjusted"] = running
+
+
+def fixed_topology_arms(runs: list[RunData], records: dict[int, dict[str, Any]]) -> set[str]:
+    """Arms any of whose runs used an algorithm of :data:`FIXED_TOPOLOGY`."""
+    return {r.arm for r in runs
+            if records.get(r.run_id, {}).get("experiment", {}).get("algorithm") in FIXED_TOPOLOGY}
 
 
 MEASURES = {
@@ -205,8 +232,10 @@ def per_run_measures(r: RunData, threshold: float | None, budget: int) -> dict[s
     }
 
 
-def summarise(runs: list[RunData], tag: dict[str, Any]) -> dict[str, Any]:
-    """Everything the report says, as plain JSON-ready data."""
+def summarise(runs: list[RunData], tag: dict[str, Any],
+              records: dict[int, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """Everything the report says, as plain JSON-ready data. ``records`` (each run's stored
+    record) tell which arms have a fixed topology: no size test involves them."""
     threshold = tag.get("threshold")
     arms = [a for a in tag.get("arms", []) if any(r.arm == a for r in runs)]
     arms += sorted({r.arm for r in runs} - set(arms))
@@ -230,11 +259,16 @@ def summarise(runs: list[RunData], tag: dict[str, Any]) -> dict[str, Any]:
             **{m: quartiles(values[a][m]) for m in MEASURES},
             "behaviour": _behaviour_summary(mine),
         }
-    pairs = list(itertools.combinations(arms, 2))
-    tests = {m: {f"{a} vs {b}": mann_whitney(values[a][m], values[b][m], len(pairs))
-                 for a, b in pairs} for m in MEASURES}
+    fixed = fixed_topology_arms(runs, records or {})
+    tests = {m: {f"{a} vs {b}": mann_whitney(values[a][m], values[b][m])
+                 for a, b in itertools.combinations(arms, 2)
+                 if m not in SIZE_MEASURES or not {a, b} & fixed} for m in MEASURES}
+    family = [t for by_pair in tests.values() for t in by_pair.values() if t is not None]
+    holm(family)
     return {"campaign": tag.get("name"), "threshold": threshold, "budget": budget,
-            "arms": out_arms, "tests": tests, "measures": {m: d for m, (d, _) in MEASURES.items()},
+            "arms": out_arms, "tests": tests, "family": len(family),
+            "fixed_topology": sorted(fixed),
+            "measures": {m: d for m, (d, _) in MEASURES.items()},
             "runs": [{"run_id": r.run_id, "arm": r.arm, "seed": r.seed, "status": r.status,
                       "generations": len(r.best), **per_run_measures(r, threshold, budget)}
                      for r in runs]}

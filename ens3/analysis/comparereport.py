@@ -1,8 +1,8 @@
 """``ens3 compare``'s output: figures (curves, champions) and report.md, from analysis.compare.
 
 Words follow fixed rules, so the report never claims more than the numbers: a difference is
-"strong evidence" when the Bonferroni-adjusted p < 0.01, "evidence" when < 0.05, otherwise "no
-clear difference"; the effect size |r| (rank-biserial) is negligible < 0.12 ≤ small < 0.28 ≤
+"strong evidence" when the Holm–Bonferroni-adjusted p (over every test of the report) < 0.01,
+"evidence" when < 0.05, otherwise "no clear difference"; the effect size |r| (rank-biserial) is negligible < 0.12 ≤ small < 0.28 ≤
 medium < 0.42 ≤ large (Vargha–Delaney's A = 0.56 / 0.64 / 0.71, as r = 2A − 1).
 """
 
@@ -152,9 +152,9 @@ def _clause(pair: str, t: dict[str, Any], summary: dict[str, Any], m: str,
             higher_better: bool) -> str:
     a, b = pair.split(" vs ")
     ma, mb = summary["arms"][a][m]["median"], summary["arms"][b][m]["median"]
-    sure = certainty(t["p_bonferroni"])
-    numbers = (f"U = {t['U']:.0f}, p = {t['p']:.3g}, Bonferroni p = {t['p_bonferroni']:.3g}, "
-               f"r = {t['r']:+.2f}, {magnitude(t['r'])} effect")
+    sure = certainty(t["p_adjusted"])
+    numbers = (f"U = {t['U']:g}, {t['method']} p = {t['p']:.3g}, Holm p = "
+               f"{t['p_adjusted']:.3g}, r = {t['r']:+.2f}, {magnitude(t['r'])} effect")
     if sure == "no clear difference":
         return f"{a} vs {b}: no clear difference ({_num(ma)} vs {_num(mb)}; {numbers})"
     a_better = (t["r"] > 0) == higher_better
@@ -204,7 +204,7 @@ def report_markdown(summary: dict[str, Any], figures: list[str], command: str) -
                      f"{_q(a['champion_hidden'])} | {_q(a['champion_synapses'])} |")
     lines += ["", *[f"![{f}]({f})" for f in figures], "", "## Which arm wins on what", ""]
     lines += [f"* {v}" for v in verdicts(summary)] or ["* (fewer than two runs per arm: no tests)"]
-    lines += ["", _rules()]
+    lines += ["", _rules(summary)]
     behaviour = {k: a["behaviour"] for k, a in summary["arms"].items() if a["behaviour"]}
     if behaviour:
         lines += ["", "## Phototaxis behaviour of the champions (held-out worlds)", "",
@@ -217,8 +217,14 @@ def report_markdown(summary: dict[str, Any], figures: list[str], command: str) -
     return "\n".join(lines) + "\n"
 
 
-def _rules() -> str:
-    return ("Tests: two-sided Mann–Whitney U (scipy) per measure and pair of arms, effect size "
+def _rules(summary: dict[str, Any]) -> str:
+    fixed = summary.get("fixed_topology") or []
+    sizes = (f" Champion sizes are not compared with {', '.join(fixed)}: its topology is fixed, "
+             "so its sizes are a setting, not a result." if fixed else "")
+    return ("Tests: two-sided Mann–Whitney U (scipy) per measure and pair of arms; the p-value "
+            "is exact when there are no ties and each arm has at most 30 runs, else the normal "
+            "approximation with the tie correction (each test names its method); effect size "
             "the rank-biserial r = 2U/(n₁n₂) − 1 (r > 0: the first arm's values tend to be "
-            "larger), Bonferroni over the pairs; 'strong evidence' at adjusted p < 0.01, "
-            "'evidence' at < 0.05; |r| < 0.12 negligible, < 0.28 small, < 0.42 medium, else large.")
+            f"larger). Holm–Bonferroni over the family of all {summary.get('family', 0)} tests "
+            "of this report; 'strong evidence' at adjusted p < 0.01, 'evidence' at < 0.05; "
+            "|r| < 0.12 negligible, < 0.28 small, < 0.42 medium, else large." + sizes)

@@ -194,7 +194,7 @@ def _compare(db: Path, out: Path, as_json: bool, retest: bool, threshold: float 
     out.mkdir(parents=True, exist_ok=True)
     if retest:
         run_retest(db, runs, records, tag)
-    summary = summarise(runs, tag)
+    summary = summarise(runs, tag, records)
     figures = ["curves.png", "champions.png"]
     curves_figure(runs, summary, out / figures[0])
     champions_figure(runs, summary, out / figures[1])

@@ -17,7 +17,7 @@ overrides = { algorithm = "neat", neat = { pop_size = 30 } }   # merged into the
 
 [held_out]                      # where ens3 compare re-tests each run's final champion
 worlds = ["held_out_a.toml"]    # never used in evolution
-episodes = 5
+episodes = 20
 ```
 
 Every field is checked here; every error names the field. Docs: docs/campaigns.md.
@@ -63,7 +63,7 @@ class HeldOut(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     worlds: list[str] = Field(default_factory=list, max_length=MAX_HELD_OUT_WORLDS)
-    episodes: int = Field(5, ge=1, le=MAX_HELD_OUT_EPISODES, description="fresh episodes per world")
+    episodes: int = Field(20, ge=1, le=MAX_HELD_OUT_EPISODES, description="fresh episodes per world")
     steps: int | None = Field(None, ge=1, le=MAX_HELD_OUT_STEPS,
                               description="default: the task's steps")
 

@@ -13,12 +13,13 @@ from ens3.analysis import compare
 from ens3.analysis.compare import (
     HELD_OUT_GENERATION,
     RunData,
+    holm,
     load_runs,
     mann_whitney,
     retest,
     summarise,
 )
-from ens3.analysis.comparereport import _by_evaluations, report_markdown, verdicts
+from ens3.analysis.comparereport import _by_evaluations, _clause, report_markdown, verdicts
 from ens3.common.network import Genome
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import episode_seed
@@ -43,14 +44,71 @@ def test_evaluations_to_threshold_is_the_budget_when_first_reached() -> None:
 
 
 def test_u_test_direction_and_effect_size() -> None:
-    """All of A above all of B: r = +1 and a small p; reversed: r = −1; Bonferroni ×pairs."""
+    """All of A above all of B: r = +1 and a small p; reversed: r = −1; one run: no test."""
     hi, lo = [10.0, 11, 12, 13, 14, 15], [1.0, 2, 3, 4, 5, 6]
-    t = mann_whitney(hi, lo, pairs=3)
+    t = mann_whitney(hi, lo)
     assert t is not None and t["r"] == 1.0 and t["p"] < 0.01
-    assert t["p_bonferroni"] == min(1.0, 3 * t["p"])
-    back = mann_whitney(lo, hi, pairs=1)
+    back = mann_whitney(lo, hi)
     assert back is not None and back["r"] == -1.0
-    assert mann_whitney([1.0], lo, pairs=1) is None  # too few runs to test
+    assert mann_whitney([1.0], lo) is None  # too few runs to test
+
+
+def test_exact_p_without_ties_worked_by_hand() -> None:
+    """[1, 2, 3] against [4, 5, 6]: U = 0, and of the C(6, 3) = 20 equally likely splits only
+    this one and its mirror are as extreme, so the exact two-sided p = 2/20 = 0.1 (the normal
+    approximation says 0.081). At n = 10 a part each with no ties the p is exact too (scipy's
+    own "auto" would switch to the approximation above 8); with a tie it is asymptotic."""
+    t = mann_whitney([1.0, 2, 3], [4.0, 5, 6])
+    assert t is not None and t["U"] == 0.0 and t["method"] == "exact"
+    assert t["p"] == pytest.approx(0.1, abs=1e-12)
+    ten = mann_whitney([float(x) for x in range(10)], [x + 0.5 for x in range(3, 13)])
+    assert ten is not None and ten["method"] == "exact"
+    assert ten["p"] == pytest.approx(0.028806, abs=1e-6)  # the approximation: 0.0312
+    tied = mann_whitney([1.0, 2, 3], [3.0, 5, 6])
+    assert tied is not None and tied["method"] == "asymptotic"
+
+
+def test_holm_bonferroni_worked_by_hand() -> None:
+    """p = 0.01, 0.04, 0.03 in a family of 3: sorted 0.01 × 3 = 0.03, 0.03 × 2 = 0.06,
+    0.04 × 1 = 0.04 → raised to 0.06 (adjusted p never falls as p grows); 0.6 × 2 capped at 1."""
+    family = [{"p": 0.01}, {"p": 0.04}, {"p": 0.03}]
+    holm(family)
+    assert [t["p_adjusted"] for t in family] == pytest.approx([0.03, 0.06, 0.06])
+    pair = [{"p": 0.6}, {"p": 0.7}]
+    holm(pair)
+    assert [t["p_adjusted"] for t in pair] == [1.0, 1.0]
+
+
+def test_the_family_is_every_test_of_the_report_and_sizes_skip_fixed_topologies() -> None:
+    """Three arms, one of them CMA-ES: 5 measures × 3 pairs, less the 2 size measures × the 2
+    pairs with cmaes = 11 tests in one Holm family; each adjusted p is the Holm value over all
+    11, not the ×3 of the pairs of its measure; no size test names cmaes."""
+    runs = [run(i, "ens3", [1.0, 2.0 + i], synapses=i) for i in range(1, 5)]
+    runs += [run(i, "neat", [1.0, 3.0 + i], synapses=10 + i) for i in range(5, 9)]
+    runs += [run(i, "cmaes", [1.0, 1.5 + i / 10], synapses=20) for i in range(9, 13)]
+    records = {r.run_id: {"experiment": {"algorithm": r.arm}} for r in runs}
+    tag = {"name": "c", "arms": ["ens3", "neat", "cmaes"], "threshold": 5.0}
+    summary = summarise(runs, tag, records)
+    assert summary["family"] == 11 and summary["fixed_topology"] == ["cmaes"]
+    for m in ("champion_synapses", "champion_hidden"):
+        assert list(summary["tests"][m]) == ["ens3 vs neat"]
+    family = [t for by in summary["tests"].values() for t in by.values() if t is not None]
+    ps = sorted(t["p"] for t in family)
+    expected = [min(1.0, max((11 - j) * ps[j] for j in range(i + 1))) for i in range(11)]
+    assert sorted(t["p_adjusted"] for t in family) == pytest.approx(expected)
+    md = report_markdown(summary, [], "ens3 compare x -o y")
+    assert "family of all 11 tests" in md and "not compared with cmaes" in md
+
+
+def test_u_is_printed_as_computed() -> None:
+    """U = 55.5 (a tie split in half) is printed 55.5, not rounded to 56; 4.0 as 4."""
+    summary = {"arms": {"a": {"m": {"median": 2.0}}, "b": {"m": {"median": 1.0}}}}
+    t = {"U": 55.5, "p": 0.5, "p_adjusted": 1.0, "method": "asymptotic", "r": 0.11}
+    assert "U = 55.5, asymptotic p = 0.5, Holm p = 1" in _clause("a vs b", t, summary, "m", True)
+    assert "U = 4, exact p" in _clause("a vs b", {**t, "U": 4.0, "method": "exact"}, summary,
+                                       "m", True)
+    u = mann_whitney([1.0, 2, 4, 5], [2.0, 3, 6, 7])  # 2 ties 2: ½; 4 and 5 beat 2 and 3: 4
+    assert u is not None and u["U"] == 4.5
 
 
 def test_report_names_the_winner_and_how_sure() -> None:
