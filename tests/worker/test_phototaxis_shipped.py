@@ -16,7 +16,10 @@ from ens3.worker.evaluate import evaluate_episodes
 EXPERIMENT = "experiments/phototaxis.toml"
 CHAMPION = "experiments/phototaxis_champion.json"
 HELD_OUT = ("experiments/worlds/light_heldout_open.toml",
-            "experiments/worlds/light_heldout_obstacles.toml")
+            "experiments/worlds/light_heldout_obstacles.toml",
+            "experiments/worlds/light_heldout_mid.toml",
+            "experiments/worlds/light_heldout_behind.toml",
+            "experiments/worlds/light_heldout_moving.toml")
 
 
 def test_no_stage_of_the_shipped_experiment_is_a_held_out_world() -> None:

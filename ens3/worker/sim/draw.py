@@ -51,6 +51,9 @@ def draw_world(ax: Axes, world: World, show_starts: bool = True) -> None:
         ax.add_patch(halo)
         halo.set_clip_path(arena)
         ax.plot(*lamp.position, marker="*", ms=16, color=_LAMP, mec="#7a6100")
+        if lamp.path is not None:  # a moving lamp: its loop, dashed (it starts at the star)
+            loop = [lamp.position, *lamp.path.waypoints, lamp.position]
+            ax.plot(*zip(*loop, strict=True), ls="--", lw=1, color="#7a6100")
     if show_starts:
         _draw_starts(ax, world)
     ax.set_xlim(-20, a.width + 20)
