@@ -140,3 +140,19 @@ def test_evaluate_json_reports_phototaxis_behaviour(tmp_path: Path) -> None:
     assert b["final_distance_mm"] > 0
     plain = json.loads(ens3("evaluate", NET, "--world", "simple", "--steps", "20", "--json"))
     assert "behaviour" not in plain["episodes"][0]
+
+
+def test_evaluate_json_reports_following_a_moving_lamp() -> None:
+    """`ens3 evaluate --json` in the held-out moving-lamp world: the hand-made lamp seeker,
+    started 120 mm behind the lamp, reaches it and follows it along the first side of its square
+    (15 mm/s): follow_fraction — the share of steps within 150 mm after the first approach —
+    is 1.0; started 650 mm away for only 50 steps it never reaches it and reports null."""
+    world = "experiments/worlds/light_heldout_moving.toml"
+    out = json.loads(ens3("evaluate", "experiments/phototaxis_reference.json", "--world", world,
+                          "--steps", "400", "--start", "230,350,0", "--json"))
+    b = out["episodes"][0]["behaviour"]
+    assert b["reached_at_s"] is not None and b["follow_fraction"] == 1.0
+    assert b["approach_and_stay"] and not b["bumped"]
+    still = json.loads(ens3("evaluate", "experiments/phototaxis_reference.json", "--world", world,
+                            "--steps", "50", "--start", "1000,1000,0", "--json"))
+    assert still["episodes"][0]["behaviour"]["follow_fraction"] is None
