@@ -1,8 +1,10 @@
 """The shipped phototaxis experiment and its champion (docs/phototaxis.md): evolution never
 sees the held-out light worlds, and the champion it produced approaches a lamp and stays there
-in the held-out open world."""
+in the held-out open world, finds a lamp in the middle of the floor, and follows a moving one."""
 
 from __future__ import annotations
+
+import statistics
 
 from ens3.common.network import load_genome
 from ens3.common.robot import RobotConfig
@@ -47,3 +49,25 @@ def test_the_champion_approaches_a_lamp_and_stays_in_the_held_out_open_world() -
     stayed = [phototaxis_behaviour(r, world, RobotConfig(), task.steps)["approach_and_stay"]
               for r in results]
     assert sum(stayed) >= 7, stayed
+
+
+def _behaviours(world_path: str, n: int, steps: int) -> list[dict]:
+    genome, world = load_genome(CHAMPION), load_world(world_path)
+    task = TaskConfig(kind="phototaxis", steps=steps)
+    results = evaluate_episodes([genome] * n, [world] * n, RobotConfig(), task,
+                                [cli_episode_seed(11, k) for k in range(n)], [None] * n,
+                                trace=True)
+    return [phototaxis_behaviour(r, world, RobotConfig(), steps) for r in results]
+
+
+def test_the_champion_finds_a_lamp_mid_floor_and_follows_a_moving_one() -> None:
+    """The bar of issue 19 on a small sample, at the paper's episode length (2000 steps, seed
+    11): with the lamp 600 mm from every wall the champion approaches it facing it and stays,
+    no bump, in at least 7 of 10 episodes (the earlier wall-follower: 3); with the lamp going round
+    a square at 15 mm/s it stays within 150 mm of it for at least 60 % of the time after first
+    reaching it in the median episode."""
+    mid = _behaviours(HELD_OUT[2], 10, 2000)
+    assert sum(b["approach_and_stay"] for b in mid) >= 7, mid
+    moving = _behaviours(HELD_OUT[4], 10, 2000)
+    follow = [b["follow_fraction"] or 0.0 for b in moving]
+    assert statistics.median(follow) >= 0.6, follow
