@@ -16,7 +16,6 @@ from sqlalchemy.orm.exc import StaleDataError
 from ens3.coordinator.store import jobqueue
 from ens3.coordinator.store.lineage import INDIVIDUAL_COLUMNS
 from ens3.coordinator.store.models import GenerationRow, IndividualRow, MemberRow
-from ens3.coordinator.store.openjobs import OpenJob
 from ens3.coordinator.store.records import (
     FinishedGeneration,
     GenerationInfo,
@@ -35,11 +34,11 @@ def start(
     s: Session, run_id: int, index: int, stage: int, world: str,
     new_individuals: Sequence[NewIndividual], members: Sequence[NewMember],
     jobs: Sequence[NewJob], finish: FinishedGeneration | None, now: float,
-) -> list[OpenJob] | None:
-    """See ``Store.start_generation``; the generation's jobs, or None if it existed."""
+) -> bool:
+    """See ``Store.start_generation``."""
     if s.scalar(select(GenerationRow.id).where(
             GenerationRow.run_id == run_id, GenerationRow.generation == index)) is not None:
-        return None
+        return False
     if finish is not None:
         close(s, run_id, finish, now)
     s.execute(insert(GenerationRow).values(
@@ -50,7 +49,8 @@ def start(
         s.execute(insert(MemberRow), [{"run_id": run_id, "generation": index,
                                        "number": int(m.number), "role": m.role}
                                       for m in members])
-    return jobqueue.create_jobs(s, jobs, now)
+    jobqueue.insert_jobs(s, jobs, now)
+    return True
 
 
 def close(s: Session, run_id: int, f: FinishedGeneration, now: float) -> None:

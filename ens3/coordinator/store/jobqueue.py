@@ -11,25 +11,20 @@ because its worker vanished has used up an attempt, so a genome that crashes eve
 touches it is quarantined instead of killing workers for ever.
 
 Each function here runs inside the caller's transaction (one ``Session``); ``Store`` opens one
-BEGIN IMMEDIATE transaction per call (or one per ``Store.batch()``) and batches rows with
-executemany inserts and updates. Which jobs are pending or leased is also held in memory
-(``ens3.coordinator.store.openjobs``): a lease takes its jobs from there and only marks them in
-the file; a submit reads the file only for jobs no longer open.
+BEGIN IMMEDIATE transaction per call and batches rows with executemany inserts and updates.
 """
 
 from __future__ import annotations
 
-import json
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any, cast
 
 from sqlalchemy import (
-    Column,
     ColumnElement,
-    MetaData,
+    CursorResult,
     Table,
-    Text,
+    bindparam,
     case,
     delete,
     func,
@@ -41,12 +36,12 @@ from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
 
 from ens3.coordinator.store.models import EvaluationRow, JobRow, TraceRow, WorkerRow
-from ens3.coordinator.store.openjobs import OpenJob
 from ens3.coordinator.store.records import (
     JOB_STATES,
     DoneJobInfo,
     EvaluationInfo,
     EvaluationResult,
+    LeasedJobInfo,
     NewJob,
     Submission,
     SubmitOutcome,
@@ -57,69 +52,66 @@ from ens3.coordinator.store.records import (
 JOBS = cast(Table, JobRow.__table__)
 WORKERS = cast(Table, WorkerRow.__table__)
 EVALUATIONS = cast(Table, EvaluationRow.__table__)
-# The jobs table with ``payload`` as the JSON text it holds: written and read as it is (a lease
-# reply splices it in), never decoded and encoded again on the way.
-JOBS_TEXT = Table("jobs", MetaData(), *(
-    Column(c.name, Text if c.name == "payload" else c.type, primary_key=c.primary_key)
-    for c in JOBS.c))
 
 TOUCH_EVERY_S = 5.0  # last_seen granularity: presence is zenoh's job, this row is a record
 _IN_CHUNK = 500  # ids per IN (...) list, well under SQLite's bound-variable limit
 
 
 def job_row(job: NewJob, now: float) -> dict[str, Any]:
-    """The insert row of a new, pending job (ints coerced: numpy ints do not bind); its payload
-    as JSON text, the text lease replies then carry as it is."""
+    """The insert row of a new, pending job (ints coerced: numpy ints do not bind)."""
     return {
         "run_id": int(job.run_id), "number": int(job.number), "episode": int(job.episode),
         "generation": None if job.generation is None else int(job.generation),
         "seed": int(job.seed), "target": job.target, "purpose": job.purpose,
-        "payload": json.dumps(job.payload), "state": "pending", "attempts": 0, "created_at": now,
+        "payload": job.payload, "state": "pending", "attempts": 0, "created_at": now,
     }
 
 
-def create_jobs(s: Session, jobs: Sequence[NewJob], now: float) -> list[OpenJob]:
-    """Insert pending jobs (one executemany); the new open jobs, in the order given."""
+def create_jobs(s: Session, jobs: Sequence[NewJob], now: float) -> list[int]:
+    """Insert pending jobs; their ids in the order given."""
     if not jobs:
         return []
-    rows = [job_row(j, now) for j in jobs]
-    stmt = insert(JOBS_TEXT).returning(JOBS_TEXT.c.id, sort_by_parameter_order=True)
-    ids = list(s.scalars(stmt, rows))
-    return [OpenJob(i, r["run_id"], r["generation"], r["number"], r["episode"], r["target"],
-                    r["purpose"], j.payload, r["payload"], "pending")
-            for i, r, j in zip(ids, rows, jobs, strict=True)]
+    stmt = insert(JOBS).returning(JOBS.c.id, sort_by_parameter_order=True)
+    return list(s.scalars(stmt, [job_row(j, now) for j in jobs]))
 
 
-def load_open(s: Session, run_id: int | None) -> list[OpenJob]:
-    """The open (pending or leased) jobs of a run, or of every run, from the file."""
-    c = JOBS_TEXT.c
-    stmt = select(c.id, c.run_id, c.generation, c.number, c.episode, c.target, c.purpose,
-                  c.payload, c.state, c.lease_owner).where(c.state.in_(("pending", "leased")))
-    if run_id is not None:
-        stmt = stmt.where(c.run_id == run_id)
-    return [OpenJob(r.id, r.run_id, r.generation, r.number, r.episode, r.target, r.purpose,
-                    json.loads(r.payload), r.payload, r.state, r.lease_owner)
-            for r in s.execute(stmt.order_by(c.id))]
+def insert_jobs(s: Session, jobs: Sequence[NewJob], now: float) -> None:
+    """Insert pending jobs without reading their ids back (a plain executemany: faster)."""
+    if jobs:
+        s.execute(insert(JOBS), [job_row(j, now) for j in jobs])
 
 
-def lease(s: Session, jobs: Sequence[OpenJob], worker_id: str, deadline: float) -> None:
-    """Mark these jobs (just taken from the open jobs) leased to ``worker_id`` in the file."""
-    ids = [j.id for j in jobs]
-    for i in range(0, len(ids), _IN_CHUNK):
-        chunk = ids[i : i + _IN_CHUNK]
-        done = s.connection().exec_driver_sql(lease_sql(len(chunk)),
-                                              (worker_id, deadline, *chunk))
-        if done.rowcount != len(chunk):  # the file is the truth: never lease behind its back
-            raise RuntimeError(f"{len(chunk) - done.rowcount} jobs held as pending in memory "
-                               "are not pending in the file (a second writer?)")
+def lease(
+    s: Session, worker_id: str, capabilities: Iterable[str], max_jobs: int, deadline: float,
+    run_id: int | None,
+) -> list[LeasedJobInfo]:
+    """Lease up to ``max_jobs`` of the oldest pending jobs this worker can run."""
+    ids = _oldest_pending(s, capabilities, max_jobs, run_id)
+    if not ids:
+        return []
+    stmt = (
+        update(JOBS)
+        .where(JOBS.c.id.in_(ids))
+        .values(state="leased", lease_owner=worker_id, lease_deadline=deadline,
+                attempts=JOBS.c.attempts + 1)
+        .returning(JOBS.c.id, JOBS.c.run_id, JOBS.c.payload, JOBS.c.target)
+    )
+    jobs = [LeasedJobInfo(r.id, r.run_id, r.payload, deadline, r.target) for r in s.execute(stmt)]
+    return sorted(jobs, key=lambda j: j.id)  # RETURNING order is unspecified
 
 
-def lease_sql(n: int) -> str:
-    """The UPDATE leasing ``n`` jobs by id. ``+state``: the unary plus keeps SQLite from
-    searching the (state, target) index for 'pending' — every pending job of the file — instead
-    of looking the n ids up by primary key (EXPLAIN QUERY PLAN; tests/coordinator/test_fastpath.py)."""
-    return ("UPDATE jobs SET state = 'leased', lease_owner = ?, lease_deadline = ?, "
-            f"attempts = attempts + 1 WHERE +state = 'pending' AND id IN ({','.join('?' * n)})")
+def _oldest_pending(
+    s: Session, capabilities: Iterable[str], max_jobs: int, run_id: int | None
+) -> list[int]:
+    """Ids of the oldest pending jobs for these targets: one index range per target (an IN
+    over targets would make SQLite sort every pending job to find the first few)."""
+    ids: list[int] = []
+    for target in sorted(set(capabilities)):
+        pick = select(JOBS.c.id).where(JOBS.c.state == "pending", JOBS.c.target == target)
+        if run_id is not None:
+            pick = pick.where(JOBS.c.run_id == run_id)
+        ids.extend(s.scalars(pick.order_by(JOBS.c.id).limit(max_jobs)))
+    return sorted(ids)[:max_jobs]
 
 
 def traces(s: Session, job_id: int | None = None, run_id: int | None = None,
@@ -170,20 +162,14 @@ def _judge(
     return outcomes, accepted
 
 
-def submit_many(s: Session, items: Sequence[Submission], now: float,
-                open_jobs: dict[int, OpenJob]) -> tuple[list[SubmitOutcome], list[int]]:
-    """Record a batch of results: first valid result per job wins; one outcome per item, and
-    the ids of the jobs done by it. Jobs open in memory are judged there; the file is read
-    only for the others (done, quarantined, unknown: resends and strays)."""
-    jobs: dict[int, Any] = {i: open_jobs[i] for i, _, _ in items if i in open_jobs}
-    missing = [i for i, _, _ in items if i not in jobs]
-    if missing:
-        jobs.update(_job_states(s, missing))
+def submit_many(s: Session, items: Sequence[Submission], now: float) -> list[SubmitOutcome]:
+    """Record a batch of results: first valid result per job wins; one outcome per item."""
+    jobs = _job_states(s, [item[0] for item in items])
     outcomes, accepted = _judge(items, jobs)
     if accepted:
         _record(s, accepted, jobs, now)
         _insert_traces(s, accepted, jobs)
-    return outcomes, [j for j, _, _ in accepted]
+    return outcomes
 
 
 def _insert_traces(s: Session, accepted: list[Submission], jobs: dict[int, Any]) -> None:
@@ -195,36 +181,39 @@ def _insert_traces(s: Session, accepted: list[Submission], jobs: dict[int, Any])
         s.execute(insert(TraceRow), rows)
 
 
-# The hot statements as plain SQL through Core's exec_driver_sql: executemany of tuples, no
-# compilation or per-row parameter processing (bench/store_queue.py measures the difference).
-# For a done job, lease_owner names the worker whose result was accepted.
-_MARK_DONE = ("UPDATE jobs SET state = 'done', done_at = ?, lease_owner = ?, "
-              "lease_deadline = NULL WHERE id = ?")
-_INSERT_EVALUATION = (
-    "INSERT INTO evaluations (job_id, run_id, generation, number, episode, fitness, steps, "
-    "bumped, worker_id, target, duration_s, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, "
-    "?, ?)")
-_COUNT_DONE = (
-    "INSERT INTO workers (id, kind, host, first_seen, last_seen, jobs_done) "
-    "VALUES (?, ?, '', ?, ?, ?) ON CONFLICT (id) DO UPDATE SET "
-    "jobs_done = jobs_done + excluded.jobs_done, last_seen = excluded.last_seen")
+_MARK_DONE = (
+    update(JOBS).where(JOBS.c.id == bindparam("b_id"))
+    .values(state="done", done_at=bindparam("b_now"), lease_owner=bindparam("b_worker"),
+            lease_deadline=None)
+)
 
 
 def _record(s: Session, accepted: list[Submission], jobs: dict[int, Any], now: float) -> None:
     """Mark the jobs done, write their evaluation rows, count them for their workers."""
-    conn = s.connection()
-    conn.exec_driver_sql(_MARK_DONE, [(now, w, j) for j, w, _ in accepted])
-    conn.exec_driver_sql(_INSERT_EVALUATION,
-                         [_evaluation_row(jobs[j], w, r, now) for j, w, r in accepted])
+    # For a done job, lease_owner names the worker whose result was accepted.
+    s.execute(_MARK_DONE, [{"b_id": j, "b_now": now, "b_worker": w} for j, w, _ in accepted])
+    evaluations = [_evaluation_row(jobs[j], w, r, now) for j, w, r in accepted]
+    s.execute(insert(EVALUATIONS), evaluations)
     per_worker = Counter(w for _, w, _ in accepted)
     kinds = {w: r.target for _, w, r in accepted}
-    conn.exec_driver_sql(_COUNT_DONE, [(w, kinds[w], now, now, n)
-                                       for w, n in per_worker.items()])
+    rows = [{"id": w, "kind": kinds[w], "host": "", "first_seen": now, "last_seen": now,
+             "jobs_done": n} for w, n in per_worker.items()]
+    stmt = sqlite_insert(WORKERS)
+    stmt = stmt.on_conflict_do_update(
+        index_elements=["id"],
+        set_={"jobs_done": WORKERS.c.jobs_done + stmt.excluded.jobs_done,
+              "last_seen": stmt.excluded.last_seen},
+    )
+    s.execute(stmt, rows)
 
 
-def _evaluation_row(job: Any, worker_id: str, r: EvaluationResult, now: float) -> tuple[Any, ...]:
-    return (job.id, job.run_id, job.generation, job.number, job.episode, float(r.fitness),
-            int(r.steps), int(bool(r.bumped)), worker_id, r.target, float(r.duration_s), now)
+def _evaluation_row(job: Any, worker_id: str, r: EvaluationResult, now: float) -> dict[str, Any]:
+    return {
+        "job_id": job.id, "run_id": job.run_id, "generation": job.generation,
+        "number": job.number, "episode": job.episode, "fitness": float(r.fitness),
+        "steps": int(r.steps), "bumped": bool(r.bumped), "worker_id": worker_id,
+        "target": r.target, "duration_s": float(r.duration_s), "created_at": now,
+    }
 
 
 def fail(
@@ -252,39 +241,38 @@ def fail(
 def _requeue(
     s: Session, where: ColumnElement[bool], error: ColumnElement[Any] | str,
     max_attempts: int | None, refund: bool = False,
-) -> list[tuple[int, str]]:
+) -> int:
     """Leased jobs matching ``where`` → pending, or quarantined once out of attempts;
-    ``refund``: the lease did not count (it ended through no fault of the job). (id, new
-    state) of each."""
+    ``refund``: the lease did not count (it ended through no fault of the job)."""
     state: Any = "pending"
     if max_attempts is not None:
-        state = case((JOBS.c.attempts >= max_attempts, "quarantined"), else_="pending")
+        state = case((JobRow.attempts >= max_attempts, "quarantined"), else_="pending")
     values: dict[str, Any] = {"state": state, "last_error": error, "lease_owner": None,
                               "lease_deadline": None}
     if refund:
-        values["attempts"] = case((JOBS.c.attempts > 0, JOBS.c.attempts - 1), else_=0)
-    stmt = (update(JOBS).where(JOBS.c.state == "leased", where).values(values)
-            .returning(JOBS.c.id, JOBS.c.state))
-    return [(int(i), str(st)) for i, st in s.execute(stmt)]
+        values["attempts"] = case((JobRow.attempts > 0, JobRow.attempts - 1), else_=0)
+    stmt = update(JobRow).where(JobRow.state == "leased", where).values(values)
+    result = s.execute(stmt, execution_options={"synchronize_session": False})
+    return int(cast(CursorResult[Any], result).rowcount)
 
 
-def release_worker(s: Session, worker_id: str, max_attempts: int | None) -> list[tuple[int, str]]:
-    """A worker left (liveliness DELETE): its leases go back at once."""
+def release_worker(s: Session, worker_id: str, max_attempts: int | None) -> int:
+    """A worker left (liveliness DELETE): its leases go back at once; how many."""
     error = f"worker {worker_id} left while holding the lease"
-    return _requeue(s, JOBS.c.lease_owner == worker_id, error, max_attempts)
+    return _requeue(s, JobRow.lease_owner == worker_id, error, max_attempts)
 
 
-def release_run(s: Session, run_id: int) -> list[tuple[int, str]]:
-    """A restarted coordinator gives back every lease of its run. Those leases do not use up
-    an attempt: a coordinator killed ten times must not quarantine the jobs that happened to
-    be out each time (issue 9's chaos benchmark)."""
-    return _requeue(s, JOBS.c.run_id == run_id, "the coordinator restarted", None, refund=True)
+def release_run(s: Session, run_id: int) -> int:
+    """A restarted coordinator gives back every lease of its run; how many. Those leases do
+    not use up an attempt: a coordinator killed ten times must not quarantine the jobs that
+    happened to be out each time (issue 9's chaos benchmark)."""
+    return _requeue(s, JobRow.run_id == run_id, "the coordinator restarted", None, refund=True)
 
 
-def reap_expired(s: Session, now: float, max_attempts: int) -> list[tuple[int, str]]:
-    """Leases past their deadline go back (or to quarantine)."""
-    error = "lease expired (held by " + JOBS.c.lease_owner + ")"
-    return _requeue(s, JOBS.c.lease_deadline < now, error, max_attempts)
+def reap_expired(s: Session, now: float, max_attempts: int) -> int:
+    """Leases past their deadline go back (or to quarantine); how many."""
+    error = "lease expired (held by " + JobRow.lease_owner + ")"
+    return _requeue(s, JobRow.lease_deadline < now, error, max_attempts)
 
 
 def job_counts(
@@ -338,6 +326,15 @@ def generation_done(s: Session, run_id: int, generation: int) -> bool:
         JobRow.state.in_(("pending", "leased")),
     )
     return s.execute(open_job.limit(1)).first() is None
+
+
+def recently_seen(s: Session, worker_id: str, kind: str, host: str, now: float) -> bool:
+    """True if the worker's row already says this, refreshed less than TOUCH_EVERY_S ago."""
+    row = s.execute(select(WORKERS.c.kind, WORKERS.c.host, WORKERS.c.last_seen)
+                    .where(WORKERS.c.id == worker_id)).first()
+    if row is None or (row.kind, row.host) != (kind, host):
+        return False
+    return 0 <= now - row.last_seen < TOUCH_EVERY_S
 
 
 def touch_worker(s: Session, worker_id: str, kind: str, host: str, now: float) -> None:

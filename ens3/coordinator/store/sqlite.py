@@ -43,7 +43,6 @@ from ens3.coordinator.store import generations, jobqueue, lineage, queries
 from ens3.coordinator.store.database import make_engine, open_readonly, upgrade_db, writer
 from ens3.coordinator.store.lineage import LineageStep
 from ens3.coordinator.store.models import IndividualRow, ParamChangeRow, RunRow
-from ens3.coordinator.store.openjobs import OpenJobs
 from ens3.coordinator.store.queries import GenerationPoint, Ranked, RunSummary, TransferCount
 from ens3.coordinator.store.records import (
     RUN_STATUSES,
@@ -107,13 +106,6 @@ class Store:
         self.engine, self.path, self.readonly = engine, path, readonly
         self._reader = sessionmaker(engine, expire_on_commit=False)
         self._writer = sessionmaker(writer(engine), expire_on_commit=False)
-        # A campaign drives several runs from threads over one store: the write transactions
-        # (and the open jobs they change) are serialized by this lock — SQLite would serialize
-        # them anyway — and a ``batch()`` belongs to the thread that opened it.
-        self._lock = threading.RLock()
-        self._local = threading.local()  # .batch: this thread's open ``batch()`` session
-        self._open: OpenJobs | None = None  # the fast path's cache; None: rebuild from the file
-        self._touched: dict[str, tuple[str, str, float]] = {}  # worker → kind, host, last write
 
     @classmethod
     def open(cls, path: Path | str, readonly: bool = False) -> Store:
@@ -151,62 +143,10 @@ class Store:
 
     @contextmanager
     def _write(self) -> Iterator[Session]:
-        """One write transaction — or, inside ``batch()``, a savepoint of the batch's, so each
-        call stays all-or-nothing. A rollback drops the in-memory open jobs (they may hold what
-        was rolled back); the next call rebuilds them from the file."""
         if self.readonly:
             raise Ens3Error(f"{self.path}: opened read-only")
-        batch: Session | None = getattr(self._local, "batch", None)
-        with self._lock:
-            try:
-                if batch is not None:
-                    with batch.begin_nested():
-                        yield batch
-                else:
-                    with _signals_deferred(), self._writer() as s, s.begin():
-                        yield s
-            except BaseException:
-                self._open, self._touched = None, {}
-                raise
-
-    @contextmanager
-    def batch(self) -> Iterator[None]:
-        """Every write inside is one transaction: one commit, one fsync for all of them (the
-        dispatcher answers a burst of lease and submit requests this way, and replies only
-        after the batch is committed). Nested calls join the outer batch."""
-        if getattr(self._local, "batch", None) is not None:
-            yield
-            return
-        with self._write() as s:
-            self._local.batch = s
-            try:
-                yield
-            finally:
-                self._local.batch = None
-
-    def _jobs(self, s: Session, run_id: int | None) -> OpenJobs:
-        """The open jobs, with run ``run_id`` (None: every run) loaded from the file."""
-        if self._open is None:
-            self._open = OpenJobs()
-        cache = self._open
-        if not cache.everything and (run_id is None or run_id not in cache.loaded):
-            for job in jobqueue.load_open(s, run_id):
-                if job.run_id not in cache.loaded:
-                    cache.add(job)
-            if run_id is None:
-                cache.everything = True
-            else:
-                cache.loaded.add(run_id)
-        return cache
-
-    def _loaded(self, run_id: int) -> OpenJobs:
-        """``_jobs`` for a read: no transaction when the run is loaded already."""
-        with self._lock:
-            cache = self._open
-            if cache is not None and (cache.everything or run_id in cache.loaded):
-                return cache
-            with self._write() as s:
-                return self._jobs(s, run_id)
+        with _signals_deferred(), self._writer() as s, s.begin():
+            yield s
 
     # ---- runs -----------------------------------------------------------------------------------
 
@@ -290,12 +230,8 @@ class Store:
         is given, close generation ``finish.index`` — all in one transaction. False (and no
         change) if generation ``index`` already exists: a resumed coordinator may repeat it."""
         with self._write() as s:
-            cache = self._jobs(s, run_id)
-            made = generations.start(s, run_id, index, stage, world, new_individuals, members,
+            return generations.start(s, run_id, index, stage, world, new_individuals, members,
                                      jobs, finish, time.time())
-            for job in made or ():
-                cache.add(job)
-            return made is not None
 
     def finish_generation(
         self, run_id: int, index: int, stats: dict[str, Any], fitness: dict[int, float],
@@ -387,10 +323,7 @@ class Store:
         if max_jobs < 1 or not capabilities:
             return []
         with self._write() as s:
-            jobs = self._jobs(s, run_id).take(run_id, capabilities, max_jobs, worker_id)
-            jobqueue.lease(s, jobs, worker_id, deadline)
-        return [LeasedJobInfo(j.id, j.run_id, j.spec, deadline, j.target, j.spec_json)
-                for j in jobs]
+            return jobqueue.lease(s, worker_id, capabilities, max_jobs, deadline, run_id)
 
     def submit(
         self, job_id: int, worker_id: str, result: EvaluationResult, now: float | None = None
@@ -406,12 +339,7 @@ class Store:
         if not items:
             return []
         with self._write() as s:
-            cache = self._open or OpenJobs()  # none yet: the file judges every item
-            outcomes, done = jobqueue.submit_many(s, items, time.time() if now is None else now,
-                                                  cache.jobs)
-            for job_id in done:
-                cache.close(job_id)
-        return outcomes
+            return jobqueue.submit_many(s, items, time.time() if now is None else now)
 
     def trace(self, job_id: int) -> dict[str, Any] | None:
         """The trace stored with job ``job_id``'s accepted result, or None."""
@@ -429,37 +357,25 @@ class Store:
         """The leasing worker gave up on a job: 'pending' again, or 'quarantined' (error kept)."""
         del now  # the state change carries no timestamp; kept for a uniform dispatcher API
         with self._write() as s:
-            state = jobqueue.fail(s, job_id, worker_id, error, max_attempts)
-            self._requeued([(job_id, state)])
-        return state
-
-    def _requeued(self, changed: list[tuple[int, str]]) -> int:
-        """Tell the open jobs which leased jobs went back (pending) or out (quarantined)."""
-        cache = self._open or OpenJobs()  # none yet: it will be loaded from the file as it is
-        for job_id, state in changed:
-            if state == "pending":
-                cache.reopen(job_id)
-            elif state == "quarantined":
-                cache.close(job_id)
-        return len(changed)
+            return jobqueue.fail(s, job_id, worker_id, error, max_attempts)
 
     def release_worker(self, worker_id: str, max_attempts: int | None = None) -> int:
         """Return a departed worker's leases to pending at once (attempts stay counted; with
         ``max_attempts``, jobs out of attempts are quarantined instead); how many."""
         with self._write() as s:
-            return self._requeued(jobqueue.release_worker(s, worker_id, max_attempts))
+            return jobqueue.release_worker(s, worker_id, max_attempts)
 
     def release_run(self, run_id: int) -> int:
         """Every leased job of the run → pending (a coordinator restarting cannot tell which
         leases are still being worked on; first valid result wins, so a duplicate costs time
         only)."""
         with self._write() as s:
-            return self._requeued(jobqueue.release_run(s, run_id))
+            return jobqueue.release_run(s, run_id)
 
     def reap_expired(self, now: float, max_attempts: int) -> int:
         """Expired leases → pending, or quarantined once ``attempts ≥ max_attempts``; how many."""
         with self._write() as s:
-            return self._requeued(jobqueue.reap_expired(s, now, max_attempts))
+            return jobqueue.reap_expired(s, now, max_attempts)
 
     def job_counts(
         self, run_id: int, generation: int | None = None, purpose: str | None = None
@@ -476,24 +392,22 @@ class Store:
     def discard(self, run_id: int, generation: int, worker_id: str, why: str) -> int:
         """A liar's accepted results of the generation are dropped, their jobs pending again."""
         with self._write() as s:
-            n = jobqueue.discard(s, run_id, generation, worker_id, why)
-            # Done jobs are not among the open jobs in memory: rebuild those from the file, where
-            # the discarded ones are pending again (a liar caught is rare; a rebuild is cheap).
-            self._open = None
-            return n
+            return jobqueue.discard(s, run_id, generation, worker_id, why)
+
+    @contextmanager
+    def batch(self) -> Iterator[None]:
+        """The dispatcher answers a burst of requests inside one batch. Here each write is
+        still its own transaction (the one-transaction-per-burst fast path is not on main yet:
+        docs/scale.md)."""
+        yield
 
     def pending(self, run_id: int) -> int:
-        """Pending jobs of the run, any generation or purpose (the writer counts its open jobs
-        in memory; a read-only store reads one range of an index)."""
-        if not self.readonly:
-            return self._loaded(run_id).pending(run_id)
+        """Pending jobs of the run, any generation or purpose (one range of an index)."""
         with self._read() as s:
             return jobqueue.pending(s, run_id)
 
     def generation_done(self, run_id: int, generation: int) -> bool:
         """True once no selection job of the generation is pending or leased."""
-        if not self.readonly:
-            return self._loaded(run_id).generation_done(run_id, generation)
         with self._read() as s:
             return jobqueue.generation_done(s, run_id, generation)
 
@@ -513,27 +427,19 @@ class Store:
     def create_jobs(self, jobs: Sequence[NewJob]) -> list[int]:
         """Jobs outside a generation (transfer tests); their ids."""
         with self._write() as s:
-            made = jobqueue.create_jobs(s, jobs, time.time())
-            cache = self._open or OpenJobs()
-            for job in made:
-                if cache.everything or job.run_id in cache.loaded:
-                    cache.add(job)  # a run not loaded yet gets them from the file
-        return [j.id for j in made]
+            return jobqueue.create_jobs(s, jobs, time.time())
 
     # ---- workers --------------------------------------------------------------------------------
 
     def touch_worker(self, worker_id: str, kind: str, host: str, now: float) -> None:
         """Record that a worker is alive (first_seen on its first call). ``last_seen`` is
         refreshed at most every ``jobqueue.TOUCH_EVERY_S``: the dispatcher touches a worker on
-        every lease request, and a write for each would cost the lease rate. What this store
-        last wrote is remembered in memory, so a lease request reads nothing."""
-        last = self._touched.get(worker_id)
-        if last is not None and last[:2] == (kind, host) and 0 <= now - last[2] < \
-                jobqueue.TOUCH_EVERY_S:
-            return
+        every lease request, and a commit (an fsync) for each would halve the lease rate."""
+        with self._read() as s:
+            if jobqueue.recently_seen(s, worker_id, kind, host, now):
+                return
         with self._write() as s:
             jobqueue.touch_worker(s, worker_id, kind, host, now)
-        self._touched[worker_id] = (kind, host, now)
 
     def workers(self) -> list[WorkerInfo]:
         """Every worker ever seen, by id."""
