@@ -91,7 +91,9 @@ def test_edit_then_plot_the_result(db: Path, tmp_path: Path) -> None:
     """`ens3 edit DB:best --add … -o f` writes a valid file; `plot net` draws it (PNG, SVG)."""
     net = resolve_network(f"{db}:best")
     out = tmp_path / "edited.json"
-    ens3("edit", f"{db}:best", "--add", "9->9=1.5", "-o", out)
+    present = {(x.source, x.target) for x in net.synapses}
+    source, target = next((s, t) for t in (8, 9) for s in range(10) if (s, t) not in present)
+    ens3("edit", f"{db}:best", "--add", f"{source}->{target}=1.5", "-o", out)
     edited = load_genome(out)
     assert len(edited.synapses) == len(net.synapses) + 1
     missing = ens3_error("edit", out, "--delete", "7->8", "--delete", "7->9", "-o", out)
