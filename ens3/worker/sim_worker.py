@@ -181,7 +181,13 @@ class Worker:
         header = submit_header(results)  # the tokens, checked before the body is parsed
         delay, tries = 0.1, 0
         while True:
-            reply = self._query(keys.submit(run, self.settings.worker_id), payload, header)
+            reply = self._query(keys.submit(run, self.settings.worker_id), payload, header,
+                                refusal=_REFUSED)
+            if reply is _REFUSED:
+                # The coordinator read this submit and refused it (e.g. a restarted coordinator
+                # knows none of our tokens): sending it again cannot help, and the jobs come
+                # back to pending by themselves; on to the next lease.
+                return
             if reply is not None:
                 with contextlib.suppress(Ens3Error):
                     decode(SubmitReply, reply)
@@ -193,16 +199,24 @@ class Worker:
             self.stop.wait(delay)
             delay = min(delay * 2, 5.0)
 
-    def _query(self, key: str, payload: bytes, attachment: bytes | None = None) -> bytes | None:
+    def _query(self, key: str, payload: bytes, attachment: bytes | None = None,
+               refusal: bytes | None = None) -> bytes | None:
+        """The first good reply's payload; ``refusal`` if the coordinator answered with an
+        error instead; None if nobody answered."""
+        refused = None
         try:
             replies = self.session.get(key, payload=payload, attachment=attachment,
                                        timeout=self.settings.query_timeout_s)
             for reply in replies:
                 if reply.ok is not None:
                     return bytes(reply.ok.payload.to_bytes())
+                refused = refusal
         except zenoh.ZError:
             return None
-        return None
+        return refused
+
+
+_REFUSED = b"\0refused"  # a sentinel: never a reply payload (a reply is JSON)
 
 
 def _printable(text: str) -> str:
