@@ -531,3 +531,94 @@ def test_the_poison_scan_of_every_writable_open_reads_only_open_generations(
     assert plan[0] == "SCAN r", plan
     assert all(step.startswith("SEARCH") for step in plan[1:]), plan
     assert any("ix_evaluations_run_generation_number" in step for step in plan), plan
+
+
+# ---- one transaction per burst (Store.batch) ----------------------------------------------------
+
+
+def test_a_batch_commits_once_at_its_end_and_sees_its_own_writes(fresh_db: Path) -> None:
+    """Inside ``batch`` every call is part of one transaction: the batch's reads see its own
+    leases at once, another connection sees none of them until the batch ends, then all."""
+    with Store.open(fresh_db) as store:
+        run = store.create_run("test", {}, 1, "v0", {})
+        start_initial(store, run, size=3, episodes=2)  # 6 pending jobs
+        with Store.open(fresh_db, readonly=True) as reader:
+            with store.batch():
+                assert len(store.lease("w1", {"sim"}, 2, 60.0, 0.0, run)) == 2
+                assert len(store.lease("w2", {"sim"}, 2, 60.0, 0.0, run)) == 2
+                assert store.pending(run) == 2  # the batch's own writes
+                assert reader.pending(run) == 6  # nothing committed yet
+            assert reader.pending(run) == 2
+
+
+def test_a_batch_that_raises_leaves_nothing(store: Store, run: int) -> None:
+    """An exception out of a batch rolls back every call made in it."""
+    start_initial(store, run, size=3, episodes=2)
+    with pytest.raises(RuntimeError), store.batch():
+        jobs = store.lease("w", {"sim"}, 6, 60.0, 0.0, run)
+        store.submit_many([(j.id, "w", OK) for j in jobs], 1.0)
+        raise RuntimeError("the burst failed")
+    assert store.pending(run) == 6 and count(store, "evaluations") == 0
+
+
+def test_a_failing_call_inside_a_batch_undoes_only_itself(store: Store, run: int) -> None:
+    """Each call inside a batch stands or falls alone (a savepoint): a call that raises half-way
+    leaves no row, and the batch's other calls are committed."""
+    start_initial(store, run, size=3, episodes=2)
+    with store.engine.begin() as conn:  # the evaluations of jobs 1 and 2 cannot be written
+        conn.execute(text("CREATE TRIGGER boom BEFORE INSERT ON evaluations "
+                          "WHEN NEW.job_id <= 2 BEGIN SELECT RAISE(ABORT, 'injected'); END"))
+    with store.batch():
+        leased = store.lease("w", {"sim"}, 4, 60.0, 0.0, run)
+        assert [j.id for j in leased] == [1, 2, 3, 4]
+        with pytest.raises(sqlite3.IntegrityError, match="injected"):
+            store.submit_many([(j.id, "w", OK) for j in leased[:2]], 1.0)  # marked done first
+        assert store.submit_many([(j.id, "w", OK) for j in leased[2:]], 1.0) == [
+            SubmitOutcome.ACCEPTED] * 2
+    counts = store.job_counts(run)
+    assert counts == {"pending": 2, "leased": 2, "done": 2, "quarantined": 0}, counts
+    assert count(store, "evaluations") == 2
+
+
+def test_batches_of_two_threads_are_two_transactions(fresh_db: Path) -> None:
+    """A campaign serves its runs from threads sharing one store: each thread's batch is its
+    own transaction, and a call in one thread never lands in another thread's batch."""
+    with Store.open(fresh_db) as store:
+        runs = [store.create_run(f"r{i}", {}, i, "v0", {}) for i in range(2)]
+        for r in runs:
+            start_initial(store, r, size=3, episodes=2)
+        errors: list[BaseException] = []
+
+        def drive(r: int) -> None:
+            try:
+                for _ in range(6):
+                    with store.batch():
+                        jobs = store.lease(f"w{r}", {"sim"}, 1, 60.0, 0.0, r)
+                        store.submit_many([(j.id, f"w{r}", OK) for j in jobs], 1.0)
+            except BaseException as exc:  # noqa: BLE001 - reported below
+                errors.append(exc)
+
+        threads = [threading.Thread(target=drive, args=(r,)) for r in runs]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(60)
+        assert not errors, errors
+        assert [store.job_counts(r)["done"] for r in runs] == [6, 6]
+
+
+def test_a_full_disk_in_the_plain_sql_hot_path_is_a_storage_fault(store: Store, run: int) -> None:
+    """Leases and submits run as plain SQL under SQLAlchemy: a full disk there is still a
+    StorageFault (one line, exit 2 at the CLI) and rolls the whole batch back."""
+    from ens3.coordinator.store.database import StorageFault
+
+    start_initial(store, run, size=50, episodes=20)  # 1000 jobs
+    leased = store.lease("w", {"sim"}, 1000, 60.0, 0.0, run)
+    with store.engine.connect() as conn:  # the pool's one connection: no page more may be added
+        pages = conn.exec_driver_sql("PRAGMA page_count").scalar_one()
+        conn.exec_driver_sql(f"PRAGMA max_page_count = {pages}")
+    with pytest.raises(StorageFault, match="disk is full"), store.batch():
+        store.submit_many([(j.id, "w", OK) for j in leased], 1.0)
+    with store.engine.connect() as conn:
+        conn.exec_driver_sql("PRAGMA max_page_count = 1073741823")
+    assert count(store, "evaluations") == 0 and store.job_counts(run)["leased"] == 1000

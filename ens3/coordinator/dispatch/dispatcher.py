@@ -22,6 +22,7 @@ fault (full disk, read-only file), which stops the run with one line and leaves 
 
 from __future__ import annotations
 
+import functools
 import json
 import queue
 import sys
@@ -53,6 +54,7 @@ from ens3.coordinator.dispatch.leases import LeaseBook
 from ens3.coordinator.dispatch.verify import Verifier
 from ens3.coordinator.store.database import StorageFault
 from ens3.coordinator.store.records import (
+    TOUCH_EVERY_S,
     EvaluationResult,
     LeasedJobInfo,
     RunStore,
@@ -107,6 +109,8 @@ class ZenohDispatcher:
         self.verifier = Verifier() if settings.verify else None
         self._quarantined: dict[str, str] = {}  # identity → why, when not for its errors
         self._inbox: queue.SimpleQueue[tuple[str, str, int, Any]] = queue.SimpleQueue()
+        self._pending: int | None = None  # pending jobs of the run, within one burst
+        self._touched: dict[str, tuple[str, str, float]] = {}  # identity → target, host, when
         self._next_reap = self._next_announce = 0.0
         self._entities: list[Any] = [
             session.declare_queryable(keys.leases(run_key), lambda q: self._arrive("lease", q)),
@@ -217,6 +221,7 @@ class ZenohDispatcher:
         commit, one fsync) and reply only once it is committed: a result acknowledged is a
         result on disk."""
         answers: list[tuple[str, str, Any, bool, bytes]] = []
+        self._pending = None
         try:
             with self.store.batch():
                 for kind, identity, size, item in burst:
@@ -293,7 +298,7 @@ class ZenohDispatcher:
                             f"coordinator's ({self.sim_version}): its episodes would not give "
                             "the same lineage")
         now = time.time()
-        self.store.touch_worker(identity, target, req.host, now)
+        self._touch(identity, target, req.host, now)
         # The lease length follows the job's target (an identity runs one target only).
         lease_s = self.settings.robot_lease_s if target == "robot" else self.settings.lease_s
         n = self.book.room(identity, time.monotonic(), self._share(req.max_jobs, identity,
@@ -302,8 +307,22 @@ class ZenohDispatcher:
                 if n > 0 else [])
         self.counters["leased"] += len(jobs)
         deadline = time.monotonic() + lease_s
-        tokens = [self.book.issue(j.id, identity, j.payload, j.target, deadline) for j in jobs]
+        tokens = [self.book.issue(j.id, identity, {"steps": j.steps, "trace": j.trace,
+                                                   "task": _task(j.task_json)}, j.target, deadline)
+                  for j in jobs]
+        if self._pending is not None:
+            self._pending -= len(jobs)
         return lease_reply(self.key, jobs, tokens)
+
+    def _touch(self, identity: str, target: str, host: str, now: float) -> None:
+        """The workers table's row of the identity, refreshed at most every TOUCH_EVERY_S: it
+        is a record (presence is zenoh's), and every lease asking the store cost a query."""
+        seen = self._touched.get(identity)
+        if seen is None or seen[:2] != (target, host) or not 0 <= now - seen[2] < TOUCH_EVERY_S:
+            self.store.touch_worker(identity, target, host, now)
+            if len(self._touched) >= 100_000:  # a Sybil of made-up identities: start over
+                self._touched.clear()
+            self._touched[identity] = (target, host, now)
 
     def _share(self, asked: int, identity: str, target: str) -> int:
         """At most a fair share, so no worker sits on the generation's tail while the others
@@ -313,7 +332,9 @@ class ZenohDispatcher:
         but a worker that is away does not hold up the wave). Workers are counted by identity:
         extra liveliness tokens of one identity change nothing."""
         alive = max(1, sum(1 for t in self.workers.values() if t == target))
-        pending = self.store.pending(self.run_id)
+        if self._pending is None:  # counted once per burst: a COUNT is a scan of the pending
+            self._pending = self.store.pending(self.run_id)
+        pending = max(0, self._pending)
         if not pending:
             self._wave, self._wave_leased = 0, set()
             return 1
@@ -443,10 +464,16 @@ def lease_reply(run: str, jobs: list[LeasedJobInfo], tokens: list[str]) -> bytes
     # A token is hex and a target a word: neither needs escaping; a deadline is a finite float,
     # whose repr is its JSON.
     parts = [f'{{"job_id": {j.id}, "deadline": {float(j.deadline)!r}, "target": "{j.target}", '
-             f'"spec": {j.payload_json or json.dumps(j.payload)}, "token": {_quoted(t)}}}'
+             f'"spec": {j.payload_json}, "token": {_quoted(t)}}}'
              for j, t in zip(jobs, tokens, strict=True)]
     return (f'{{"schema": {SCHEMA}, "run": {json.dumps(run)}, "jobs": [{", ".join(parts)}]}}'
             .encode())
+
+
+@functools.lru_cache(maxsize=64)
+def _task(task_json: str) -> dict[str, Any]:
+    """A job's task, decoded once per distinct text (a run has one task per stage)."""
+    return dict(json.loads(task_json))
 
 
 def _quoted(token: str) -> str:

@@ -90,11 +90,19 @@ def readonly_uri(path: Path, watched: bool = False) -> str:
 def _storage_fault(context: ExceptionContext, path: Path) -> None:
     """Turn SQLite's storage errors into one line naming the file (the caller's transaction
     has been rolled back by then)."""
-    orig = context.original_exception
-    code = getattr(orig, "sqlite_errorcode", None)
-    if isinstance(orig, sqlite3.Error) and code is not None and code & 0xFF in _FAULTS:
-        raise StorageFault(f"{path}: {_FAULTS[code & 0xFF]} ({orig}); the transaction was "
-                           "rolled back, nothing half-written") from None
+    fault = fault_of(context.original_exception, path)
+    if fault is not None:
+        raise fault from None
+
+
+def fault_of(exc: BaseException, path: Path) -> StorageFault | None:
+    """The StorageFault an sqlite3 error means, or None if the statement, not the storage,
+    failed (also for the store's plain-SQL hot paths, which SQLAlchemy's hook does not see)."""
+    code = getattr(exc, "sqlite_errorcode", None)
+    if isinstance(exc, sqlite3.Error) and code is not None and code & 0xFF in _FAULTS:
+        return StorageFault(f"{path}: {_FAULTS[code & 0xFF]} ({exc}); the transaction was "
+                            "rolled back, nothing half-written")
+    return None
 
 
 def _on_connect(dbapi_conn: Any, _record: Any, readonly: bool) -> None:

@@ -16,15 +16,15 @@ BEGIN IMMEDIATE transaction per call and batches rows with executemany inserts a
 
 from __future__ import annotations
 
+import sqlite3
 from collections import Counter
-from collections.abc import Iterable, Sequence
-from typing import Any, cast
+from collections.abc import Iterable, Iterator, Sequence, Sized
+from typing import Any, NamedTuple, cast
 
 from sqlalchemy import (
     ColumnElement,
     CursorResult,
     Table,
-    bindparam,
     case,
     delete,
     func,
@@ -38,9 +38,9 @@ from sqlalchemy.orm import Session
 from ens3.coordinator.store.models import EvaluationRow, JobRow, TraceRow, WorkerRow
 from ens3.coordinator.store.records import (
     JOB_STATES,
+    TOUCH_EVERY_S,
     DoneJobInfo,
     EvaluationInfo,
-    EvaluationResult,
     LeasedJobInfo,
     NewJob,
     Submission,
@@ -53,7 +53,6 @@ JOBS = cast(Table, JobRow.__table__)
 WORKERS = cast(Table, WorkerRow.__table__)
 EVALUATIONS = cast(Table, EvaluationRow.__table__)
 
-TOUCH_EVERY_S = 5.0  # last_seen granularity: presence is zenoh's job, this row is a record
 _IN_CHUNK = 500  # ids per IN (...) list, well under SQLite's bound-variable limit
 
 
@@ -86,31 +85,51 @@ def lease(
     run_id: int | None,
 ) -> list[LeasedJobInfo]:
     """Lease up to ``max_jobs`` of the oldest pending jobs this worker can run."""
-    ids = _oldest_pending(s, capabilities, max_jobs, run_id)
-    if not ids:
-        return []
-    stmt = (
-        update(JOBS)
-        .where(JOBS.c.id.in_(ids))
-        .values(state="leased", lease_owner=worker_id, lease_deadline=deadline,
-                attempts=JOBS.c.attempts + 1)
-        .returning(JOBS.c.id, JOBS.c.run_id, JOBS.c.payload, JOBS.c.target)
-    )
-    jobs = [LeasedJobInfo(r.id, r.run_id, r.payload, deadline, r.target) for r in s.execute(stmt)]
+    db = driver(s)
+    ids = _oldest_pending(db, capabilities, max_jobs, run_id)
+    jobs = []
+    for chunk in _chunks(ids):
+        rows = db.execute(_LEASE.format(marks=_marks(chunk)), (worker_id, deadline, *chunk))
+        jobs += [LeasedJobInfo(i, run, payload, deadline, target, int(steps or 0), bool(trace),
+                               task or "{}") for i, run, payload, target, steps, trace, task in rows]
     return sorted(jobs, key=lambda j: j.id)  # RETURNING order is unspecified
 
 
+# The hot statements of a lease and a submit run as plain SQL on the DB-API connection of the
+# session's transaction: SQLAlchemy's per-statement work (compiling, binding, building rows)
+# cost several times SQLite's own. The payload comes back as its stored text (a lease reply
+# splices it in), and what the lease book needs of it is read by SQLite's JSON functions.
+_LEASE = """UPDATE jobs SET state = 'leased', lease_owner = ?, lease_deadline = ?,
+    attempts = attempts + 1 WHERE id IN ({marks})
+    RETURNING id, run_id, payload, target, json_extract(payload, '$.steps'),
+    json_extract(payload, '$.trace'), json(json_extract(payload, '$.task'))"""
+_PENDING = "SELECT id FROM jobs WHERE state = 'pending' AND target = ? {run} ORDER BY id LIMIT ?"
+
+
+def driver(s: Session) -> sqlite3.Connection:
+    """The sqlite3 connection under the session's transaction (and its savepoints)."""
+    return cast(sqlite3.Connection, s.connection().connection.driver_connection)
+
+
+def _chunks(ids: Sequence[int]) -> Iterator[Sequence[int]]:
+    for i in range(0, len(ids), _IN_CHUNK):
+        yield ids[i : i + _IN_CHUNK]
+
+
+def _marks(chunk: Sized) -> str:
+    return ", ".join("?" * len(chunk))
+
+
 def _oldest_pending(
-    s: Session, capabilities: Iterable[str], max_jobs: int, run_id: int | None
+    db: sqlite3.Connection, capabilities: Iterable[str], max_jobs: int, run_id: int | None
 ) -> list[int]:
     """Ids of the oldest pending jobs for these targets: one index range per target (an IN
     over targets would make SQLite sort every pending job to find the first few)."""
     ids: list[int] = []
+    run = "" if run_id is None else "AND run_id = ?"
     for target in sorted(set(capabilities)):
-        pick = select(JOBS.c.id).where(JOBS.c.state == "pending", JOBS.c.target == target)
-        if run_id is not None:
-            pick = pick.where(JOBS.c.run_id == run_id)
-        ids.extend(s.scalars(pick.order_by(JOBS.c.id).limit(max_jobs)))
+        args = (target, max_jobs) if run_id is None else (target, run_id, max_jobs)
+        ids += [i for (i,) in db.execute(_PENDING.format(run=run), args)]
     return sorted(ids)[:max_jobs]
 
 
@@ -126,16 +145,25 @@ def traces(s: Session, job_id: int | None = None, run_id: int | None = None,
     return {int(j): data for j, data in s.execute(stmt)}
 
 
-def _job_states(s: Session, ids: Sequence[int]) -> dict[int, Any]:
+def _job_states(s: Session, ids: Sequence[int]) -> dict[int, _JobState]:
     """id → (state, lease_owner, run_id, generation, number, episode) of the given jobs."""
-    found: dict[int, Any] = {}
-    unique = sorted(set(ids))
-    c = JOBS.c
-    cols = (c.id, c.state, c.lease_owner, c.run_id, c.generation, c.number, c.episode)
-    for i in range(0, len(unique), _IN_CHUNK):
-        chunk = unique[i : i + _IN_CHUNK]
-        found.update({r.id: r for r in s.execute(select(*cols).where(JobRow.id.in_(chunk)))})
+    db = driver(s)
+    found: dict[int, _JobState] = {}
+    for chunk in _chunks(sorted(set(ids))):
+        rows = db.execute("SELECT id, state, lease_owner, run_id, generation, number, episode "
+                          f"FROM jobs WHERE id IN ({_marks(chunk)})", chunk)
+        found.update((r[0], _JobState(*r)) for r in rows)
     return found
+
+
+class _JobState(NamedTuple):
+    id: int
+    state: str
+    lease_owner: str | None
+    run_id: int
+    generation: int | None
+    number: int
+    episode: int
 
 
 def _judge(
@@ -181,39 +209,29 @@ def _insert_traces(s: Session, accepted: list[Submission], jobs: dict[int, Any])
         s.execute(insert(TraceRow), rows)
 
 
-_MARK_DONE = (
-    update(JOBS).where(JOBS.c.id == bindparam("b_id"))
-    .values(state="done", done_at=bindparam("b_now"), lease_owner=bindparam("b_worker"),
-            lease_deadline=None)
-)
+_MARK_DONE = ("UPDATE jobs SET state = 'done', done_at = ?, lease_owner = ?, "
+              "lease_deadline = NULL WHERE id = ?")
+_INSERT_EVALUATION = ("INSERT INTO evaluations (job_id, run_id, generation, number, episode, "
+                      "fitness, steps, bumped, worker_id, target, duration_s, created_at) "
+                      "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)")
+_COUNT_DONE = ("INSERT INTO workers (id, kind, host, first_seen, last_seen, jobs_done) "
+               "VALUES (?, ?, '', ?, ?, ?) ON CONFLICT (id) DO UPDATE SET "
+               "jobs_done = jobs_done + excluded.jobs_done, last_seen = excluded.last_seen")
 
 
-def _record(s: Session, accepted: list[Submission], jobs: dict[int, Any], now: float) -> None:
+def _record(s: Session, accepted: list[Submission], jobs: dict[int, _JobState],
+            now: float) -> None:
     """Mark the jobs done, write their evaluation rows, count them for their workers."""
+    db = driver(s)
     # For a done job, lease_owner names the worker whose result was accepted.
-    s.execute(_MARK_DONE, [{"b_id": j, "b_now": now, "b_worker": w} for j, w, _ in accepted])
-    evaluations = [_evaluation_row(jobs[j], w, r, now) for j, w, r in accepted]
-    s.execute(insert(EVALUATIONS), evaluations)
+    db.executemany(_MARK_DONE, [(now, w, j) for j, w, _ in accepted])
+    db.executemany(_INSERT_EVALUATION, [
+        (j, jobs[j].run_id, jobs[j].generation, jobs[j].number, jobs[j].episode,
+         float(r.fitness), int(r.steps), bool(r.bumped), w, r.target, float(r.duration_s), now)
+        for j, w, r in accepted])
     per_worker = Counter(w for _, w, _ in accepted)
     kinds = {w: r.target for _, w, r in accepted}
-    rows = [{"id": w, "kind": kinds[w], "host": "", "first_seen": now, "last_seen": now,
-             "jobs_done": n} for w, n in per_worker.items()]
-    stmt = sqlite_insert(WORKERS)
-    stmt = stmt.on_conflict_do_update(
-        index_elements=["id"],
-        set_={"jobs_done": WORKERS.c.jobs_done + stmt.excluded.jobs_done,
-              "last_seen": stmt.excluded.last_seen},
-    )
-    s.execute(stmt, rows)
-
-
-def _evaluation_row(job: Any, worker_id: str, r: EvaluationResult, now: float) -> dict[str, Any]:
-    return {
-        "job_id": job.id, "run_id": job.run_id, "generation": job.generation,
-        "number": job.number, "episode": job.episode, "fitness": float(r.fitness),
-        "steps": int(r.steps), "bumped": bool(r.bumped), "worker_id": worker_id,
-        "target": r.target, "duration_s": float(r.duration_s), "created_at": now,
-    }
+    db.executemany(_COUNT_DONE, [(w, kinds[w], now, now, n) for w, n in per_worker.items()])
 
 
 def fail(

@@ -193,8 +193,8 @@ class MemoryStore:
             if mine and job.state == "pending" and job.spec.target in capabilities:
                 job.state, job.owner, job.deadline = "leased", worker_id, deadline
                 job.attempts += 1
-                out.append(LeasedJobInfo(job.id, job.spec.run_id, job.spec.payload, deadline,
-                                         job.spec.target))
+                out.append(LeasedJobInfo.of(job.id, job.spec.run_id, job.spec.payload,
+                                            deadline, job.spec.target))
         return out
 
     def submit_many(self, items: Sequence[Submission],

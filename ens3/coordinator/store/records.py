@@ -21,12 +21,15 @@ purpose: it is SQL reporting over a file opened read-only, which a fake would on
 from __future__ import annotations
 
 import enum
+import json
 from collections.abc import Sequence
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Protocol
 
+TOUCH_EVERY_S = 5.0  # workers' last_seen granularity: presence is zenoh's job, this row a record
 RUN_STATUSES = ("running", "finished", "interrupted", "failed")
 TARGETS = ("sim", "robot")
 PURPOSES = ("selection", "transfer")
@@ -159,14 +162,33 @@ class EvaluationInfo:
 
 @dataclass(frozen=True)
 class LeasedJobInfo:
-    """A job the store has just leased to a worker, until ``deadline``."""
+    """A job the store has just leased to a worker, until ``deadline``.
+
+    The payload comes as the JSON text the store holds: a lease reply splices it in as it is,
+    and decoding every payload of a lease cost more than the rest of it. What the lease book
+    checks a result against — the job's steps, whether it asked for a trace, its task — comes
+    beside it, read by SQLite; ``payload`` decodes the whole on demand (the inline link)."""
 
     id: int
     run_id: int
-    payload: dict[str, Any]
+    payload_json: str
     deadline: float
     target: str = "sim"
-    payload_json: str = ""  # the payload as stored (JSON text), when the store has it
+    steps: int = 0
+    trace: bool = False
+    task_json: str = "{}"
+
+    @cached_property
+    def payload(self) -> dict[str, Any]:
+        return dict(json.loads(self.payload_json))
+
+    @classmethod
+    def of(cls, job_id: int, run_id: int, payload: dict[str, Any], deadline: float,
+           target: str = "sim") -> LeasedJobInfo:
+        """The record of a lease of a job with this (decoded) payload."""
+        return cls(job_id, run_id, json.dumps(payload), deadline, target,
+                   int(payload.get("steps", 0)), bool(payload.get("trace", False)),
+                   json.dumps(payload.get("task", {})))
 
 
 @dataclass(frozen=True)

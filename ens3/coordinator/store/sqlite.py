@@ -27,6 +27,7 @@ reads the loop needs). Its **public read API** — safe on a file opened with
 from __future__ import annotations
 
 import signal
+import sqlite3
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -40,7 +41,14 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from ens3.common.errors import Ens3Error
 from ens3.coordinator.store import generations, jobqueue, lineage, queries
-from ens3.coordinator.store.database import make_engine, open_readonly, upgrade_db, writer
+from ens3.coordinator.store.database import (
+    StorageFault,
+    fault_of,
+    make_engine,
+    open_readonly,
+    upgrade_db,
+    writer,
+)
 from ens3.coordinator.store.lineage import LineageStep
 from ens3.coordinator.store.models import IndividualRow, ParamChangeRow, RunRow
 from ens3.coordinator.store.queries import GenerationPoint, Ranked, RunSummary, TransferCount
@@ -106,6 +114,9 @@ class Store:
         self.engine, self.path, self.readonly = engine, path, readonly
         self._reader = sessionmaker(engine, expire_on_commit=False)
         self._writer = sessionmaker(writer(engine), expire_on_commit=False)
+        # The open transaction of ``batch``, per thread: a campaign's runs share the store,
+        # each served by its own thread (SQLite serialises their transactions).
+        self._local = threading.local()
 
     @classmethod
     def open(cls, path: Path | str, readonly: bool = False) -> Store:
@@ -131,6 +142,10 @@ class Store:
 
     @contextmanager
     def _read(self) -> Iterator[Session]:
+        batch: Session | None = getattr(self._local, "batch", None)
+        if batch is not None:
+            yield batch  # inside a batch, reads see the batch's own writes
+            return
         with self._reader() as s, s.begin():
             yield s
 
@@ -145,8 +160,53 @@ class Store:
     def _write(self) -> Iterator[Session]:
         if self.readonly:
             raise Ens3Error(f"{self.path}: opened read-only")
-        with _signals_deferred(), self._writer() as s, s.begin():
-            yield s
+        batch: Session | None = getattr(self._local, "batch", None)
+        if batch is not None:
+            with self._savepoint(batch):
+                yield batch
+            return
+        try:
+            with _signals_deferred(), self._writer() as s, s.begin():
+                yield s
+        except sqlite3.Error as exc:  # from the plain-SQL hot paths (jobqueue)
+            raise fault_of(exc, self.path) or exc from None
+
+    @contextmanager
+    def _savepoint(self, batch: Session) -> Iterator[None]:
+        """One call's writes inside a batch stand or fall together, as outside one. Plain SQL
+        on the batch's connection, not SQLAlchemy's nested transaction: after a storage fault
+        (a full disk, an I/O error) SQLite has rolled the whole transaction back, the
+        savepoint is gone, and the batch must fail whole with the fault, not with "no such
+        savepoint"."""
+        db = jobqueue.driver(batch)
+        db.execute("SAVEPOINT ens3_call")
+        try:
+            yield
+        except BaseException as exc:
+            fault = exc if isinstance(exc, StorageFault) else (
+                fault_of(exc, self.path) if isinstance(exc, sqlite3.Error) else None)
+            if fault is not None:
+                raise fault from None
+            db.execute("ROLLBACK TO ens3_call")
+            db.execute("RELEASE ens3_call")
+            raise
+        db.execute("RELEASE ens3_call")
+
+    @contextmanager
+    def batch(self) -> Iterator[None]:
+        """Every call inside is part of one write transaction, committed (one fsync) when the
+        block ends, rolled back whole if it raises: the dispatcher answers a burst of requests
+        in one batch and replies after it, so an acknowledged result is on disk. Each call
+        inside still stands or falls alone (a savepoint). Nested batches join the outer."""
+        if getattr(self._local, "batch", None) is not None:
+            yield
+            return
+        with self._write() as s:
+            self._local.batch = s
+            try:
+                yield
+            finally:
+                self._local.batch = None
 
     # ---- runs -----------------------------------------------------------------------------------
 
@@ -394,13 +454,6 @@ class Store:
         with self._write() as s:
             return jobqueue.discard(s, run_id, generation, worker_id, why)
 
-    @contextmanager
-    def batch(self) -> Iterator[None]:
-        """The dispatcher answers a burst of requests inside one batch. Here each write is
-        still its own transaction (the one-transaction-per-burst fast path is not on main yet:
-        docs/scale.md)."""
-        yield
-
     def pending(self, run_id: int) -> int:
         """Pending jobs of the run, any generation or purpose (one range of an index)."""
         with self._read() as s:
@@ -433,7 +486,7 @@ class Store:
 
     def touch_worker(self, worker_id: str, kind: str, host: str, now: float) -> None:
         """Record that a worker is alive (first_seen on its first call). ``last_seen`` is
-        refreshed at most every ``jobqueue.TOUCH_EVERY_S``: the dispatcher touches a worker on
+        refreshed at most every ``TOUCH_EVERY_S``: the dispatcher touches a worker on
         every lease request, and a commit (an fsync) for each would halve the lease rate."""
         with self._read() as s:
             if jobqueue.recently_seen(s, worker_id, kind, host, now):
