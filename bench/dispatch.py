@@ -82,14 +82,19 @@ def fill(store: Store, run_id: int, n_jobs: int, per_individual: int = 100) -> i
 
 
 def store_only(n_jobs: int, batch: int) -> float:
-    """Evaluations/s of the store alone: lease and submit batches in one process."""
+    """Evaluations/s of the store alone: lease and submit batches in one process, one
+    transaction (one commit) per lease and its submit."""
     with tempfile.TemporaryDirectory() as d, Store.open(Path(d) / "b.sqlite") as store:
         run = store.create_run("bench", {}, 1, "bench", {})
         n = fill(store, run, n_jobs)
         t = time.perf_counter()
-        while jobs := store.lease("w", {"sim"}, batch, 60.0, time.time(), run):
-            store.submit_many([(j.id, "w", EvaluationResult(1.0, 1, False, 0.0)) for j in jobs],
-                              time.time())
+        while True:
+            with store.batch():  # one lease and its submit per transaction, as a burst of two
+                jobs = store.lease("w", {"sim"}, batch, 60.0, time.time(), run)
+                store.submit_many([(j.id, "w", EvaluationResult(1.0, 1, False, 0.0))
+                                   for j in jobs], time.time())
+            if not jobs:
+                break
         return n / (time.perf_counter() - t)
 
 

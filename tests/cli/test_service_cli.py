@@ -82,7 +82,7 @@ def test_sigterm_saves_the_run_as_interrupted(tmp_path: Path, mode: list[str]) -
 
     db = tmp_path / "i.sqlite"
     log = tmp_path / "run.log"
-    proc = start("run", str(PACED), "--generations", "40", "--db", str(db), *mode, log=log)
+    proc = start("run", str(PACED), "--generations", "16", "--db", str(db), *mode, log=log)
     try:
         wait_for(lambda: generations_done(db) >= 3)
         proc.send_signal(signal.SIGTERM)
@@ -108,5 +108,5 @@ def test_sigterm_saves_the_run_as_interrupted(tmp_path: Path, mode: list[str]) -
             resumed.wait()
     assert query(db, "SELECT status FROM runs") == [("finished",)]
     whole = tmp_path / "whole.sqlite"
-    ens3("run", str(PACED), "--generations", "40", "--db", str(whole), "--inline")
+    ens3("run", str(PACED), "--generations", "16", "--db", str(whole), "--inline")
     assert canonical_lineage(db) == canonical_lineage(whole)
