@@ -1,7 +1,10 @@
-"""ens3 CLI: deployment credentials — deploy init, add-worker, add-operator, revoke."""
+"""ens3 CLI: deployment credentials — deploy init, add-worker, add-operator, add-router,
+revoke — and ``ens3 router``, one router of a deployment's mesh."""
 
 from __future__ import annotations
 
+import signal
+import threading
 from pathlib import Path
 from typing import Annotated
 
@@ -10,6 +13,8 @@ import typer
 from ens3.common.errors import Ens3Error
 
 Dir = Annotated[Path, typer.Argument(help="deployment directory")]
+Via = Annotated[str | None, typer.Option(help="the router it connects to (`add-router`); "
+                                              "default: the coordinator")]
 
 
 def _names(value: str) -> list[str]:
@@ -38,22 +43,45 @@ def init(
 def add_worker(
     root: Dir, name: Annotated[str, typer.Argument(help="the new worker's name")],
     robot: Annotated[bool, typer.Option(help="a robot-worker")] = False,
+    via: Via = None,
 ) -> None:
     """A new worker identity; the coordinator's access control names it (restart it)."""
-    _add(root, name, "robot-worker" if robot else "worker")
+    _add(root, name, "robot-worker" if robot else "worker", via)
 
 
-def add_operator(root: Dir, name: Annotated[str, typer.Argument()]) -> None:
+def add_operator(root: Dir, name: Annotated[str, typer.Argument()], via: Via = None) -> None:
     """A new operator identity (may `ens3 set` and `ens3 transfer`)."""
-    _add(root, name, "operator")
+    _add(root, name, "operator", via)
 
 
-def _add(root: Path, name: str, role: str) -> None:
+def add_router(
+    root: Dir, name: Annotated[str, typer.Argument(help="the new router's name")],
+    host: Annotated[str, typer.Option(help="HOST[,HOST…]: names or addresses it is dialed "
+                                           "at")],
+    upstream: Annotated[str, typer.Option(help="what it dials: `coordinator` or a router "
+                                               "made before")] = "coordinator",
+    port: Annotated[int, typer.Option(min=1, max=65535)] = 7447,
+) -> None:
+    """A router for another site: hosts there attach to it with `add-worker --via NAME`."""
     from ens3.deployment import plan as deployment
 
-    path = deployment.add(root, name, role)
+    path = deployment.add_router(root, name, _names(host), upstream, port)
+    print(f"{path}/zenoh.json5  (run it there: ens3 router --zenoh-config zenoh.json5)")
+    _rewritten(root)
+
+
+def _add(root: Path, name: str, role: str, via: str | None = None) -> None:
+    from ens3.deployment import plan as deployment
+
+    path = deployment.add(root, name, role, via)
     print(f"{path}/zenoh.json5")
-    print(f"{root}/coordinator/zenoh.json5 rewritten: copy it to the coordinator and restart it")
+    _rewritten(root)
+
+
+def _rewritten(root: Path) -> None:
+    routers = "" if not (root / "routers").is_dir() else " and routers/*/zenoh.json5"
+    print(f"{root}/coordinator/zenoh.json5{routers} rewritten: copy each to its host and "
+          "restart it")
 
 
 def revoke(root: Dir, name: Annotated[str, typer.Argument()]) -> None:
@@ -67,6 +95,28 @@ def revoke(root: Dir, name: Annotated[str, typer.Argument()]) -> None:
           "coordinator and restart it")
 
 
+def router(
+    zenoh_config: Annotated[Path, typer.Option(help="a router's config "
+                                                    "(DIR/routers/NAME/zenoh.json5)")],
+    listen: Annotated[list[str] | None, typer.Option(help="zenoh endpoint to listen on "
+                                                          "(replaces the config's)")] = None,
+    connect: Annotated[list[str] | None, typer.Option(help="router to dial (replaces the "
+                                                           "config's)")] = None,
+    insecure: Annotated[bool, typer.Option(help="allow listening off loopback or dialing "
+                                                "in clear")] = False,
+) -> None:
+    """Run one zenoh router of a deployment's mesh until Ctrl-C (no zenohd needed)."""
+    from ens3.cli.main import signals_handled
+    from ens3.deployment.exposure import check_exposure
+    from ens3.deployment.router import serve
+
+    check_exposure(listen or [], zenoh_config, insecure, connect or ())
+    stop = threading.Event()
+    with signals_handled([signal.SIGINT, signal.SIGTERM], lambda *_: stop.set()):
+        print(f"routing with {zenoh_config}; Ctrl-C stops it", flush=True)
+        serve(zenoh_config, stop, listen, connect)
+
+
 def register(app: typer.Typer) -> None:
     """Add the ``deploy`` group to ``app``."""
     deploy_app = typer.Typer(help="Credentials and zenoh configs for a coordinator, workers "
@@ -75,5 +125,7 @@ def register(app: typer.Typer) -> None:
     deploy_app.command("init")(init)
     deploy_app.command("add-worker")(add_worker)
     deploy_app.command("add-operator")(add_operator)
+    deploy_app.command("add-router")(add_router)
     deploy_app.command("revoke")(revoke)
     app.add_typer(deploy_app, name="deploy")
+    app.command("router")(router)

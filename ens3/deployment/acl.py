@@ -14,11 +14,16 @@ each identity gets rules of its own:
 * nobody remote may declare a queryable, put an announce or reply to a query: only the
   coordinator's own session serves runs, so a peer holding worker credentials cannot pose
   as a coordinator, and no message reaches a worker except the coordinator's; replies on a
-  lease or submit key go only to the identity it names.
+  lease or submit key go only to the identity it names;
+* in a mesh (``ens3 deploy add-router``) every router carries these rules for the
+  identities attached to it, and trusts the links to the coordinator and the other routers
+  of the deployment with all of ``ens3/**``: what arrives over such a link was checked by the
+  router its sender attached to, which is the only one that sees the sender's certificate.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 SHARED: list[dict[str, Any]] = [
@@ -57,12 +62,24 @@ def own_rules(cn: str) -> list[dict[str, Any]]:
     ]
 
 
-def access_control(by_role: dict[str, list[str]]) -> dict[str, Any]:
+MESH: dict[str, Any] = {"id": "mesh", "messages": ["put", "delete", "declare_subscriber", "query",
+                                    "declare_queryable", "reply", "liveliness_token",
+                                    "declare_liveliness_subscriber", "liveliness_query"],
+        "flows": ["ingress", "egress"], "key_exprs": ["ens3/**"]}
+
+
+def access_control(by_role: dict[str, list[str]], mesh: Sequence[str] = ()) -> dict[str, Any]:
     """The ``access_control`` section for these certificate common names per role: one
-    subject and one policy per identity (zenoh has no per-name key templates). A role with
-    nobody in it gets no subject (zenoh reads an empty name list as a wildcard)."""
+    subject and one policy per identity (zenoh has no per-name key templates), and one for
+    the ``mesh`` links (the coordinator's and routers' certificates). A role with nobody in
+    it gets no subject (zenoh reads an empty name list as a wildcard)."""
     rules = list(SHARED)
-    subjects, policies = [], []
+    subjects: list[dict[str, Any]] = []
+    policies: list[dict[str, Any]] = []
+    if mesh:
+        rules.append(MESH)
+        subjects.append({"id": "mesh", "cert_common_names": sorted(mesh)})
+        policies.append({"id": "policy.mesh", "subjects": ["mesh"], "rules": ["mesh"]})
     for role, names in by_role.items():
         for cn in sorted(names):
             own = own_rules(cn) if role != "operator" else []

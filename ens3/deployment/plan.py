@@ -7,13 +7,17 @@ Layout (docs/deploy.md)::
     DIR/coordinator/                  ca.pem, coordinator.pem, coordinator.key, zenoh.json5
     DIR/workers/NAME/                 ca.pem, NAME.pem, NAME.key, zenoh.json5
     DIR/robot-workers/NAME/, DIR/operators/NAME/   the same
+    DIR/routers/NAME/                 ca.pem, NAME.pem, NAME.key, zenoh.json5 (``add-router``)
 
 Each role directory is everything one host needs, and holds no other role's key. Every
-config speaks only ``tls/`` with mutual authentication; the coordinator's runs zenoh as the
-router every other host connects to (clients never talk to each other) and carries the access
-control (``ens3.deployment.acl``) naming each identity's certificate, so adding or revoking an
-identity rewrites the coordinator's config (restart the coordinator to apply it: zenoh reads
-access control at start).
+config speaks only ``tls/`` with mutual authentication; the coordinator's runs zenoh as a
+router, and so does each extra router (``ens3 router``), which dials its upstream (the
+coordinator or another router): together a tree of routers, a mesh. An identity connects to
+the router it is attached to (``--via``; the coordinator by default); clients never talk to
+each other. Every router carries the access control (``ens3.deployment.acl``) naming each
+identity's certificate, since an identity is checked where it attaches; so adding or revoking
+an identity rewrites every router's config (restart them to apply it: zenoh reads access
+control at start).
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ ROLES = {"worker": "workers", "robot-worker": "robot-workers", "operator": "oper
 NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,62}$")
 DEFAULT_PORT = 7447
 INVENTORY = "deploy.json"
+COORDINATOR = "coordinator"  # its certificate's common name, and the default attach point
 
 
 def init(root: Path, hosts: list[str], port: int = DEFAULT_PORT, workers: Sequence[str] = (),
@@ -44,11 +49,7 @@ def init(root: Path, hosts: list[str], port: int = DEFAULT_PORT, workers: Sequen
     if (root / INVENTORY).exists():
         raise Ens3Error(f"{root}: already a deployment (add identities with "
                         "`ens3 deploy add-worker`)")
-    if not hosts:
-        raise Ens3Error("--coordinator: give at least one host name or address")
-    for h in hosts:
-        if not re.fullmatch(r"[A-Za-z0-9.:_-]{1,253}", h):
-            raise Ens3Error(f"--coordinator: {h!r} is not a host name or address")
+    _check_hosts(hosts, "--coordinator")
     ca = pki.make_ca()
     pki.write_public(root / "ca" / "ca.pem", ca.cert_pem)
     write_private(root / "ca" / "ca.key", ca.key_pem)
@@ -68,13 +69,39 @@ def init(root: Path, hosts: list[str], port: int = DEFAULT_PORT, workers: Sequen
     return made
 
 
-def add(root: Path, name: str, role: str) -> Path:
-    """A new identity of ``role``; rewrites the coordinator's access control."""
+def add(root: Path, name: str, role: str, via: str | None = None) -> Path:
+    """A new identity of ``role``, attached to router ``via`` (default: the coordinator);
+    rewrites every router's access control."""
     inv = load(root)
     ca = pki.Issued((root / "ca" / "ca.pem").read_bytes(), _read_ca_key(root))
-    path = _add(root, inv, ca, name, role)
+    path = _add(root, inv, ca, name, role, via)
     _save(root, inv)
     return path
+
+
+def add_router(root: Path, name: str, hosts: list[str], upstream: str = COORDINATOR,
+               port: int = DEFAULT_PORT) -> Path:
+    """A router ``router.NAME`` listening on ``hosts``:``port`` and dialing ``upstream`` (the
+    coordinator or a router already made); identities attach to it with ``--via NAME``."""
+    inv = load(root)
+    routers = inv.setdefault("routers", {})
+    if not NAME.match(name):
+        raise Ens3Error(f"{name!r}: a router name is letters, digits, '-' and '_' (at most 63)")
+    if name in routers or name == COORDINATOR:
+        raise Ens3Error(f"{root}: there is already a router named {name!r}")
+    if upstream != COORDINATOR and upstream not in routers:
+        raise Ens3Error(f"--upstream {upstream!r}: no such router (the coordinator or one of: "
+                        f"{', '.join(routers) or 'none yet'})")
+    _check_hosts(hosts, "--host")
+    ca = pki.Issued((root / "ca" / "ca.pem").read_bytes(), _read_ca_key(root))
+    issued = pki.issue(ca, f"router.{name}", hosts)
+    where = root / "routers" / name
+    pki.write_public(where / "ca.pem", ca.cert_pem)
+    pki.write_public(where / f"{name}.pem", issued.cert_pem)
+    write_private(where / f"{name}.key", issued.key_pem)
+    routers[name] = {"hosts": hosts, "port": port, "upstream": upstream}
+    _save(root, inv)
+    return where
 
 
 def revoke(root: Path, name: str) -> str:
@@ -101,6 +128,14 @@ def load(root: Path) -> dict[str, Any]:
     return dict(inv)
 
 
+def _check_hosts(hosts: list[str], flag: str) -> None:
+    if not hosts:
+        raise Ens3Error(f"{flag}: give at least one host name or address")
+    for h in hosts:
+        if not re.fullmatch(r"[A-Za-z0-9.:_-]{1,253}", h):
+            raise Ens3Error(f"{flag}: {h!r} is not a host name or address")
+
+
 def _read_ca_key(root: Path) -> bytes:
     try:
         return (root / "ca" / "ca.key").read_bytes()
@@ -108,7 +143,10 @@ def _read_ca_key(root: Path) -> bytes:
         raise Ens3Error(f"{root}/ca/ca.key: the CA key is needed to add an identity") from None
 
 
-def _add(root: Path, inv: dict[str, Any], ca: pki.Issued, name: str, role: str) -> Path:
+def _add(root: Path, inv: dict[str, Any], ca: pki.Issued, name: str, role: str,
+         via: str | None = None) -> Path:
+    if via is not None and via != COORDINATOR and via not in inv.get("routers", {}):
+        raise Ens3Error(f"--via {via!r}: no such router (add it with `ens3 deploy add-router`)")
     if role not in ROLES:
         raise Ens3Error(f"unknown role {role!r} (one of {', '.join(ROLES)})")
     if not NAME.match(name):
@@ -124,18 +162,27 @@ def _add(root: Path, inv: dict[str, Any], ca: pki.Issued, name: str, role: str) 
     pki.write_public(where / f"{name}.pem", issued.cert_pem)
     write_private(where / f"{name}.key", issued.key_pem)
     inv["identities"][cn] = {"role": role, "name": name}
-    client = client_config(inv, ca.cert_pem, issued)
+    if via is not None and via != COORDINATOR:
+        inv["identities"][cn]["via"] = via
+    client = client_config(inv, ca.cert_pem, issued, via)
     write_private(where / "zenoh.json5", json.dumps(client, indent=1).encode())
     return where
 
 
 def _save(root: Path, inv: dict[str, Any]) -> None:
-    """Write the inventory and (re)write the coordinator's config from it."""
+    """Write the inventory and (re)write every router's config (the coordinator's too)."""
     coord = root / "coordinator"
+    ca_pem = (coord / "ca.pem").read_bytes()
     server = pki.Issued((coord / "coordinator.pem").read_bytes(),
                         (coord / "coordinator.key").read_bytes())
-    config = coordinator_config(inv, (coord / "ca.pem").read_bytes(), server)
+    config = coordinator_config(inv, ca_pem, server)
     write_private(coord / "zenoh.json5", json.dumps(config, indent=1).encode())
+    for name in inv.get("routers", {}):
+        where = root / "routers" / name
+        own = pki.Issued((where / f"{name}.pem").read_bytes(),
+                         (where / f"{name}.key").read_bytes())
+        config = router_config(inv, ca_pem, own, name)
+        write_private(where / "zenoh.json5", json.dumps(config, indent=1).encode())
     pki.write_public(root / INVENTORY, (json.dumps(inv, indent=1) + "\n").encode())
 
 
@@ -159,36 +206,65 @@ def _common(tls: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def coordinator_config(inv: dict[str, Any], ca_pem: bytes, server: pki.Issued) -> dict[str, Any]:
+def _router(inv: dict[str, Any], ca_pem: bytes, own: pki.Issued, port: int,
+            me: str) -> dict[str, Any]:
+    """A router listening on every address with ``own``, carrying the access control."""
     config = _common({
         "root_ca_certificate_base64": _b64(ca_pem),
-        "listen_certificate_base64": _b64(server.cert_pem),
-        "listen_private_key_base64": _b64(server.key_pem),
+        "listen_certificate_base64": _b64(own.cert_pem),
+        "listen_private_key_base64": _b64(own.key_pem),
     })
     config["mode"] = "router"
-    config["listen"] = {"endpoints": [f"tls/0.0.0.0:{inv['port']}"]}
+    config["listen"] = {"endpoints": [f"tls/0.0.0.0:{port}"]}
     by_role: dict[str, list[str]] = {role: [] for role in ROLES}
     for cn, ident in sorted(inv["identities"].items()):
         by_role[ident["role"]].append(cn)
-    config["access_control"] = acl.access_control(by_role)
+    # the coordinator and the other routers: a router sees their certificates, not the
+    # identities behind them, which the router they attach to has checked
+    mesh = [COORDINATOR, *(f"router.{r}" for r in inv.get("routers", {}))]
+    config["access_control"] = acl.access_control(by_role, [cn for cn in mesh if cn != me])
     return config
 
 
-def client_config(inv: dict[str, Any], ca_pem: bytes, own: pki.Issued) -> dict[str, Any]:
+def coordinator_config(inv: dict[str, Any], ca_pem: bytes, server: pki.Issued) -> dict[str, Any]:
+    return _router(inv, ca_pem, server, inv["port"], COORDINATOR)
+
+
+def router_config(inv: dict[str, Any], ca_pem: bytes, own: pki.Issued,
+                  name: str) -> dict[str, Any]:
+    """Router ``name``: listens on its port and dials its upstream, retrying forever (either
+    may start first)."""
+    spec = inv["routers"][name]
+    config = _router(inv, ca_pem, own, spec["port"], f"router.{name}")
+    tls = config["transport"]["link"]["tls"]  # it dials with the certificate it serves with
+    tls["connect_certificate_base64"] = _b64(own.cert_pem)
+    tls["connect_private_key_base64"] = _b64(own.key_pem)
+    config["connect"] = _dial(inv, spec["upstream"])
+    return config
+
+
+def client_config(inv: dict[str, Any], ca_pem: bytes, own: pki.Issued,
+                  via: str | None = None) -> dict[str, Any]:
     config = _common({
         "root_ca_certificate_base64": _b64(ca_pem),
         "connect_certificate_base64": _b64(own.cert_pem),
         "connect_private_key_base64": _b64(own.key_pem),
     })
     # A peer, not a client: it may start before the coordinator and keeps retrying (a client
-    # gives up at once). It listens nowhere and scouts nothing, so it talks to the
-    # coordinator's router only.
+    # gives up at once). It listens nowhere and scouts nothing, so it talks to the router it
+    # is attached to only.
     config["mode"] = "peer"
     config["listen"] = {"endpoints": []}
-    config["connect"] = {"endpoints": [f"tls/{_host(h)}:{inv['port']}" for h in inv["hosts"]],
-                         "timeout_ms": 1000, "exit_on_failure": False,
-                         "retry": json.loads(RETRY)}  # the same backoff as every ens3 session
+    config["connect"] = _dial(inv, via or COORDINATOR)
     return config
+
+
+def _dial(inv: dict[str, Any], router: str) -> dict[str, Any]:
+    """The ``connect`` section for the coordinator's or a router's every address."""
+    spec = inv if router == COORDINATOR else inv["routers"][router]
+    return {"endpoints": [f"tls/{_host(h)}:{spec['port']}" for h in spec["hosts"]],
+            "timeout_ms": 1000, "exit_on_failure": False,
+            "retry": json.loads(RETRY)}  # the same backoff as every ens3 session
 
 
 def _host(h: str) -> str:
