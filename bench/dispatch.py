@@ -2,7 +2,8 @@
 
 1. No-op throughput: K worker processes that answer every leased job at once, against the
    real dispatcher and store (evaluations/s), directly or through a zenoh router process
-   (``--router``). Baselines measured in the same run: the store alone (lease + submit in one
+   (``--router``), or through a mesh of two router processes in network namespaces with
+   workers behind each (``--mesh``, root only). Baselines measured in the same run: the store alone (lease + submit in one
    process, no transport) and the same path with 2 workers — ``ratio_to_2_workers`` says how
    flat the rate stays as workers are added. Printed beside it: Jain's fairness index over the
    workers' identities, lease round trip p50/p99 as the workers saw it, the coordinator's CPU
@@ -16,7 +17,7 @@ reads the job ids and tokens out of a lease reply: the coordinator is what is me
 ``--worker real`` runs the sim worker's own loop (``ens3.worker.sim_worker.Worker``: it
 validates every job it gets, ``ens3.worker.guard``) around a no-op evaluator.
 
-    python bench/dispatch.py [--jobs 20000] [--workers 2] [--router] [--json] [--smoke]
+    python bench/dispatch.py [--jobs 20000] [--workers 2] [--router | --mesh] [--json] [--smoke]
 """
 
 from __future__ import annotations
@@ -96,13 +97,13 @@ def store_only(n_jobs: int, batch: int) -> float:
 # ---- processes: a router, no-op workers ----------------------------------------------------
 
 
-def router_main(listen: str) -> None:
+def router_main(listen: str, connect: list[str] | None = None) -> None:
     """A zenoh router: a Python session in router mode (no zenohd needed), until SIGTERM."""
     from ens3.deployment.zenoh_config import make_config, open_session
 
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    config = make_config(listen=[listen])
+    config = make_config(listen=[listen], connect=connect)
     config.insert_json5("mode", '"router"')
     session = open_session(config)
     stop.wait()
@@ -189,6 +190,56 @@ def real_worker(endpoint: str, router: bool, wid: str, batch: int, out: str) -> 
     session.close()
 
 
+def _setns(path: str) -> None:
+    """Move this thread into the network namespace at ``path`` (before it opens a session:
+    zenoh's threads are made by the thread that opens the first one, and inherit it)."""
+    import ctypes
+
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        if ctypes.CDLL(None, use_errno=True).setns(fd, 0x40000000) != 0:  # CLONE_NEWNET
+            raise OSError(ctypes.get_errno(), f"setns {path}")
+    finally:
+        os.close(fd)
+
+
+def in_netns(ns: str | None, target: Any, *args: Any) -> None:
+    """``target(*args)`` in the network namespace ``ns`` (None: where the parent is)."""
+    if ns is not None:
+        _setns(f"/run/netns/{ns}")
+    target(*args)
+
+
+class Mesh:
+    """Two zenoh routers in network namespaces (tests/deploy/netns.py's Lab): router A beside
+    the coordinator, router B on another subnet behind a routing namespace, dialing A; the
+    no-op workers alternate between a namespace beside A and one beside B. Plain TCP."""
+
+    def __init__(self) -> None:
+        sys.path.insert(0, str(ROOT))
+        from tests.deploy.netns import Lab, why_not
+
+        if reason := why_not():
+            print(f"dispatch.py: error: --mesh needs network namespaces: {reason}",
+                  file=sys.stderr)
+            sys.exit(2)
+        self.lab = Lab({"coord": 1, "ra": 2, "wa": 3}, far={"rb": 2, "wb": 3})
+        self.a, self.b = (f"tcp/{self.lab.addr[r]}:7447" for r in ("ra", "rb"))
+        self.entry = self.a  # the coordinator's session dials router A
+        self.routers = [(self.lab.ns["ra"], self.a, []), (self.lab.ns["rb"], self.b, [self.a])]
+        self._home = os.open("/proc/self/ns/net", os.O_RDONLY)
+        _setns(f"/run/netns/{self.lab.ns['coord']}")  # this process is the coordinator's host
+
+    def spot(self, k: int) -> tuple[str, str]:
+        """Worker k's namespace and the router it dials: A for even k, B for odd."""
+        return (self.lab.ns["wa"], self.a) if k % 2 == 0 else (self.lab.ns["wb"], self.b)
+
+    def close(self) -> None:
+        _setns(f"/proc/self/fd/{self._home}")  # back home first: Lab.close kills whatever
+        os.close(self._home)                    # is still inside its namespaces
+        self.lab.close()
+
+
 # ---- one end-to-end measurement ------------------------------------------------------------
 
 
@@ -217,7 +268,8 @@ def _rss_mb() -> float:
     return 0.0
 
 
-def end_to_end(n_jobs: int, workers: int, batch: int, router: bool, kind: str) -> Measured:
+def end_to_end(n_jobs: int, workers: int, batch: int, router: bool, kind: str,
+               mesh: Mesh | None = None) -> Measured:
     from ens3.deployment.zenoh_config import make_config, open_session
     from ens3.worker.pool import loopback_endpoint, stop_workers
 
@@ -226,15 +278,23 @@ def end_to_end(n_jobs: int, workers: int, batch: int, router: bool, kind: str) -
     with tempfile.TemporaryDirectory() as d:
         db = Path(d) / "b.sqlite"
         hub = ctx.Process(target=router_main, args=(endpoint,), daemon=True) if router else None
-        if hub is not None:
+        hubs = [ctx.Process(target=in_netns, args=(ns, router_main, listen, up), daemon=True)
+                for ns, listen, up in (mesh.routers if mesh else [])]
+        if mesh is not None:
+            for h in hubs:
+                h.start()
+            session = _open_client(mesh.entry, True)
+        elif hub is not None:
             hub.start()
             session = _open_client(endpoint, True)
         else:
             session = open_session(make_config(listen=[endpoint]))
         target = lean_worker if kind == "lean" else real_worker
-        procs: list[Any] = [ctx.Process(target=target, args=(endpoint, router, f"worker.bench-{k:02d}", batch,
-                                                  f"{d}/w{k}.json"), daemon=True)
-                 for k in range(workers)]
+        spots = [mesh.spot(k) if mesh else (None, endpoint) for k in range(workers)]
+        procs: list[Any] = [ctx.Process(target=in_netns, args=(ns, target, at, router or mesh is not None,
+                                                               f"worker.bench-{k:02d}", batch, f"{d}/w{k}.json"),
+                                        daemon=True)
+                            for k, (ns, at) in enumerate(spots)]
         with Store.open(db) as store:
             run_id = store.create_run("bench", {}, 1, "bench", {})
             # Verification off: the no-op results are made up, and re-computing them is not what is
@@ -255,6 +315,7 @@ def end_to_end(n_jobs: int, workers: int, batch: int, router: bool, kind: str) -
         session.close()
         if hub is not None:
             stop_workers([hub])
+        stop_workers(hubs)
         stats = [json.loads(Path(f"{d}/w{k}.json").read_text()) for k in range(workers)
                  if Path(f"{d}/w{k}.json").exists()]
         sqlite_bytes = db.stat().st_size
@@ -327,12 +388,19 @@ def _show(m: Measured, base: float, table: bool) -> None:
                                                           for w in m.table))
 
 
+def _via(m: Measured, side: int) -> int:
+    """Jobs done by the workers a Mesh put behind router A (side 0: even k) or B (side 1)."""
+    return sum(w.jobs_done for w in m.table if int(w.id.rsplit("-", 1)[1]) % 2 == side)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=20_000)
     ap.add_argument("--workers", type=int, default=2, help="no-op worker processes (2 to 64)")
     ap.add_argument("--batch", type=int, default=64)
     ap.add_argument("--router", action="store_true", help="through a zenoh router process")
+    ap.add_argument("--mesh", action="store_true", help="through two routers in network "
+                    "namespaces, workers behind each (root and ip netns)")
     ap.add_argument("--worker", choices=("lean", "real"), default="lean")
     ap.add_argument("--no-scaling", action="store_true", help="skip the real run's scaling")
     ap.add_argument("--json", action="store_true", help="last line: the figures as one object")
@@ -342,15 +410,27 @@ def main() -> None:
         a.jobs, a.workers, a.no_scaling = 600, 2, True
     if not 1 <= a.workers <= 64 or a.jobs < 1 or not 1 <= a.batch <= 1024:
         ap.error("--workers must be 1 to 64, --jobs at least 1, --batch 1 to 1024")
+    if a.mesh and a.router:
+        ap.error("--router and --mesh are two paths: give one")
+    mesh = Mesh() if a.mesh else None  # first: without namespaces, fail before measuring
     load = os.getloadavg()
-    base = store_only(a.jobs, a.batch)
-    main_run = end_to_end(a.jobs, a.workers, a.batch, a.router, a.worker)
-    two = main_run if a.workers == 2 else end_to_end(a.jobs, 2, a.batch, a.router, a.worker)
-    path = "through a zenoh router" if a.router else "direct"
+    try:
+        base = store_only(a.jobs, a.batch)
+        main_run = end_to_end(a.jobs, a.workers, a.batch, a.router, a.worker, mesh)
+        two = main_run if a.workers == 2 else end_to_end(a.jobs, 2, a.batch, a.router, a.worker,
+                                                         mesh)
+    finally:
+        if mesh is not None:
+            mesh.close()
+    path = ("through router B -> router A in network namespaces, workers behind each"
+            if a.mesh else "through a zenoh router" if a.router else "direct")
     print(f"load average {load[0]:.1f} before, {os.getloadavg()[0]:.1f} after; {a.jobs} jobs, "
           f"batches of {a.batch}, {a.worker} no-op workers, {path}")
     print(f"no-op evaluations/s, store alone (baseline): {base:10.0f}")
     _show(main_run, base, True)
+    if mesh is not None:
+        print(f"   jobs done by the workers behind router A: {_via(main_run, 0)}, behind "
+              f"router B: {_via(main_run, 1)}")
     if two is not main_run:
         _show(two, base, False)
         print(f"{a.workers} workers give {main_run.evals_per_s / two.evals_per_s:.2f}x the rate "
@@ -366,7 +446,9 @@ def main() -> None:
             "workers": a.workers, "evals_per_s": round(main_run.evals_per_s),
             "store_alone_per_s": round(base), "evals_per_s_2_workers": round(two.evals_per_s),
             "ratio_to_2_workers": round(main_run.evals_per_s / two.evals_per_s, 3),
-            "router": a.router, "worker": a.worker, "jobs": a.jobs, "batch": a.batch,
+            "router": a.router, "mesh": a.mesh, "worker": a.worker,
+            **({"jobs_via_router_a": _via(main_run, 0), "jobs_via_router_b": _via(main_run, 1)}
+               if a.mesh else {}), "jobs": a.jobs, "batch": a.batch,
             "jain": round(main_run.jain, 4), "lease_rtt_ms_p50": round(main_run.rtt_ms[0], 2),
             "lease_rtt_ms_p99": round(main_run.rtt_ms[1], 2),
             "coordinator_cpu_us_per_eval": round(main_run.cpu_us_per_eval, 1),
