@@ -105,8 +105,8 @@ def add_router(root: Path, name: str, hosts: list[str], upstream: str = COORDINA
 
 
 def revoke(root: Path, name: str) -> str:
-    """Remove an identity: its directory goes and the coordinator's access control no longer
-    names its certificate, so everything it sends is denied (restart the coordinator)."""
+    """Remove an identity: its directory goes and no router's access control names its
+    certificate any more, so everything it sends is denied (restart the routers)."""
     inv = load(root)
     cn = next((cn for cn, i in inv["identities"].items() if i["name"] == name), None)
     if cn is None:
