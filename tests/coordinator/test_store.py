@@ -13,12 +13,13 @@ from contextlib import closing
 from pathlib import Path
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from sqlalchemy import event, text
 from sqlalchemy.exc import IntegrityError, StatementError
 
 from ens3.common.errors import Ens3Error
+from ens3.coordinator.store import jobqueue
 from ens3.coordinator.store.records import (
     EvaluationResult,
     FinishedGeneration,
@@ -595,7 +596,7 @@ def test_batches_of_two_threads_are_two_transactions(fresh_db: Path) -> None:
                     with store.batch():
                         jobs = store.lease(f"w{r}", {"sim"}, 1, 60.0, 0.0, r)
                         store.submit_many([(j.id, f"w{r}", OK) for j in jobs], 1.0)
-            except BaseException as exc:  # noqa: BLE001 - reported below
+            except BaseException as exc:
                 errors.append(exc)
 
         threads = [threading.Thread(target=drive, args=(r,)) for r in runs]
@@ -622,3 +623,62 @@ def test_a_full_disk_in_the_plain_sql_hot_path_is_a_storage_fault(store: Store, 
     with store.engine.connect() as conn:
         conn.exec_driver_sql("PRAGMA max_page_count = 1073741823")
     assert count(store, "evaluations") == 0 and store.job_counts(run)["leased"] == 1000
+
+
+_OPS = st.lists(st.tuples(
+    st.sampled_from(["lease", "submit", "fail", "reap", "release", "discard", "new", "raise"]),
+    st.integers(0, 1), st.integers(1, 5), st.booleans()), max_size=25)
+
+
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])  # a fresh copy per input
+@given(ops=_OPS)
+def test_pending_counts_kept_by_the_store_are_always_what_a_count_says(
+        fresh_db: Path, ops: list[tuple[str, int, int, bool]]) -> None:
+    """The writing store keeps each run's pending count without a COUNT (pendingcount): after
+    any sequence of leases, submits (late ones too), failures, reaps, releases, discards, new
+    jobs and batches that roll back — inside a batch and out — it equals a COUNT of the file."""
+    path = fresh_db.with_name(f"p{abs(hash(tuple(ops)))}.sqlite")
+    shutil.copy(fresh_db, path)
+    with Store.open(path) as store:
+        runs = [store.create_run(f"r{i}", {}, i, "v0", {}) for i in range(2)]
+        for r in runs:
+            start_initial(store, r, size=4, episodes=3)
+        leased: list[int] = []
+
+        def step(op: str, which: int, n: int) -> None:
+            r = runs[which]
+            if op == "lease":
+                leased.extend(j.id for j in store.lease(f"w{which}", {"sim"}, n, 1.0, 0.0, r))
+            elif op == "submit" and leased:  # late ones too: their lease may have been reaped
+                store.submit_many([(j, "w0", OK) for j in leased[:n]], 2.0)
+                del leased[:n]
+            elif op == "fail" and leased:
+                store.fail(leased[-1], f"w{which}", "boom", 2.0, 10)
+            elif op == "reap":
+                store.reap_expired(5.0, 10)
+            elif op == "release":
+                store.release_worker(f"w{which}")
+            elif op == "discard":
+                store.discard(r, 0, "w0", "a liar")
+            elif op == "new":
+                store.create_jobs(jobs_for(r, None, [n % 4], episodes=n))  # transfer tests
+            elif op == "raise":  # a burst that fails after a lease: rolled back
+                store.lease(f"w{which}", {"sim"}, n, 1.0, 0.0, r)
+                raise RuntimeError("a burst that fails")
+
+        def check() -> None:
+            for r in runs:
+                assert store.pending(r) == store.read(jobqueue.pending, r)
+
+        for op, which, n, in_batch in ops:
+            try:
+                if in_batch:
+                    with store.batch():
+                        step(op, which, n)
+                        check()
+                else:
+                    step(op, which, n)
+            except RuntimeError:
+                pass
+            check()

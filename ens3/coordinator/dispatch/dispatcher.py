@@ -109,7 +109,6 @@ class ZenohDispatcher:
         self.verifier = Verifier() if settings.verify else None
         self._quarantined: dict[str, str] = {}  # identity → why, when not for its errors
         self._inbox: queue.SimpleQueue[tuple[str, str, int, Any]] = queue.SimpleQueue()
-        self._pending: int | None = None  # pending jobs of the run, within one burst
         self._touched: dict[str, tuple[str, str, float]] = {}  # identity → target, host, when
         self._next_reap = self._next_announce = 0.0
         self._entities: list[Any] = [
@@ -221,7 +220,6 @@ class ZenohDispatcher:
         commit, one fsync) and reply only once it is committed: a result acknowledged is a
         result on disk."""
         answers: list[tuple[str, str, Any, bool, bytes]] = []
-        self._pending = None
         try:
             with self.store.batch():
                 for kind, identity, size, item in burst:
@@ -310,8 +308,6 @@ class ZenohDispatcher:
         tokens = [self.book.issue(j.id, identity, {"steps": j.steps, "trace": j.trace,
                                                    "task": _task(j.task_json)}, j.target, deadline)
                   for j in jobs]
-        if self._pending is not None:
-            self._pending -= len(jobs)
         return lease_reply(self.key, jobs, tokens)
 
     def _touch(self, identity: str, target: str, host: str, now: float) -> None:
@@ -332,9 +328,7 @@ class ZenohDispatcher:
         but a worker that is away does not hold up the wave). Workers are counted by identity:
         extra liveliness tokens of one identity change nothing."""
         alive = max(1, sum(1 for t in self.workers.values() if t == target))
-        if self._pending is None:  # counted once per burst: a COUNT is a scan of the pending
-            self._pending = self.store.pending(self.run_id)
-        pending = max(0, self._pending)
+        pending = self.store.pending(self.run_id)
         if not pending:
             self._wave, self._wave_leased = 0, set()
             return 1

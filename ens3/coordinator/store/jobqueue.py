@@ -190,14 +190,18 @@ def _judge(
     return outcomes, accepted
 
 
-def submit_many(s: Session, items: Sequence[Submission], now: float) -> list[SubmitOutcome]:
-    """Record a batch of results: first valid result per job wins; one outcome per item."""
+def submit_many(
+    s: Session, items: Sequence[Submission], now: float
+) -> tuple[list[SubmitOutcome], Counter[int]]:
+    """Record a batch of results: first valid result per job wins; one outcome per item, and
+    per run how many of the jobs were pending (a late result for a job put back)."""
     jobs = _job_states(s, [item[0] for item in items])
     outcomes, accepted = _judge(items, jobs)
     if accepted:
         _record(s, accepted, jobs, now)
         _insert_traces(s, accepted, jobs)
-    return outcomes
+    return outcomes, Counter(jobs[j].run_id for j, _, _ in accepted
+                             if jobs[j].state == "pending")
 
 
 def _insert_traces(s: Session, accepted: list[Submission], jobs: dict[int, Any]) -> None:

@@ -51,6 +51,7 @@ from ens3.coordinator.store.database import (
 )
 from ens3.coordinator.store.lineage import LineageStep
 from ens3.coordinator.store.models import IndividualRow, ParamChangeRow, RunRow
+from ens3.coordinator.store.pendingcount import PendingCounts
 from ens3.coordinator.store.queries import GenerationPoint, Ranked, RunSummary, TransferCount
 from ens3.coordinator.store.records import (
     RUN_STATUSES,
@@ -117,6 +118,7 @@ class Store:
         # The open transaction of ``batch``, per thread: a campaign's runs share the store,
         # each served by its own thread (SQLite serialises their transactions).
         self._local = threading.local()
+        self._pending = PendingCounts()
 
     @classmethod
     def open(cls, path: Path | str, readonly: bool = False) -> Store:
@@ -168,8 +170,21 @@ class Store:
         try:
             with _signals_deferred(), self._writer() as s, s.begin():
                 yield s
-        except sqlite3.Error as exc:  # from the plain-SQL hot paths (jobqueue)
-            raise fault_of(exc, self.path) or exc from None
+        except BaseException as exc:
+            self._pending.forget()  # counted inside a transaction now rolled back
+            if isinstance(exc, sqlite3.Error):  # from the plain-SQL hot paths (jobqueue)
+                raise fault_of(exc, self.path) or exc from None
+            raise
+        finally:
+            if getattr(self._local, "forget_at_end", False):
+                self._local.forget_at_end = False
+                self._pending.forget()
+
+    def _jobs_put_back(self) -> None:
+        """Pending counts are unknown now and once this transaction ends: jobs of any run may
+        be pending again, and another thread's COUNT may have run before our commit."""
+        self._pending.forget()
+        self._local.forget_at_end = True
 
     @contextmanager
     def _savepoint(self, batch: Session) -> Iterator[None]:
@@ -185,6 +200,7 @@ class Store:
         except BaseException as exc:
             fault = exc if isinstance(exc, StorageFault) else (
                 fault_of(exc, self.path) if isinstance(exc, sqlite3.Error) else None)
+            self._pending.forget()
             if fault is not None:
                 raise fault from None
             db.execute("ROLLBACK TO ens3_call")
@@ -290,8 +306,10 @@ class Store:
         is given, close generation ``finish.index`` — all in one transaction. False (and no
         change) if generation ``index`` already exists: a resumed coordinator may repeat it."""
         with self._write() as s:
-            return generations.start(s, run_id, index, stage, world, new_individuals, members,
-                                     jobs, finish, time.time())
+            started = generations.start(s, run_id, index, stage, world, new_individuals,
+                                        members, jobs, finish, time.time())
+            self._pending.forget(run_id)
+            return started
 
     def finish_generation(
         self, run_id: int, index: int, stats: dict[str, Any], fitness: dict[int, float],
@@ -383,7 +401,10 @@ class Store:
         if max_jobs < 1 or not capabilities:
             return []
         with self._write() as s:
-            return jobqueue.lease(s, worker_id, capabilities, max_jobs, deadline, run_id)
+            jobs = jobqueue.lease(s, worker_id, capabilities, max_jobs, deadline, run_id)
+            for job in jobs:
+                self._pending.take(job.run_id, 1)
+            return jobs
 
     def submit(
         self, job_id: int, worker_id: str, result: EvaluationResult, now: float | None = None
@@ -399,7 +420,11 @@ class Store:
         if not items:
             return []
         with self._write() as s:
-            return jobqueue.submit_many(s, items, time.time() if now is None else now)
+            outcomes, were_pending = jobqueue.submit_many(s, items,
+                                                          time.time() if now is None else now)
+            for run_id, n in were_pending.items():
+                self._pending.take(run_id, n)
+            return outcomes
 
     def trace(self, job_id: int) -> dict[str, Any] | None:
         """The trace stored with job ``job_id``'s accepted result, or None."""
@@ -417,12 +442,14 @@ class Store:
         """The leasing worker gave up on a job: 'pending' again, or 'quarantined' (error kept)."""
         del now  # the state change carries no timestamp; kept for a uniform dispatcher API
         with self._write() as s:
+            self._jobs_put_back()
             return jobqueue.fail(s, job_id, worker_id, error, max_attempts)
 
     def release_worker(self, worker_id: str, max_attempts: int | None = None) -> int:
         """Return a departed worker's leases to pending at once (attempts stay counted; with
         ``max_attempts``, jobs out of attempts are quarantined instead); how many."""
         with self._write() as s:
+            self._jobs_put_back()
             return jobqueue.release_worker(s, worker_id, max_attempts)
 
     def release_run(self, run_id: int) -> int:
@@ -430,11 +457,13 @@ class Store:
         leases are still being worked on; first valid result wins, so a duplicate costs time
         only)."""
         with self._write() as s:
+            self._jobs_put_back()
             return jobqueue.release_run(s, run_id)
 
     def reap_expired(self, now: float, max_attempts: int) -> int:
         """Expired leases → pending, or quarantined once ``attempts ≥ max_attempts``; how many."""
         with self._write() as s:
+            self._jobs_put_back()
             return jobqueue.reap_expired(s, now, max_attempts)
 
     def job_counts(
@@ -452,12 +481,15 @@ class Store:
     def discard(self, run_id: int, generation: int, worker_id: str, why: str) -> int:
         """A liar's accepted results of the generation are dropped, their jobs pending again."""
         with self._write() as s:
+            self._jobs_put_back()
             return jobqueue.discard(s, run_id, generation, worker_id, why)
 
     def pending(self, run_id: int) -> int:
-        """Pending jobs of the run, any generation or purpose (one range of an index)."""
-        with self._read() as s:
-            return jobqueue.pending(s, run_id)
+        """Pending jobs of the run, any generation or purpose: kept by this store's own writes
+        (``pendingcount``), counted (one range of an index) when unknown or read-only."""
+        if self.readonly:  # another process writes the file
+            return self.read(jobqueue.pending, run_id)
+        return self._pending.get(run_id, lambda: self.read(jobqueue.pending, run_id))
 
     def generation_done(self, run_id: int, generation: int) -> bool:
         """True once no selection job of the generation is pending or leased."""
@@ -480,6 +512,7 @@ class Store:
     def create_jobs(self, jobs: Sequence[NewJob]) -> list[int]:
         """Jobs outside a generation (transfer tests); their ids."""
         with self._write() as s:
+            self._jobs_put_back()
             return jobqueue.create_jobs(s, jobs, time.time())
 
     # ---- workers --------------------------------------------------------------------------------
