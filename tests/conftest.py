@@ -21,6 +21,13 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     _ctrl_c_as_on_a_terminal()
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Tests marked ``slow`` (real processes, seconds to a minute each) first: the suite runs
+    in several processes (pytest-xdist, ``make test``), and a long test left to the end would
+    run alone while the other processes idle."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)  # stable: else as found
+
+
 def _ctrl_c_as_on_a_terminal() -> None:
     """Tests send Ctrl-C (SIGINT) to ens3 processes and expect what a terminal user gets. A
     background job of a non-interactive shell starts with SIGINT ignored, and children inherit

@@ -15,6 +15,7 @@ SCRIPTS = sorted(p for p in (ROOT / "bench").glob("*.py")
                  if 'if __name__ == "__main__":' in p.read_text())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("script", SCRIPTS, ids=[p.name for p in SCRIPTS])
 def test_benchmark_runs_at_its_smoke_size(script: Path) -> None:
     """``python bench/X.py --smoke`` exits 0 and prints its figures (a benchmark that crashes,

@@ -64,6 +64,7 @@ def test_out_of_range_options_exit_2(flag: list[str]) -> None:
     assert out.returncode == 2 and "Traceback" not in out.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", [["--inline"], ["--workers", "1"]])
 def test_sigterm_saves_the_run_as_interrupted(tmp_path: Path, mode: list[str]) -> None:
     """SIGTERM mid-run: exit 130, one line saying how to resume, the run marked 'interrupted',
