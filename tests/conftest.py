@@ -26,6 +26,13 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     in several processes (pytest-xdist, ``make test``), and a long test left to the end would
     run alone while the other processes idle."""
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)  # stable: else as found
+    for item in items:  # their session fixtures (a live run, a run DB) are built once, not per process
+        folder = Path(str(item.path)).parent.name
+        if folder in SHARED_FIXTURES:
+            item.add_marker(pytest.mark.xdist_group(folder))
+
+
+SHARED_FIXTURES = {"workbench", "analysis"}  # test folders kept in one process (--dist loadgroup)
 
 
 def _ctrl_c_as_on_a_terminal() -> None:

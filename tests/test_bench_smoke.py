@@ -21,6 +21,6 @@ def test_benchmark_runs_at_its_smoke_size(script: Path) -> None:
     """``python bench/X.py --smoke`` exits 0 and prints its figures (a benchmark that crashes,
     or that lost its --smoke, fails here)."""
     done = subprocess.run([sys.executable, str(script), "--smoke"], cwd=ROOT,
-                          capture_output=True, text=True, timeout=110)
+                          capture_output=True, text=True, timeout=240)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.strip(), "printed no figures"

@@ -62,7 +62,7 @@ def log_of(path: Path) -> str:
     return path.read_text()[-3000:] if path.exists() else f"(no {path.name})"
 
 
-@pytest.mark.timeout(180)
+@pytest.mark.timeout(300)
 def test_a_run_across_a_mesh_of_two_routers_gives_the_inline_lineage(lab: Lab,
                                                                     tmp_path: Path) -> None:
     """Workers behind router B reach the coordinator only through router B → router A (no

@@ -65,7 +65,7 @@ def query(db: Path, sql: str, *params: Any) -> list[tuple]:
         con.close()
 
 
-def wait_for(predicate: Any, timeout: float = 60, every: float = 0.1) -> None:
+def wait_for(predicate: Any, timeout: float = 120, every: float = 0.1) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if predicate():

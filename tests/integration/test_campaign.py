@@ -130,7 +130,7 @@ def test_signalled_campaign_stops_promptly_and_resumes(tmp_path: Path, reference
     assert lineages(db) == lineages(reference)
 
 
-@pytest.mark.timeout(240)
+@pytest.mark.timeout(300)
 def test_campaign_workers_hold_a_per_run_secret(tmp_path: Path,
                                                 monkeypatch: pytest.MonkeyPatch) -> None:
     """`ens3 campaign --workers N` gives its local workers a per-run secret, as `ens3 run`

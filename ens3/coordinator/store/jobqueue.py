@@ -103,7 +103,9 @@ _LEASE = """UPDATE jobs SET state = 'leased', lease_owner = ?, lease_deadline = 
     attempts = attempts + 1 WHERE id IN ({marks})
     RETURNING id, run_id, payload, target, json_extract(payload, '$.steps'),
     json_extract(payload, '$.trace'), json(json_extract(payload, '$.task'))"""
-_PENDING = "SELECT id FROM jobs WHERE state = 'pending' AND target = ? {run} ORDER BY id LIMIT ?"
+# A run's oldest pending jobs: with a run, the (run_id, state) index (``+target`` keeps the planner
+# off (state, target), which would walk the pending jobs of every other run of a campaign first).
+_PENDING = "SELECT id FROM jobs WHERE state = 'pending' AND {target} = ? {run} ORDER BY id LIMIT ?"
 
 
 def driver(s: Session) -> sqlite3.Connection:
@@ -126,10 +128,11 @@ def _oldest_pending(
     """Ids of the oldest pending jobs for these targets: one index range per target (an IN
     over targets would make SQLite sort every pending job to find the first few)."""
     ids: list[int] = []
-    run = "" if run_id is None else "AND run_id = ?"
+    sql = (_PENDING.format(target="target", run="") if run_id is None else
+           _PENDING.format(target="+target", run="AND run_id = ?"))
     for target in sorted(set(capabilities)):
         args = (target, max_jobs) if run_id is None else (target, run_id, max_jobs)
-        ids += [i for (i,) in db.execute(_PENDING.format(run=run), args)]
+        ids += [i for (i,) in db.execute(sql, args)]
     return sorted(ids)[:max_jobs]
 
 
