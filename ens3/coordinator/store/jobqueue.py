@@ -10,8 +10,10 @@ one is counted as DUPLICATE (same worker) or LATE (another worker) and dropped.
 because its worker vanished has used up an attempt, so a genome that crashes every worker that
 touches it is quarantined instead of killing workers for ever.
 
-Each function here runs inside the caller's transaction (one ``Session``); ``Store`` opens one
-BEGIN IMMEDIATE transaction per call and batches rows with executemany inserts and updates.
+Each function here runs inside the caller's transaction (one ``Session``): ``Store`` opens one
+BEGIN IMMEDIATE transaction per call, or one for a whole burst of calls (``Store.batch``). The
+statements of a lease and a submit are plain SQL on the session's DB-API connection, with
+executemany for their rows (docs/scale.md, *The fast path*).
 """
 
 from __future__ import annotations

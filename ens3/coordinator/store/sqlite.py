@@ -2,7 +2,7 @@
 
 One writer (the coordinator) and any number of readers (``ens3 runs``, ``ens3 best``, sqlite3,
 a web view). Every public method is one short transaction — BEGIN IMMEDIATE for writes, a
-deferred BEGIN for reads — and returns plain frozen records (``ens3.coordinator.store.records``,
+deferred BEGIN for reads; inside ``batch`` one transaction holds many calls — and returns plain frozen records (``ens3.coordinator.store.records``,
 ``ens3.coordinator.store.queries``, ``ens3.coordinator.store.lineage``), never ORM objects; nothing outside this
 module opens a session on its engine. A generation is created in one transaction together with
 the closing of the one before it, so a crash anywhere loses nothing and a restart resumes where
