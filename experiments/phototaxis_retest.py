@@ -1,11 +1,14 @@
 """Re-test phototaxis champions on the held-out worlds (docs/phototaxis.md): 20 fresh episodes
-each (seed 11, never an evolution seed), the training length; prints one table row per champion.
+each (seed 11, never an evolution seed), 2000 steps (the paper's episode length) unless
+``--steps`` says otherwise; prints one table row per champion.
 
-    python experiments/phototaxis_retest.py NET.json [NET.json ...] [--episodes 20] [--steps 600]
+    python experiments/phototaxis_retest.py NET.json [NET.json ...] [--episodes 20] [--steps 2000]
 
 Per world: approach and stay (reached a lamp facing it within 100 mm, never left its disc, no
 bump), and for the moving lamp also the median follow fraction (within 150 mm after reaching
-it) and how many episodes followed ≥ 60 % of the time.
+it) and how many episodes followed ≥ 60 % of the time. The last column says whether the
+champion meets issue 19's bar: approach and stay in ≥ 70 % of the episodes of every still-lamp
+world and a median follow fraction ≥ 60 %.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ HERE = Path(__file__).parent / "worlds"
 STAY = ("light_heldout_mid", "light_heldout_behind", "light_heldout_obstacles",
         "light_heldout_open")
 MOVING = "light_heldout_moving"
+STAY_BAR, FOLLOW_BAR = 0.7, 0.6  # issue 19's acceptance bar
 
 
 def behaviours(net: str, world_name: str, episodes: int, steps: int) -> list[dict]:
@@ -37,14 +41,18 @@ def behaviours(net: str, world_name: str, episodes: int, steps: int) -> list[dic
 
 
 def row(net: str, episodes: int, steps: int) -> str:
-    cells = []
+    cells, meets = [], True
     for name in STAY:
         b = behaviours(net, name, episodes, steps)
-        cells.append(f"{100 * sum(x['approach_and_stay'] for x in b) / episodes:.0f} %")
+        stayed = sum(x["approach_and_stay"] for x in b) / episodes
+        meets = meets and stayed >= STAY_BAR
+        cells.append(f"{100 * stayed:.0f} %")
     b = behaviours(net, MOVING, episodes, steps)
-    follow = [x["follow_fraction"] or 0.0 for x in b]
-    good = sum(f >= 0.6 for f in follow)
+    follow = [x["follow_fraction"] or 0.0 for x in b]  # never reached: followed for none of it
+    good = sum(f >= FOLLOW_BAR for f in follow)
+    meets = meets and statistics.median(follow) >= FOLLOW_BAR
     cells.append(f"{100 * statistics.median(follow):.0f} % ({good}/{episodes} ≥ 60 %)")
+    cells.append("**yes**" if meets else "no")
     return f"| {net} | " + " | ".join(cells) + " |"
 
 
@@ -52,10 +60,10 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("nets", nargs="+")
     ap.add_argument("--episodes", type=int, default=20)
-    ap.add_argument("--steps", type=int, default=600)
+    ap.add_argument("--steps", type=int, default=2000)
     args = ap.parse_args()
-    print("| champion | " + " | ".join(STAY) + f" | {MOVING}: median follow |")
-    print("|---" * (len(STAY) + 2) + "|")
+    print("| champion | " + " | ".join(STAY) + f" | {MOVING}: median follow | meets the bar |")
+    print("|---" * (len(STAY) + 3) + "|")
     for net in args.nets:
         print(row(net, args.episodes, args.steps), flush=True)
 

@@ -23,6 +23,8 @@ class TaskConfig(BaseModel):
       front-rear contrast, so facing a lamp scores highest.
     * phototaxis facing term (not the paper's): + k5·min(−l2, −l3) per step; k5 = 0 (the
       default) is eq. (3) alone (ens3/worker/fitness.py, docs/phototaxis.md).
+    * phototaxis reversing cost (not the paper's): + k6·(min(0, out_1) + min(0, out_2)) per
+      step on the wheel outputs; k6 = 0 (the default) leaves it out.
     * total = mean over episodes − cost_neuron·hidden − cost_synapse·synapses.
     """
 
@@ -37,6 +39,8 @@ class TaskConfig(BaseModel):
     k4: float = Field(0.5, ge=-L.MAX_PARAM, le=L.MAX_PARAM)
     k5: float = Field(0.0, ge=-L.MAX_PARAM, le=L.MAX_PARAM,
                       description="facing term: k5·min(−l2, −l3) per step; 0 = eq. (3) alone")
+    k6: float = Field(0.0, ge=0, le=L.MAX_PARAM,
+                      description="reversing cost: k6·(min(0, out_1) + min(0, out_2)) per step; 0 = none")
     cost_neuron: float = Field(0.0, ge=0, le=L.MAX_PARAM)
     cost_synapse: float = Field(0.0, ge=0, le=L.MAX_PARAM)
 

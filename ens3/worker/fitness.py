@@ -10,6 +10,9 @@
   ``k5·min(−l2, −l3)`` — the dimmer of the two sensors straight ahead, so it pays only with a lamp
   near and dead ahead: nothing for circling a lamp with it at the side or for passing by
   (docs/phototaxis.md says why). It reads the sensors only, so a real robot can be scored by it.
+* the reversing cost (ens3's; ``k6``, default 0), per step: ``k6·(min(0, out_1) + min(0, out_2))``
+  on the wheel outputs — ≤ 0, and 0 unless a wheel turns backwards. It makes a robot brake at a
+  lamp rather than rock back and forth in front of it (docs/phototaxis.md).
 * total = mean over an individual's episodes − cost_neuron·hidden − cost_synapse·synapses.
 
 Episode sums are raw (no cost); the cost is taken once per individual by
@@ -53,23 +56,31 @@ def phototaxis_term_at(light: np.ndarray, k3: float, k4: float, k5: float) -> fl
 
 
 @jit
-def add_step_terms(kind: int, ka: float, kb: float, kc: float, out: np.ndarray,
+def reverse_term_at(left: float, right: float, k6: float) -> float:
+    """The reversing cost for one step of one robot: ``k6`` times the backward part of each
+    wheel output."""
+    return k6 * (min(0.0, left) + min(0.0, right))
+
+
+@jit
+def add_step_terms(kind: int, ka: float, kb: float, kc: float, kd: float, out: np.ndarray,
                    inputs: np.ndarray, fitness: np.ndarray) -> None:
     """Add each robot's step term to its episode sum: eq. (2) from the wheel outputs ``out``
     (K, 2) with (k1, k2) = (ka, kb), or eq. (3) and the facing term from the light inputs with
-    (k3, k4, k5) = (ka, kb, kc)."""
+    (k3, k4, k5) = (ka, kb, kc) plus the reversing cost with k6 = kd."""
     for k in range(len(fitness)):
         if kind == OBSTACLE:
             fitness[k] += obstacle_term_at(out[k, 0], out[k, 1], ka, kb)
         else:
-            fitness[k] += phototaxis_term_at(inputs[k, LIGHT_OFFSET:], ka, kb, kc)
+            fitness[k] += (phototaxis_term_at(inputs[k, LIGHT_OFFSET:], ka, kb, kc)
+                           + reverse_term_at(out[k, 0], out[k, 1], kd))
 
 
-def task_terms(task: TaskConfig) -> tuple[int, float, float, float]:
+def task_terms(task: TaskConfig) -> tuple[int, float, float, float, float]:
     """The task as ``add_step_terms`` takes it: kind and its constants."""
     if task.kind == "obstacle":
-        return OBSTACLE, task.k1, task.k2, 0.0
-    return PHOTOTAXIS, task.k3, task.k4, task.k5
+        return OBSTACLE, task.k1, task.k2, 0.0, 0.0
+    return PHOTOTAXIS, task.k3, task.k4, task.k5, task.k6
 
 
 def obstacle_term(left: np.ndarray | float, right: np.ndarray | float,
@@ -87,16 +98,23 @@ def phototaxis_term(light: np.ndarray | Sequence[float], task: TaskConfig) -> np
     return terms.reshape(lt.shape[:-1]) if lt.ndim > 1 else terms[0]
 
 
+def reverse_term(left: np.ndarray | float, right: np.ndarray | float,
+                 task: TaskConfig) -> np.ndarray:
+    """The reversing cost for one step, elementwise over robots (:func:`reverse_term_at`)."""
+    return np.asarray(_reverse(left, right, task.k6))
+
+
 def step_fitness(task: TaskConfig) -> StepFitness:
     """The per-step term of the task, as a function of (left, right, inputs) of K robots."""
     if task.kind == "obstacle":
         return lambda left, right, _inputs: obstacle_term(left, right, task)
-    return lambda _left, _right, inputs: phototaxis_term(
+    return lambda left, right, inputs: phototaxis_term(
         inputs[:, LIGHT_OFFSET : LIGHT_OFFSET + 8], task
-    )
+    ) + reverse_term(left, right, task)
 
 
 _obstacle = np.vectorize(obstacle_term_at, otypes=[float])
+_reverse = np.vectorize(reverse_term_at, otypes=[float])
 
 
 def cost(genome: Genome, task: TaskConfig) -> float:

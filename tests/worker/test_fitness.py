@@ -3,12 +3,13 @@ that do not restate the implementation's formula."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
 from ens3.common.task import TaskConfig
-from ens3.worker.fitness import obstacle_term, phototaxis_term
+from ens3.worker.fitness import obstacle_term, phototaxis_term, reverse_term, step_fitness
 
 OUT = st.floats(-1, 1)
 K = st.floats(0, 3)
@@ -78,3 +79,29 @@ def test_facing_term_worked_by_hand(light: list[float], term: float) -> None:
     assert phototaxis_term(light, task) == pytest.approx(term)
     eq3 = phototaxis_term(light, TaskConfig(kind="phototaxis"))
     assert TaskConfig().k5 == 0.0 and eq3 == pytest.approx(term - 2 * min(-light[2], -light[3]))
+
+
+@pytest.mark.parametrize(("left", "right", "term"), [
+    (1.0, 1.0, 0.0),  # straight ahead costs nothing
+    (0.0, 0.0, 0.0),  # standing still costs nothing: braking is free
+    (0.5, -0.5, -1.0),  # spinning on the spot: the backward wheel, 0.5 of it, at k6 = 2
+    (-1.0, -1.0, -4.0),  # full reverse: both wheels
+    (-0.25, 0.75, -0.5),
+])
+def test_reversing_cost_worked_by_hand(left: float, right: float, term: float) -> None:
+    """k6 = 2 costs 2 per unit of backward wheel output, nothing for forward motion or
+    standing; the default k6 = 0 costs nothing at all."""
+    assert reverse_term(left, right, TaskConfig(kind="phototaxis", k6=2.0)) == pytest.approx(term)
+    assert TaskConfig().k6 == 0.0
+    assert reverse_term(left, right, TaskConfig(kind="phototaxis")) == 0.0
+
+
+def test_the_phototaxis_step_is_the_light_terms_plus_the_reversing_cost() -> None:
+    """The per-step phototaxis fitness adds the reversing cost of the wheel outputs to eq. (3)
+    and the facing term of the light inputs (the 8 light inputs follow the 8 proximity ones)."""
+    task = TaskConfig(kind="phototaxis", k5=1.0, k6=3.0)
+    light = [0, 0, -0.8, -0.6, 0, 0, 0, 0]
+    inputs = np.array([[0.0] * 8 + light, [0.0] * 8 + light])
+    step = step_fitness(task)(np.array([-0.5, 0.2]), np.array([0.4, 0.2]), inputs)
+    light_terms = 1.4 * 1.5 + 0.6
+    assert step == pytest.approx([light_terms - 1.5, light_terms])
