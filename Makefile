@@ -17,7 +17,7 @@ run: $(STAMP)
 	$(BIN)/ens3 run experiments/obstacle_avoidance.toml --workers 2
 
 test: $(STAMP)  # the whole suite, tests/test_bench_smoke.py (make bench-smoke) included
-	$(BIN)/python -m pytest -q -n 3 --dist loadgroup
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -135,6 +135,9 @@ def test_the_key_table_rows_insert_from_the_keyboard(live: Live, page: Any) -> N
     _tab_to(page, ".keys tbody tr")
     key = page.evaluate("document.activeElement.cells[0].textContent")
     page.keyboard.press("Enter")
+    # the page's key handler runs after the press returns: wait for it (a loaded machine)
+    page.wait_for_function("document.querySelector('#assignments').value !== ''",
+                           timeout=10_000)
     assert page.input_value("#assignments").startswith(f"{key}=")
     assert page.evaluate("document.activeElement.id") == "assignments"
 
