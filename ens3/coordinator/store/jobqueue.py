@@ -401,8 +401,7 @@ def discard(s: Session, run_id: int, generation: int, worker_id: str, why: str) 
     ids = list(s.scalars(select(c.id).where(
         c.run_id == run_id, c.generation == generation, c.state == "done",
         c.lease_owner == worker_id)))
-    for i in range(0, len(ids), _IN_CHUNK):
-        chunk = ids[i : i + _IN_CHUNK]
+    for chunk in _chunks(ids):
         s.execute(delete(TraceRow).where(TraceRow.job_id.in_(chunk)))
         s.execute(EVALUATIONS.delete().where(EVALUATIONS.c.job_id.in_(chunk)))
         s.execute(update(JOBS).where(c.id.in_(chunk)).values(
