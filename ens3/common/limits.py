@@ -82,7 +82,11 @@ def step_range(task: dict[str, Any]) -> tuple[float, float]:
 def fitness_range(task: dict[str, Any], steps: int) -> tuple[float, float]:
     """[min, max] episode fitness the task can produce in ``steps`` steps, with a small
     margin for the float rounding of the worker's sum."""
-    low, high = step_range(task)
+    return _episode_range(step_range(task), steps)
+
+
+def _episode_range(per_step: tuple[float, float], steps: int) -> tuple[float, float]:
+    low, high = per_step
     slack = steps * max(abs(low), abs(high)) * 1e-9 + 1e-9
     return steps * low - slack, steps * high + slack
 
@@ -95,11 +99,18 @@ def fitness_bound(task: dict[str, Any], steps: int) -> float:
 
 def check_fitness(fitness: float, steps: int, job_steps: int, task: dict[str, Any]) -> str | None:
     """Why a result's (fitness, steps) cannot come from this job, or None if it can."""
+    return check_result(fitness, steps, job_steps, step_range(task))
+
+
+def check_result(fitness: float, steps: int, job_steps: int,
+                 per_step: tuple[float, float]) -> str | None:
+    """``check_fitness`` with the task's ``step_range`` worked out already (the lease book
+    keeps it per task: it is the same for every job of a stage)."""
     if not math.isfinite(fitness):
         return f"fitness {fitness} is not finite"
     if steps > job_steps:
         return f"steps {steps} exceed the job's {job_steps}"
-    low, high = fitness_range(task, steps)
+    low, high = _episode_range(per_step, steps)
     if not low <= fitness <= high:
         return (f"fitness {fitness:.6g} is outside what {steps} steps can score "
                 f"([{low:.6g}, {high:.6g}])")

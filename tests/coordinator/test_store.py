@@ -537,14 +537,16 @@ def test_the_poison_scan_of_every_writable_open_reads_only_open_generations(
 def test_the_hot_statements_find_their_rows_through_indexes(fresh_db: Path) -> None:
     """A lease finds a run's oldest pending jobs by the (run_id, state) index, already in id
     order (no sort, no walk over other runs' pending jobs), and updates and judges jobs by
-    primary key: no statement of a lease or a submit scans ``jobs``."""
-    from ens3.coordinator.store.jobqueue import _LEASE, _PENDING
+    primary key: no statement of a lease or a submit scans ``jobs``; whether a generation is
+    done is one range of the (run_id, generation, state) index."""
+    from ens3.coordinator.store.jobqueue import _LEASE, _OPEN_JOB, _PENDING
 
     statements = [
         (_PENDING.format(target="+target", run="AND run_id = ?"), ("sim", 1, 64)),
         (_LEASE.format(marks="?, ?"), ("w", 1.0, 1, 2)),
         ("SELECT id, state FROM jobs WHERE id IN (?, ?)", (1, 2)),
         ("UPDATE jobs SET state = 'done' WHERE id = ?", (1,)),
+        (_OPEN_JOB, (1, 0)),
     ]
     with closing(sqlite3.connect(fresh_db)) as con:
         for sql, args in statements:
@@ -553,7 +555,9 @@ def test_the_hot_statements_find_their_rows_through_indexes(fresh_db: Path) -> N
             assert not any("TEMP B-TREE" in step for step in plan), (sql, plan)
         first = [row[3] for row in con.execute("EXPLAIN QUERY PLAN " + statements[0][0],
                                                 statements[0][1])]
+        done = [row[3] for row in con.execute("EXPLAIN QUERY PLAN " + _OPEN_JOB, (1, 0))]
     assert "ix_jobs_run_state" in first[0], first
+    assert "ix_jobs_run_generation_state (run_id=? AND generation=? AND state=?)" in done[0], done
 
 
 # ---- one transaction per burst (Store.batch) ----------------------------------------------------

@@ -24,6 +24,7 @@ common name, taken from the key a request came on, never from the message.
 from __future__ import annotations
 
 import math
+import os
 import secrets
 from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
@@ -32,6 +33,7 @@ from typing import Any
 from ens3.common import limits
 
 DONE_KEPT = 100_000  # tokens of accepted results kept to tell a resend ('duplicate') from a forgery
+RANGES_KEPT = 256  # distinct task objects whose per-step fitness range is kept (a run: a few)
 
 
 @dataclass
@@ -39,7 +41,7 @@ class _Lease:
     token: str
     worker: str
     steps: int
-    task: dict[str, Any]
+    per_step: tuple[float, float]  # the task's per-step fitness range (limits.step_range)
     trace: bool = False
     deadline: float = math.inf
     held: bool = True  # counted in its worker's in-flight jobs (no longer, once it lapsed)
@@ -60,20 +62,37 @@ class LeaseBook:
     traces: Counter[str] = field(default_factory=Counter)  # worker → trace jobs it holds now
     _cap: dict[str, int] = field(default_factory=dict)  # worker → in-flight bound after a lapse
     _benched: dict[str, float] = field(default_factory=dict)  # worker → no jobs before this
+    # id(task) → (task, its per-step range): a lease's task is one of a few dicts (the
+    # dispatcher decodes each task text once), and the range was worked out for every result.
+    # The task is held so that its id cannot be reused by another object.
+    _ranges: dict[int, tuple[dict[str, Any], tuple[float, float]]] = field(default_factory=dict)
 
     def issue(self, job_id: int, worker: str, payload: dict[str, Any],
               target: str = "sim", deadline: float = math.inf) -> str:
-        """A new lease of ``job_id``: its token (any older lease's token stops working)."""
+        """A new lease of ``job_id``: its token (any older lease's token stops working). The
+        payload's ``task`` is read now; later changes to that dict are not seen."""
         self.seen.setdefault(target, set()).add(worker)
         self._drop(job_id)
-        token = secrets.token_hex(16)
+        token = os.urandom(16).hex()  # 128 bits from the OS's CSPRNG, as secrets.token_hex
         steps = int(payload.get("steps", 0))
         trace = bool(payload.get("trace", False))
-        self._leases[job_id] = _Lease(token, worker, steps, dict(payload.get("task", {})),
+        self._leases[job_id] = _Lease(token, worker, steps, self._per_step(payload.get("task")),
                                       trace, deadline)
         self.held[worker] += 1
         self.traces[worker] += trace
         return token
+
+    def _per_step(self, task: dict[str, Any] | None) -> tuple[float, float]:
+        if task is None:
+            return limits.step_range({})
+        kept = self._ranges.get(id(task))
+        if kept is not None and kept[0] is task:
+            return kept[1]
+        if len(self._ranges) >= RANGES_KEPT:
+            self._ranges.clear()
+        per_step = limits.step_range(task)
+        self._ranges[id(task)] = (task, per_step)
+        return per_step
 
     def room(self, worker: str, now: float, asked: int) -> int:
         """How many more jobs ``worker`` may hold now (``asked`` if it never let one lapse)."""
@@ -109,7 +128,7 @@ class LeaseBook:
             return "the token of another identity's lease"
         if error is not None:
             return None
-        return limits.check_fitness(fitness, steps, lease.steps, lease.task)
+        return limits.check_result(fitness, steps, lease.steps, lease.per_step)
 
     def accepted(self, job_id: int, worker: str) -> list[str]:
         """The job's result is in: workers that failed it got it wrong, and are struck; the
@@ -124,8 +143,11 @@ class LeaseBook:
             self._cap[worker] *= 2
             if self._cap[worker] > 1024:
                 del self._cap[worker]
+        failures = self._failures.pop(job_id, None)
+        if not failures:  # the common case: nobody failed it
+            return []
         newly = []
-        for w in sorted(set(self._failures.pop(job_id, [])) - {worker}):
+        for w in sorted(set(failures) - {worker}):
             self.strikes[w] += 1
             if self.strikes[w] >= self.max_strikes and w not in self.quarantined:
                 self.quarantined.add(w)

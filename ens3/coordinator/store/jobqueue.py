@@ -346,13 +346,16 @@ def evaluations(
     return [EvaluationInfo(**r) for r in s.execute(stmt).mappings()]
 
 
+# One range of (run_id, generation, state) per open state. Plain SQL: the dispatcher asks after
+# every burst that held a result, and SQLAlchemy's ORM select (its expanding IN) cost ~1 ms
+# a call against SQLite's 30 µs.
+_OPEN_JOB = ("SELECT 1 FROM jobs WHERE run_id = ? AND generation = ? AND state IN "
+             "('pending', 'leased') AND purpose = 'selection' LIMIT 1")
+
+
 def generation_done(s: Session, run_id: int, generation: int) -> bool:
     """True once no selection job of the generation is pending or leased."""
-    open_job = select(JobRow.id).where(
-        JobRow.run_id == run_id, JobRow.generation == generation, JobRow.purpose == "selection",
-        JobRow.state.in_(("pending", "leased")),
-    )
-    return s.execute(open_job.limit(1)).first() is None
+    return driver(s).execute(_OPEN_JOB, (run_id, generation)).fetchone() is None
 
 
 def recently_seen(s: Session, worker_id: str, kind: str, host: str, now: float) -> bool:
