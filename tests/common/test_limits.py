@@ -121,3 +121,21 @@ def test_lease_book_tokens_and_blame() -> None:
     for _ in range(3):  # a liar alone while the honest workers restart: no quarantine
         book.issue(4, "liar", payload)
         assert not book.failed(4, "liar", able=0)
+
+
+def test_each_lease_is_checked_against_its_own_tasks_fitness_range() -> None:
+    """The lease book keeps one per-step range per task object, yet every result is held to
+    the range of its own job's task: two stages' tasks in one book do not mix, and a task
+    dict changed after its lease does not widen the bound (it was read at the lease)."""
+    book = LeaseBook()
+    obstacle = {"kind": "obstacle", "k1": 1.0, "k2": 1.0}  # [0, 2] a step
+    light = {"kind": "phototaxis", "k3": -1.0, "k4": 0.5}  # [0, 5] a step (limits.step_range)
+    a = book.issue(1, "w", {"steps": 10, "task": obstacle})
+    b = book.issue(2, "w", {"steps": 10, "task": light})
+    c = book.issue(3, "w", {"steps": 10, "task": obstacle})
+    obstacle["k1"] = 100.0  # too late: job 1 and 3 were leased with k1 = 1
+    assert book.refuse(1, a, 40.0, 10, None) is not None  # 40 > 10 steps · 2
+    assert book.refuse(2, b, 40.0, 10, None) is None  # 40 ≤ 10 steps · 5
+    assert book.refuse(3, c, 20.0, 10, None) is None
+    assert book.refuse(3, c, 20.5, 10, None) is not None
+    assert book.refuse(2, b, -0.5, 10, None) is not None  # below the light task's 0
