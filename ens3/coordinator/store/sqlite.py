@@ -186,6 +186,13 @@ class Store:
         self._pending.forget()
         self._local.forget_at_end = True
 
+    def _put_back(self, jobs: int) -> int:
+        """``_jobs_put_back`` if ``jobs`` jobs were (reaping finds none nearly every second,
+        and forgetting then cost a COUNT at the next lease); ``jobs``."""
+        if jobs:
+            self._jobs_put_back()
+        return jobs
+
     @contextmanager
     def _savepoint(self, batch: Session) -> Iterator[None]:
         """One call's writes inside a batch stand or fall together, as outside one. Plain SQL
@@ -442,29 +449,28 @@ class Store:
         """The leasing worker gave up on a job: 'pending' again, or 'quarantined' (error kept)."""
         del now  # the state change carries no timestamp; kept for a uniform dispatcher API
         with self._write() as s:
-            self._jobs_put_back()
-            return jobqueue.fail(s, job_id, worker_id, error, max_attempts)
+            state = jobqueue.fail(s, job_id, worker_id, error, max_attempts)
+            if state == "pending":
+                self._jobs_put_back()
+            return state
 
     def release_worker(self, worker_id: str, max_attempts: int | None = None) -> int:
         """Return a departed worker's leases to pending at once (attempts stay counted; with
         ``max_attempts``, jobs out of attempts are quarantined instead); how many."""
         with self._write() as s:
-            self._jobs_put_back()
-            return jobqueue.release_worker(s, worker_id, max_attempts)
+            return self._put_back(jobqueue.release_worker(s, worker_id, max_attempts))
 
     def release_run(self, run_id: int) -> int:
         """Every leased job of the run → pending (a coordinator restarting cannot tell which
         leases are still being worked on; first valid result wins, so a duplicate costs time
         only)."""
         with self._write() as s:
-            self._jobs_put_back()
-            return jobqueue.release_run(s, run_id)
+            return self._put_back(jobqueue.release_run(s, run_id))
 
     def reap_expired(self, now: float, max_attempts: int) -> int:
         """Expired leases → pending, or quarantined once ``attempts ≥ max_attempts``; how many."""
         with self._write() as s:
-            self._jobs_put_back()
-            return jobqueue.reap_expired(s, now, max_attempts)
+            return self._put_back(jobqueue.reap_expired(s, now, max_attempts))
 
     def job_counts(
         self, run_id: int, generation: int | None = None, purpose: str | None = None
@@ -481,8 +487,7 @@ class Store:
     def discard(self, run_id: int, generation: int, worker_id: str, why: str) -> int:
         """A liar's accepted results of the generation are dropped, their jobs pending again."""
         with self._write() as s:
-            self._jobs_put_back()
-            return jobqueue.discard(s, run_id, generation, worker_id, why)
+            return self._put_back(jobqueue.discard(s, run_id, generation, worker_id, why))
 
     def pending(self, run_id: int) -> int:
         """Pending jobs of the run, any generation or purpose: kept by this store's own writes
