@@ -15,9 +15,13 @@ A no-op worker (``--worker lean``, the default) speaks the real protocol — its
 token, LeaseRequest, SubmitRequest with the lease tokens, waiting for the ack — but only
 reads the job ids and tokens out of a lease reply: the coordinator is what is measured.
 ``--worker real`` runs the sim worker's own loop (``ens3.worker.sim_worker.Worker``: it
-validates every job it gets, ``ens3.worker.guard``) around a no-op evaluator.
+validates every job it gets, ``ens3.worker.guard``) around a no-op evaluator; ``--worker mix``
+makes every other worker a real sim worker — that loop with the simulator itself, running
+each job's ``--steps``-step episode in pymunk — beside lean no-op ones (Jain's index is then
+given per kind: a simulating worker does less by design).
 
-    python bench/dispatch.py [--jobs 20000] [--workers 2] [--router | --mesh] [--json] [--smoke]
+    python bench/dispatch.py [--jobs 20000] [--workers 2] [--router | --mesh]
+                             [--worker lean|real|mix] [--steps 1] [--json] [--smoke]
 """
 
 from __future__ import annotations
@@ -66,13 +70,14 @@ def noop(jobs: list[LeasedJob]) -> list[Result]:
     return [Result(job_id=j.job_id, fitness=1.0, steps=1) for j in jobs]
 
 
-def payload() -> dict[str, Any]:
+def payload(steps: int = 1) -> dict[str, Any]:
     return {"genome": Genome.empty(8, 2).model_dump(mode="json"), "world": WORLD, "robot": {},
-            "task": {}, "seed": 0, "steps": 1, "start": None, "trace": False}
+            "task": {}, "seed": 0, "steps": steps, "start": None, "trace": False}
 
 
-def fill(store: Store, run_id: int, n_jobs: int, per_individual: int = 100) -> int:
-    spec = payload()
+def fill(store: Store, run_id: int, n_jobs: int, per_individual: int = 100,
+         steps: int = 1) -> int:
+    spec = payload(steps)
     n_ind = max(1, n_jobs // per_individual)
     inds = [NewIndividual(i, spec["genome"], None, 0, [], 0, 0) for i in range(n_ind)]
     jobs = [NewJob(run_id, 0, i, e, 0, "sim", "selection", spec)
@@ -181,14 +186,22 @@ def lean_worker(endpoint: str, router: bool, wid: str, batch: int, out: str) -> 
     session.close()
 
 
-def real_worker(endpoint: str, router: bool, wid: str, batch: int, out: str) -> None:
-    """The sim worker's own loop (its guard validates every job) with a no-op evaluator."""
-    from ens3.worker.sim_worker import Worker, WorkerSettings, install_stop_handlers
+def real_worker(endpoint: str, router: bool, wid: str, batch: int, out: str,
+                simulate: bool = False) -> None:
+    """The sim worker's own loop (its guard validates every job) with a no-op evaluator, or
+    (``simulate``) with its real one: every episode run in the simulator."""
+    from ens3.worker.sim_worker import (
+        Worker,
+        WorkerSettings,
+        evaluate_in_sim,
+        install_stop_handlers,
+    )
 
     stop = threading.Event()
     install_stop_handlers(stop)
     session = _open_client(endpoint, router)
-    worker = Worker(session, WorkerSettings(batch=batch, worker_id=wid), noop, stop)
+    worker = Worker(session, WorkerSettings(batch=batch, worker_id=wid),
+                    evaluate_in_sim if simulate else noop, stop)
     worker.run()
     worker.close()
     Path(out).write_text(json.dumps({"rtt": [], "bytes": 0, "evals": 0}))
@@ -259,6 +272,7 @@ class Measured:
     wire_bytes_per_eval: float
     sqlite_bytes_per_eval: float
     table: list[Any] = field(default_factory=list)
+    by_kind: dict[str, tuple[int, float]] = field(default_factory=dict)  # jobs, Jain per kind
 
 
 def jain(xs: list[float]) -> float:
@@ -273,8 +287,13 @@ def _rss_mb() -> float:
     return 0.0
 
 
+def simulating(kind: str, k: int) -> bool:
+    """Whether worker k runs real episodes: every odd one of a ``mix``."""
+    return kind == "mix" and k % 2 == 1
+
+
 def end_to_end(n_jobs: int, workers: int, batch: int, router: bool, kind: str,
-               mesh: Mesh | None = None) -> Measured:
+               mesh: Mesh | None = None, steps: int = 1) -> Measured:
     from ens3.deployment.zenoh_config import make_config, open_session
     from ens3.worker.pool import loopback_endpoint, stop_workers
 
@@ -294,12 +313,13 @@ def end_to_end(n_jobs: int, workers: int, batch: int, router: bool, kind: str,
             session = _open_client(endpoint, True)
         else:
             session = open_session(make_config(listen=[endpoint]))
-        target = lean_worker if kind == "lean" else real_worker
         spots = [mesh.spot(k) if mesh else (None, endpoint) for k in range(workers)]
-        procs: list[Any] = [ctx.Process(target=in_netns, args=(ns, target, at, router or mesh is not None,
-                                                               f"worker.bench-{k:02d}", batch, f"{d}/w{k}.json"),
-                                        daemon=True)
-                            for k, (ns, at) in enumerate(spots)]
+        procs: list[Any] = [
+            ctx.Process(target=in_netns, args=(
+                ns, lean_worker if kind == "lean" or (kind == "mix" and not simulating(kind, k))
+                else real_worker, at, router or mesh is not None, f"worker.bench-{k:02d}", batch,
+                f"{d}/w{k}.json", *([True] if simulating(kind, k) else [])), daemon=True)
+            for k, (ns, at) in enumerate(spots)]
         with Store.open(db) as store:
             run_id = store.create_run("bench", {}, 1, "bench", {})
             # Verification off: the no-op results are made up, and re-computing them is not what is
@@ -310,7 +330,7 @@ def end_to_end(n_jobs: int, workers: int, batch: int, router: bool, kind: str,
                     p.start()
                 while len(dispatcher.workers) < workers:  # all connected before the clock starts
                     dispatcher.serve(0.1)
-                n = fill(store, run_id, n_jobs)
+                n = fill(store, run_id, n_jobs, steps=steps)
                 cpu0, t = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
                 dispatcher.wait(run_id, 0)
                 took, cpu1 = time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF)
@@ -328,11 +348,15 @@ def end_to_end(n_jobs: int, workers: int, batch: int, router: bool, kind: str,
     rtts = sorted(r for s in stats for r in s["rtt"])
     pct = (lambda q: 1e3 * rtts[min(len(rtts) - 1, int(q * len(rtts)))]) if rtts else (lambda q: 0.0)
     evals = sum(s["evals"] for s in stats)
+    done = {w.id: float(w.jobs_done) for w in table}
+    share = {name: [done.get(f"worker.bench-{k:02d}", 0.0) for k in range(workers)
+                    if simulating(kind, k) == (name == "sim")] for name in ("lean", "sim")}
     return Measured(
-        workers, n / took, jain([float(w.jobs_done) for w in table]
-                                + [0.0] * (workers - len(table))),
+        workers, n / took, jain([done.get(f"worker.bench-{k:02d}", 0.0) for k in range(workers)]),
         (pct(0.5), pct(0.99)), 1e6 * cpu / n, rss,
-        sum(s["bytes"] for s in stats) / evals if evals else 0.0, sqlite_bytes / n, table)
+        sum(s["bytes"] for s in stats) / evals if evals else 0.0, sqlite_bytes / n, table,
+        {name: (int(sum(xs)), jain(xs)) for name, xs in share.items() if xs} if kind == "mix"
+        else {})
 
 
 # ---- the real run's scaling (unchanged from the first version of this bench) ---------------
@@ -388,6 +412,8 @@ def _show(m: Measured, base: float, table: bool) -> None:
           f"{m.rtt_ms[0]:.1f} ms, p99 {m.rtt_ms[1]:.1f} ms; coordinator {m.cpu_us_per_eval:.1f} "
           f"us CPU/evaluation, RSS {m.rss_mb:.0f} MB; {m.wire_bytes_per_eval:.0f} B/evaluation "
           f"on the wire, {m.sqlite_bytes_per_eval:.0f} B in SQLite")
+    for name, (jobs, fair) in m.by_kind.items():
+        print(f"   {name} workers: {jobs} jobs, Jain {fair:.3f} among them")
     if table:
         print("   workers table (id: jobs done):", ", ".join(f"{w.id}: {w.jobs_done}"
                                                           for w in m.table))
@@ -406,31 +432,36 @@ def main() -> None:
     ap.add_argument("--router", action="store_true", help="through a zenoh router process")
     ap.add_argument("--mesh", action="store_true", help="through two routers in network "
                     "namespaces, workers behind each (root and ip netns)")
-    ap.add_argument("--worker", choices=("lean", "real"), default="lean")
+    ap.add_argument("--worker", choices=("lean", "real", "mix"), default="lean",
+                    help="mix: every other worker simulates its jobs' episodes (--steps)")
+    ap.add_argument("--steps", type=int, default=1, help="steps of each job's episode")
     ap.add_argument("--no-scaling", action="store_true", help="skip the real run's scaling")
     ap.add_argument("--json", action="store_true", help="last line: the figures as one object")
     ap.add_argument("--smoke", action="store_true", help="tiny: 2 workers, 600 jobs, seconds")
     a = ap.parse_args()
     if a.smoke:
         a.jobs, a.workers, a.no_scaling = 600, 2, True
-    if not 1 <= a.workers <= 64 or a.jobs < 1 or not 1 <= a.batch <= 1024:
-        ap.error("--workers must be 1 to 64, --jobs at least 1, --batch 1 to 1024")
+    if (not 1 <= a.workers <= 64 or a.jobs < 1 or not 1 <= a.batch <= 1024
+            or not 1 <= a.steps <= 10_000):
+        ap.error("--workers must be 1 to 64, --jobs at least 1, --batch 1 to 1024, --steps 1 "
+                 "to 10000")
     if a.mesh and a.router:
         ap.error("--router and --mesh are two paths: give one")
     mesh = Mesh() if a.mesh else None  # first: without namespaces, fail before measuring
     load = os.getloadavg()
     try:
         base = store_only(a.jobs, a.batch)
-        main_run = end_to_end(a.jobs, a.workers, a.batch, a.router, a.worker, mesh)
+        main_run = end_to_end(a.jobs, a.workers, a.batch, a.router, a.worker, mesh, a.steps)
         two = main_run if a.workers == 2 else end_to_end(a.jobs, 2, a.batch, a.router, a.worker,
-                                                         mesh)
+                                                         mesh, a.steps)
     finally:
         if mesh is not None:
             mesh.close()
     path = ("through router B -> router A in network namespaces, workers behind each"
             if a.mesh else "through a zenoh router" if a.router else "direct")
     print(f"load average {load[0]:.1f} before, {os.getloadavg()[0]:.1f} after; {a.jobs} jobs, "
-          f"batches of {a.batch}, {a.worker} no-op workers, {path}")
+          f"{a.steps}-step episodes, batches of {a.batch}, "
+          f"{'lean and simulating' if a.worker == 'mix' else a.worker + ' no-op'} workers, {path}")
     print(f"no-op evaluations/s, store alone (baseline): {base:10.0f}")
     _show(main_run, base, True)
     if mesh is not None:
@@ -451,7 +482,10 @@ def main() -> None:
             "workers": a.workers, "evals_per_s": round(main_run.evals_per_s),
             "store_alone_per_s": round(base), "evals_per_s_2_workers": round(two.evals_per_s),
             "ratio_to_2_workers": round(main_run.evals_per_s / two.evals_per_s, 3),
-            "router": a.router, "mesh": a.mesh, "worker": a.worker,
+            "router": a.router, "mesh": a.mesh, "worker": a.worker, "steps": a.steps,
+            **({"jobs_by_kind": {k: v[0] for k, v in main_run.by_kind.items()},
+                "jain_by_kind": {k: round(v[1], 4) for k, v in main_run.by_kind.items()}}
+               if main_run.by_kind else {}),
             **({"jobs_via_router_a": _via(main_run, 0), "jobs_via_router_b": _via(main_run, 1)}
                if a.mesh else {}), "jobs": a.jobs, "batch": a.batch,
             "jain": round(main_run.jain, 4), "lease_rtt_ms_p50": round(main_run.rtt_ms[0], 2),

@@ -4,6 +4,7 @@ module the others import)."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -24,3 +25,17 @@ def test_benchmark_runs_at_its_smoke_size(script: Path) -> None:
                           capture_output=True, text=True, timeout=240)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.strip(), "printed no figures"
+
+
+@pytest.mark.slow
+def test_dispatch_bench_mixes_simulating_workers_with_no_op_ones() -> None:
+    """``bench/dispatch.py --worker mix``: every other worker runs the real sim worker's loop
+    with the simulator; both kinds get jobs, the figures say how many per kind."""
+    done = subprocess.run([sys.executable, str(ROOT / "bench" / "dispatch.py"), "--smoke",
+                           "--worker", "mix", "--steps", "5", "--json"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=240)
+    assert done.returncode == 0, done.stderr[-2000:]
+    figures = json.loads(done.stdout.strip().splitlines()[-1])
+    assert figures["worker"] == "mix" and figures["steps"] == 5, figures
+    assert figures["jobs_by_kind"]["sim"] > 0 and figures["jobs_by_kind"]["lean"] > 0, figures
+    assert sum(figures["jobs_by_kind"].values()) == figures["jobs"], figures

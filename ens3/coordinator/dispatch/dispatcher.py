@@ -131,6 +131,7 @@ class ZenohDispatcher:
     def close(self) -> None:
         for entity in self._entities:
             entity.undeclare()
+        self._drop_waiting()
         if self._entities and self.counters["verified"]:
             c = self.counters
             share = 100 * c["verified"] / max(1, c["accepted"])
@@ -138,6 +139,19 @@ class ZenohDispatcher:
                   f"{c['accepted']} accepted results ({share:.1f} %), caught {c['lies']} lies",
                   file=sys.stderr, flush=True)
         self._entities.clear()
+
+    def _drop_waiting(self) -> None:
+        """Answer nothing to what is still queued: each asker hears at once that no reply
+        comes, instead of waiting out its query's timeout (a worker polling for work when
+        the run ended)."""
+        while True:
+            try:
+                kind, identity, size, item = self._inbox.get_nowait()
+            except queue.Empty:
+                return
+            if kind != "presence":
+                self.door.done(identity, size)
+                item.drop()
 
     def _arrive(self, kind: str, q: Any) -> None:
         """A zenoh callback: admit the query to the inbox or drop it unanswered (a flood, a
