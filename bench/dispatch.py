@@ -16,7 +16,7 @@ token, LeaseRequest, SubmitRequest with the lease tokens, waiting for the ack �
 reads the job ids and tokens out of a lease reply: the coordinator is what is measured.
 ``--worker real`` runs the sim worker's own loop (``ens3.worker.sim_worker.Worker``: it
 validates every job it gets, ``ens3.worker.guard``) around a no-op evaluator; ``--worker mix``
-makes every other worker a real sim worker — that loop with the simulator itself, running
+makes half the workers real sim workers — that loop with the simulator itself, running
 each job's ``--steps``-step episode in pymunk — beside lean no-op ones (Jain's index is then
 given per kind: a simulating worker does less by design).
 
@@ -288,8 +288,10 @@ def _rss_mb() -> float:
 
 
 def simulating(kind: str, k: int) -> bool:
-    """Whether worker k runs real episodes: every odd one of a ``mix``."""
-    return kind == "mix" and k % 2 == 1
+    """Whether worker k runs real episodes: half of a ``mix`` (k = 1, 2, 5, 6, …: with
+    ``--mesh``, which puts even k behind router A and odd k behind B, both kinds are behind
+    both routers; with 2 workers, one of each)."""
+    return kind == "mix" and k % 4 in (1, 2)
 
 
 def end_to_end(n_jobs: int, workers: int, batch: int, router: bool, kind: str,
@@ -433,7 +435,7 @@ def main() -> None:
     ap.add_argument("--mesh", action="store_true", help="through two routers in network "
                     "namespaces, workers behind each (root and ip netns)")
     ap.add_argument("--worker", choices=("lean", "real", "mix"), default="lean",
-                    help="mix: every other worker simulates its jobs' episodes (--steps)")
+                    help="mix: half the workers simulate their jobs' episodes (--steps)")
     ap.add_argument("--steps", type=int, default=1, help="steps of each job's episode")
     ap.add_argument("--no-scaling", action="store_true", help="skip the real run's scaling")
     ap.add_argument("--json", action="store_true", help="last line: the figures as one object")

@@ -29,7 +29,7 @@ def test_benchmark_runs_at_its_smoke_size(script: Path) -> None:
 
 @pytest.mark.slow
 def test_dispatch_bench_mixes_simulating_workers_with_no_op_ones() -> None:
-    """``bench/dispatch.py --worker mix``: every other worker runs the real sim worker's loop
+    """``bench/dispatch.py --worker mix``: half the workers run the real sim worker's loop
     with the simulator; both kinds get jobs, the figures say how many per kind."""
     done = subprocess.run([sys.executable, str(ROOT / "bench" / "dispatch.py"), "--smoke",
                            "--worker", "mix", "--steps", "5", "--json"], cwd=ROOT,

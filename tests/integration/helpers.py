@@ -8,6 +8,9 @@ import socket
 import sqlite3
 import subprocess
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +58,49 @@ def stop(proc: subprocess.Popen[str], sig: int = signal.SIGTERM, timeout: float 
 
 
 _env = child_env
+
+
+@dataclass
+class Served:
+    """A coordinator of TINY listening on loopback, and a zenoh peer session beside it."""
+
+    db: Path
+    endpoint: str
+    coordinator: subprocess.Popen[str]
+    log: Path
+    session: Any = None  # zenoh.Session
+    others: list[subprocess.Popen[str]] = field(default_factory=list)  # stopped at the end
+
+    def also(self, *args: str, log: Path | None = None) -> subprocess.Popen[str]:
+        """Start another ens3 process (workers, a second coordinator), stopped with the rest."""
+        proc = start(*args, log=log)
+        self.others.append(proc)
+        return proc
+
+    def output(self) -> str:
+        return self.log.read_text()
+
+
+@contextmanager
+def served(tmp: Path, name: str = "run") -> Iterator[Served]:
+    """``ens3 coordinator TINY --db tmp/<name>.sqlite --listen tcp/127.0.0.1:<free>`` and a peer
+    session connected to it; at the end the session is closed and every process stopped."""
+    from ens3.deployment.zenoh_config import make_config, open_session
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    db, log = tmp / f"{name}.sqlite", tmp / "coord.log"
+    run = Served(db, endpoint, start("coordinator", str(TINY), "--db", str(db), "--listen",
+                                     endpoint, log=log), log)
+    try:
+        run.session = open_session(make_config(connect=[endpoint]))
+        try:
+            yield run
+        finally:
+            run.session.close()
+    finally:
+        for proc in run.others:
+            stop(proc)
+        stop(run.coordinator)
 
 
 def query(db: Path, sql: str, *params: Any) -> list[tuple]:

@@ -20,16 +20,12 @@ from ens3.common.messages import (
     encode,
     submit_header,
 )
-from ens3.deployment.zenoh_config import make_config, open_session
 from tests.integration.helpers import (
-    TINY,
     count,
     ens3,
-    free_port,
     generations_done,
     query,
-    start,
-    stop,
+    served,
     wait_for,
 )
 
@@ -56,24 +52,12 @@ def submit(session: zenoh.Session, run: str, worker: str, job_id: int, token: st
 def test_bad_submissions_and_requests_are_rejected_and_counted(tmp_path: Path) -> None:
     """Malformed, unknown-job, duplicate and late submissions, and bad `set` requests, are refused
     and counted; good ones still work; the coordinator then completes the run."""
-    db = tmp_path / "p.sqlite"
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    coord = start("coordinator", str(TINY), "--db", str(db), "--listen", endpoint,
-                  log=tmp_path / "coord.log")
-    workers = None
-    try:
-        session = open_session(make_config(connect=[endpoint]))
-        try:
-            abuse(session, db, endpoint)
-        finally:
-            session.close()
-        assert coord.poll() is None, (tmp_path / "coord.log").read_text()
-        workers = start("worker", "--connect", endpoint)
-        assert coord.wait(120) == 0, (tmp_path / "coord.log").read_text()
-    finally:
-        if workers is not None:
-            stop(workers)
-        stop(coord)
+    with served(tmp_path, "p") as run:
+        abuse(run.session, run.db, run.endpoint)
+        assert run.coordinator.poll() is None, run.output()
+        run.also("worker", "--connect", run.endpoint)
+        assert run.coordinator.wait(120) == 0, run.output()
+    db = run.db
     changes = query(db, "SELECT key, new, generation FROM param_changes ORDER BY id")
     assert [(k, g) for k, _, g in changes] == [("selection.gamma", 1),
                                                ("variation.weight_change", 1)]

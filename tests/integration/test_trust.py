@@ -37,6 +37,7 @@ from tests.integration.helpers import (
     count,
     free_port,
     query,
+    served,
     start,
     stop,
     wait_for,
@@ -75,36 +76,24 @@ def test_hostile_peer_neither_poisons_nor_kills_a_run(tmp_path: Path, inline_ref
     """Forged, unleased, other-run, out-of-bounds, 2^63, NaN, 1e308, 30 MB and deep submits are
     refused; three rounds of lease-then-error quarantine no job and get the liar quarantined;
     absurd `set` values are refused; the run then ends with the undisturbed lineage."""
-    db, other_db = tmp_path / "a.sqlite", tmp_path / "b.sqlite"
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    coord = start("coordinator", str(TINY), "--db", str(db), "--listen", endpoint,
-                  log=tmp_path / "coord.log")
-    other = start("coordinator", str(TINY), "--db", str(other_db), "--connect", endpoint,
-                  "--listen", f"tcp/127.0.0.1:{free_port()}", log=tmp_path / "other.log")
-    workers = None
-    try:
-        s = open_session(make_config(connect=[endpoint]))
-        try:
-            run, other_run = run_key(db), run_key(other_db)
-            wait_for(lambda: ask_ok(s, run) and ask_ok(s, other_run))
-            bystander = s.liveliness().declare_token(keys.worker_token("bystander", "1"))
-            token = s.liveliness().declare_token(keys.worker_token("evil", "1"))
-            forge(s, run, other_run)
-            crash(s, run)
-            liar = lie_about_errors(s, run)
-            steer(cli, endpoint, run)
-            token.undeclare()
-            bystander.undeclare()
-            assert coord.poll() is None, (tmp_path / "coord.log").read_text()
-            workers = start("worker", "--connect", endpoint, "-n", "2")
-            assert coord.wait(120) == 0, (tmp_path / "coord.log").read_text()
-        finally:
-            s.close()
-    finally:
-        if workers is not None:
-            stop(workers)
-        stop(coord)
-        stop(other)
+    other_db = tmp_path / "b.sqlite"
+    with served(tmp_path, "a") as served_run:
+        s, db, endpoint = served_run.session, served_run.db, served_run.endpoint
+        served_run.also("coordinator", str(TINY), "--db", str(other_db), "--connect", endpoint,
+                        "--listen", f"tcp/127.0.0.1:{free_port()}", log=tmp_path / "other.log")
+        run, other_run = run_key(db), run_key(other_db)
+        wait_for(lambda: ask_ok(s, run) and ask_ok(s, other_run))
+        bystander = s.liveliness().declare_token(keys.worker_token("bystander", "1"))
+        token = s.liveliness().declare_token(keys.worker_token("evil", "1"))
+        forge(s, run, other_run)
+        crash(s, run)
+        liar = lie_about_errors(s, run)
+        steer(cli, endpoint, run)
+        token.undeclare()
+        bystander.undeclare()
+        assert served_run.coordinator.poll() is None, served_run.output()
+        served_run.also("worker", "--connect", endpoint, "-n", "2")
+        assert served_run.coordinator.wait(120) == 0, served_run.output()
     assert canonical_lineage(db) == canonical_lineage(inline_reference)
     assert query(db, "SELECT count(*) FROM evaluations WHERE worker_id = 'evil'") == [(0,)]
     assert query(db, "SELECT count(*) FROM jobs WHERE state = 'quarantined'") == [(0,)]
@@ -263,33 +252,21 @@ def test_plausible_lies_are_caught_discarded_and_run_again(tmp_path: Path,
     largest eq. (2) allows) is caught by the coordinator's re-computation before selection:
     it is quarantined, every result of it is discarded and run again by honest workers, and
     the run ends with the undisturbed lineage."""
-    db = tmp_path / "l.sqlite"
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    coord = start("coordinator", str(TINY), "--db", str(db), "--listen", endpoint,
-                  log=tmp_path / "coord.log")
-    workers = None
-    try:
-        s = open_session(make_config(connect=[endpoint]))
-        try:
-            run = run_key(db)
-            wait_for(lambda: ask_ok(s, run))
-            token = s.liveliness().declare_token(keys.worker_token("liar", "1"))
-            jobs = lease(s, run, "liar", 64)
-            assert jobs  # alone, it gets the whole generation
-            lies = [Result(job_id=j.job_id, fitness=1.99 * j.spec.steps, steps=j.spec.steps,
-                           token=j.token) for j in jobs]
-            assert send(s, run, "liar", *lies) == ["accepted"] * len(jobs)  # plausible
-            workers = start("worker", "--connect", endpoint, "-n", "2")
-            wait_for(lambda: "worker liar quarantined" in (tmp_path / "coord.log").read_text())
-            assert refused(send(s, run, "liar", *lies))  # nothing more from it is taken
-            token.undeclare()
-            assert coord.wait(120) == 0, (tmp_path / "coord.log").read_text()
-        finally:
-            s.close()
-    finally:
-        if workers is not None:
-            stop(workers)
-        stop(coord)
+    with served(tmp_path, "l") as served_run:
+        s, db = served_run.session, served_run.db
+        run = run_key(db)
+        wait_for(lambda: ask_ok(s, run))
+        token = s.liveliness().declare_token(keys.worker_token("liar", "1"))
+        jobs = lease(s, run, "liar", 64)
+        assert jobs  # alone, it gets the whole generation
+        lies = [Result(job_id=j.job_id, fitness=1.99 * j.spec.steps, steps=j.spec.steps,
+                       token=j.token) for j in jobs]
+        assert send(s, run, "liar", *lies) == ["accepted"] * len(jobs)  # plausible
+        served_run.also("worker", "--connect", served_run.endpoint, "-n", "2")
+        wait_for(lambda: "worker liar quarantined" in served_run.output())
+        assert refused(send(s, run, "liar", *lies))  # nothing more from it is taken
+        token.undeclare()
+        assert served_run.coordinator.wait(120) == 0, served_run.output()
     assert canonical_lineage(db) == canonical_lineage(inline_reference)
     assert query(db, "SELECT count(*) FROM evaluations WHERE worker_id = 'liar'") == [(0,)]
     log = (tmp_path / "coord.log").read_text()
