@@ -197,6 +197,11 @@ def real_worker(endpoint: str, router: bool, wid: str, batch: int, out: str,
         install_stop_handlers,
     )
 
+    if simulate:  # compile the simulator's kernels before the token shows: the clock starts
+        from ens3.common.messages import JobSpec  # when every worker is there, warm
+        from ens3.worker.job import run_jobs
+
+        run_jobs([(0, JobSpec.model_validate(payload(5)))])
     stop = threading.Event()
     install_stop_handlers(stop)
     session = _open_client(endpoint, router)
