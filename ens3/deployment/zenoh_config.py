@@ -47,6 +47,11 @@ def make_config(
         # No payload beyond what decoding accepts (common.limits) even enters the process.
         config.insert_json5("transport/link/rx/max_message_size",
                             str(limits.MAX_MESSAGE_BYTES + 64 * 1024))
+        # No shared memory between processes on one host: zenoh would map every local peer's
+        # 16 MiB pool into this process (a coordinator with 32 local workers: 705 MB of RSS
+        # against 63 MB without, docs/scale.md), and a peer's message would be read from a
+        # segment its sender can still write. Our messages are kilobytes: a copy costs nothing.
+        config.insert_json5("transport/shared_memory/enabled", "false")
         if listen:
             config.insert_json5("listen/endpoints", json.dumps(listen))
         if connect:
