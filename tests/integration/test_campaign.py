@@ -142,10 +142,12 @@ def test_campaign_workers_hold_a_per_run_secret(tmp_path: Path,
                  "--listen", f"tcp/127.0.0.1:{port}", log=tmp_path / "c.log")
     try:
         wait_for(lambda: count(db, "SELECT count(*) FROM jobs") > 0, timeout=120)
+        # at once, while the campaign has all its generations to go (asked after them, on a
+        # loaded machine the campaign had sometimes finished, and then a resume may run)
+        second = ens3("campaign", str(CAMPAIGN), "--db", str(db), "--resume", check=False)
         monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path / "another-user"))
         answers, leases = stranger_answers(port)
         wait_for(lambda: generations_done(db) >= 2, timeout=120)  # its own workers serve it
-        second = ens3("campaign", str(CAMPAIGN), "--db", str(db), "--resume", check=False)
     finally:
         stop(proc)
     assert answers == [] and leases == [], (tmp_path / "c.log").read_text()
