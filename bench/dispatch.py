@@ -323,8 +323,7 @@ def end_to_end(n_jobs: int, workers: int, batch: int, router: bool, kind: str,
         spots = [mesh.spot(k) if mesh else (None, endpoint) for k in range(workers)]
         procs: list[Any] = [
             ctx.Process(target=in_netns, args=(
-                ns, lean_worker if kind == "lean" or (kind == "mix" and not simulating(kind, k))
-                else real_worker, at, router or mesh is not None, f"worker.bench-{k:02d}", batch,
+                ns, real_worker if kind == "real" or simulating(kind, k) else lean_worker, at, router or mesh is not None, f"worker.bench-{k:02d}", batch,
                 f"{d}/w{k}.json", *([True] if simulating(kind, k) else [])), daemon=True)
             for k, (ns, at) in enumerate(spots)]
         with Store.open(db) as store:

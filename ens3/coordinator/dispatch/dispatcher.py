@@ -319,8 +319,8 @@ class ZenohDispatcher:
                 if n > 0 else [])
         self.counters["leased"] += len(jobs)
         deadline = time.monotonic() + lease_s
-        tokens = [self.book.issue(j.id, identity, {"steps": j.steps, "trace": j.trace,
-                                                   "task": _task(j.task_json)}, j.target, deadline)
+        tokens = [self.book.issue(j.id, identity, {"steps": j.steps, "trace": j.trace},
+                                  j.target, deadline, _per_step(j.task_json))
                   for j in jobs]
         return lease_reply(self.key, jobs, tokens)
 
@@ -479,9 +479,10 @@ def lease_reply(run: str, jobs: list[LeasedJobInfo], tokens: list[str]) -> bytes
 
 
 @functools.lru_cache(maxsize=64)
-def _task(task_json: str) -> dict[str, Any]:
-    """A job's task, decoded once per distinct text (a run has one task per stage)."""
-    return dict(json.loads(task_json))
+def _per_step(task_json: str) -> tuple[float, float]:
+    """A job's task's per-step fitness range (``limits.step_range``), worked out once per
+    distinct task text (a run has one task per stage), not for every result."""
+    return limits.step_range(dict(json.loads(task_json) or {}))
 
 
 def _quoted(token: str) -> str:

@@ -33,7 +33,6 @@ from typing import Any
 from ens3.common import limits
 
 DONE_KEPT = 100_000  # tokens of accepted results kept to tell a resend ('duplicate') from a forgery
-RANGES_KEPT = 256  # distinct task objects whose per-step fitness range is kept (a run: a few)
 
 
 @dataclass
@@ -62,37 +61,25 @@ class LeaseBook:
     traces: Counter[str] = field(default_factory=Counter)  # worker → trace jobs it holds now
     _cap: dict[str, int] = field(default_factory=dict)  # worker → in-flight bound after a lapse
     _benched: dict[str, float] = field(default_factory=dict)  # worker → no jobs before this
-    # id(task) → (task, its per-step range): a lease's task is one of a few dicts (the
-    # dispatcher decodes each task text once), and the range was worked out for every result.
-    # The task is held so that its id cannot be reused by another object.
-    _ranges: dict[int, tuple[dict[str, Any], tuple[float, float]]] = field(default_factory=dict)
 
     def issue(self, job_id: int, worker: str, payload: dict[str, Any],
-              target: str = "sim", deadline: float = math.inf) -> str:
+              target: str = "sim", deadline: float = math.inf,
+              per_step: tuple[float, float] | None = None) -> str:
         """A new lease of ``job_id``: its token (any older lease's token stops working). The
-        payload's ``task`` is read now; later changes to that dict are not seen."""
+        payload's ``task`` is read now; later changes to that dict are not seen. ``per_step``:
+        the task's ``limits.step_range`` when the caller has it already (the dispatcher keeps
+        it per task text), else worked out from the payload's task."""
         self.seen.setdefault(target, set()).add(worker)
         self._drop(job_id)
         token = os.urandom(16).hex()  # 128 bits from the OS's CSPRNG, as secrets.token_hex
         steps = int(payload.get("steps", 0))
         trace = bool(payload.get("trace", False))
-        self._leases[job_id] = _Lease(token, worker, steps, self._per_step(payload.get("task")),
-                                      trace, deadline)
+        if per_step is None:
+            per_step = limits.step_range(payload.get("task") or {})
+        self._leases[job_id] = _Lease(token, worker, steps, per_step, trace, deadline)
         self.held[worker] += 1
         self.traces[worker] += trace
         return token
-
-    def _per_step(self, task: dict[str, Any] | None) -> tuple[float, float]:
-        if task is None:
-            return limits.step_range({})
-        kept = self._ranges.get(id(task))
-        if kept is not None and kept[0] is task:
-            return kept[1]
-        if len(self._ranges) >= RANGES_KEPT:
-            self._ranges.clear()
-        per_step = limits.step_range(task)
-        self._ranges[id(task)] = (task, per_step)
-        return per_step
 
     def room(self, worker: str, now: float, asked: int) -> int:
         """How many more jobs ``worker`` may hold now (``asked`` if it never let one lapse)."""
