@@ -3,9 +3,12 @@
 1. No-op throughput: K worker processes that answer every leased job at once, against the
    real dispatcher and store (evaluations/s), directly or through a zenoh router process
    (``--router``), or through a mesh of two router processes in network namespaces with
-   workers behind each (``--mesh``, root only). Baselines measured in the same run: the store alone (lease + submit in one
-   process, no transport) and the same path with 2 workers — ``ratio_to_2_workers`` says how
-   flat the rate stays as workers are added. Printed beside it: Jain's fairness index over the
+   workers behind each (``--mesh``, root only). Baselines measured in the same run: the store
+   alone (lease + submit in one process, no transport); the same path with 2 workers —
+   ``ratio_to_2_workers`` says how flat the rate stays as workers are added; and the same
+   workers on the same path against a null coordinator that answers without storing or
+   checking anything (``NullCoordinator``) — ``ceiling_per_s`` is the most any coordinator
+   could get from these workers on these cores. Printed beside it: Jain's fairness index over the
    workers' identities, lease round trip p50/p99 as the workers saw it, the coordinator's CPU
    per evaluation and RSS, bytes on the wire and in SQLite per evaluation, the workers table.
 2. Scaling (unless ``--no-scaling``): the default run (experiments/obstacle_avoidance.toml,
@@ -49,13 +52,20 @@ from ens3.common.messages import (
     LeasedJob,
     LeaseRequest,
     Result,
+    SubmitReply,
     SubmitRequest,
     encode,
     submit_header,
 )
 from ens3.common.network import Genome
-from ens3.coordinator.dispatch.dispatcher import DispatchSettings, ZenohDispatcher
-from ens3.coordinator.store.records import EvaluationResult, NewIndividual, NewJob, NewMember
+from ens3.coordinator.dispatch.dispatcher import DispatchSettings, ZenohDispatcher, lease_reply
+from ens3.coordinator.store.records import (
+    EvaluationResult,
+    LeasedJobInfo,
+    NewIndividual,
+    NewJob,
+    NewMember,
+)
 from ens3.coordinator.store.sqlite import Store
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -263,6 +273,63 @@ class Mesh:
         self.lab.close()
 
 
+# ---- the transport ceiling: a coordinator that does nothing ---------------------------------
+
+
+class NullCoordinator:
+    """The ceiling's baseline: answers every lease with as many made-up jobs as a worker of the
+    bench asks (``--batch``), in the real reply's bytes (``lease_reply``, the bench's job spec,
+    a fresh token each), and every submit with an ack of its header's jobs; stores, checks and
+    decodes nothing. What the workers and zenoh leave for any coordinator on these cores."""
+
+    def __init__(self, session: Any, n_jobs: int, batch: int) -> None:
+        import queue
+
+        self.n_jobs, self.batch, self.issued, self.acked = n_jobs, batch, 0, 0
+        self.spec = json.dumps(payload())
+        self.workers: set[str] = set()
+        self._inbox: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
+        self._entities = [
+            session.declare_queryable(keys.leases(RUN_KEY), lambda q: self._inbox.put(("l", q))),
+            session.declare_queryable(keys.submits(RUN_KEY), lambda q: self._inbox.put(("s", q))),
+            session.liveliness().declare_subscriber(
+                keys.WORKERS, lambda t: self.workers.add(str(t.key_expr)), history=True)]
+
+    def wait_for(self, workers: int) -> None:
+        while len(self.workers) < workers:
+            time.sleep(0.1)
+
+    def serve(self) -> None:
+        """Until every one of the ``n_jobs`` made-up jobs is acked."""
+        while self.acked < self.n_jobs:
+            kind, q = self._inbox.get()
+            if kind == "l":
+                n = min(self.batch, self.n_jobs - self.issued)
+                jobs = [LeasedJobInfo(self.issued + i + 1, 1, self.spec, 1.0) for i in range(n)]
+                self.issued += n
+                q.reply(str(q.key_expr), lease_reply(RUN_KEY, jobs, [os.urandom(16).hex()
+                                                                     for _ in jobs]))
+            else:
+                header = q.attachment.to_bytes() if q.attachment is not None else b""
+                done = header.count(b",") + 1 if header else 0
+                self.acked += done
+                q.reply(str(q.key_expr), encode(SubmitReply(outcomes=["accepted"] * done)))
+            q.drop()
+
+    def close(self) -> None:
+        """Undeclare, and drop what is still queued: each asker hears at once that no reply
+        comes, rather than waiting out its query's timeout."""
+        import queue
+
+        for e in self._entities:
+            e.undeclare()
+        while True:
+            try:
+                self._inbox.get_nowait()[1].drop()
+            except queue.Empty:
+                return
+
+
 # ---- one end-to-end measurement ------------------------------------------------------------
 
 
@@ -300,7 +367,9 @@ def simulating(kind: str, k: int) -> bool:
 
 
 def end_to_end(n_jobs: int, workers: int, batch: int, router: bool, kind: str,
-               mesh: Mesh | None = None, steps: int = 1) -> Measured:
+               mesh: Mesh | None = None, steps: int = 1, null: bool = False) -> Measured:
+    """One run of ``n_jobs`` through ``workers`` worker processes, against the real
+    dispatcher and store, or (``null``) against ``NullCoordinator``."""
     from ens3.deployment.zenoh_config import make_config, open_session
     from ens3.worker.pool import loopback_endpoint, stop_workers
 
@@ -326,35 +395,48 @@ def end_to_end(n_jobs: int, workers: int, batch: int, router: bool, kind: str,
                 ns, real_worker if kind == "real" or simulating(kind, k) else lean_worker, at, router or mesh is not None, f"worker.bench-{k:02d}", batch,
                 f"{d}/w{k}.json", *([True] if simulating(kind, k) else [])), daemon=True)
             for k, (ns, at) in enumerate(spots)]
-        with Store.open(db) as store:
-            run_id = store.create_run("bench", {}, 1, "bench", {})
-            # Verification off: the no-op results are made up, and re-computing them is not what is
-            # measured here (docs/scale.md gives its cost apart).
-            with ZenohDispatcher(session, store, run_id, RUN_KEY,
-                                 DispatchSettings(verify=False)) as dispatcher:
-                for p in procs:
-                    p.start()
-                while len(dispatcher.workers) < workers:  # all connected before the clock starts
-                    dispatcher.serve(0.1)
-                n = fill(store, run_id, n_jobs, steps=steps)
-                cpu0, t = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
-                dispatcher.wait(run_id, 0)
-                took, cpu1 = time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF)
-                rss = _rss_mb()
-            table = [w for w in store.workers() if w.jobs_done]
+        if null:
+            coordinator = NullCoordinator(session, n_jobs, batch)
+            for p in procs:
+                p.start()
+            coordinator.wait_for(workers)
+            cpu0, t = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+            coordinator.serve()
+            took, cpu1 = time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF)
+            rss, n, table = _rss_mb(), n_jobs, []
+            coordinator.close()
+        else:
+            with Store.open(db) as store:
+                run_id = store.create_run("bench", {}, 1, "bench", {})
+                # Verification off: the no-op results are made up, and re-computing them is not
+                # what is measured here (docs/scale.md gives its cost apart).
+                with ZenohDispatcher(session, store, run_id, RUN_KEY,
+                                     DispatchSettings(verify=False)) as dispatcher:
+                    for p in procs:
+                        p.start()
+                    while len(dispatcher.workers) < workers:  # all there before the clock starts
+                        dispatcher.serve(0.1)
+                    n = fill(store, run_id, n_jobs, steps=steps)
+                    cpu0, t = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+                    dispatcher.wait(run_id, 0)
+                    took, cpu1 = time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF)
+                    rss = _rss_mb()
+                table = [w for w in store.workers() if w.jobs_done]
         stop_workers(procs)
         session.close()
         if hub is not None:
             stop_workers([hub])
         stop_workers(hubs)
-        stats = [json.loads(Path(f"{d}/w{k}.json").read_text()) for k in range(workers)
-                 if Path(f"{d}/w{k}.json").exists()]
-        sqlite_bytes = db.stat().st_size
+        stats_by_k = {k: json.loads(Path(f"{d}/w{k}.json").read_text()) for k in range(workers)
+                      if Path(f"{d}/w{k}.json").exists()}
+        stats = list(stats_by_k.values())
+        sqlite_bytes = db.stat().st_size if db.exists() else 0
     cpu = (cpu1.ru_utime + cpu1.ru_stime) - (cpu0.ru_utime + cpu0.ru_stime)
     rtts = sorted(r for s in stats for r in s["rtt"])
     pct = (lambda q: 1e3 * rtts[min(len(rtts) - 1, int(q * len(rtts)))]) if rtts else (lambda q: 0.0)
     evals = sum(s["evals"] for s in stats)
-    done = {w.id: float(w.jobs_done) for w in table}
+    done = ({w.id: float(w.jobs_done) for w in table} if not null else
+            {f"worker.bench-{k:02d}": float(s["evals"]) for k, s in stats_by_k.items()})
     share = {name: [done.get(f"worker.bench-{k:02d}", 0.0) for k in range(workers)
                     if simulating(kind, k) == (name == "sim")] for name in ("lean", "sim")}
     return Measured(
@@ -460,6 +542,8 @@ def main() -> None:
         main_run = end_to_end(a.jobs, a.workers, a.batch, a.router, a.worker, mesh, a.steps)
         two = main_run if a.workers == 2 else end_to_end(a.jobs, 2, a.batch, a.router, a.worker,
                                                          mesh, a.steps)
+        ceiling = end_to_end(a.jobs, a.workers, a.batch, a.router, a.worker, mesh, a.steps,
+                             null=True)
     finally:
         if mesh is not None:
             mesh.close()
@@ -477,6 +561,12 @@ def main() -> None:
         _show(two, base, False)
         print(f"{a.workers} workers give {main_run.evals_per_s / two.evals_per_s:.2f}x the rate "
               "of 2 workers")
+    print(f"no-op evaluations/s, null coordinator, {a.workers} workers (the transport's "
+          f"ceiling): {ceiling.evals_per_s:.0f}; the real coordinator reaches "
+          f"{main_run.evals_per_s / ceiling.evals_per_s:.2f} of it")
+    print(f"   fairness (Jain) {ceiling.jain:.3f}; lease round trip p50 {ceiling.rtt_ms[0]:.1f} "
+          f"ms, p99 {ceiling.rtt_ms[1]:.1f} ms; null coordinator {ceiling.cpu_us_per_eval:.1f} us "
+          "CPU/evaluation")
     if not a.no_scaling:
         hw = hardware_scaling()
         t1, t2 = scaling()
@@ -488,6 +578,8 @@ def main() -> None:
             "workers": a.workers, "evals_per_s": round(main_run.evals_per_s),
             "store_alone_per_s": round(base), "evals_per_s_2_workers": round(two.evals_per_s),
             "ratio_to_2_workers": round(main_run.evals_per_s / two.evals_per_s, 3),
+            "ceiling_per_s": round(ceiling.evals_per_s),
+            "ratio_to_ceiling": round(main_run.evals_per_s / ceiling.evals_per_s, 3),
             "router": a.router, "mesh": a.mesh, "worker": a.worker, "steps": a.steps,
             **({"jobs_by_kind": {k: v[0] for k, v in main_run.by_kind.items()},
                 "jain_by_kind": {k: round(v[1], 4) for k, v in main_run.by_kind.items()}}

@@ -30,7 +30,8 @@ def test_benchmark_runs_at_its_smoke_size(script: Path) -> None:
 @pytest.mark.slow
 def test_dispatch_bench_mixes_simulating_workers_with_no_op_ones() -> None:
     """``bench/dispatch.py --worker mix``: half the workers run the real sim worker's loop
-    with the simulator; both kinds get jobs, the figures say how many per kind."""
+    with the simulator; both kinds get jobs, the figures say how many per kind, and the same
+    workers were also measured against the null coordinator (the transport's ceiling)."""
     done = subprocess.run([sys.executable, str(ROOT / "bench" / "dispatch.py"), "--smoke",
                            "--worker", "mix", "--steps", "5", "--json"], cwd=ROOT,
                           capture_output=True, text=True, timeout=240)
@@ -39,3 +40,4 @@ def test_dispatch_bench_mixes_simulating_workers_with_no_op_ones() -> None:
     assert figures["worker"] == "mix" and figures["steps"] == 5, figures
     assert figures["jobs_by_kind"]["sim"] > 0 and figures["jobs_by_kind"]["lean"] > 0, figures
     assert sum(figures["jobs_by_kind"].values()) == figures["jobs"], figures
+    assert figures["ceiling_per_s"] > 0 and figures["ratio_to_ceiling"] > 0, figures
