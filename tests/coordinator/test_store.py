@@ -492,6 +492,39 @@ def test_touch_worker_refreshes_at_most_every_few_seconds(store: Store) -> None:
     assert store.workers()[0].last_seen == 110.0
 
 
+def test_writers_of_one_process_queue_in_the_store_not_on_sqlite_lock(
+    fresh_db: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Threads of one process sharing a store (a campaign's runs) take turns at writing inside
+    the store: with SQLite's busy timeout at zero, 8 threads writing batches at once never
+    see "database is locked" (they would, were they left to SQLite's lock)."""
+    from ens3.coordinator.store import database
+
+    monkeypatch.setattr(database, "BUSY_TIMEOUT_S", 0.0)
+    errors: list[BaseException] = []
+    with Store.open(fresh_db) as store:
+        runs = [store.create_run(f"r{k}", {}, k, "v", {}) for k in range(8)]
+        go = threading.Barrier(len(runs))
+
+        def write(run: int) -> None:
+            go.wait()
+            try:
+                for k in range(10):
+                    with store.batch():
+                        store.set_params(run, {"k": k}, [("k", k - 1, k)], k)
+                        store.touch_worker(f"w{run}", "sim", "h", float(k))
+            except BaseException as exc:
+                errors.append(exc)
+
+        threads = [threading.Thread(target=write, args=(r,)) for r in runs]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        assert not errors, errors[0]
+        assert all(store.run(r).params == {"k": 9} for r in runs)
+
+
 def test_a_signal_during_a_write_waits_for_its_commit(fresh_db: Path) -> None:
     """SIGINT sent to the process (by another thread, as the kernel may hand it to any
     thread) while a write transaction is open is raised only after the commit: the write is

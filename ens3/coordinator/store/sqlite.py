@@ -116,8 +116,14 @@ class Store:
         self._reader = sessionmaker(engine, expire_on_commit=False)
         self._writer = sessionmaker(writer(engine), expire_on_commit=False)
         # The open transaction of ``batch``, per thread: a campaign's runs share the store,
-        # each served by its own thread (SQLite serialises their transactions).
+        # each served by its own thread.
         self._local = threading.local()
+        # One write transaction of this process at a time, queued here rather than in SQLite:
+        # its busy handler polls with sleeps of up to 100 ms and no order, and 40 runs'
+        # threads contending for the write lock starved one past the busy timeout ("database is
+        # locked" with no other process; bench/campaign_scale.py). The busy timeout is left to
+        # other processes.
+        self._write_lock = threading.RLock()
         self._pending = PendingCounts()
 
     @classmethod
@@ -168,7 +174,7 @@ class Store:
                 yield batch
             return
         try:
-            with _signals_deferred(), self._writer() as s, s.begin():
+            with _signals_deferred(), self._write_lock, self._writer() as s, s.begin():
                 yield s
         except BaseException as exc:
             self._pending.forget()  # counted inside a transaction now rolled back

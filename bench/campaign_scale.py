@@ -1,0 +1,191 @@
+"""Campaign at scale: many runs of one campaign served at once by many workers, every run
+progressing (issue 20, deliverable 3).
+
+One `ens3 campaign FILE --workers N` process (the coordinator, one dispatcher per run on one
+zenoh session, N local sim workers), a campaign of ``--runs`` runs (ENS³ and NEAT arms,
+seeds 1…runs/2) all driven at once (``concurrent`` = runs), tiny obstacle-avoidance runs
+(``--generations`` generations of 10 individuals, one 100-step episode each) so the dispatch
+is what is measured, not the simulator. Baseline in the same invocation: the same campaign
+with 2 workers. Read from the campaign's DB afterwards (plain sqlite3):
+
+* wall time and selection evaluations/s;
+* per run: when its first generation completed, the longest gap between two of its
+  generations completing, whether it finished — "every run progressing" is the largest of
+  those gaps against the whole campaign's time;
+* how many distinct workers served each run, and Jain's index over the workers' shares.
+
+    python bench/campaign_scale.py [--runs 40] [--workers 64] [--generations 4] [--json] [--smoke]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sqlite3
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from contextlib import closing
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+EXPERIMENT = """name = "scale"
+seed = 1
+generations = {generations}
+outputs = 2
+
+[task]
+kind = "obstacle"
+steps = 100
+episodes = 1
+
+[selection]
+size = 10
+min_size = 8
+max_size = 14
+
+[[stages]]
+world = "challenging"
+"""
+
+CAMPAIGN = """name = "scale"
+seeds = {seeds}
+concurrent = {runs}
+threshold = 100.0
+
+[[arms]]
+name = "ens3"
+experiment = "scale.toml"
+
+[[arms]]
+name = "neat"
+experiment = "scale.toml"
+overrides = {{ algorithm = "neat", neat = {{ pop_size = 10 }} }}
+
+[held_out]
+worlds = ["challenging"]
+episodes = 1
+"""
+
+
+@dataclass
+class Measured:
+    workers: int
+    runs: int
+    wall_s: float  # the whole `ens3 campaign` process, workers' start-up included
+    serving_s: float  # first result stored → last generation completed
+    evaluations: int
+    first_done_s: tuple[float, float]  # median, max over runs: first generation completed
+    worst_gap_s: float  # the longest wait of any run between two of its generations
+    finished: int
+    workers_per_run: tuple[int, int]  # min, median distinct workers that served a run
+    jain: float
+
+    @property
+    def evals_per_s(self) -> float:
+        return self.evaluations / self.serving_s
+
+
+def jain(xs: list[float]) -> float:
+    """Jain's fairness index: 1 when every worker did the same share, 1/n when one did all."""
+    return sum(xs) ** 2 / (len(xs) * sum(x * x for x in xs)) if xs and any(xs) else 0.0
+
+
+def campaign(runs: int, workers: int, generations: int) -> Measured:
+    with tempfile.TemporaryDirectory() as d:
+        (Path(d) / "scale.toml").write_text(EXPERIMENT.format(generations=generations))
+        (Path(d) / "c.toml").write_text(CAMPAIGN.format(seeds=runs // 2, runs=runs))
+        db = Path(d) / "c.sqlite"
+        t = time.time()
+        done = subprocess.run([sys.executable, "-m", "ens3", "campaign", f"{d}/c.toml",
+                               "--db", str(db), "--workers", str(workers)], cwd=ROOT,
+                              capture_output=True, text=True)
+        wall = time.time() - t
+        if done.returncode != 0:
+            sys.exit(f"campaign_scale.py: ens3 campaign failed: {done.stderr.strip()[-500:]}")
+        with closing(sqlite3.connect(db)) as con:
+            return _read(con, workers, runs, wall, generations)
+
+
+def _read(con: sqlite3.Connection, workers: int, runs: int, wall: float,
+          generations: int) -> Measured:
+    """The figures, timed from the first result stored anywhere (the workers' start-up, 64
+    processes importing and compiling on 2 cores, is in the wall time only)."""
+    t0 = con.execute("SELECT MIN(created_at) FROM evaluations").fetchone()[0]
+    end = con.execute("SELECT MAX(completed_at) FROM generations").fetchone()[0]
+    first, gaps, served, finished = [], [], [], 0
+    for (run_id,) in con.execute("SELECT id FROM runs ORDER BY id"):
+        times = [t for (t,) in con.execute(
+            "SELECT completed_at FROM generations WHERE run_id = ? AND completed_at IS NOT NULL "
+            "ORDER BY generation", (run_id,))]
+        finished += len(times) >= generations
+        if times:
+            first.append(times[0] - t0)
+            gaps.append(max(b - a for a, b in zip([t0, *times], times, strict=False)))
+        served.append(con.execute("SELECT COUNT(DISTINCT worker_id) FROM evaluations "
+                                  "WHERE run_id = ?", (run_id,)).fetchone()[0])
+    shares = [float(n) for (n,) in con.execute(
+        "SELECT COUNT(*) FROM evaluations GROUP BY worker_id")]
+    evaluations = con.execute("SELECT COUNT(*) FROM evaluations e JOIN jobs j ON j.id = e.job_id "
+                              "WHERE j.purpose = 'selection'").fetchone()[0]
+    return Measured(workers, runs, wall, end - t0, evaluations,
+                    (statistics.median(first), max(first)) if first else (0.0, 0.0),
+                    max(gaps, default=0.0), finished,
+                    (min(served, default=0), int(statistics.median(served)) if served else 0),
+                    jain(shares))
+
+
+def _show(m: Measured) -> None:
+    print(f"{m.runs} runs, {m.workers:2d} workers: {m.evaluations} selection evaluations in "
+          f"{m.serving_s:.1f} s, {m.evals_per_s:.0f}/s ({m.wall_s:.1f} s wall with start-up); "
+          f"{m.finished} of {m.runs} runs finished")
+    print(f"   first generation done {m.first_done_s[0]:.1f} s after the first result (median "
+          f"run), {m.first_done_s[1]:.1f} s (last run); longest wait of any run for its next "
+          f"generation {m.worst_gap_s:.1f} s ({m.worst_gap_s / m.serving_s:.0%} of the serving "
+          "time)")
+    print(f"   distinct workers serving a run: min {m.workers_per_run[0]}, median "
+          f"{m.workers_per_run[1]}; Jain's index over the {m.workers} workers {m.jain:.3f}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=40, help="runs of the campaign (even: 2 arms)")
+    ap.add_argument("--workers", type=int, default=64)
+    ap.add_argument("--generations", type=int, default=4)
+    ap.add_argument("--json", action="store_true", help="last line: the figures as one object")
+    ap.add_argument("--smoke", action="store_true", help="tiny: 4 runs, 3 workers")
+    a = ap.parse_args()
+    if a.smoke:
+        a.runs, a.workers, a.generations = 4, 3, 2
+    if a.runs < 2 or a.runs % 2 or a.runs > 256 or not 1 <= a.workers <= 256 \
+            or not 1 <= a.generations <= 100:
+        ap.error("--runs must be even, 2 to 256; --workers 1 to 256; --generations 1 to 100")
+    load = os.getloadavg()
+    main_run = campaign(a.runs, a.workers, a.generations)
+    two = campaign(a.runs, 2, a.generations) if a.workers != 2 else main_run
+    print(f"load average {load[0]:.1f} before, {os.getloadavg()[0]:.1f} after; "
+          f"{a.generations} generations a run, 10 individuals, one 100-step episode each")
+    _show(main_run)
+    if two is not main_run:
+        _show(two)
+        print(f"{a.workers} workers: {main_run.evals_per_s / two.evals_per_s:.2f}x the rate of 2 "
+              "(baseline)")
+    if a.json:
+        print(json.dumps({
+            "runs": a.runs, "workers": a.workers, "generations": a.generations,
+            "wall_s": round(main_run.wall_s, 1),
+            "serving_s": round(main_run.serving_s, 1), "evals_per_s": round(main_run.evals_per_s, 1),
+            "evals_per_s_2_workers": round(two.evals_per_s, 1),
+            "finished": main_run.finished, "worst_gap_s": round(main_run.worst_gap_s, 1),
+            "first_done_s_max": round(main_run.first_done_s[1], 1),
+            "workers_per_run_min": main_run.workers_per_run[0], "jain": round(main_run.jain, 4),
+            "loadavg": [round(x, 2) for x in (load[0], os.getloadavg()[0])]}))
+
+
+if __name__ == "__main__":
+    main()
