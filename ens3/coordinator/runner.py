@@ -16,9 +16,10 @@ import re
 import threading
 import time
 import uuid
+from collections import Counter
 from collections.abc import Callable, Sequence
 from contextlib import ExitStack
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -278,15 +279,21 @@ class InlineLink:
 
 @dataclass(frozen=True)
 class ZenohLink:
-    """An opened zenoh transport: the session every run of the process serves workers on."""
+    """An opened zenoh transport: the session every run of the process serves workers on.
+    ``held``: per identity, its results that re-computation confirmed, shared by every run's
+    dispatcher (``Verifier``): probation is earned once per coordinator process — per run, a
+    campaign of 40 runs re-computed every result of 64 workers, each on probation in every
+    run."""
 
     session: zenoh.Session
     where: str
+    held: Counter[str] = field(default_factory=Counter)
 
     def dispatcher(self, coord: Coordinator, settings: DispatchSettings,
                    tick: Callable[[], None] | None) -> Dispatcher:
         return ZenohDispatcher(self.session, coord.store, coord.run_id, coord.key, settings,
-                               status=coord.status, control=coord.control, on_tick=tick)
+                               status=coord.status, control=coord.control, on_tick=tick,
+                               held=self.held)
 
 
 Link = InlineLink | ZenohLink

@@ -9,6 +9,7 @@ from typing import Any
 
 import pytest
 
+from ens3.coordinator.dispatch.dispatcher import DispatchSettings
 from ens3.coordinator.runner import Transport, coordinate, create_run, prepare
 from ens3.coordinator.store.sqlite import Store
 from tests.campaigndb import Quiet
@@ -49,3 +50,29 @@ def test_a_failing_run_stops_the_others_and_none_is_left_running(fresh_db: Path)
         with pytest.raises(RuntimeError, match="display broke"):
             coordinate(store, runs, INLINE, concurrent=2, watch=FailsAtFirstGeneration())
         assert [r.status for r in store.runs()] == ["interrupted", "interrupted"]
+
+
+def test_the_runs_of_one_zenoh_link_share_one_probation_ledger(fresh_db: Path) -> None:
+    """Every dispatcher a ``ZenohLink`` makes (a campaign's runs) counts an identity's
+    confirmed results in one ledger: a worker serves its probation once per coordinator
+    process, not once per run (40 runs re-computed every result of 64 workers)."""
+    from types import SimpleNamespace
+
+    from ens3.coordinator.runner import ZenohLink
+    from ens3.deployment.zenoh_config import make_config, open_session
+    from ens3.worker.pool import loopback_endpoint
+
+    session = open_session(make_config(listen=[loopback_endpoint()]))
+    with Store.open(fresh_db) as store:
+        link = ZenohLink(session, "here")
+        coords = [SimpleNamespace(store=store, run_id=store.create_run(f"r{k}", {}, k, "v", {}),
+                                  key=f"run{k}", status=dict, control=None) for k in range(2)]
+        a, b = (link.dispatcher(c, DispatchSettings(), None) for c in coords)  # type: ignore[arg-type]
+        try:
+            assert a.verifier is not None and b.verifier is not None
+            a.verifier.held["worker.x"] += 5
+            assert b.verifier.held["worker.x"] == 5
+        finally:
+            a.close()
+            b.close()
+    session.close()

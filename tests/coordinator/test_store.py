@@ -525,6 +525,29 @@ def test_writers_of_one_process_queue_in_the_store_not_on_sqlite_lock(
         assert all(store.run(r).params == {"k": 9} for r in runs)
 
 
+def test_a_reap_that_finds_nothing_takes_no_write_lock(
+    fresh_db: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Reaping, once a second per run, asks by a read whether any lease expired and writes only
+    then: while another process holds the write lock (SQLite's busy timeout at zero) a reap
+    with nothing expired returns 0, and one with an expired lease is a storage fault."""
+    from ens3.coordinator.store import database
+    from ens3.coordinator.store.database import StorageFault
+
+    monkeypatch.setattr(database, "BUSY_TIMEOUT_S", 0.0)
+    with Store.open(fresh_db) as store:
+        run = store.create_run("r", {}, 1, "v", {})
+        start_initial(store, run, size=2, episodes=1)
+        store.lease("w", {"sim"}, 1, 10.0, now=0.0, run_id=run)  # deadline 10
+        with closing(sqlite3.connect(fresh_db, isolation_level=None)) as other:
+            other.execute("BEGIN IMMEDIATE")
+            assert store.reap_expired(now=5.0, max_attempts=3) == 0
+            with pytest.raises(StorageFault, match="locked"):
+                store.reap_expired(now=11.0, max_attempts=3)
+            other.execute("ROLLBACK")
+        assert store.reap_expired(now=11.0, max_attempts=3) == 1
+
+
 def test_a_signal_during_a_write_waits_for_its_commit(fresh_db: Path) -> None:
     """SIGINT sent to the process (by another thread, as the kernel may hand it to any
     thread) while a write transaction is open is raised only after the commit: the write is
@@ -571,8 +594,9 @@ def test_the_hot_statements_find_their_rows_through_indexes(fresh_db: Path) -> N
     """A lease finds a run's oldest pending jobs by the (run_id, state) index, already in id
     order (no sort, no walk over other runs' pending jobs), and updates and judges jobs by
     primary key: no statement of a lease or a submit scans ``jobs``; whether a generation is
-    done is one range of the (run_id, generation, state) index."""
-    from ens3.coordinator.store.jobqueue import _LEASE, _OPEN_JOB, _PENDING
+    done is one range of the (run_id, generation, state) index, and whether any lease has
+    expired one probe of the (state, lease_deadline) index."""
+    from ens3.coordinator.store.jobqueue import _EXPIRED, _LEASE, _OPEN_JOB, _PENDING
 
     statements = [
         (_PENDING.format(target="+target", run="AND run_id = ?"), ("sim", 1, 64)),
@@ -580,6 +604,7 @@ def test_the_hot_statements_find_their_rows_through_indexes(fresh_db: Path) -> N
         ("SELECT id, state FROM jobs WHERE id IN (?, ?)", (1, 2)),
         ("UPDATE jobs SET state = 'done' WHERE id = ?", (1,)),
         (_OPEN_JOB, (1, 0)),
+        (_EXPIRED, (1.0,)),
     ]
     with closing(sqlite3.connect(fresh_db)) as con:
         for sql, args in statements:
@@ -589,6 +614,8 @@ def test_the_hot_statements_find_their_rows_through_indexes(fresh_db: Path) -> N
         first = [row[3] for row in con.execute("EXPLAIN QUERY PLAN " + statements[0][0],
                                                 statements[0][1])]
         done = [row[3] for row in con.execute("EXPLAIN QUERY PLAN " + _OPEN_JOB, (1, 0))]
+        expired = [row[3] for row in con.execute("EXPLAIN QUERY PLAN " + _EXPIRED, (1.0,))]
+    assert "ix_jobs_state_deadline" in expired[0], expired
     assert "ix_jobs_run_state" in first[0], first
     assert "ix_jobs_run_generation_state (run_id=? AND generation=? AND state=?)" in done[0], done
 

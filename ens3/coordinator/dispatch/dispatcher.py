@@ -95,6 +95,7 @@ class ZenohDispatcher:
         status: Callable[[], dict[str, Any]] = dict,
         control: Callable[[ControlRequest], ControlReply] | None = None,
         on_tick: Callable[[], None] | None = None,
+        held: Counter[str] | None = None,
     ):
         self.session, self.store, self.run_id, self.key = session, store, run_id, run_key
         self.settings, self.status, self.control, self.on_tick = settings, status, control, on_tick
@@ -106,7 +107,10 @@ class ZenohDispatcher:
         self.book = LeaseBook(settings.max_attempts, settings.max_strikes)
         self.door = Door()
         self.sim_version = limits.sim_version()
-        self.verifier = Verifier() if settings.verify else None
+        # ``held``: confirmed results per identity, shared with the process's other dispatchers
+        # (``runner.ZenohLink``), so an identity serves its probation once, not once a run.
+        self.verifier = (Verifier(held=Counter() if held is None else held)
+                         if settings.verify else None)
         self._quarantined: dict[str, str] = {}  # identity → why, when not for its errors
         self._inbox: queue.SimpleQueue[tuple[str, str, int, Any]] = queue.SimpleQueue()
         self._touched: dict[str, tuple[str, str, float]] = {}  # identity → target, host, when
@@ -178,8 +182,14 @@ class ZenohDispatcher:
         run again by others."""
         self._next_announce = 0.0
         while True:
-            while not self.store.generation_done(run_id, generation):
-                self.serve(0.1)
+            # Only a result can close the generation: asked after a burst that held a submit,
+            # and once a second besides (40 runs of a campaign asking ten times a second each
+            # kept the process's one interpreter busy).
+            done, recheck = self.store.generation_done(run_id, generation), 0.0
+            while not done:
+                if self._serve(0.1) or time.monotonic() >= recheck:
+                    done = self.store.generation_done(run_id, generation)
+                    recheck = time.monotonic() + 1.0
             if self.verifier is None or not self._liars(run_id, generation):
                 return
 
@@ -211,8 +221,13 @@ class ZenohDispatcher:
     def serve(self, seconds: float) -> None:
         """Handle what arrives for up to ``seconds`` or until a submission (which may end the
         generation); reap and announce on schedule."""
+        self._serve(seconds)
+
+    def _serve(self, seconds: float) -> bool:
+        """``serve``; True if a submission was handled."""
         deadline = time.monotonic() + seconds
-        while (left := deadline - time.monotonic()) > 0:
+        submitted = False
+        while not submitted and (left := deadline - time.monotonic()) > 0:
             try:
                 burst = [self._inbox.get(timeout=left)]
             except queue.Empty:
@@ -223,9 +238,9 @@ class ZenohDispatcher:
                 except queue.Empty:
                     break
             self._handle(burst)
-            if any(kind == "submit" for kind, *_ in burst):
-                break
+            submitted = any(kind == "submit" for kind, *_ in burst)
         self._housekeeping()
+        return submitted
 
     # -- handlers -----------------------------------------------------------------------------
 

@@ -53,7 +53,9 @@ class Verifier:
     rng: random.Random = field(default_factory=lambda: random.Random(secrets.randbits(64)))
     probation: int = PROBATION
     checked: dict[int, str] = field(default_factory=dict)  # job → the worker whose result held
-    held: Counter[str] = field(default_factory=Counter)  # worker → its results that held
+    # worker → its results that held; the process's dispatchers share one (runner.ZenohLink),
+    # each from its own thread: an increment lost to a race only lengthens a probation.
+    held: Counter[str] = field(default_factory=Counter)
     evaluations: int = 0  # episodes re-computed so far
 
     def choose(self, done: Sequence[DoneJobInfo]) -> list[DoneJobInfo]:

@@ -296,6 +296,14 @@ def release_run(s: Session, run_id: int) -> int:
     return _requeue(s, JobRow.run_id == run_id, "the coordinator restarted", None, refund=True)
 
 
+_EXPIRED = "SELECT 1 FROM jobs WHERE state = 'leased' AND lease_deadline < ? LIMIT 1"
+
+
+def any_expired(s: Session, now: float) -> bool:
+    """Whether a lease is past its deadline (one probe of ``ix_jobs_state_deadline``)."""
+    return driver(s).execute(_EXPIRED, (now,)).fetchone() is not None
+
+
 def reap_expired(s: Session, now: float, max_attempts: int) -> int:
     """Leases past their deadline go back (or to quarantine); how many."""
     error = "lease expired (held by " + JobRow.lease_owner + ")"

@@ -474,7 +474,13 @@ class Store:
             return self._put_back(jobqueue.release_run(s, run_id))
 
     def reap_expired(self, now: float, max_attempts: int) -> int:
-        """Expired leases → pending, or quarantined once ``attempts ≥ max_attempts``; how many."""
+        """Expired leases → pending, or quarantined once ``attempts ≥ max_attempts``; how many.
+        Nearly every reap finds none: that is asked by a read, and only a find takes the write
+        lock (every run of a campaign reaps once a second)."""
+        if getattr(self._local, "batch", None) is None:
+            with self._read() as s:
+                if not jobqueue.any_expired(s, now):
+                    return 0
         with self._write() as s:
             return self._put_back(jobqueue.reap_expired(s, now, max_attempts))
 
