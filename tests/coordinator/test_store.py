@@ -481,6 +481,20 @@ def test_exactly_one_result_per_job_wins(
         (ids.index(j), w) for j, w in winner.items())  # one job per individual here
 
 
+def test_a_touch_within_a_few_seconds_asks_nothing_of_the_file(store: Store) -> None:
+    """What the store last wrote of a worker is kept in memory: a second touch with the same
+    kind and host within TOUCH_EVERY_S runs no SQL statement at all (a campaign's dispatchers
+    each touch every worker on its leases)."""
+    store.touch_worker("w1", "sim", "a", now=100.0)
+    seen: list[str] = []
+    event.listen(store.engine, "before_cursor_execute",
+                 lambda _c, _cur, sql, *_a: seen.append(sql))
+    store.touch_worker("w1", "sim", "a", now=102.0)
+    assert seen == []
+    store.touch_worker("w1", "sim", "b", now=103.0)  # a new host is written at once
+    assert any(sql.startswith("INSERT") for sql in seen)
+
+
 def test_touch_worker_refreshes_at_most_every_few_seconds(store: Store) -> None:
     """Repeated touches within TOUCH_EVERY_S write nothing; a changed host or a later touch do."""
     store.touch_worker("w1", "sim", "a", now=100.0)

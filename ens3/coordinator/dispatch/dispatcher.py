@@ -54,7 +54,6 @@ from ens3.coordinator.dispatch.leases import LeaseBook
 from ens3.coordinator.dispatch.verify import Verifier
 from ens3.coordinator.store.database import StorageFault
 from ens3.coordinator.store.records import (
-    TOUCH_EVERY_S,
     EvaluationResult,
     LeasedJobInfo,
     RunStore,
@@ -113,7 +112,6 @@ class ZenohDispatcher:
                          if settings.verify else None)
         self._quarantined: dict[str, str] = {}  # identity → why, when not for its errors
         self._inbox: queue.SimpleQueue[tuple[str, str, int, Any]] = queue.SimpleQueue()
-        self._touched: dict[str, tuple[str, str, float]] = {}  # identity → target, host, when
         self._next_reap = self._next_announce = 0.0
         self._entities: list[Any] = [
             session.declare_queryable(keys.leases(run_key), lambda q: self._arrive("lease", q)),
@@ -325,7 +323,7 @@ class ZenohDispatcher:
                             f"coordinator's ({self.sim_version}): its episodes would not give "
                             "the same lineage")
         now = time.time()
-        self._touch(identity, target, req.host, now)
+        self.store.touch_worker(identity, target, req.host, now)  # at most every few s
         # The lease length follows the job's target (an identity runs one target only).
         lease_s = self.settings.robot_lease_s if target == "robot" else self.settings.lease_s
         n = self.book.room(identity, time.monotonic(), self._share(req.max_jobs, identity,
@@ -338,16 +336,6 @@ class ZenohDispatcher:
                                   j.target, deadline, _per_step(j.task_json))
                   for j in jobs]
         return lease_reply(self.key, jobs, tokens)
-
-    def _touch(self, identity: str, target: str, host: str, now: float) -> None:
-        """The workers table's row of the identity, refreshed at most every TOUCH_EVERY_S: it
-        is a record (presence is zenoh's), and every lease asking the store cost a query."""
-        seen = self._touched.get(identity)
-        if seen is None or seen[:2] != (target, host) or not 0 <= now - seen[2] < TOUCH_EVERY_S:
-            self.store.touch_worker(identity, target, host, now)
-            if len(self._touched) >= 100_000:  # a Sybil of made-up identities: start over
-                self._touched.clear()
-            self._touched[identity] = (target, host, now)
 
     def _share(self, asked: int, identity: str, target: str) -> int:
         """At most a fair share, so no worker sits on the generation's tail while the others

@@ -55,6 +55,7 @@ from ens3.coordinator.store.pendingcount import PendingCounts
 from ens3.coordinator.store.queries import GenerationPoint, Ranked, RunSummary, TransferCount
 from ens3.coordinator.store.records import (
     RUN_STATUSES,
+    TOUCH_EVERY_S,
     DoneJobInfo,
     EvaluationInfo,
     EvaluationResult,
@@ -124,6 +125,7 @@ class Store:
         # locked" with no other process; bench/campaign_scale.py). The busy timeout is left to
         # other processes.
         self._write_lock = threading.RLock()
+        self._touched: dict[str, tuple[str, str, float]] = {}  # worker → kind, host, when
         self._pending = PendingCounts()
 
     @classmethod
@@ -537,12 +539,22 @@ class Store:
     def touch_worker(self, worker_id: str, kind: str, host: str, now: float) -> None:
         """Record that a worker is alive (first_seen on its first call). ``last_seen`` is
         refreshed at most every ``TOUCH_EVERY_S``: the dispatcher touches a worker on
-        every lease request, and a commit (an fsync) for each would halve the lease rate."""
+        every lease request, and a commit (an fsync) for each would halve the lease rate.
+        What this process last wrote or read of each worker is kept in memory, for every run
+        it serves: a query per touch, by each of a campaign's 40 dispatchers for each of 64
+        workers, took a quarter of the interpreter."""
+        said = (kind, host)
+        seen = self._touched.get(worker_id)
+        if seen is not None and seen[:2] == said and 0 <= now - seen[2] < TOUCH_EVERY_S:
+            return
         with self._read() as s:
-            if jobqueue.recently_seen(s, worker_id, kind, host, now):
-                return
-        with self._write() as s:
-            jobqueue.touch_worker(s, worker_id, kind, host, now)
+            fresh = jobqueue.recently_seen(s, worker_id, kind, host, now)
+        if not fresh:
+            with self._write() as s:
+                jobqueue.touch_worker(s, worker_id, kind, host, now)
+        if len(self._touched) >= 100_000:  # a Sybil of made-up identities: start over
+            self._touched.clear()
+        self._touched[worker_id] = (*said, now)
 
     def workers(self) -> list[WorkerInfo]:
         """Every worker ever seen, by id."""
