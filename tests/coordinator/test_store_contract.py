@@ -225,6 +225,19 @@ def test_workers_are_recorded(store: RunStore) -> None:
         ("a", "sim", "box2", 0), ("b", "robot", "pi", 0)]
 
 
+def test_a_touch_that_names_no_host_keeps_the_known_one(store: RunStore) -> None:
+    """Presence (a liveliness token) names no host: its touch, with host "", keeps the host a
+    lease request gave, before or after it — the row does not flip, and a touch that does not
+    change it is not a write every time (a campaign's dispatchers each see every token)."""
+    store.touch_worker("a", "sim", "box", NOW)
+    store.touch_worker("a", "sim", "", NOW + 10)
+    store.touch_worker("a", "sim", "", NOW + 20)
+    assert [(w.host, w.last_seen) for w in store.workers()] == [("box", NOW + 20)]
+    store.touch_worker("b", "sim", "", NOW)
+    store.touch_worker("b", "sim", "pi", NOW + 1)
+    assert {w.id: w.host for w in store.workers()} == {"a": "box", "b": "pi"}
+
+
 def test_the_loop_and_the_fake_need_no_sqlalchemy_or_zenoh() -> None:
     """docs/design.md §1: the ENS³ loop never imports SQLAlchemy or zenoh, and neither does the fake
     that stands in for the store in its unit tests (checked in a fresh interpreter)."""

@@ -367,22 +367,24 @@ def generation_done(s: Session, run_id: int, generation: int) -> bool:
 
 
 def recently_seen(s: Session, worker_id: str, kind: str, host: str, now: float) -> bool:
-    """True if the worker's row already says this, refreshed less than TOUCH_EVERY_S ago."""
+    """True if the worker's row already says this, refreshed less than TOUCH_EVERY_S ago
+    (an empty ``host`` says nothing of the host)."""
     row = s.execute(select(WORKERS.c.kind, WORKERS.c.host, WORKERS.c.last_seen)
                     .where(WORKERS.c.id == worker_id)).first()
-    if row is None or (row.kind, row.host) != (kind, host):
+    if row is None or row.kind != kind or host not in ("", row.host):
         return False
     return 0 <= now - row.last_seen < TOUCH_EVERY_S
 
 
 def touch_worker(s: Session, worker_id: str, kind: str, host: str, now: float) -> None:
-    """Insert or refresh a worker's row (presence, announce, lease request)."""
+    """Insert or refresh a worker's row (presence, announce, lease request); an empty
+    ``host`` (presence: a liveliness token names none) keeps the one the row has."""
     stmt = sqlite_insert(WORKERS).values(
         id=worker_id, kind=kind, host=host, first_seen=now, last_seen=now, jobs_done=0
     )
     stmt = stmt.on_conflict_do_update(
         index_elements=["id"],
-        set_={"kind": kind, "host": host, "last_seen": now},
+        set_={"kind": kind, "host": host or WORKERS.c.host, "last_seen": now},
     )
     s.execute(stmt)
 

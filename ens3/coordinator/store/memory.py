@@ -300,6 +300,7 @@ class MemoryStore:
 
     def touch_worker(self, worker_id: str, kind: str, host: str, now: float) -> None:
         seen = self._workers.get(worker_id)
+        host = host or (seen.host if seen else "")  # "": not known (presence), keep it
         self._workers[worker_id] = WorkerInfo(worker_id, kind, host,
                                               seen.first_seen if seen else now, now,
                                               seen.jobs_done if seen else 0)

@@ -543,8 +543,9 @@ class Store:
         What this process last wrote or read of each worker is kept in memory, for every run
         it serves: a query per touch, by each of a campaign's 40 dispatchers for each of 64
         workers, took a quarter of the interpreter."""
-        said = (kind, host)
         seen = self._touched.get(worker_id)
+        host = host or (seen[1] if seen else "")  # "": not known here (presence), keep it
+        said = (kind, host)
         if seen is not None and seen[:2] == said and 0 <= now - seen[2] < TOUCH_EVERY_S:
             return
         with self._read() as s:
