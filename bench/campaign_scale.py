@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sqlite3
 import statistics
 import subprocess
@@ -85,6 +86,7 @@ class Measured:
     finished: int
     workers_per_run: tuple[int, int]  # min, median distinct workers that served a run
     jain: float
+    verified: tuple[int, int] = (0, 0)  # results the coordinator re-computed, of those accepted
 
     @property
     def evals_per_s(self) -> float:
@@ -109,7 +111,16 @@ def campaign(runs: int, workers: int, generations: int) -> Measured:
         if done.returncode != 0:
             sys.exit(f"campaign_scale.py: ens3 campaign failed: {done.stderr.strip()[-500:]}")
         with closing(sqlite3.connect(db)) as con:
-            return _read(con, workers, runs, wall, generations)
+            m = _read(con, workers, runs, wall, generations)
+        m.verified = _verified(done.stderr)
+        return m
+
+
+def _verified(stderr: str) -> tuple[int, int]:
+    """Re-computed and accepted results, summed over the runs' lines "coordinator:
+    verification re-computed X of Y accepted results"."""
+    found = re.findall(r"verification re-computed (\d+) of (\d+) accepted", stderr)
+    return sum(int(x) for x, _ in found), sum(int(y) for _, y in found)
 
 
 def _read(con: sqlite3.Connection, workers: int, runs: int, wall: float,
@@ -149,7 +160,9 @@ def _show(m: Measured) -> None:
           f"generation {m.worst_gap_s:.1f} s ({m.worst_gap_s / m.serving_s:.0%} of the serving "
           "time)")
     print(f"   distinct workers serving a run: min {m.workers_per_run[0]}, median "
-          f"{m.workers_per_run[1]}; Jain's index over the {m.workers} workers {m.jain:.3f}")
+          f"{m.workers_per_run[1]}; Jain's index over the {m.workers} workers {m.jain:.3f}; "
+          f"the coordinator re-computed {m.verified[0]} of {m.verified[1]} accepted results "
+          "(every identity's first 32 on probation, the top 3 a generation, 5 % at random)")
 
 
 def main() -> None:
@@ -184,6 +197,7 @@ def main() -> None:
             "finished": main_run.finished, "worst_gap_s": round(main_run.worst_gap_s, 1),
             "first_done_s_max": round(main_run.first_done_s[1], 1),
             "workers_per_run_min": main_run.workers_per_run[0], "jain": round(main_run.jain, 4),
+            "verified": main_run.verified[0], "accepted": main_run.verified[1],
             "loadavg": [round(x, 2) for x in (load[0], os.getloadavg()[0])]}))
 
 
