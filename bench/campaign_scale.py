@@ -171,10 +171,10 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=64)
     ap.add_argument("--generations", type=int, default=4)
     ap.add_argument("--json", action="store_true", help="last line: the figures as one object")
-    ap.add_argument("--smoke", action="store_true", help="tiny: 4 runs, 3 workers")
+    ap.add_argument("--smoke", action="store_true", help="tiny: 4 runs, 2 workers")
     a = ap.parse_args()
     if a.smoke:
-        a.runs, a.workers, a.generations = 4, 3, 2
+        a.runs, a.workers, a.generations = 4, 2, 2  # one campaign: 2 workers is the baseline
     if a.runs < 2 or a.runs % 2 or a.runs > 256 or not 1 <= a.workers <= 256 \
             or not 1 <= a.generations <= 100:
         ap.error("--runs must be even, 2 to 256; --workers 1 to 256; --generations 1 to 100")
