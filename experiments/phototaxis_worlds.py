@@ -1,0 +1,222 @@
+"""Random phototaxis worlds for choosing a run's champion (docs/phototaxis.md, fourth round of
+issue 19): a seeded generator, never a held-out world and nothing taken from one.
+
+    python experiments/phototaxis_worlds.py --seed 1000 -n 20 -o DIR   # write them as TOML
+
+``random_world(rng, name)`` draws one world document (a dict in the format of docs/worlds.md,
+validated with ``parse_world``); ``generated_worlds(seed, n)`` gives ``n`` of them, the same for
+the same seed. Each world:
+
+* an arena 1.0–1.6 m a side, square in half of them, rectangular in the others;
+* a **kind**: ``mid`` (one or two lamps, the first ≥ 400 mm from every wall), ``wall`` (one or
+  two lamps, the first 60–250 mm from a wall), ``screen`` (one lamp; a straight screen
+  400–700 mm long, 150–300 mm from it, stands between it and every start) or ``moving`` (one
+  lamp on a closed path of 1–3 waypoints, 10–20 mm/s). Kinds come in a fixed cycle
+  (``KINDS``), so any 8 consecutive worlds hold 2 of each;
+* 1–4 boxes and cylinders, none within 150 mm of a lamp (or of a lamp's path), none on the screen;
+* starts from a ``start_region`` (the whole floor, or the far side of the screen) with
+  ``min_lamp_distance = 350``: every episode begins in the dark.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ens3.common.errors import Ens3Error
+from ens3.common.world import World, parse_world
+
+KINDS = ("mid", "screen", "wall", "moving", "mid", "screen", "wall", "mid")
+DARK = 350.0  # min_lamp_distance of every generated world, mm
+MID = 400.0  # a mid-floor lamp is at least this far from every arena wall, mm
+EDGE = 80.0  # the start region keeps this far from the arena walls, mm
+LAMP_CLEAR = 150.0  # no obstacle this close to a lamp or its path, mm
+
+
+def _u(rng: np.random.Generator, lo: float, hi: float) -> float:
+    return round(float(rng.uniform(lo, hi)), 1)
+
+
+def _lamp_mid(rng: np.random.Generator, w: float, h: float) -> tuple[float, float]:
+    return _u(rng, MID, w - MID), _u(rng, MID, h - MID)
+
+
+def _lamp_wall(rng: np.random.Generator, w: float, h: float) -> tuple[float, float]:
+    """60–250 mm from one (random) wall, anywhere along it (≥ 60 mm from the others)."""
+    gap, along = _u(rng, 60, 250), rng.uniform(0, 1)
+    side = int(rng.integers(4))
+    if side in (0, 1):  # left, right
+        x = gap if side == 0 else round(w - gap, 1)
+        return x, round(60 + float(along) * (h - 120), 1)
+    y = gap if side == 2 else round(h - gap, 1)
+    return round(60 + float(along) * (w - 120), 1), y
+
+
+def _lamp_any(rng: np.random.Generator, w: float, h: float) -> tuple[float, float]:
+    return _u(rng, 60, w - 60), _u(rng, 60, h - 60)
+
+
+def _segment_distance(p: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+    ax, ay, bx, by = a[0], a[1], b[0], b[1]
+    dx, dy = bx - ax, by - ay
+    t = 0.0 if dx == dy == 0 else max(0.0, min(1.0, ((p[0] - ax) * dx + (p[1] - ay) * dy) / (dx * dx + dy * dy)))
+    return math.hypot(p[0] - (ax + t * dx), p[1] - (ay + t * dy))
+
+
+def _screen(rng: np.random.Generator, w: float, h: float) -> tuple[dict, tuple[float, float], dict] | None:
+    """An axis-aligned screen, the lamp behind it, and the start region on the other side; None
+    when the draw does not fit (the caller draws again)."""
+    length, gap = _u(rng, 400, 700), _u(rng, 150, 300)
+    side = int(rng.integers(4))  # which side of the screen the starts are: 0 left, 1 right, 2 below, 3 above
+    span_w, span_h = (w, h) if side < 2 else (h, w)  # across the screen / along it
+    if length > span_h - 300:
+        return None
+    pos = _u(rng, 350, span_w - gap - 200)  # the screen's coordinate across, from the start side
+    lamp_across = pos + gap
+    mid_along = _u(rng, 150 + length / 2, span_h - 150 - length / 2)
+    lamp_along = _u(rng, mid_along - length / 2 + 100, mid_along + length / 2 - 100)
+
+    def put(across: float, along: float) -> tuple[float, float]:
+        """From (across, along) measured from the start side to arena (x, y)."""
+        if side == 0:
+            return round(across, 1), round(along, 1)
+        if side == 1:
+            return round(w - across, 1), round(along, 1)
+        if side == 2:
+            return round(along, 1), round(across, 1)
+        return along, round(h - across, 1)
+
+    a, b = put(pos, mid_along - length / 2), put(pos, mid_along + length / 2)
+    lamp = put(lamp_across, lamp_along)
+    far = round(pos - 60, 1)  # the start region ends 60 mm short of the screen
+    if side == 0:
+        region = {"x": [EDGE, far], "y": [EDGE, h - EDGE]}
+    elif side == 1:
+        region = {"x": [round(w - far, 1), w - EDGE], "y": [EDGE, h - EDGE]}
+    elif side == 2:
+        region = {"x": [EDGE, w - EDGE], "y": [EDGE, far]}
+    else:
+        region = {"x": [EDGE, w - EDGE], "y": [round(h - far, 1), h - EDGE]}
+    return {"from": list(a), "to": list(b)}, lamp, region
+
+
+def _obstacles(rng: np.random.Generator, w: float, h: float, keep_clear: list[tuple[tuple[float, float], tuple[float, float]]],
+               screens: list[dict]) -> tuple[list[dict], list[dict]]:
+    """1–4 boxes and cylinders, each ≥ LAMP_CLEAR from every segment in ``keep_clear`` (lamps
+    as zero-length segments, lamp paths leg by leg) and ≥ 120 mm from every screen."""
+    boxes: list[dict] = []
+    cylinders: list[dict] = []
+    for _ in range(int(rng.integers(1, 5))):
+        for _try in range(50):
+            c = (_u(rng, 150, w - 150), _u(rng, 150, h - 150))
+            r = 80.0  # a bound on the obstacle's half extent
+            if any(_segment_distance(c, a, b) < LAMP_CLEAR + r for a, b in keep_clear):
+                continue
+            if any(_segment_distance(c, tuple(s["from"]), tuple(s["to"])) < 120 + r for s in screens):
+                continue
+            if any(math.dist(c, o["center"]) < 2 * r + 60 for o in boxes + cylinders):
+                continue
+            if rng.uniform() < 0.5:
+                boxes.append({"center": list(c), "size": [_u(rng, 60, 140), _u(rng, 40, 100)],
+                              "angle": _u(rng, 0, 180)})
+            else:
+                cylinders.append({"center": list(c), "radius": _u(rng, 25, 50)})
+            break
+    return boxes, cylinders
+
+
+def random_world(rng: np.random.Generator, name: str, kind: str | None = None) -> dict[str, Any]:
+    """One world document (docs/worlds.md) of ``kind`` (one of ``KINDS``; drawn if None)."""
+    kind = kind or str(rng.choice(sorted(set(KINDS))))
+    while True:
+        w = _u(rng, 1000, 1600)
+        h = w if rng.uniform() < 0.5 else _u(rng, 1000, 1600)
+        doc: dict[str, Any] = {"name": name, "arena": {"width": w, "height": h}}
+        region: dict[str, Any] = {"x": [EDGE, round(w - EDGE, 1)], "y": [EDGE, round(h - EDGE, 1)]}
+        lights: list[dict[str, Any]] = []
+        walls: list[dict] = []
+        if kind == "screen":
+            drawn = _screen(rng, w, h)
+            if drawn is None:
+                continue
+            wall, lamp, region = drawn
+            walls.append(wall)
+            lights.append({"position": list(lamp)})
+        elif kind == "moving":
+            lamp = (_u(rng, 200, w - 200), _u(rng, 200, h - 200))
+            points = [[_u(rng, 200, w - 200), _u(rng, 200, h - 200)] for _ in range(int(rng.integers(1, 4)))]
+            lights.append({"position": list(lamp), "path": {"waypoints": points, "speed": _u(rng, 10, 20)}})
+        else:
+            first = _lamp_mid(rng, w, h) if kind == "mid" else _lamp_wall(rng, w, h)
+            lights.append({"position": list(first)})
+            if rng.uniform() < 0.4:  # a second lamp anywhere, ≥ 500 mm from the first
+                second = _lamp_any(rng, w, h)
+                if math.dist(first, second) >= 500:
+                    lights.append({"position": list(second)})
+        keep: list[tuple[tuple[float, float], tuple[float, float]]] = []
+        for lamp_doc in lights:
+            p = tuple(lamp_doc["position"])
+            keep.append((p, p))
+            if "path" in lamp_doc:
+                pts = [p, *(tuple(q) for q in lamp_doc["path"]["waypoints"]), p]
+                keep += list(itertools.pairwise(pts))
+        boxes, cylinders = _obstacles(rng, w, h, keep, walls)
+        doc.update(walls=walls, boxes=boxes, cylinders=cylinders, lights=lights,
+                   start_region={**region, "min_lamp_distance": DARK})
+        try:
+            world = parse_world(doc, name)
+            probe = np.random.default_rng(0)
+            for _ in range(5):
+                world.sample_start(probe)  # a dark, free start can be drawn
+        except (Ens3Error, ValueError):  # a draw that does not fit: draw again
+            continue
+        return doc
+
+
+def generated_worlds(seed: int, n: int) -> list[tuple[str, World]]:
+    """``n`` worlds from generator seed ``seed``: (kind, world), kinds cycling through ``KINDS``."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        kind = KINDS[i % len(KINDS)]
+        doc = random_world(rng, f"gen{seed}_{i:02d}_{kind}", kind)
+        out.append((kind, parse_world(doc, doc["name"])))
+    return out
+
+
+def to_toml(doc: dict[str, Any]) -> str:
+    """A world document as TOML text (inline tables; enough for these documents)."""
+    def value(v: Any) -> str:
+        if isinstance(v, dict):
+            return "{ " + ", ".join(f"{k} = {value(x)}" for k, x in v.items()) + " }"
+        if isinstance(v, list | tuple):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        if isinstance(v, str):
+            return '"' + v + '"'
+        return repr(float(v)) if isinstance(v, float) else str(v)
+
+    lines = [f"{k} = {value(v)}" for k, v in doc.items() if not isinstance(v, list) or v]
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seed", type=int, default=1000)
+    ap.add_argument("-n", type=int, default=20)
+    ap.add_argument("-o", "--output", required=True, help="a folder for the TOML files")
+    args = ap.parse_args()
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    for _kind, world in generated_worlds(args.seed, args.n):
+        path = out / f"{world.name}.toml"
+        path.write_text(to_toml(world.model_dump(exclude_defaults=True)))
+        print(path)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,93 @@
+"""The generator of random phototaxis selection worlds (experiments/phototaxis_worlds.py,
+docs/phototaxis.md, fourth round of issue 19)."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ens3.common.world import load_world, parse_world
+
+_PATH = Path(__file__).resolve().parents[2] / "experiments" / "phototaxis_worlds.py"
+_SPEC = importlib.util.spec_from_file_location("phototaxis_worlds", _PATH)
+assert _SPEC is not None and _SPEC.loader is not None
+gen = importlib.util.module_from_spec(_SPEC)
+sys.modules["phototaxis_worlds"] = gen
+_SPEC.loader.exec_module(gen)
+
+N = 32
+
+
+@pytest.fixture(scope="module")
+def worlds() -> list:
+    return gen.generated_worlds(1000, N)
+
+
+def test_every_generated_world_loads_and_fits_the_size_rule(worlds) -> None:
+    """Every world validates (the world model of docs/worlds.md), its arena is 1.0–1.6 m a side,
+    and it has one or two lamps and 1–4 boxes and cylinders."""
+    assert len(worlds) == N
+    for _kind, w in worlds:
+        assert 1000 <= w.arena.width <= 1600 and 1000 <= w.arena.height <= 1600
+        assert 1 <= len(w.lights) <= 2
+        assert 1 <= len(w.boxes) + len(w.cylinders) <= 4
+
+
+def test_the_same_seed_gives_the_same_worlds_and_another_seed_others(worlds) -> None:
+    """Generation is reproducible from the generator seed alone; a different seed differs."""
+    again = gen.generated_worlds(1000, N)
+    assert [w.model_dump() for _, w in again] == [w.model_dump() for _, w in worlds]
+    other = gen.generated_worlds(1001, N)
+    assert [w.model_dump() for _, w in other] != [w.model_dump() for _, w in worlds]
+
+
+def test_every_start_is_free_and_in_the_dark(worlds) -> None:
+    """Each world's start region has min_lamp_distance 350 mm, and starts drawn from it are
+    ≥ 350 mm from every lamp and clear of every obstacle (40 mm)."""
+    rng = np.random.default_rng(5)
+    for _kind, w in worlds:
+        assert w.start_region is not None and w.start_region.min_lamp_distance == 350
+        for _ in range(10):
+            x, y, _theta = w.sample_start(rng)
+            assert all(math.hypot(x - lx, y - ly) >= 350 for lx, ly in (p.position for p in w.lights))
+            assert w.clearance(x, y)[0] >= 40
+
+
+def test_kinds_mid_floor_near_wall_screen_and_moving_lamps_all_occur(worlds) -> None:
+    """Mid-floor worlds have a lamp ≥ 400 mm from every wall, wall worlds one ≤ 250 mm from a
+    wall, screen worlds one 400–700 mm wall with the lamp on the other side from every start,
+    moving worlds a lamp path at 10–20 mm/s; each kind occurs."""
+    seen = set()
+    for kind, w in worlds:
+        seen.add(kind)
+        (x, y), width, height = w.lights[0].position, w.arena.width, w.arena.height
+        near = min(x, y, width - x, height - y)
+        if kind == "mid":
+            assert near >= 400
+        elif kind == "wall":
+            assert near <= 250
+        elif kind == "screen":
+            (wall,) = w.walls
+            assert 400 <= math.dist(wall.start, wall.end) <= 700
+            region = w.start_region
+            vertical = wall.start[0] == wall.end[0]
+            line, lamp = (wall.start[0], x) if vertical else (wall.start[1], y)
+            lo, hi = region.x if vertical else region.y
+            assert (hi < line < lamp) or (lamp < line < lo)
+        else:
+            assert kind == "moving"
+            assert w.lights[0].path is not None and 10 <= w.lights[0].path.speed <= 20
+    assert seen == {"mid", "wall", "screen", "moving"}
+
+
+def test_toml_text_round_trips(tmp_path, worlds) -> None:
+    """to_toml writes a file load_world reads back as the same world."""
+    for _kind, w in worlds[:8]:
+        path = tmp_path / f"{w.name}.toml"
+        path.write_text(gen.to_toml(w.model_dump(exclude_defaults=True)))
+        assert load_world(str(path)) == parse_world(w.model_dump(), w.name)
