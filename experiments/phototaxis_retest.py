@@ -1,8 +1,9 @@
 """Re-test phototaxis champions on the held-out worlds (docs/phototaxis.md): 20 fresh episodes
-each (seed 11, never an evolution seed), 2000 steps (the paper's episode length) unless
-``--steps`` says otherwise; prints one table row per champion.
+each (seed 11, never an evolution seed, unless ``--seed`` says otherwise: 12 for a second
+look), 2000 steps (the paper's episode length) unless ``--steps`` says otherwise; prints one
+table row per champion.
 
-    python experiments/phototaxis_retest.py NET.json [NET.json ...] [--episodes 20] [--steps 2000]
+    python experiments/phototaxis_retest.py NET.json [NET.json ...] [--episodes 20] [--steps 2000] [--seed 11]
 
 Per world: approach and stay (reached a lamp facing it within 100 mm, never left its disc, no
 bump), and for the moving lamp also the median follow fraction (within 150 mm after reaching
@@ -32,22 +33,22 @@ MOVING = "light_heldout_moving"
 STAY_BAR, FOLLOW_BAR = 0.7, 0.6  # issue 19's acceptance bar
 
 
-def behaviours(net: str, world_name: str, episodes: int, steps: int) -> list[dict]:
+def behaviours(net: str, world_name: str, episodes: int, steps: int, seed: int = 11) -> list[dict]:
     genome, world = load_genome(net), load_world(str(HERE / f"{world_name}.toml"))
     task = TaskConfig(kind="phototaxis", steps=steps)
     results = evaluate_episodes([genome] * episodes, [world] * episodes, RobotConfig(), task,
-                                [cli_episode_seed(11, k) for k in range(episodes)], trace=True)
+                                [cli_episode_seed(seed, k) for k in range(episodes)], trace=True)
     return [phototaxis_behaviour(r, world, RobotConfig(), steps) for r in results]
 
 
-def row(net: str, episodes: int, steps: int) -> str:
+def row(net: str, episodes: int, steps: int, seed: int = 11) -> str:
     cells, meets = [], True
     for name in STAY:
-        b = behaviours(net, name, episodes, steps)
+        b = behaviours(net, name, episodes, steps, seed)
         stayed = sum(x["approach_and_stay"] for x in b) / episodes
         meets = meets and stayed >= STAY_BAR
         cells.append(f"{100 * stayed:.0f} %")
-    b = behaviours(net, MOVING, episodes, steps)
+    b = behaviours(net, MOVING, episodes, steps, seed)
     follow = [x["follow_fraction"] or 0.0 for x in b]  # never reached: followed for none of it
     good = sum(f >= FOLLOW_BAR for f in follow)
     meets = meets and statistics.median(follow) >= FOLLOW_BAR
@@ -61,11 +62,12 @@ def main() -> None:
     ap.add_argument("nets", nargs="+")
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--seed", type=int, default=11, help="episode seed (default 11, the re-test's)")
     args = ap.parse_args()
     print("| champion | " + " | ".join(STAY) + f" | {MOVING}: median follow | meets the bar |")
     print("|---" * (len(STAY) + 3) + "|")
     for net in args.nets:
-        print(row(net, args.episodes, args.steps), flush=True)
+        print(row(net, args.episodes, args.steps, args.seed), flush=True)
 
 
 if __name__ == "__main__":

@@ -10,13 +10,26 @@ steps, seed 23 (neither an evolution seed nor the held-out re-test's 11), in `li
 `light_centre` (worlds of experiments/worlds/ that are no stage and not held out). Its score is
 approach and stay in the worst of those worlds, then the mean over them; the best candidate is
 written to NET.json (the first one on a tie, in generation order).
+
+Fourth round (docs/phototaxis.md): ``--generated K`` scores the candidates in K random worlds of
+experiments/phototaxis_worlds.py (generator seed ``--world-seed``, default 1000; kinds mid-floor,
+behind a screen, near a wall, moving lamp) instead, ``--gen-episodes`` episodes each (seed 29).
+Success in an episode: approach and stay; with a moving lamp, follow ≥ 60 % of the time after
+reaching it. ``--score pooled``: the fraction of all (world, episode) pairs; ``--score kinds``:
+the worst kind's fraction, then the pooled one. ``--scores FILE.json`` writes every candidate's
+successes per world; ``--from-scores FILE.json`` re-scores such a file without simulating.
+
+    python experiments/phototaxis_select.py RUN.sqlite -o NET.json --generated 24 --gens 30 --top 3
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import sqlite3
+import sys
+import time
 from pathlib import Path
 
 from ens3.common.network import parse_genome, save_genome
@@ -30,6 +43,46 @@ from ens3.worker.evaluate import evaluate_episodes
 HERE = Path(__file__).parent / "worlds"
 WORLDS = ("light_mid", "light_anywhere", "light_search", "light_hidden", "light_centre")
 SEED = 23
+GEN_SEED = 29  # episode seed in generated worlds: no evolution seed, not 11 or 12 (re-tests), not 23
+FOLLOW_BAR = 0.6
+
+
+def _generator():
+    """experiments/phototaxis_worlds.py as a module (it is a script, not part of ens3)."""
+    path = Path(__file__).parent / "phototaxis_worlds.py"
+    spec = importlib.util.spec_from_file_location("phototaxis_worlds", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["phototaxis_worlds"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def successes(genome, worlds, episodes: int, steps: int) -> list[int]:
+    """Per world, in how many of ``episodes`` episodes (seed 29) the genome succeeds: approach
+    and stay, or with a moving lamp follow ≥ 60 %; all episodes in one lockstep call."""
+    task = TaskConfig(kind="phototaxis", steps=steps)
+    runs = [w for w in worlds for _ in range(episodes)]
+    results = evaluate_episodes([genome] * len(runs), runs, RobotConfig(), task,
+                                [cli_episode_seed(GEN_SEED, k) for k in range(len(runs))],
+                                trace=True)
+    out = [0] * len(worlds)
+    for k, (r, w) in enumerate(zip(results, runs, strict=True)):
+        b = phototaxis_behaviour(r, w, RobotConfig(), steps)
+        ok = (b["follow_fraction"] or 0.0) >= FOLLOW_BAR if w.moving_lamps else b["approach_and_stay"]
+        out[k // episodes] += int(ok)
+    return out
+
+
+def score_of(per_world: list[int], kinds: list[str], episodes: int, how: str) -> tuple[float, ...]:
+    pooled = sum(per_world) / (episodes * len(per_world))
+    if how == "pooled":
+        return (pooled,)
+    by_kind: dict[str, list[int]] = {}
+    for kind, n in zip(kinds, per_world, strict=True):
+        by_kind.setdefault(kind, []).append(n)
+    worst = min(sum(v) / (episodes * len(v)) for v in by_kind.values())
+    return (worst, pooled)
 
 
 def candidates(db: sqlite3.Connection, last: int, gens: int, top: int) -> list[int]:
@@ -59,10 +112,20 @@ def main() -> None:
     ap.add_argument("--top", type=int, default=3)
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--generated", type=int, default=0,
+                    help="score in this many generated worlds (0: the five fixed worlds)")
+    ap.add_argument("--world-seed", type=int, default=1000)
+    ap.add_argument("--gen-episodes", type=int, default=3)
+    ap.add_argument("--score", choices=("pooled", "kinds"), default="kinds")
+    ap.add_argument("--scores", help="write every candidate's successes per world to this JSON")
+    ap.add_argument("--from-scores", help="re-score this --scores file; no simulation")
     args = ap.parse_args()
     db = sqlite3.connect(f"file:{args.db}?mode=ro", uri=True)
     last = args.last if args.last is not None else \
         db.execute("SELECT MAX(generation) FROM members").fetchone()[0]
+    if args.generated or args.from_scores:
+        choose_generated(db, last, args)
+        return
     worlds = [load_world(str(HERE / f"{name}.toml")) for name in WORLDS]
     best = None
     for n in candidates(db, last, args.gens, args.top):
@@ -78,6 +141,44 @@ def main() -> None:
     save_genome(best[2], args.output)
     print(f"chosen: individual {best[1]} (worst world {100 * best[0][0]:.0f} %, "
           f"mean {100 * best[0][1]:.0f} %) -> {args.output}")
+
+
+def choose_generated(db: sqlite3.Connection, last: int, args: argparse.Namespace) -> None:
+    """The fourth round's choice: every candidate in K generated worlds."""
+    if args.from_scores:
+        saved = json.loads(Path(args.from_scores).read_text())
+        kinds, episodes, table = saved["kinds"], saved["episodes"], saved["candidates"]
+        pool = candidates(db, last, args.gens, args.top)
+        table = {n: v for n, v in table.items() if int(n) in pool}
+    else:
+        generated = _generator().generated_worlds(args.world_seed, args.generated)
+        kinds, worlds, episodes = [k for k, _ in generated], [w for _, w in generated], args.gen_episodes
+        table = {}
+        for n in candidates(db, last, args.gens, args.top):
+            row = db.execute("SELECT genome FROM individuals WHERE number = ?", (n,)).fetchone()
+            genome = parse_genome(json.loads(row[0]), f"{args.db}:{n}")
+            t0 = time.perf_counter()
+            table[str(n)] = successes(genome, worlds, episodes, args.steps)
+            print(f"individual {n}: {sum(table[str(n)])}/{episodes * len(worlds)} "
+                  f"({time.perf_counter() - t0:.1f} s)", flush=True)
+        if args.scores:
+            Path(args.scores).write_text(json.dumps(
+                {"db": args.db, "world_seed": args.world_seed, "kinds": kinds,
+                 "episodes": episodes, "steps": args.steps, "candidates": table}) + "\n")
+    best = None
+    for n, per_world in table.items():  # generation order; the first one wins a tie
+        score = score_of(per_world, kinds, episodes, args.score)
+        if best is None or score > best[0]:
+            best = (score, int(n))
+    assert best is not None, "no candidates"
+    row = db.execute("SELECT genome FROM individuals WHERE number = ?", (best[1],)).fetchone()
+    save_genome(parse_genome(json.loads(row[0]), f"{args.db}:{best[1]}"), args.output)
+    per_kind: dict[str, list[int]] = {}
+    for kind, n in zip(kinds, table[str(best[1])], strict=True):
+        per_kind.setdefault(kind, []).append(n)
+    print(f"chosen: individual {best[1]} (score {', '.join(f'{100 * x:.0f} %' for x in best[0])}; "
+          + ", ".join(f"{k} {100 * sum(v) / (episodes * len(v)):.0f} %" for k, v in per_kind.items())
+          + f") -> {args.output}")
 
 
 if __name__ == "__main__":
