@@ -15,11 +15,14 @@ Fourth round (docs/phototaxis.md): ``--generated K`` scores the candidates in K 
 experiments/phototaxis_worlds.py (generator seed ``--world-seed``, default 1000; kinds mid-floor,
 behind a screen, near a wall, moving lamp) instead, ``--gen-episodes`` episodes each (seed 29).
 Success in an episode: approach and stay; with a moving lamp, follow ≥ 60 % of the time after
-reaching it. ``--score pooled``: the fraction of all (world, episode) pairs; ``--score kinds``:
-the worst kind's fraction, then the pooled one. ``--scores FILE.json`` writes every candidate's
-successes per world; ``--from-scores FILE.json`` re-scores such a file without simulating.
+reaching it. ``--score pooled`` (the default): the fraction of all (world, episode) pairs;
+``--score kinds``: the worst kind's fraction, then the pooled one (it did worse: 3 of 6).
+``--scores FILE.json`` writes every candidate's successes per world; ``--from-scores F.json
+[G.json]`` re-scores such files (their worlds pooled) without simulating. The recommended
+settings (5 of 6 run seeds meet issue 19's bar, docs/phototaxis.md, fourth round): the 5 best
+of each of the last 40 generations, 32 generated worlds, 3 episodes each, pooled:
 
-    python experiments/phototaxis_select.py RUN.sqlite -o NET.json --generated 24 --gens 30 --top 3
+    python experiments/phototaxis_select.py RUN.sqlite -o NET.json --generated 32 --gens 40 --top 5
 """
 
 from __future__ import annotations
@@ -115,10 +118,13 @@ def main() -> None:
     ap.add_argument("--generated", type=int, default=0,
                     help="score in this many generated worlds (0: the five fixed worlds)")
     ap.add_argument("--world-seed", type=int, default=1000)
+    ap.add_argument("--kinds", help="comma-separated world kinds to cycle through (default: the "
+                    "generator's KINDS; e.g. centre)")
     ap.add_argument("--gen-episodes", type=int, default=3)
-    ap.add_argument("--score", choices=("pooled", "kinds"), default="kinds")
+    ap.add_argument("--score", choices=("pooled", "kinds"), default="pooled")
     ap.add_argument("--scores", help="write every candidate's successes per world to this JSON")
-    ap.add_argument("--from-scores", help="re-score this --scores file; no simulation")
+    ap.add_argument("--from-scores", nargs="+",
+                    help="re-score these --scores files (their worlds pooled); no simulation")
     args = ap.parse_args()
     db = sqlite3.connect(f"file:{args.db}?mode=ro", uri=True)
     last = args.last if args.last is not None else \
@@ -146,12 +152,16 @@ def main() -> None:
 def choose_generated(db: sqlite3.Connection, last: int, args: argparse.Namespace) -> None:
     """The fourth round's choice: every candidate in K generated worlds."""
     if args.from_scores:
-        saved = json.loads(Path(args.from_scores).read_text())
-        kinds, episodes, table = saved["kinds"], saved["episodes"], saved["candidates"]
+        files = [json.loads(Path(f).read_text()) for f in args.from_scores]
+        episodes = files[0]["episodes"]
+        assert all(f["episodes"] == episodes for f in files), "one episode count in every file"
+        kinds = [k for f in files for k in f["kinds"]]
         pool = candidates(db, last, args.gens, args.top)
-        table = {n: v for n, v in table.items() if int(n) in pool}
+        table = {str(n): [x for f in files for x in f["candidates"][str(n)]] for n in pool}
     else:
-        generated = _generator().generated_worlds(args.world_seed, args.generated)
+        gen = _generator()
+        kinds_cycle = tuple(args.kinds.split(",")) if args.kinds else gen.KINDS
+        generated = gen.generated_worlds(args.world_seed, args.generated, kinds_cycle)
         kinds, worlds, episodes = [k for k, _ in generated], [w for _, w in generated], args.gen_episodes
         table = {}
         for n in candidates(db, last, args.gens, args.top):
@@ -166,10 +176,10 @@ def choose_generated(db: sqlite3.Connection, last: int, args: argparse.Namespace
                 {"db": args.db, "world_seed": args.world_seed, "kinds": kinds,
                  "episodes": episodes, "steps": args.steps, "candidates": table}) + "\n")
     best = None
-    for n, per_world in table.items():  # generation order; the first one wins a tie
+    for key, per_world in table.items():  # generation order; the first one wins a tie
         score = score_of(per_world, kinds, episodes, args.score)
         if best is None or score > best[0]:
-            best = (score, int(n))
+            best = (score, int(key))
     assert best is not None, "no candidates"
     row = db.execute("SELECT genome FROM individuals WHERE number = ?", (best[1],)).fetchone()
     save_genome(parse_genome(json.loads(row[0]), f"{args.db}:{best[1]}"), args.output)

@@ -8,11 +8,14 @@ validated with ``parse_world``); ``generated_worlds(seed, n)`` gives ``n`` of th
 the same seed. Each world:
 
 * an arena 1.0–1.6 m a side, square in half of them, rectangular in the others;
-* a **kind**: ``mid`` (one or two lamps, the first ≥ 400 mm from every wall), ``wall`` (one or
+* a **kind**: ``mid`` (one or two lamps, the first ≥ 400 mm from every wall), ``centre`` (as
+  ``mid``, but the first lamp ≥ 550 mm from every wall, in an arena ≥ 1.2 m a side: out of sight
+  of a robot circling 150 mm in from the walls, whose light disc is ~250 mm), ``wall`` (one or
   two lamps, the first 60–250 mm from a wall), ``screen`` (one lamp; a straight screen
   400–700 mm long, 150–300 mm from it, stands between it and every start) or ``moving`` (one
   lamp on a closed path of 1–3 waypoints, 10–20 mm/s). Kinds come in a fixed cycle
-  (``KINDS``), so any 8 consecutive worlds hold 2 of each;
+  (``KINDS``), so any 8 consecutive worlds hold 3 mid, 2 screen, 2 wall, 1 moving (``centre``
+  only when asked for: ``generated_worlds(seed, n, kinds=("centre",))``);
 * 1–4 boxes and cylinders, none within 150 mm of a lamp (or of a lamp's path), none on the screen;
 * starts from a ``start_region`` (the whole floor, or the far side of the screen) with
   ``min_lamp_distance = 350``: every episode begins in the dark.
@@ -34,6 +37,7 @@ from ens3.common.world import World, parse_world
 KINDS = ("mid", "screen", "wall", "moving", "mid", "screen", "wall", "mid")
 DARK = 350.0  # min_lamp_distance of every generated world, mm
 MID = 400.0  # a mid-floor lamp is at least this far from every arena wall, mm
+CENTRE = 550.0  # a centre lamp is at least this far from every arena wall, mm
 EDGE = 80.0  # the start region keeps this far from the arena walls, mm
 LAMP_CLEAR = 150.0  # no obstacle this close to a lamp or its path, mm
 
@@ -42,8 +46,8 @@ def _u(rng: np.random.Generator, lo: float, hi: float) -> float:
     return round(float(rng.uniform(lo, hi)), 1)
 
 
-def _lamp_mid(rng: np.random.Generator, w: float, h: float) -> tuple[float, float]:
-    return _u(rng, MID, w - MID), _u(rng, MID, h - MID)
+def _lamp_mid(rng: np.random.Generator, w: float, h: float, gap: float = MID) -> tuple[float, float]:
+    return _u(rng, gap, w - gap), _u(rng, gap, h - gap)
 
 
 def _lamp_wall(rng: np.random.Generator, w: float, h: float) -> tuple[float, float]:
@@ -133,9 +137,10 @@ def _obstacles(rng: np.random.Generator, w: float, h: float, keep_clear: list[tu
 def random_world(rng: np.random.Generator, name: str, kind: str | None = None) -> dict[str, Any]:
     """One world document (docs/worlds.md) of ``kind`` (one of ``KINDS``; drawn if None)."""
     kind = kind or str(rng.choice(sorted(set(KINDS))))
+    least = 1200 if kind == "centre" else 1000
     while True:
-        w = _u(rng, 1000, 1600)
-        h = w if rng.uniform() < 0.5 else _u(rng, 1000, 1600)
+        w = _u(rng, least, 1600)
+        h = w if rng.uniform() < 0.5 else _u(rng, least, 1600)
         doc: dict[str, Any] = {"name": name, "arena": {"width": w, "height": h}}
         region: dict[str, Any] = {"x": [EDGE, round(w - EDGE, 1)], "y": [EDGE, round(h - EDGE, 1)]}
         lights: list[dict[str, Any]] = []
@@ -152,7 +157,8 @@ def random_world(rng: np.random.Generator, name: str, kind: str | None = None) -
             points = [[_u(rng, 200, w - 200), _u(rng, 200, h - 200)] for _ in range(int(rng.integers(1, 4)))]
             lights.append({"position": list(lamp), "path": {"waypoints": points, "speed": _u(rng, 10, 20)}})
         else:
-            first = _lamp_mid(rng, w, h) if kind == "mid" else _lamp_wall(rng, w, h)
+            first = (_lamp_mid(rng, w, h) if kind == "mid" else
+                     _lamp_mid(rng, w, h, CENTRE) if kind == "centre" else _lamp_wall(rng, w, h))
             lights.append({"position": list(first)})
             if rng.uniform() < 0.4:  # a second lamp anywhere, ≥ 500 mm from the first
                 second = _lamp_any(rng, w, h)
@@ -178,12 +184,12 @@ def random_world(rng: np.random.Generator, name: str, kind: str | None = None) -
         return doc
 
 
-def generated_worlds(seed: int, n: int) -> list[tuple[str, World]]:
-    """``n`` worlds from generator seed ``seed``: (kind, world), kinds cycling through ``KINDS``."""
+def generated_worlds(seed: int, n: int, kinds: tuple[str, ...] = KINDS) -> list[tuple[str, World]]:
+    """``n`` worlds from generator seed ``seed``: (kind, world), kinds cycling through ``kinds``."""
     rng = np.random.default_rng(seed)
     out = []
     for i in range(n):
-        kind = KINDS[i % len(KINDS)]
+        kind = kinds[i % len(kinds)]
         doc = random_world(rng, f"gen{seed}_{i:02d}_{kind}", kind)
         out.append((kind, parse_world(doc, doc["name"])))
     return out
@@ -208,11 +214,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("-n", type=int, default=20)
+    ap.add_argument("--kinds", help="comma-separated kinds to cycle through (default: KINDS)")
     ap.add_argument("-o", "--output", required=True, help="a folder for the TOML files")
     args = ap.parse_args()
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
-    for _kind, world in generated_worlds(args.seed, args.n):
+    kinds = tuple(args.kinds.split(",")) if args.kinds else KINDS
+    for _kind, world in generated_worlds(args.seed, args.n, kinds):
         path = out / f"{world.name}.toml"
         path.write_text(to_toml(world.model_dump(exclude_defaults=True)))
         print(path)

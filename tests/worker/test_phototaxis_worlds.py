@@ -91,3 +91,13 @@ def test_toml_text_round_trips(tmp_path, worlds) -> None:
         path = tmp_path / f"{w.name}.toml"
         path.write_text(gen.to_toml(w.model_dump(exclude_defaults=True)))
         assert load_world(str(path)) == parse_world(w.model_dump(), w.name)
+
+
+def test_centre_worlds_put_the_lamp_far_from_every_wall() -> None:
+    """Asked for the centre kind, the generator puts the first lamp ≥ 550 mm from every wall of
+    an arena ≥ 1.2 m a side, starts still in the dark."""
+    for kind, w in gen.generated_worlds(1001, 8, ("centre",)):
+        (x, y), width, height = w.lights[0].position, w.arena.width, w.arena.height
+        assert kind == "centre" and min(width, height) >= 1200
+        assert min(x, y, width - x, height - y) >= 550
+        assert w.start_region is not None and w.start_region.min_lamp_distance == 350
