@@ -13,16 +13,19 @@ written to NET.json (the first one on a tie, in generation order).
 
 Fourth round (docs/phototaxis.md): ``--generated K`` scores the candidates in K random worlds of
 experiments/phototaxis_worlds.py (generator seed ``--world-seed``, default 1000; kinds mid-floor,
-behind a screen, near a wall, moving lamp) instead, ``--gen-episodes`` episodes each (seed 29).
-Success in an episode: approach and stay; with a moving lamp, follow ≥ 60 % of the time after
-reaching it. ``--score pooled`` (the default): the fraction of all (world, episode) pairs;
-``--score kinds``: the worst kind's fraction, then the pooled one (it did worse: 3 of 6).
-``--scores FILE.json`` writes every candidate's successes per world; ``--from-scores F.json
-[G.json]`` re-scores such files (their worlds pooled) without simulating. The recommended
-settings (5 of 6 run seeds meet issue 19's bar, docs/phototaxis.md, fourth round): the 5 best
-of each of the last 40 generations, 32 generated worlds, 3 episodes each, pooled:
+behind a screen, near a wall, moving lamp; ``--kinds`` another cycle) instead, ``--gen-episodes``
+episodes each (seed 29); ``--centre K2`` adds K2 worlds of the kind ``centre`` (a lamp ≥ 550 mm
+from every wall; generator seed world-seed + 1). Success in an episode: approach and stay; with
+a moving lamp, follow ≥ 60 % of the time after reaching it. ``--score pooled`` (the default):
+the fraction of all (world, episode) pairs; ``--score kinds``: the worst kind's fraction, then
+the pooled one (it did worse). ``--scores FILE.json`` writes every candidate's successes per
+world; ``--from-scores F.json [G.json ...]`` re-scores such files (their worlds pooled) without
+simulating; ``--only N,N,...`` restricts the candidates (a second stage). The settings the doc
+recommends (5 of 6 run seeds over the bar at each of the re-test seeds 11, 12 and 13, but not
+the same five; 4 of 6 over their 60 episodes together): the 5 best of each of the last 40
+generations, 32 generated worlds and 8 centre worlds, 3 episodes each, pooled:
 
-    python experiments/phototaxis_select.py RUN.sqlite -o NET.json --generated 32 --gens 40 --top 5
+    python experiments/phototaxis_select.py RUN.sqlite -o NET.json --generated 32 --centre 8 --gens 40 --top 5
 """
 
 from __future__ import annotations
@@ -121,7 +124,11 @@ def main() -> None:
     ap.add_argument("--kinds", help="comma-separated world kinds to cycle through (default: the "
                     "generator's KINDS; e.g. centre)")
     ap.add_argument("--gen-episodes", type=int, default=3)
+    ap.add_argument("--centre", type=int, default=0,
+                    help="also this many 'centre' worlds (generator seed world-seed + 1)")
     ap.add_argument("--score", choices=("pooled", "kinds"), default="pooled")
+    ap.add_argument("--only", help="comma-separated individual numbers: these candidates only "
+                    "(e.g. the first of a --from-scores ranking, for a second stage)")
     ap.add_argument("--scores", help="write every candidate's successes per world to this JSON")
     ap.add_argument("--from-scores", nargs="+",
                     help="re-score these --scores files (their worlds pooled); no simulation")
@@ -149,6 +156,13 @@ def main() -> None:
           f"mean {100 * best[0][1]:.0f} %) -> {args.output}")
 
 
+def _pool(db: sqlite3.Connection, last: int, args: argparse.Namespace) -> list[int]:
+    """The candidates: ``--only`` if given (in its order), else the usual window."""
+    if args.only:
+        return [int(n) for n in args.only.split(",")]
+    return candidates(db, last, args.gens, args.top)
+
+
 def choose_generated(db: sqlite3.Connection, last: int, args: argparse.Namespace) -> None:
     """The fourth round's choice: every candidate in K generated worlds."""
     if args.from_scores:
@@ -156,20 +170,24 @@ def choose_generated(db: sqlite3.Connection, last: int, args: argparse.Namespace
         episodes = files[0]["episodes"]
         assert all(f["episodes"] == episodes for f in files), "one episode count in every file"
         kinds = [k for f in files for k in f["kinds"]]
-        pool = candidates(db, last, args.gens, args.top)
+        pool = _pool(db, last, args)
         table = {str(n): [x for f in files for x in f["candidates"][str(n)]] for n in pool}
     else:
         gen = _generator()
         kinds_cycle = tuple(args.kinds.split(",")) if args.kinds else gen.KINDS
-        generated = gen.generated_worlds(args.world_seed, args.generated, kinds_cycle)
-        kinds, worlds, episodes = [k for k, _ in generated], [w for _, w in generated], args.gen_episodes
+        sets = [gen.generated_worlds(args.world_seed, args.generated, kinds_cycle)]
+        if args.centre:  # a second set: K2 centre worlds, generator seed world_seed + 1
+            sets.append(gen.generated_worlds(args.world_seed + 1, args.centre, ("centre",)))
+        kinds, episodes = [k for ws in sets for k, _ in ws], args.gen_episodes
         table = {}
-        for n in candidates(db, last, args.gens, args.top):
+        for n in _pool(db, last, args):
             row = db.execute("SELECT genome FROM individuals WHERE number = ?", (n,)).fetchone()
             genome = parse_genome(json.loads(row[0]), f"{args.db}:{n}")
             t0 = time.perf_counter()
-            table[str(n)] = successes(genome, worlds, episodes, args.steps)
-            print(f"individual {n}: {sum(table[str(n)])}/{episodes * len(worlds)} "
+            # one call a set: each set's episode seeds start at 0, as when run on its own
+            table[str(n)] = [x for ws in sets
+                             for x in successes(genome, [w for _, w in ws], episodes, args.steps)]
+            print(f"individual {n}: {sum(table[str(n)])}/{episodes * len(kinds)} "
                   f"({time.perf_counter() - t0:.1f} s)", flush=True)
         if args.scores:
             Path(args.scores).write_text(json.dumps(
@@ -181,6 +199,9 @@ def choose_generated(db: sqlite3.Connection, last: int, args: argparse.Namespace
         if best is None or score > best[0]:
             best = (score, int(key))
     assert best is not None, "no candidates"
+    ranking = sorted(table, key=lambda key: score_of(table[key], kinds, episodes, args.score),
+                     reverse=True)  # stable: generation order on a tie
+    print("ranking: " + ",".join(ranking))
     row = db.execute("SELECT genome FROM individuals WHERE number = ?", (best[1],)).fetchone()
     save_genome(parse_genome(json.loads(row[0]), f"{args.db}:{best[1]}"), args.output)
     per_kind: dict[str, list[int]] = {}
