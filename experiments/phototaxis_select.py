@@ -10,13 +10,32 @@ steps, seed 23 (neither an evolution seed nor the held-out re-test's 11), in `li
 `light_centre` (worlds of experiments/worlds/ that are no stage and not held out). Its score is
 approach and stay in the worst of those worlds, then the mean over them; the best candidate is
 written to NET.json (the first one on a tie, in generation order).
+
+Fourth round (docs/phototaxis.md): ``--generated K`` scores the candidates in K random worlds of
+experiments/phototaxis_worlds.py (generator seed ``--world-seed``, default 1000; kinds mid-floor,
+behind a screen, near a wall, moving lamp; ``--kinds`` another cycle) instead, ``--gen-episodes``
+episodes each (seed 29); ``--centre K2`` adds K2 worlds of the kind ``centre`` (a lamp ≥ 550 mm
+from every wall; generator seed world-seed + 1). Success in an episode: approach and stay; with
+a moving lamp, follow ≥ 60 % of the time after reaching it. ``--score pooled`` (the default):
+the fraction of all (world, episode) pairs; ``--score kinds``: the worst kind's fraction, then
+the pooled one (it did worse). ``--scores FILE.json`` writes every candidate's successes per
+world; ``--from-scores F.json [G.json ...]`` re-scores such files (their worlds pooled) without
+simulating; ``--only N,N,...`` restricts the candidates (a second stage). The settings the doc
+recommends (5 of 6 run seeds over the bar at each of the re-test seeds 11, 12 and 13, but not
+the same five; 4 of 6 over their 60 episodes together): the 5 best of each of the last 40
+generations, 32 generated worlds and 8 centre worlds, 3 episodes each, pooled:
+
+    python experiments/phototaxis_select.py RUN.sqlite -o NET.json --generated 32 --centre 8 --gens 40 --top 5
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import sqlite3
+import sys
+import time
 from pathlib import Path
 
 from ens3.common.network import parse_genome, save_genome
@@ -30,6 +49,46 @@ from ens3.worker.evaluate import evaluate_episodes
 HERE = Path(__file__).parent / "worlds"
 WORLDS = ("light_mid", "light_anywhere", "light_search", "light_hidden", "light_centre")
 SEED = 23
+GEN_SEED = 29  # episode seed in generated worlds: no evolution seed, not 11 or 12 (re-tests), not 23
+FOLLOW_BAR = 0.6
+
+
+def _generator():
+    """experiments/phototaxis_worlds.py as a module (it is a script, not part of ens3)."""
+    path = Path(__file__).parent / "phototaxis_worlds.py"
+    spec = importlib.util.spec_from_file_location("phototaxis_worlds", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["phototaxis_worlds"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def successes(genome, worlds, episodes: int, steps: int) -> list[int]:
+    """Per world, in how many of ``episodes`` episodes (seed 29) the genome succeeds: approach
+    and stay, or with a moving lamp follow ≥ 60 %; all episodes in one lockstep call."""
+    task = TaskConfig(kind="phototaxis", steps=steps)
+    runs = [w for w in worlds for _ in range(episodes)]
+    results = evaluate_episodes([genome] * len(runs), runs, RobotConfig(), task,
+                                [cli_episode_seed(GEN_SEED, k) for k in range(len(runs))],
+                                trace=True)
+    out = [0] * len(worlds)
+    for k, (r, w) in enumerate(zip(results, runs, strict=True)):
+        b = phototaxis_behaviour(r, w, RobotConfig(), steps)
+        ok = (b["follow_fraction"] or 0.0) >= FOLLOW_BAR if w.moving_lamps else b["approach_and_stay"]
+        out[k // episodes] += int(ok)
+    return out
+
+
+def score_of(per_world: list[int], kinds: list[str], episodes: int, how: str) -> tuple[float, ...]:
+    pooled = sum(per_world) / (episodes * len(per_world))
+    if how == "pooled":
+        return (pooled,)
+    by_kind: dict[str, list[int]] = {}
+    for kind, n in zip(kinds, per_world, strict=True):
+        by_kind.setdefault(kind, []).append(n)
+    worst = min(sum(v) / (episodes * len(v)) for v in by_kind.values())
+    return (worst, pooled)
 
 
 def candidates(db: sqlite3.Connection, last: int, gens: int, top: int) -> list[int]:
@@ -59,10 +118,27 @@ def main() -> None:
     ap.add_argument("--top", type=int, default=3)
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--generated", type=int, default=0,
+                    help="score in this many generated worlds (0: the five fixed worlds)")
+    ap.add_argument("--world-seed", type=int, default=1000)
+    ap.add_argument("--kinds", help="comma-separated world kinds to cycle through (default: the "
+                    "generator's KINDS; e.g. centre)")
+    ap.add_argument("--gen-episodes", type=int, default=3)
+    ap.add_argument("--centre", type=int, default=0,
+                    help="also this many 'centre' worlds (generator seed world-seed + 1)")
+    ap.add_argument("--score", choices=("pooled", "kinds"), default="pooled")
+    ap.add_argument("--only", help="comma-separated individual numbers: these candidates only "
+                    "(e.g. the first of a --from-scores ranking, for a second stage)")
+    ap.add_argument("--scores", help="write every candidate's successes per world to this JSON")
+    ap.add_argument("--from-scores", nargs="+",
+                    help="re-score these --scores files (their worlds pooled); no simulation")
     args = ap.parse_args()
     db = sqlite3.connect(f"file:{args.db}?mode=ro", uri=True)
     last = args.last if args.last is not None else \
         db.execute("SELECT MAX(generation) FROM members").fetchone()[0]
+    if args.generated or args.from_scores:
+        choose_generated(db, last, args)
+        return
     worlds = [load_world(str(HERE / f"{name}.toml")) for name in WORLDS]
     best = None
     for n in candidates(db, last, args.gens, args.top):
@@ -78,6 +154,62 @@ def main() -> None:
     save_genome(best[2], args.output)
     print(f"chosen: individual {best[1]} (worst world {100 * best[0][0]:.0f} %, "
           f"mean {100 * best[0][1]:.0f} %) -> {args.output}")
+
+
+def _pool(db: sqlite3.Connection, last: int, args: argparse.Namespace) -> list[int]:
+    """The candidates: ``--only`` if given (in its order), else the usual window."""
+    if args.only:
+        return [int(n) for n in args.only.split(",")]
+    return candidates(db, last, args.gens, args.top)
+
+
+def choose_generated(db: sqlite3.Connection, last: int, args: argparse.Namespace) -> None:
+    """The fourth round's choice: every candidate in K generated worlds."""
+    if args.from_scores:
+        files = [json.loads(Path(f).read_text()) for f in args.from_scores]
+        episodes = files[0]["episodes"]
+        assert all(f["episodes"] == episodes for f in files), "one episode count in every file"
+        kinds = [k for f in files for k in f["kinds"]]
+        pool = _pool(db, last, args)
+        table = {str(n): [x for f in files for x in f["candidates"][str(n)]] for n in pool}
+    else:
+        gen = _generator()
+        kinds_cycle = tuple(args.kinds.split(",")) if args.kinds else gen.KINDS
+        sets = [gen.generated_worlds(args.world_seed, args.generated, kinds_cycle)]
+        if args.centre:  # a second set: K2 centre worlds, generator seed world_seed + 1
+            sets.append(gen.generated_worlds(args.world_seed + 1, args.centre, ("centre",)))
+        kinds, episodes = [k for ws in sets for k, _ in ws], args.gen_episodes
+        table = {}
+        for n in _pool(db, last, args):
+            row = db.execute("SELECT genome FROM individuals WHERE number = ?", (n,)).fetchone()
+            genome = parse_genome(json.loads(row[0]), f"{args.db}:{n}")
+            t0 = time.perf_counter()
+            # one call a set: each set's episode seeds start at 0, as when run on its own
+            table[str(n)] = [x for ws in sets
+                             for x in successes(genome, [w for _, w in ws], episodes, args.steps)]
+            print(f"individual {n}: {sum(table[str(n)])}/{episodes * len(kinds)} "
+                  f"({time.perf_counter() - t0:.1f} s)", flush=True)
+        if args.scores:
+            Path(args.scores).write_text(json.dumps(
+                {"db": args.db, "world_seed": args.world_seed, "kinds": kinds,
+                 "episodes": episodes, "steps": args.steps, "candidates": table}) + "\n")
+    best = None
+    for key, per_world in table.items():  # generation order; the first one wins a tie
+        score = score_of(per_world, kinds, episodes, args.score)
+        if best is None or score > best[0]:
+            best = (score, int(key))
+    assert best is not None, "no candidates"
+    ranking = sorted(table, key=lambda key: score_of(table[key], kinds, episodes, args.score),
+                     reverse=True)  # stable: generation order on a tie
+    print("ranking: " + ",".join(ranking))
+    row = db.execute("SELECT genome FROM individuals WHERE number = ?", (best[1],)).fetchone()
+    save_genome(parse_genome(json.loads(row[0]), f"{args.db}:{best[1]}"), args.output)
+    per_kind: dict[str, list[int]] = {}
+    for kind, n in zip(kinds, table[str(best[1])], strict=True):
+        per_kind.setdefault(kind, []).append(n)
+    print(f"chosen: individual {best[1]} (score {', '.join(f'{100 * x:.0f} %' for x in best[0])}; "
+          + ", ".join(f"{k} {100 * sum(v) / (episodes * len(v)):.0f} %" for k, v in per_kind.items())
+          + f") -> {args.output}")
 
 
 if __name__ == "__main__":
