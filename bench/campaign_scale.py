@@ -20,6 +20,7 @@ with 2 workers. Read from the campaign's DB afterwards (plain sqlite3):
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import re
@@ -86,6 +87,9 @@ class Measured:
     finished: int
     workers_per_run: tuple[int, int]  # min, median distinct workers that served a run
     jain: float
+    # After every run's first generation (each worker has compiled its kernels by then):
+    steady_per_s: float = 0.0  # evaluations/s from then to the end
+    steady_gap_s: float = 0.0  # the longest wait of any run between two of its generations
     verified: tuple[int, int] = (0, 0)  # results the coordinator re-computed, of those accepted
 
     @property
@@ -129,7 +133,7 @@ def _read(con: sqlite3.Connection, workers: int, runs: int, wall: float,
     processes importing and compiling on 2 cores, is in the wall time only)."""
     t0 = con.execute("SELECT MIN(created_at) FROM evaluations").fetchone()[0]
     end = con.execute("SELECT MAX(completed_at) FROM generations").fetchone()[0]
-    first, gaps, served, finished = [], [], [], 0
+    first, gaps, later, served, finished = [], [], [], [], 0
     for (run_id,) in con.execute("SELECT id FROM runs ORDER BY id"):
         times = [t for (t,) in con.execute(
             "SELECT completed_at FROM generations WHERE run_id = ? AND completed_at IS NOT NULL "
@@ -138,17 +142,21 @@ def _read(con: sqlite3.Connection, workers: int, runs: int, wall: float,
         if times:
             first.append(times[0] - t0)
             gaps.append(max(b - a for a, b in zip([t0, *times], times, strict=False)))
+            later += [b - a for a, b in itertools.pairwise(times)]
         served.append(con.execute("SELECT COUNT(DISTINCT worker_id) FROM evaluations "
                                   "WHERE run_id = ?", (run_id,)).fetchone()[0])
     shares = [float(n) for (n,) in con.execute(
         "SELECT COUNT(*) FROM evaluations GROUP BY worker_id")]
     evaluations = con.execute("SELECT COUNT(*) FROM evaluations e JOIN jobs j ON j.id = e.job_id "
                               "WHERE j.purpose = 'selection'").fetchone()[0]
+    t1 = t0 + max(first, default=0.0)
+    after = con.execute("SELECT COUNT(*) FROM evaluations WHERE created_at > ?", (t1,)).fetchone()[0]
+    steady = (after / (end - t1) if end > t1 else 0.0, max(later, default=0.0))
     return Measured(workers, runs, wall, end - t0, evaluations,
                     (statistics.median(first), max(first)) if first else (0.0, 0.0),
                     max(gaps, default=0.0), finished,
                     (min(served, default=0), int(statistics.median(served)) if served else 0),
-                    jain(shares))
+                    jain(shares), *steady)
 
 
 def _show(m: Measured) -> None:
@@ -159,6 +167,8 @@ def _show(m: Measured) -> None:
           f"run), {m.first_done_s[1]:.1f} s (last run); longest wait of any run for its next "
           f"generation {m.worst_gap_s:.1f} s ({m.worst_gap_s / m.serving_s:.0%} of the serving "
           "time)")
+    print(f"   after every run's first generation: {m.steady_per_s:.0f} evaluations/s, the longest "
+          f"wait of any run between two of its generations {m.steady_gap_s:.1f} s")
     print(f"   distinct workers serving a run: min {m.workers_per_run[0]}, median "
           f"{m.workers_per_run[1]}; Jain's index over the {m.workers} workers {m.jain:.3f}; "
           f"the coordinator re-computed {m.verified[0]} of {m.verified[1]} accepted results "
@@ -194,6 +204,9 @@ def main() -> None:
             "wall_s": round(main_run.wall_s, 1),
             "serving_s": round(main_run.serving_s, 1), "evals_per_s": round(main_run.evals_per_s, 1),
             "evals_per_s_2_workers": round(two.evals_per_s, 1),
+            "steady_per_s": round(main_run.steady_per_s, 1),
+            "steady_per_s_2_workers": round(two.steady_per_s, 1),
+            "steady_gap_s": round(main_run.steady_gap_s, 1),
             "finished": main_run.finished, "worst_gap_s": round(main_run.worst_gap_s, 1),
             "first_done_s_max": round(main_run.first_done_s[1], 1),
             "workers_per_run_min": main_run.workers_per_run[0], "jain": round(main_run.jain, 4),
