@@ -237,13 +237,6 @@ def worker_main(endpoints: list[str], zenoh_config: str | None, settings: Worker
 
     stop = Event()
     install_stop_handlers(stop)
-    if evaluate is evaluate_in_sim:
-        # Load the simulator's kernels before this worker says it is there: inside its first
-        # lease they took longer than the lease when 64 workers started at once on 2 cores
-        # (bench/campaign_scale.py: ~80 leases expired and were run twice).
-        from ens3.worker.evaluate import warm_up
-
-        warm_up()
     config = make_config(connect=endpoints, config_file=zenoh_config)
     certified = config_identity(config)
     session = open_session(config)

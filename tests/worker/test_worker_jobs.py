@@ -40,27 +40,3 @@ def test_a_crash_is_the_jobs_error(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(job_module, "run_jobs", boom)
     r = evaluate_in_sim([leased()])[0]
     assert r.error == "worker failed: RuntimeError: chipmunk exploded"
-
-
-def test_a_sim_worker_loads_its_kernels_before_it_joins(monkeypatch: pytest.MonkeyPatch) -> None:
-    """``worker_main`` runs the simulator's warm-up before it opens its zenoh session, so before
-    it shows its liveliness token or leases: compiling inside the first lease took longer than
-    the lease when 64 workers started at once (the leases expired and were run twice)."""
-    from ens3.deployment import zenoh_config
-    from ens3.worker import evaluate, sim_worker
-
-    calls: list[str] = []
-
-    class Opened(Exception):
-        pass
-
-    def open_session(*_a: object) -> None:
-        calls.append("session")
-        raise Opened
-
-    monkeypatch.setattr(evaluate, "warm_up", lambda: calls.append("warm up"))
-    monkeypatch.setattr(zenoh_config, "open_session", open_session)
-    monkeypatch.setattr(sim_worker, "install_stop_handlers", lambda _stop: None)
-    with pytest.raises(Opened):
-        sim_worker.worker_main([], None, sim_worker.WorkerSettings())
-    assert calls == ["warm up", "session"]
