@@ -33,6 +33,7 @@ import argparse
 import json
 import multiprocessing
 import os
+import queue
 import resource
 import signal
 import sqlite3
@@ -283,8 +284,6 @@ class NullCoordinator:
     decodes nothing. What the workers and zenoh leave for any coordinator on these cores."""
 
     def __init__(self, session: Any, n_jobs: int, batch: int) -> None:
-        import queue
-
         self.n_jobs, self.batch, self.issued, self.acked = n_jobs, batch, 0, 0
         self.spec = json.dumps(payload())
         self.workers: set[str] = set()
@@ -319,8 +318,6 @@ class NullCoordinator:
     def close(self) -> None:
         """Undeclare, and drop what is still queued: each asker hears at once that no reply
         comes, rather than waiting out its query's timeout."""
-        import queue
-
         for e in self._entities:
             e.undeclare()
         while True:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import shutil
 import sqlite3
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import closing
 from pathlib import Path
 
@@ -42,6 +42,24 @@ def store(fresh_db: Path) -> Iterator[Store]:
 @pytest.fixture
 def run(store: Store) -> int:
     return store.create_run("test", {"name": "test"}, 42, "v0", {"selection": {"size": 3}})
+
+
+def in_threads(work: Callable[[int], None], runs: list[int]) -> list[BaseException]:
+    """``work(run)`` in a thread per run, all at once; what any of them raised."""
+    errors: list[BaseException] = []
+
+    def guarded(run: int) -> None:
+        try:
+            work(run)
+        except BaseException as exc:
+            errors.append(exc)
+
+    threads = [threading.Thread(target=guarded, args=(r,)) for r in runs]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    return errors
 
 
 def individual(number: int, parent: int | None = None, born: int = 0) -> NewIndividual:
@@ -515,26 +533,18 @@ def test_writers_of_one_process_queue_in_the_store_not_on_sqlite_lock(
     from ens3.coordinator.store import database
 
     monkeypatch.setattr(database, "BUSY_TIMEOUT_S", 0.0)
-    errors: list[BaseException] = []
     with Store.open(fresh_db) as store:
         runs = [store.create_run(f"r{k}", {}, k, "v", {}) for k in range(8)]
         go = threading.Barrier(len(runs))
 
         def write(run: int) -> None:
             go.wait()
-            try:
-                for k in range(10):
-                    with store.batch():
-                        store.set_params(run, {"k": k}, [("k", k - 1, k)], k)
-                        store.touch_worker(f"w{run}", "sim", "h", float(k))
-            except BaseException as exc:
-                errors.append(exc)
+            for k in range(10):
+                with store.batch():
+                    store.set_params(run, {"k": k}, [("k", k - 1, k)], k)
+                    store.touch_worker(f"w{run}", "sim", "h", float(k))
 
-        threads = [threading.Thread(target=write, args=(r,)) for r in runs]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
+        errors = in_threads(write, runs)
         assert not errors, errors[0]
         assert all(store.run(r).params == {"k": 9} for r in runs)
 
@@ -688,22 +698,14 @@ def test_batches_of_two_threads_are_two_transactions(fresh_db: Path) -> None:
         runs = [store.create_run(f"r{i}", {}, i, "v0", {}) for i in range(2)]
         for r in runs:
             start_initial(store, r, size=3, episodes=2)
-        errors: list[BaseException] = []
 
         def drive(r: int) -> None:
-            try:
-                for _ in range(6):
-                    with store.batch():
-                        jobs = store.lease(f"w{r}", {"sim"}, 1, 60.0, 0.0, r)
-                        store.submit_many([(j.id, f"w{r}", OK) for j in jobs], 1.0)
-            except BaseException as exc:
-                errors.append(exc)
+            for _ in range(6):
+                with store.batch():
+                    jobs = store.lease(f"w{r}", {"sim"}, 1, 60.0, 0.0, r)
+                    store.submit_many([(j.id, f"w{r}", OK) for j in jobs], 1.0)
 
-        threads = [threading.Thread(target=drive, args=(r,)) for r in runs]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join(60)
+        errors = in_threads(drive, runs)
         assert not errors, errors
         assert [store.job_counts(r)["done"] for r in runs] == [6, 6]
 
