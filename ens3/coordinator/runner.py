@@ -326,9 +326,9 @@ def coordinate(store: RunStore, runs: int | Sequence[RunRef], transport: Transpo
     propagates. ``announce`` gets a line saying where each zenoh run listens. ``watch``
     (default: the one-run progress view) sees generations, job ticks and finished runs;
     ``linger_s``: after its last generation a run serves open transfer jobs that long."""
-    runs = [runs] if isinstance(runs, int) else list(runs)
-    watch = watch or RunWatch(store, runs)
-    pool = _Pool(store, runs, concurrent, watch, linger_s, announce, settings)
+    refs: list[RunRef] = [runs] if isinstance(runs, int) else list(runs)
+    watch = watch or RunWatch(store, refs)
+    pool = _Pool(store, refs, concurrent, watch, linger_s, announce, settings)
     try:
         with ExitStack() as stack:
             stack.callback(watch.close)
@@ -336,7 +336,7 @@ def coordinate(store: RunStore, runs: int | Sequence[RunRef], transport: Transpo
                          else transport)
             pool.run(stop_s)
     except BaseException:
-        for run_id in {*pool.started, *(r for r in runs if isinstance(r, int))}:
+        for run_id in {*pool.started, *(r for r in refs if isinstance(r, int))}:
             mark_interrupted(store, run_id)
         raise
 

@@ -10,6 +10,7 @@ pictures use; :func:`evaluate_episodes` runs many at once through the same loop.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 
@@ -109,6 +110,7 @@ def evaluate(
     return evaluate_episodes([genome] * n, [world] * n, robot, task, seeds)
 
 
+@functools.cache  # once per process
 def warm_up() -> None:
     """Compile (first process on a machine) or load (later ones) every simulator kernel, with
     one short episode of each task — an obstacle episode among movable obstacles and a

@@ -131,6 +131,17 @@ def test_signalled_campaign_stops_promptly_and_resumes(tmp_path: Path, reference
 
 
 @pytest.mark.timeout(300)
+def _endless_campaign(tmp_path: Path) -> Path:
+    """One arm of the tiny experiment with far more generations than a test waits for: the
+    campaign is still running whenever a check looks at it, however loaded the machine (with
+    the tiny campaign's 3, a second process had sometimes started after it finished)."""
+    (tmp_path / "tiny.toml").write_text(CAMPAIGN.with_name("tiny.toml").read_text())
+    path = tmp_path / "endless.toml"
+    path.write_text('name = "endless"\nseeds = [3]\n\n[[arms]]\nname = "ens3"\n'
+                    'experiment = "tiny.toml"\noverrides = { generations = 500 }\n')
+    return path
+
+
 def test_campaign_workers_hold_a_per_run_secret(tmp_path: Path,
                                                 monkeypatch: pytest.MonkeyPatch) -> None:
     """`ens3 campaign --workers N` gives its local workers a per-run secret, as `ens3 run`
@@ -138,13 +149,12 @@ def test_campaign_workers_hold_a_per_run_secret(tmp_path: Path,
     this user's secret directory) gets no job and no status on the same port. While it runs,
     a second `ens3 campaign --resume` of its DB is refused (it would drive the same runs)."""
     db, port = tmp_path / "c.sqlite", free_port()
-    proc = start("campaign", str(CAMPAIGN), "--db", str(db), "--workers", "1",
+    campaign = _endless_campaign(tmp_path)
+    proc = start("campaign", str(campaign), "--db", str(db), "--workers", "1",
                  "--listen", f"tcp/127.0.0.1:{port}", log=tmp_path / "c.log")
     try:
         wait_for(lambda: count(db, "SELECT count(*) FROM jobs") > 0, timeout=120)
-        # at once, while the campaign has all its generations to go (asked after them, on a
-        # loaded machine the campaign had sometimes finished, and then a resume may run)
-        second = ens3("campaign", str(CAMPAIGN), "--db", str(db), "--resume", check=False)
+        second = ens3("campaign", str(campaign), "--db", str(db), "--resume", check=False)
         monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path / "another-user"))
         answers, leases = stranger_answers(port)
         wait_for(lambda: generations_done(db) >= 2, timeout=120)  # its own workers serve it

@@ -2,7 +2,8 @@
 
 This is what a robot worker calls per job: ``worker.episode.run_episode`` (the same loop as in
 simulation) inside :func:`worker.robot.khepera.motors_guard`, so the motors stop at the end, on a
-bump, on an exception, on SIGINT/SIGTERM and on a lost link.
+bump, on an exception, on SIGINT/SIGTERM and on a lost link. The loop's compiled kernels are
+loaded first (``worker.evaluate.warm_up``, once per process), before the motors start.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from ens3.common.network import Genome, Network
 from ens3.common.robot import RobotConfig
 from ens3.common.task import TaskConfig
 from ens3.worker.episode import EpisodeResult, run_episode
-from ens3.worker.evaluate import check_fits
+from ens3.worker.evaluate import check_fits, warm_up
 from ens3.worker.robot.khepera import KheperaBody, motors_guard
 from ens3.worker.robot.protocol import KheperaLink
 
@@ -44,6 +45,9 @@ def run_robot_episode(
 ) -> RobotEpisode:
     """Run ``genome`` on the robot behind ``link`` for ``steps`` (default ``task.steps``)."""
     check_fits(genome, task)
+    # The loop's kernels are loaded (or compiled) before the motors start, not in its first
+    # steps: a robot waits for nobody, and a signal that lands in LLVM's code is dropped there.
+    warm_up()
     body = KheperaBody(link, robot or RobotConfig(), clamp=clamp)
     with motors_guard(body):
         result = run_episode(Network(genome), body, task, steps=steps, trace=trace)

@@ -121,7 +121,12 @@ class KheperaBody:
         return max(-self.clamp, min(self.clamp, value))
 
     def _call(self, request: Callable[..., _T], *args: int) -> _T:
-        """Run one link request; on a lost link try to stop the motors, then re-raise."""
+        """Run one link request; on a lost link try to stop the motors, then re-raise.
+
+        A signal the guard caught is raised (again) first: its first raise may have landed in
+        a finaliser, where Python prints and drops exceptions, and the episode must end anyway.
+        """
+        raise_if_signalled()
         if self._tick is None and self.realtime:
             self._tick = self._clock()  # the first exchange starts the control clock
         try:
@@ -134,13 +139,24 @@ class KheperaBody:
 # --- signals --------------------------------------------------------------------------------
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_caught: list[int] = []  # signals caught inside a guard, until the guard ends (main thread)
+
+
+def _exception_for(signum: int) -> BaseException:
+    """SIGINT → KeyboardInterrupt, SIGTERM → SystemExit(143): both unwind through ``finally``."""
+    return KeyboardInterrupt() if signum == signal.SIGINT else SystemExit(128 + signum)
 
 
 def _raise_for_signal(signum: int, frame: FrameType | None) -> None:
-    """SIGINT → KeyboardInterrupt, SIGTERM → SystemExit(143): both unwind through ``finally``."""
-    if signum == signal.SIGINT:
-        raise KeyboardInterrupt
-    raise SystemExit(128 + signum)
+    """Remember the signal, then raise it where the main thread is."""
+    _caught.append(signum)
+    raise _exception_for(signum)
+
+
+def raise_if_signalled() -> None:
+    """Raise the first signal the active guard caught, if any (a no-op outside a guard)."""
+    if _caught:
+        raise _exception_for(_caught[0])
 
 
 def _set_handlers(handler: Callable[[int, FrameType | None], object] | int) -> dict[int, object]:
@@ -152,7 +168,10 @@ def _set_handlers(handler: Callable[[int, FrameType | None], object] | int) -> d
 def motors_guard(body: _B) -> Iterator[_B]:
     """Stop ``body``'s motors however the block ends, SIGINT and SIGTERM included.
 
-    Inside the block SIGINT raises KeyboardInterrupt and SIGTERM SystemExit(143). On the way out
+    Inside the block SIGINT raises KeyboardInterrupt and SIGTERM SystemExit(143). The signal is
+    also remembered: the body's next link request raises it again, and so does the guard's end if
+    the block got out without it, because a raise that lands in a finaliser (``__del__``, a weakref
+    callback) is printed and dropped. On the way out
     both signals are ignored while ``body.stop()`` runs (a second Ctrl-C must not cut the stop
     short; it is bounded by the link timeout), then the previous handlers come back. Signal
     handlers can only be set from the main thread; elsewhere the guard still stops on exit.
@@ -167,5 +186,9 @@ def motors_guard(body: _B) -> Iterator[_B]:
         try:
             body.stop()
         finally:
+            caught = _caught.copy()
+            _caught.clear()
             for signum, handler in previous.items():
                 signal.signal(signum, handler)  # type: ignore[arg-type]
+    if caught:  # the block ended without the signal's exception (a finaliser swallowed it)
+        raise _exception_for(caught[0])

@@ -146,6 +146,47 @@ def test_guard_turns_signals_into_exceptions_and_restores_handlers(
     assert signal.getsignal(signum) is before
 
 
+class SignalsInItsFinaliser:
+    """Sends ``signum`` to this process from ``__del__``: the handler's raise lands in a
+    finaliser, where Python prints the exception and drops it (llvmlite's finalisers did this)."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+
+    def __del__(self) -> None:
+        signal.raise_signal(self.signum)
+
+
+DROPPED = pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+
+
+@DROPPED
+@pytest.mark.parametrize(
+    ("signum", "exc"), [(signal.SIGINT, KeyboardInterrupt), (signal.SIGTERM, SystemExit)]
+)
+def test_a_signal_swallowed_by_a_finaliser_still_ends_the_block(
+    signum: int, exc: type[BaseException]
+) -> None:
+    """A signal whose exception a finaliser dropped is raised at the guard's end, after the stop."""
+    body = RecordingBody()
+    with pytest.raises(exc), motors_guard(body):  # type: ignore[type-var]
+        SignalsInItsFinaliser(signum)  # collected at once: the raise is printed and dropped
+    assert body.stops == 1
+
+
+@DROPPED
+def test_a_swallowed_signal_stops_the_next_link_request() -> None:
+    """After a finaliser dropped SIGTERM's exception, the body's next request raises it: the
+    episode does not drive on until its last step."""
+    body, port = _body([OK_D, OK_D])
+    with pytest.raises(SystemExit) as info, motors_guard(body):
+        SignalsInItsFinaliser(signal.SIGTERM)
+        body.set_wheel_speeds(0.5, 0.5)
+        raise AssertionError("the episode drove on after the signal")
+    assert info.value.code == 143
+    assert port.written == [b"D,0,0\n"]  # the guard's stop, and no drive command before it
+
+
 def test_a_dead_link_is_logged_once(caplog: pytest.LogCaptureFixture) -> None:
     """The loop, the guard and the lost-link path each try a stop: one warning, not three."""
     body, _ = _body([serial.SerialException("gone")] * 3)
@@ -153,3 +194,26 @@ def test_a_dead_link_is_logged_once(caplog: pytest.LogCaptureFixture) -> None:
         body.stop()
     assert [r.getMessage() for r in caplog.records] == ["could not stop the motors: robot: "
                                                         "writing b'D,0,0\\n' failed: gone"]
+
+
+def test_a_robot_episode_loads_its_kernels_before_the_motors_start(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``run_robot_episode`` warms the loop's kernels before its first command to the robot:
+    nothing has been written to the link when the warm-up runs."""
+    from ens3.common.network import Genome
+    from ens3.common.task import TaskConfig
+    from ens3.worker.robot import episode
+
+    port = ScriptedPort([])
+    written_at_warm_up: list[int] = []
+
+    def warm_up() -> None:
+        written_at_warm_up.append(len(port.written))
+        raise RuntimeError("warmed")
+
+    monkeypatch.setattr(episode, "warm_up", warm_up)
+    genome = Genome.model_validate({"inputs": 8, "outputs": 2, "neurons": [{"id": 8}, {"id": 9}]})
+    with pytest.raises(RuntimeError, match="warmed"):
+        episode.run_robot_episode(genome, KheperaLink(port), TaskConfig())  # type: ignore[arg-type]
+    assert written_at_warm_up == [0]
