@@ -36,9 +36,11 @@ STAY_BAR, FOLLOW_BAR = 0.7, 0.6  # issue 19's acceptance bar
 def behaviours(net: str, world_name: str, episodes: int, steps: int, seed: int = 11) -> list[dict]:
     genome, world = load_genome(net), load_world(str(HERE / f"{world_name}.toml"))
     task = TaskConfig(kind="phototaxis", steps=steps)
+    seeds = [cli_episode_seed(seed, k) for k in range(episodes)]
     results = evaluate_episodes([genome] * episodes, [world] * episodes, RobotConfig(), task,
-                                [cli_episode_seed(seed, k) for k in range(episodes)], trace=True)
-    return [phototaxis_behaviour(r, world, RobotConfig(), steps) for r in results]
+                                seeds, trace=True)
+    return [phototaxis_behaviour(r, world.for_episode(s), RobotConfig(), steps)
+            for s, r in zip(seeds, results, strict=True)]
 
 
 def row(net: str, episodes: int, steps: int, seed: int = 11) -> str:

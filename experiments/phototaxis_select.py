@@ -69,12 +69,11 @@ def successes(genome, worlds, episodes: int, steps: int) -> list[int]:
     and stay, or with a moving lamp follow ≥ 60 %; all episodes in one lockstep call."""
     task = TaskConfig(kind="phototaxis", steps=steps)
     runs = [w for w in worlds for _ in range(episodes)]
-    results = evaluate_episodes([genome] * len(runs), runs, RobotConfig(), task,
-                                [cli_episode_seed(GEN_SEED, k) for k in range(len(runs))],
-                                trace=True)
+    seeds = [cli_episode_seed(GEN_SEED, k) for k in range(len(runs))]
+    results = evaluate_episodes([genome] * len(runs), runs, RobotConfig(), task, seeds, trace=True)
     out = [0] * len(worlds)
     for k, (r, w) in enumerate(zip(results, runs, strict=True)):
-        b = phototaxis_behaviour(r, w, RobotConfig(), steps)
+        b = phototaxis_behaviour(r, w.for_episode(seeds[k]), RobotConfig(), steps)
         ok = (b["follow_fraction"] or 0.0) >= FOLLOW_BAR if w.moving_lamps else b["approach_and_stay"]
         out[k // episodes] += int(ok)
     return out
@@ -103,10 +102,11 @@ def candidates(db: sqlite3.Connection, last: int, gens: int, top: int) -> list[i
 
 def stays(genome, world, episodes: int, steps: int) -> float:
     task = TaskConfig(kind="phototaxis", steps=steps)
+    seeds = [cli_episode_seed(SEED, k) for k in range(episodes)]
     results = evaluate_episodes([genome] * episodes, [world] * episodes, RobotConfig(), task,
-                                [cli_episode_seed(SEED, k) for k in range(episodes)], trace=True)
-    return sum(phototaxis_behaviour(r, world, RobotConfig(), steps)["approach_and_stay"]
-               for r in results) / episodes
+                                seeds, trace=True)
+    return sum(phototaxis_behaviour(r, world.for_episode(s), RobotConfig(), steps)
+               ["approach_and_stay"] for s, r in zip(seeds, results, strict=True)) / episodes
 
 
 def main() -> None:

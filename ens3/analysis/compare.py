@@ -139,12 +139,13 @@ def retest(db: Path, runs: list[RunData], records: dict[int, dict[str, Any]],
             # one lockstep batch per (champion, world); the same episodes one by one give
             # the same results (ens3/worker/evaluate.py)
             seeds = [episode_seed(r.seed, HELD_OUT_GENERATION, w, k) for k in range(episodes)]
-            for ep in evaluate_episodes([genome] * episodes, [world] * episodes, robot,
-                                        task, seeds, steps=[steps] * episodes,
-                                        trace=task.kind == "phototaxis"):
+            for seed, ep in zip(seeds, evaluate_episodes(
+                    [genome] * episodes, [world] * episodes, robot, task, seeds,
+                    steps=[steps] * episodes, trace=task.kind == "phototaxis"), strict=True):
                 r.held_out.append(ep.fitness - cost(genome, task))
                 if task.kind == "phototaxis" and ep.trace is not None:
-                    r.behaviour.append(phototaxis_behaviour(ep, world, robot, steps))
+                    drawn = world.for_episode(seed)  # the lamps this episode ran with
+                    r.behaviour.append(phototaxis_behaviour(ep, drawn, robot, steps))
 
 
 def _champions(db: Path, runs: list[RunData]) -> dict[int, Genome]:

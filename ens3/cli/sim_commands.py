@@ -59,10 +59,12 @@ def evaluate(
     if as_json:
         rows = [r.summary() for r in results]
         if light:
+            from ens3.common.seeding import cli_episode_seed
             from ens3.worker.behaviour import phototaxis_behaviour
 
-            for row, r in zip(rows, results, strict=True):
-                row["behaviour"] = phototaxis_behaviour(r, w, RobotConfig(), cfg.steps)
+            for k, (row, r) in enumerate(zip(rows, results, strict=True)):
+                drawn = w.for_episode(cli_episode_seed(seed, k))  # the lamps it ran with
+                row["behaviour"] = phototaxis_behaviour(r, drawn, RobotConfig(), cfg.steps)
         typer.echo(json.dumps({"episodes": rows, "mean_fitness": mean}))
         return
     _print_results(results, mean, f"{net} in {w.name} ({cfg.kind}, {cfg.steps} steps)")
@@ -101,7 +103,9 @@ def replay(
     result = replay_episode(genome, w, seed=seed, episode=episode,
                             task=task_for(task, genome, steps), start=_start(start))
     assert result.trace is not None
-    save_picture(output, w, [result.trace])
+    from ens3.common.seeding import cli_episode_seed
+
+    save_picture(output, w.for_episode(cli_episode_seed(seed, episode)), [result.trace])
     if trace is not None:
         result.trace.to_csv(trace)
     if activity is not None:  # ens3/analysis/activity.py draws it

@@ -4,13 +4,16 @@
   the generation is part of it so a survivor meets new starting conditions each generation (the paper:
   "the different initial conditions from which robots in every generation have to start").
 * breeding RNG: (run seed, generation) — selection and variation of generation g+1.
+* lamp seed: (run seed, generation, episode) — where episode k of a generation puts the lamps a
+  world draws (a lamp ``region``): the same for every individual of that generation, so they
+  compete on the same lamps (common random numbers), and new lamps in the next.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-_EPISODE, _BREED, _CLI = 1, 2, 3  # domain tags keep the streams apart
+_EPISODE, _BREED, _CLI, _LAMPS = 1, 2, 3, 4  # domain tags keep the streams apart
 
 
 def _seed(*words: int) -> int:
@@ -20,6 +23,10 @@ def _seed(*words: int) -> int:
 
 def episode_seed(run_seed: int, generation: int, number: int, episode: int) -> int:
     return _seed(_EPISODE, run_seed, generation, number, episode)
+
+
+def lamp_seed(run_seed: int, generation: int, episode: int) -> int:
+    return _seed(_LAMPS, run_seed, generation, episode)
 
 
 def breeding_rng(run_seed: int, generation: int) -> np.random.Generator:

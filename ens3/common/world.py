@@ -30,6 +30,7 @@ START_CLEARANCE = 40.0  # mm from a start's centre to anything: Khepera radius 2
 _WORLDS_PACKAGE = "ens3.worker.sim.worlds"
 _GRID = 24  # grid points per axis when checking that a start region has free space
 _MAX_TRIES = 10_000  # rejection-sampling attempts for a start in a region
+_LAMP_STREAM = 0x1A4D  # the lamps' own generator per episode: the start's draws stay as they were
 
 _CONFIG = ConfigDict(
     extra="forbid", frozen=True, allow_inf_nan=False, validate_by_name=True, validate_by_alias=True,
@@ -112,18 +113,46 @@ class LampPath(BaseModel):
     speed: float = Field(gt=0, le=MAX_LAMP_SPEED, description="mm/s along the path")
 
 
+class LampRegion(BaseModel):
+    """Where a lamp may stand: each episode draws its position uniformly from the box ``x`` ×
+    ``y``, at least ``clearance`` mm from every wall and obstacle (:meth:`World.for_episode`)."""
+
+    model_config = _CONFIG
+    x: Range
+    y: Range
+    clearance: float = Field(100.0, ge=0, le=L.MAX_COORDINATE_MM,
+                             description="mm from the drawn lamp to every wall and obstacle")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> LampRegion:
+        for name in ("x", "y"):
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise ValueError(f"{name}: lower bound {lo} is above upper bound {hi}")
+        return self
+
+    def contains(self, p: Vec2) -> bool:
+        return self.x[0] <= p[0] <= self.x[1] and self.y[0] <= p[1] <= self.y[1]
+
+
 class Light(BaseModel):
-    """A lamp: a point light source (it is not an obstacle); it stands still, or moves along
-    a ``path``."""
+    """A lamp: a point light source (it is not an obstacle); it stands still, moves along a
+    ``path``, or stands where each episode draws it from a ``region`` (``position`` is then
+    only where drawings of the world show it, and must lie in the region)."""
 
     model_config = _CONFIG
     position: Vec2
     path: LampPath | None = None
+    region: LampRegion | None = None
 
     @model_validator(mode="after")
     def _moves(self) -> Light:
         if self.path is not None and all(p == self.position for p in self.path.waypoints):
             raise ValueError("path: every waypoint is the lamp's position; it would not move")
+        if self.region is not None and self.path is not None:
+            raise ValueError("a lamp has a path or a region, not both")
+        if self.region is not None and not self.region.contains(self.position):
+            raise ValueError(f"position {list(self.position)} lies outside its region")
         return self
 
     def position_at(self, t: float) -> tuple[float, float]:
@@ -199,12 +228,40 @@ class World(BaseModel):
     def _check(self) -> World:
         _check_inside(self)
         _check_starts(self)
+        _check_lamp_regions(self)
         return self
 
     @property
     def moving_lamps(self) -> bool:
         """Does any lamp have a path?"""
         return any(lamp.path is not None for lamp in self.lights)
+
+    @property
+    def drawn_lamps(self) -> bool:
+        """Does any lamp stand where each episode draws it (a ``region``)?"""
+        return any(lamp.region is not None for lamp in self.lights)
+
+    def for_episode(self, seed: int) -> World:
+        """The world as the episode with this seed sees it: every lamp with a ``region`` stands
+        at a position drawn for that seed (the same seed, the same place, whoever asks); the
+        world itself when no lamp has one. The draws come from their own generator, so the
+        episode's start and noise are what they would be without them."""
+        if not self.drawn_lamps:
+            return self
+        rng = np.random.default_rng([seed, _LAMP_STREAM])
+        lights = [lamp if lamp.region is None else
+                  Light(position=self._draw_lamp(i, lamp.region, rng))
+                  for i, lamp in enumerate(self.lights)]
+        return self.model_copy(update={"lights": lights})
+
+    def _draw_lamp(self, i: int, region: LampRegion, rng: np.random.Generator) -> Vec2:
+        lo, hi = np.array([region.x[0], region.y[0]]), np.array([region.x[1], region.y[1]])
+        for _ in range(_MAX_TRIES):
+            x, y = (float(v) for v in rng.uniform(lo, hi))
+            if self.clearance(x, y)[0] >= region.clearance:
+                return x, y
+        raise Ens3Error(f"world {self.name}: lights.{i}.region: no place {region.clearance:g} mm "
+                        f"clear of walls and obstacles found")
 
     def lamp_positions(self, t: float) -> np.ndarray:
         """(lamps, 2): every lamp's position ``t`` seconds into an episode."""
@@ -293,6 +350,9 @@ def _check_inside(world: World) -> None:
     points += [(f"lights.{i}.position", lamp.position) for i, lamp in enumerate(world.lights)]
     points += [(f"lights.{i}.path.waypoints.{j}", p) for i, lamp in enumerate(world.lights)
                if lamp.path is not None for j, p in enumerate(lamp.path.waypoints)]
+    points += [(f"lights.{i}.region", corner) for i, lamp in enumerate(world.lights)
+               if (box := lamp.region) is not None
+               for corner in ((box.x[0], box.y[0]), (box.x[1], box.y[1]))]
     w, h = world.arena.width, world.arena.height
     for where, (x, y) in points:
         if not (0 <= x <= w and 0 <= y <= h):
@@ -311,6 +371,17 @@ def _check_starts(world: World) -> None:
         raise ValueError(
             f"start_region: no position in it is {START_CLEARANCE:g} mm clear of walls and obstacles"
         )
+
+
+def _check_lamp_regions(world: World) -> None:
+    for i, lamp in enumerate(world.lights):
+        r = lamp.region
+        if r is None:
+            continue
+        xs, ys = np.linspace(r.x[0], r.x[1], _GRID), np.linspace(r.y[0], r.y[1], _GRID)
+        if not any(world.clearance(float(x), float(y))[0] >= r.clearance for x in xs for y in ys):
+            raise ValueError(f"lights.{i}.region: no position in it is {r.clearance:g} mm clear "
+                             f"of walls and obstacles")
 
 
 def _region_has_room(world: World, region: StartRegion) -> bool:

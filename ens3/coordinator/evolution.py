@@ -25,8 +25,9 @@ from ens3.common.errors import Ens3Error
 from ens3.common.experiment import Experiment
 from ens3.common.live import LiveParams
 from ens3.common.network import Genome
-from ens3.common.seeding import breeding_rng, episode_seed
+from ens3.common.seeding import breeding_rng, episode_seed, lamp_seed
 from ens3.common.task import TaskConfig
+from ens3.common.world import World
 from ens3.coordinator.algorithms.registry import make_strategy
 from ens3.coordinator.algorithms.strategy import Proposal, Strategy
 from ens3.coordinator.dispatch.protocol import Dispatcher
@@ -112,6 +113,19 @@ class Candidate(Protocol):
     def number(self) -> int: ...
     @property
     def genome(self) -> dict[str, Any]: ...
+
+
+def episode_worlds(world: dict[str, Any], run_seed: int, generation: int,
+                   episodes: int) -> list[dict[str, Any]]:
+    """The stage's world for each episode of a generation's selection jobs. Lamps the world
+    draws (a ``region``) are drawn here, once per episode number, so every individual of the
+    generation meets the same lamps in its episode k (common random numbers: a lucky lamp
+    does not decide selection), and the next generation meets new ones."""
+    if not any(isinstance(lamp, dict) and lamp.get("region") for lamp in world.get("lights", [])):
+        return [world] * episodes  # nothing drawn: the world as it was checked at the start
+    model = World.model_validate(world)
+    return [model.for_episode(lamp_seed(run_seed, generation, k)).model_dump(mode="json")
+            for k in range(episodes)]
 
 
 def transfer_jobs(
@@ -306,12 +320,12 @@ class Evolution:
     def _jobs(
         self, g: int, stage: int, individuals: Sequence[MemberInfo | NewIndividual], p: LiveParams
     ) -> list[NewJob]:
-        world = self.worlds[stage]
+        worlds = episode_worlds(self.worlds[stage], self.exp.seed, g, p.task.episodes)
         robot = self.exp.robot.model_dump(mode="json")
         task = p.task.model_dump(mode="json")
         jobs = []
         for ind in sorted(individuals, key=lambda i: i.number):
-            for ep in range(p.task.episodes):
+            for ep, world in enumerate(worlds):
                 seed = episode_seed(self.exp.seed, g, ind.number, ep)
                 payload = {"genome": ind.genome, "world": world, "robot": robot, "task": task,
                            "seed": seed, "steps": p.task.steps, "start": None, "trace": False}

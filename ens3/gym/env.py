@@ -99,7 +99,8 @@ class _Robots:
               starts: Sequence[StartDegrees | None]) -> np.ndarray:
         """New episodes in these sub-envs (none of them running): their first observations."""
         rngs = [np.random.default_rng(seed) for seed in seeds]
-        worlds = [self.worlds[i] for i in slots.tolist()]
+        worlds = [self.worlds[i].for_episode(seed) for i, seed in zip(slots.tolist(), seeds,
+                                                                        strict=True)]
         poses = [start_pose(w, s, g) for w, s, g in zip(worlds, starts, rngs, strict=True)]
         lock = Lockstep(SimBodies(worlds, self.robot, rngs, poses), self.task)
         self.cohorts.append(_Cohort(lock, slots.copy()))

@@ -95,6 +95,7 @@ def _batch(genomes: Sequence[Genome], worlds: Sequence[World], robot: RobotConfi
            task: TaskConfig, seeds: Sequence[int], starts: Sequence[StartDegrees | None],
            steps: Sequence[int | None], trace: bool) -> list[EpisodeResult]:
     k = len(genomes)
+    worlds = [w.for_episode(seed) for w, seed in zip(worlds, seeds, strict=True)]
     rngs = [np.random.default_rng(seed) for seed in seeds]
     poses = [start_pose(w, s, g)
              for w, s, g in zip(worlds, starts or [None] * k, rngs, strict=True)]

@@ -125,3 +125,30 @@ def test_evaluate_json_reports_following_a_moving_lamp() -> None:
     still = json.loads(ens3("evaluate", "experiments/phototaxis_reference.json", "--world", world,
                             "--steps", "50", "--start", "1000,1000,0", "--json"))
     assert still["episodes"][0]["behaviour"]["follow_fraction"] is None
+
+
+def test_evaluate_json_measures_against_the_lamp_each_episode_drew(tmp_path: Path) -> None:
+    """In a world whose lamp is drawn per episode, `ens3 evaluate --json`'s behaviour of
+    episode k is measured against the lamp episode k ran with (``for_episode`` of its seed)."""
+    from ens3 import api
+    from ens3.common.robot import RobotConfig
+    from ens3.common.seeding import cli_episode_seed
+    from ens3.common.world import load_world
+    from ens3.worker.behaviour import phototaxis_behaviour
+
+    path = tmp_path / "regional.toml"
+    path.write_text('name = "regional"\narena = { width = 700, height = 700 }\n'
+                    'lights = [ { position = [350, 350], region = { x = [150, 550], '
+                    'y = [150, 550] } } ]\nstart_region = { x = [80, 620], y = [80, 620] }\n')
+    net = "experiments/phototaxis_reference.json"
+    out = json.loads(ens3("evaluate", net, "--world", str(path), "--episodes", "3", "--seed",
+                          "2", "--steps", "400", "--json"))
+    world = load_world(str(path))
+    finals = set()
+    for k, row in enumerate(out["episodes"]):
+        episode = api.replay(net, str(path), seed=2, episode=k, steps=400)
+        drawn = world.for_episode(cli_episode_seed(2, k))
+        expected = phototaxis_behaviour(episode, drawn, RobotConfig(), 400)
+        assert row["behaviour"] == pytest.approx(expected)
+        finals.add(row["behaviour"]["final_distance_mm"])
+    assert len(finals) == 3

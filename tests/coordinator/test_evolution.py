@@ -234,3 +234,41 @@ def test_a_survivor_meets_new_starting_conditions_every_generation() -> None:
     for g, n, e in kept:
         assert store.seeds[g, n, e] != store.seeds[g + 1, n, e]
     assert all(store.seeds[g, n, 0] != store.seeds[g, n, 1] for g, n, e in kept)
+
+
+class LampRecordingStore(MemoryStore):
+    """The in-memory store, noting every selection job's (generation, number, episode) → the
+    first lamp's position in the world the job carries."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.lamps: dict[tuple[int, int, int], tuple[float, float]] = {}
+
+    def start_generation(self, run_id, index, stage, world, new_individuals, members, jobs,
+                         finish=None):
+        self.lamps.update(((j.generation, j.number, j.episode),
+                           tuple(j.payload["world"]["lights"][0]["position"])) for j in jobs
+                          if j.purpose == "selection")
+        return super().start_generation(run_id, index, stage, world, new_individuals, members,
+                                        jobs, finish)
+
+
+def test_a_generation_meets_the_same_drawn_lamps_and_the_next_new_ones() -> None:
+    """With a lamp drawn per episode (a region), every individual of a generation gets episode
+    k's job with the lamp at the same place (they compete on the same lamps); the places differ
+    between episodes and between generations; every job's world is drawn (no region left)."""
+    world = {"name": "drawn", "arena": {"width": 900, "height": 900},
+             "lights": [{"position": [450, 450], "region": {"x": [150, 750], "y": [150, 750]}}],
+             "start_region": {"x": [80, 820], "y": [80, 820]}}
+    store = LampRecordingStore()
+    exp = experiment(task={"steps": 10, "episodes": 3}, stages=[{"world": "drawn"}],
+                     generations=3)
+    run_id = store.create_run("t", {}, exp.seed, "test", LiveParams.initial(exp).to_dict())
+    Evolution(store, FakeDispatcher(store), run_id, exp, [world],
+              lambda: LiveParams.from_dict(store.run(run_id).params)).run()
+    by_episode: dict[tuple[int, int], set[tuple[float, float]]] = {}
+    for (g, _n, e), lamp in store.lamps.items():
+        by_episode.setdefault((g, e), set()).add(lamp)
+    assert len(by_episode) == 9 and all(len(v) == 1 for v in by_episode.values())
+    places = [next(iter(v)) for v in by_episode.values()]
+    assert len(set(places)) == 9 and (450, 450) not in places

@@ -4,14 +4,16 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from ens3.common.errors import Ens3Error
+from ens3.common.network import load_genome
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
 from ens3.common.task import TaskConfig
 from ens3.common.world import load_world
-from ens3.worker.evaluate import evaluate, evaluate_episode
+from ens3.worker.evaluate import evaluate, evaluate_episode, evaluate_episodes
 
 from .networks import braitenberg, constant_drive, lamp_seeker
 
@@ -93,3 +95,31 @@ def test_lamp_seeker_approaches_the_lamp() -> None:
     assert math.dist(seeker.trace.pose[-1, :2], lamp) < began - 20
     assert math.dist(blind.trace.pose[-1, :2], lamp) > began
     assert seeker.fitness > blind.fitness
+
+
+def test_an_episode_runs_with_the_lamps_drawn_for_its_seed() -> None:
+    """A world whose lamp is drawn per episode: each episode is the episode of the fixed world
+    ``for_episode(seed)`` gives (same fitness, same path), and another seed's lamp gives
+    another episode; the simulator refuses the undrawn world."""
+    from ens3.common.world import parse_world
+    from ens3.worker.sim.khepera import SimBodies
+
+    world = parse_world({
+        "name": "regional", "arena": {"width": 800, "height": 800},
+        "lights": [{"position": [400, 400], "region": {"x": [150, 650], "y": [150, 650]}}],
+        "start_region": {"x": [80, 720], "y": [80, 720]},
+    })
+    genome = load_genome("experiments/phototaxis_reference.json")
+    task = TaskConfig(kind="phototaxis", steps=300)
+    seeds = [3, 4]
+    drawn = evaluate_episodes([genome] * 2, [world] * 2, RobotConfig(), task, seeds, trace=True)
+    for seed, episode in zip(seeds, drawn, strict=True):
+        fixed = evaluate_episodes([genome], [world.for_episode(seed)], RobotConfig(), task,
+                                  [seed], trace=True)[0]
+        assert episode.fitness == fixed.fitness
+        assert episode.trace is not None and fixed.trace is not None
+        assert np.array_equal(episode.trace.pose, fixed.trace.pose)
+    wrong = evaluate_episodes([genome], [world.for_episode(4)], RobotConfig(), task, [3])[0]
+    assert wrong.fitness != drawn[0].fitness
+    with pytest.raises(ValueError, match="for_episode"):
+        SimBodies([world], RobotConfig(), [np.random.default_rng(0)])

@@ -197,3 +197,52 @@ def test_a_lamp_path_worked_by_hand() -> None:
     lap = (200 + 100 * 2**0.5) / 10
     assert lamp.position_at(lap + 5) == pytest.approx((50.0, 0.0))
     assert Light.model_validate({"position": [3, 4]}).position_at(99) == (3, 4)
+
+
+# --- lamps drawn per episode (a region) -------------------------------------------------------
+
+REGIONAL = {
+    "name": "regional", "arena": {"width": 1200, "height": 1200},
+    "walls": [{"from": [200, 600], "to": [1000, 600]}],
+    "lights": [{"position": [600, 900], "region": {"x": [150, 1050], "y": [150, 1050]}},
+               {"position": [100, 100]}],
+    "start_region": {"x": [80, 1120], "y": [80, 1120], "min_lamp_distance": 350},
+}
+
+
+def test_a_region_lamp_is_drawn_per_episode_in_the_clear() -> None:
+    """``for_episode(seed)``: the same seed puts the lamp at the same place, other seeds
+    elsewhere; always inside the region and ≥ clearance from every wall; a still lamp stays."""
+    world = parse_world(REGIONAL)
+    drawn = [world.for_episode(seed).lights for seed in range(200)]
+    assert world.for_episode(7) == world.for_episode(7)
+    firsts = {lights[0].position for lights in drawn}
+    assert len(firsts) == 200
+    for lights in drawn:
+        (x, y), still = lights[0].position, lights[1]
+        assert 150 <= x <= 1050 and 150 <= y <= 1050
+        assert world.clearance(x, y)[0] >= 100.0
+        assert lights[0].region is None and still.position == (100, 100)
+    above = sum(lights[0].position[1] > 600 for lights in drawn)
+    assert 60 < above < 140  # both sides of the wall: uniform over the free region
+
+
+def test_a_world_without_regions_is_its_own_episode_world() -> None:
+    """``for_episode`` of a world whose lamps all stand still is that world (nothing drawn)."""
+    world = load_world("light_obstacles")
+    assert world.for_episode(3) is world and not world.drawn_lamps
+
+
+@pytest.mark.parametrize(("change", "pattern"), [
+    ({"position": [1100, 1100]}, "lies outside its region"),
+    ({"path": {"waypoints": [[300, 300]], "speed": 10}}, "a path or a region, not both"),
+    ({"region": {"x": [150, 1300], "y": [150, 1050]}}, r"lights\.0\.region: \(1300"),
+    ({"region": {"x": [1050, 150], "y": [150, 1050]}}, "lower bound 1050"),
+    ({"position": [600, 605], "region": {"x": [580, 620], "y": [590, 610], "clearance": 100}},
+     r"lights\.0\.region: no position in it is 100 mm clear"),
+])
+def test_bad_lamp_regions_are_refused_by_name(change: dict, pattern: str) -> None:
+    """A region lamp must stand in its region, not also move, fit the arena, and have room."""
+    data = {**REGIONAL, "lights": [{**REGIONAL["lights"][0], **change}]}  # type: ignore[dict-item]
+    with pytest.raises(Ens3Error, match=pattern):
+        parse_world(data, "w.toml")

@@ -51,6 +51,10 @@ def draw_world(ax: Axes, world: World, show_starts: bool = True) -> None:
         ax.add_patch(halo)
         halo.set_clip_path(arena)
         ax.plot(*lamp.position, marker="*", ms=16, color=_LAMP, mec="#7a6100")
+        if lamp.region is not None:  # drawn anew each episode somewhere in this box, dotted
+            r = lamp.region
+            ax.add_patch(Rectangle((r.x[0], r.y[0]), r.x[1] - r.x[0], r.y[1] - r.y[0],
+                                   fill=False, ls=":", lw=1.2, ec="#7a6100"))
         if lamp.path is not None:  # a moving lamp: its loop, dashed (it starts at the star)
             loop = [lamp.position, *lamp.path.waypoints, lamp.position]
             ax.plot(*zip(*loop, strict=True), ls="--", lw=1, color="#7a6100")

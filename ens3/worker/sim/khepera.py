@@ -72,6 +72,8 @@ class SimBodies:
         k = len(worlds)
         if len(rngs) != k or (starts is not None and len(starts) != k):
             raise ValueError("one generator and one start per world")
+        if any(w.drawn_lamps for w in worlds):
+            raise ValueError("a lamp with a region: simulate World.for_episode(seed), not the file")
         self.config = robot
         self.rngs = list(rngs)
         poses = [s if s is not None else w.sample_start(g)
