@@ -3,7 +3,10 @@ each (seed 11, never an evolution seed, unless ``--seed`` says otherwise: 12 for
 look), 2000 steps (the paper's episode length) unless ``--steps`` says otherwise; prints one
 table row per champion.
 
-    python experiments/phototaxis_retest.py NET.json [NET.json ...] [--episodes 20] [--steps 2000] [--seed 11]
+    python experiments/phototaxis_retest.py NET.json [NET.json ...] [--episodes 20] [--steps 2000] [--seed 11] [--set second]
+
+``--set second`` re-tests on the second held-out set (``experiments/worlds/light_second_*``):
+harder worlds written after the fourth round's champions were chosen (docs/phototaxis.md).
 
 Per world: approach and stay (reached a lamp facing it within 100 mm, never left its disc, no
 bump), and for the moving lamp also the median follow fraction (within 150 mm after reaching
@@ -27,9 +30,15 @@ from ens3.worker.behaviour import phototaxis_behaviour
 from ens3.worker.evaluate import evaluate_episodes
 
 HERE = Path(__file__).parent / "worlds"
-STAY = ("light_heldout_mid", "light_heldout_behind", "light_heldout_obstacles",
-        "light_heldout_open")
-MOVING = "light_heldout_moving"
+SETS = {  # name: (still-lamp worlds, the moving-lamp world)
+    "heldout": (("light_heldout_mid", "light_heldout_behind", "light_heldout_obstacles",
+                 "light_heldout_open"), "light_heldout_moving"),
+    # written after the fourth round's champions were chosen; never used to choose one
+    "second": (("light_second_mid800", "light_second_rect", "light_second_obstacles",
+                "light_second_screen", "light_second_screen_far", "light_second_corner",
+                "light_second_corner_far"), "light_second_moving"),
+}
+STAY, MOVING = SETS["heldout"]
 STAY_BAR, FOLLOW_BAR = 0.7, 0.6  # issue 19's acceptance bar
 
 
@@ -43,14 +52,15 @@ def behaviours(net: str, world_name: str, episodes: int, steps: int, seed: int =
             for s, r in zip(seeds, results, strict=True)]
 
 
-def row(net: str, episodes: int, steps: int, seed: int = 11) -> str:
+def row(net: str, episodes: int, steps: int, seed: int = 11, worlds: str = "heldout") -> str:
+    stay, moving = SETS[worlds]
     cells, meets = [], True
-    for name in STAY:
+    for name in stay:
         b = behaviours(net, name, episodes, steps, seed)
         stayed = sum(x["approach_and_stay"] for x in b) / episodes
         meets = meets and stayed >= STAY_BAR
         cells.append(f"{100 * stayed:.0f} %")
-    b = behaviours(net, MOVING, episodes, steps, seed)
+    b = behaviours(net, moving, episodes, steps, seed)
     follow = [x["follow_fraction"] or 0.0 for x in b]  # never reached: followed for none of it
     good = sum(f >= FOLLOW_BAR for f in follow)
     meets = meets and statistics.median(follow) >= FOLLOW_BAR
@@ -65,11 +75,14 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--seed", type=int, default=11, help="episode seed (default 11, the re-test's)")
+    ap.add_argument("--set", default="heldout", choices=sorted(SETS),
+                    help="heldout (default) or second: the harder set of the fifth round")
     args = ap.parse_args()
-    print("| champion | " + " | ".join(STAY) + f" | {MOVING}: median follow | meets the bar |")
-    print("|---" * (len(STAY) + 3) + "|")
+    stay, moving = SETS[args.set]
+    print("| champion | " + " | ".join(stay) + f" | {moving}: median follow | meets the bar |")
+    print("|---" * (len(stay) + 3) + "|")
     for net in args.nets:
-        print(row(net, args.episodes, args.steps, args.seed), flush=True)
+        print(row(net, args.episodes, args.steps, args.seed, args.set), flush=True)
 
 
 if __name__ == "__main__":

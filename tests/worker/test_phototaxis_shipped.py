@@ -5,6 +5,7 @@ in the held-out open world, finds a lamp in the middle of the floor, and follows
 from __future__ import annotations
 
 import statistics
+from pathlib import Path
 
 from ens3.common.network import load_genome
 from ens3.common.robot import RobotConfig
@@ -24,11 +25,16 @@ HELD_OUT = ("experiments/worlds/light_heldout_open.toml",
             "experiments/worlds/light_heldout_moving.toml")
 
 
+SECOND = tuple(sorted(str(p) for p in Path("experiments/worlds").glob("light_second_*.toml")))
+
+
 def test_no_stage_of_the_shipped_experiment_is_a_held_out_world() -> None:
     """The worlds the champion is re-tested in are unseen by evolution: no stage of
-    experiments/phototaxis.toml has the name or the lamps of a held-out light world."""
+    experiments/phototaxis.toml has the name or the lamps of a held-out light world, of the
+    first set or the second (``--set second`` of the re-test script: eight worlds)."""
     stages = prepare(EXPERIMENT).worlds
-    for path in HELD_OUT:
+    assert len(SECOND) == 8
+    for path in HELD_OUT + SECOND:
         held = load_world(path)
         lamps = sorted(tuple(lamp.position) for lamp in held.lights)
         for world in stages:
