@@ -94,12 +94,15 @@ def test_later_resets_are_the_next_episodes_and_a_bump_terminates() -> None:
     assert got == [(w["fitness"], w["steps"], w["bumped"]) for w in want]
 
 
-def test_observations_and_rewards_are_the_networks_inputs_and_fitness_terms() -> None:
+@pytest.mark.parametrize("world", ["light_obstacles",
+                                   str(ROOT / "experiments" / "worlds" / "light_random_open.toml")])
+def test_observations_and_rewards_are_the_networks_inputs_and_fitness_terms(world: str) -> None:
     """Step by step, the observation is the network input row of ``ens3 replay``'s trace,
-    the policy's action its wheel outputs, and the rewards add up as ens3's fitness does."""
-    ep = ens3.replay(CHAMPION, "light_obstacles", seed=3, steps=150)
+    the policy's action its wheel outputs, and the rewards add up as ens3's fitness does —
+    also in a world that draws its lamp per episode (the env draws it as replay does)."""
+    ep = ens3.replay(CHAMPION, world, seed=3, steps=150)
     assert ep.trace is not None
-    env = KheperaEnv("light_obstacles", task="phototaxis", steps=150)
+    env = KheperaEnv(world, task="phototaxis", steps=150)
     policy = NetworkPolicy(CHAMPION)
     obs, _ = env.reset(seed=3)
     fitness = 0.0
