@@ -56,32 +56,45 @@ def evaluate(
     done = evaluate_network(genome, w, episodes=episodes, seed=seed, task=cfg,
                             start=_start(start), trace=light)
     results, mean = done.episodes, done.mean_fitness
+    from ens3.common.seeding import cli_episode_seed
+
+    # the world each episode ran in: its own lamps, where the world draws them per episode
+    ran_in = [w.for_episode(cli_episode_seed(seed, k)) for k in range(len(results))]
     if as_json:
         rows = [r.summary() for r in results]
+        for row, drawn in zip(rows, ran_in, strict=True):
+            if w.drawn_lamps:
+                row["lamps"] = [[round(v, 1) for v in lamp.position] for lamp in drawn.lights]
         if light:
-            from ens3.common.seeding import cli_episode_seed
             from ens3.worker.behaviour import phototaxis_behaviour
 
-            for k, (row, r) in enumerate(zip(rows, results, strict=True)):
-                drawn = w.for_episode(cli_episode_seed(seed, k))  # the lamps it ran with
+            for row, r, drawn in zip(rows, results, ran_in, strict=True):
                 row["behaviour"] = phototaxis_behaviour(r, drawn, RobotConfig(), cfg.steps)
         typer.echo(json.dumps({"episodes": rows, "mean_fitness": mean}))
         return
-    _print_results(results, mean, f"{net} in {w.name} ({cfg.kind}, {cfg.steps} steps)")
+    lamps = ran_in if w.drawn_lamps else None
+    _print_results(results, mean, f"{net} in {w.name} ({cfg.kind}, {cfg.steps} steps)", lamps)
 
 
-def _print_results(results: list[EpisodeResult], mean: float, title: str) -> None:
+def _print_results(results: list[EpisodeResult], mean: float, title: str,
+                   lamps: list[World] | None = None) -> None:
+    """The per-episode table; ``lamps``: each episode's world, for a lamps column."""
     from rich.console import Console
     from rich.table import Table
 
     table = Table(title=title)
-    for col in ("episode", "start x, y, θ°", "steps", "bumped", "fitness"):
+    cols = ["episode", "start x, y, θ°"] + (["lamps x, y"] if lamps else []) + \
+        ["steps", "bumped", "fitness"]
+    for col in cols:
         table.add_column(col, justify="right")
     for k, r in enumerate(results):
         where = "-" if r.start is None else "{:.0f}, {:.0f}, {:.0f}".format(*r.start)
-        table.add_row(str(k), where, str(r.steps), "yes" if r.bumped else "no", f"{r.fitness:.2f}")
+        placed = [] if lamps is None else \
+            ["; ".join("{:.0f}, {:.0f}".format(*lamp.position) for lamp in lamps[k].lights)]
+        table.add_row(str(k), where, *placed, str(r.steps), "yes" if r.bumped else "no",
+                      f"{r.fitness:.2f}")
     table.add_section()
-    table.add_row("mean", "", "", "", f"{mean:.2f}")
+    table.add_row("mean", *[""] * (len(cols) - 2), f"{mean:.2f}")
     Console().print(table)
 
 

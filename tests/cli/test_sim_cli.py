@@ -129,7 +129,8 @@ def test_evaluate_json_reports_following_a_moving_lamp() -> None:
 
 def test_evaluate_json_measures_against_the_lamp_each_episode_drew(tmp_path: Path) -> None:
     """In a world whose lamp is drawn per episode, `ens3 evaluate --json`'s behaviour of
-    episode k is measured against the lamp episode k ran with (``for_episode`` of its seed)."""
+    episode k is measured against the lamp episode k ran with (``for_episode`` of its seed),
+    and the JSON and the table say where that lamp stood."""
     from ens3 import api
     from ens3.common.robot import RobotConfig
     from ens3.common.seeding import cli_episode_seed
@@ -150,5 +151,10 @@ def test_evaluate_json_measures_against_the_lamp_each_episode_drew(tmp_path: Pat
         drawn = world.for_episode(cli_episode_seed(2, k))
         expected = phototaxis_behaviour(episode, drawn, RobotConfig(), 400)
         assert row["behaviour"] == pytest.approx(expected)
+        assert row["lamps"] == [pytest.approx(list(drawn.lights[0].position), abs=0.05)]
         finals.add(row["behaviour"]["final_distance_mm"])
     assert len(finals) == 3
+    table = ens3("evaluate", net, "--world", str(path), "--episodes", "3", "--seed", "2",
+                 "--steps", "20")
+    lamp = world.for_episode(cli_episode_seed(2, 1)).lights[0].position
+    assert "lamps x, y" in table and "{:.0f}, {:.0f}".format(*lamp) in table
