@@ -6,9 +6,11 @@ Root only (CI runs as root); skipped with the reason elsewhere."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import shutil
 import sqlite3
+import subprocess
 import sys
 import time
 from collections.abc import Iterator
@@ -126,12 +128,13 @@ def test_a_run_across_a_router_survives_stolen_worker_certificates(lab: Lab,
     attack = [sys.executable, "-m", "tests.deploy.attacker"]
     w2 = "worker.w2"
     rejoined = "SELECT count(*) FROM evaluations WHERE worker_id = ? AND created_at > ?"
+    attackers: dict[str, subprocess.Popen[str]] = {}
     try:
         wait_for(lambda: generations_done(db) >= 1 or coord.poll() is not None, timeout=90)
         assert coord.poll() is None, (logs / "coord.log").read_text()
         transfer = lab.run("op", [*ENS3, "transfer", f"{db}:best", *op])  # robot jobs queued
         assert transfer.returncode == 0, transfer.stderr
-        attackers = {
+        attackers |= {
             "liar": lab.start("atk", [*attack, "liar", str(root / "workers/mallory/zenoh.json5")],
                               logs / "liar.log"),
             "hoarder": lab.start("atk", [*attack, "hoarder",
@@ -155,12 +158,20 @@ def test_a_run_across_a_router_survives_stolen_worker_certificates(lab: Lab,
         # had reached the coordinator before the cut and was still being written when `held`
         # was read: then w2's evaluation of it is stored (batches take milliseconds now)
         ids = ",".join(map(str, held))
-        settled = (f"SELECT count(*) FROM jobs j WHERE j.id IN ({ids}) "
+        settled = (f"SELECT j.id FROM jobs j WHERE j.id IN ({ids}) "
                    "AND (j.state != 'leased' OR j.lease_owner != ?) AND (j.last_error LIKE ? "
                    "OR EXISTS (SELECT 1 FROM evaluations e WHERE e.job_id = j.id "
                    "AND e.worker_id = ?))")
-        wait_for(lambda: polled(db, settled, w2, f"%{w2}%", w2) == len(held),
-                 timeout=60, every=0.2)
+        # a job seen settled once counts: given back, it may go to the hoarder next, whose
+        # lapsed lease then writes its own name over w2's in last_error
+        seen: set[int] = set()
+
+        def all_settled() -> bool:
+            with contextlib.suppress(sqlite3.OperationalError):  # unreadable a moment: polled
+                seen.update(j for (j,) in query(db, settled, w2, f"%{w2}%", w2))
+            return len(seen) == len(held)
+
+        wait_for(all_settled, timeout=60, every=0.2)
         given_back = (f"SELECT count(*) FROM jobs WHERE id IN ({ids}) AND last_error LIKE ?")
         assert query(db, given_back, f"%{w2}%")[0][0] > 0, "no lease of w2 went back"
         lab.link("w2", up=True)
@@ -175,7 +186,7 @@ def test_a_run_across_a_router_survives_stolen_worker_certificates(lab: Lab,
         operator = lab.run("op", [*ENS3, "set", *op, f"generations={generations}"])
         assert coord.wait(240) == 0, (logs / "coord.log").read_text()[-3000:]
     finally:
-        for p in (*workers, coord):
+        for p in (*attackers.values(), *workers, coord):
             if p.poll() is None:
                 p.terminate()
                 p.wait(20)
