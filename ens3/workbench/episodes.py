@@ -124,13 +124,14 @@ def think(req: EpisodeRequest, world: World) -> dict[str, Any]:
     genome = checked_genome(req.genome)
     task = task_for(genome, req.steps)
     robot = RobotConfig()
-    result = evaluate_episode(genome, world, robot, task, cli_episode_seed(req.seed, req.episode),
-                              trace=True)
+    seed = cli_episode_seed(req.seed, req.episode)
+    result = evaluate_episode(genome, world, robot, task, seed, trace=True)
     assert result.trace is not None
     return {
         "fitness": result.fitness, "steps": result.steps, "bumped": result.bumped,
         "start": result.start, "task": task.kind, "episode_steps": task.steps,
-        "world": world_json(world), "robot": robot_json(robot),
+        # the world as the episode saw it: a lamp drawn per episode stands where it stood
+        "world": world_json(world.for_episode(seed)), "robot": robot_json(robot),
         "trace": trace_to_dict(result.trace),
         "fitness_so_far": fitness_so_far(result.trace, task),
     }

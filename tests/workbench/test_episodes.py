@@ -56,3 +56,15 @@ def test_worlds_are_built_ins_or_stored_never_paths() -> None:
         resolve_world("experiments/x.toml", None, None)
     with pytest.raises(Ens3Error, match=r"needs the run"):
         resolve_world("stage:0", None, None)
+
+
+def test_the_page_is_shown_the_lamp_its_episode_drew() -> None:
+    """In a world that draws its lamp per episode (a stage world of a run may), the world the
+    page draws is the one the episode ran in: its lamp where that episode's seed put it."""
+    world = load_world("experiments/worlds/light_random_open.toml")
+    data = think(EpisodeRequest(genome=_random_genome(16, 3), world="stage:0", seed=9, episode=1,
+                                steps=20), world)
+    drawn = world.for_episode(cli_episode_seed(9, 1))
+    assert data["world"]["lights"][0]["position"] == list(drawn.lights[0].position)
+    assert data["world"]["lights"][0]["position"] != list(world.lights[0].position)
+    assert "region" not in data["world"]["lights"][0] or data["world"]["lights"][0]["region"] is None
