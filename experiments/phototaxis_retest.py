@@ -26,7 +26,7 @@ from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
 from ens3.common.task import TaskConfig
 from ens3.common.world import load_world
-from ens3.worker.behaviour import phototaxis_behaviour
+from ens3.worker.behaviour import episode_behaviours
 from ens3.worker.evaluate import evaluate_episodes
 
 HERE = Path(__file__).parent / "worlds"
@@ -48,8 +48,7 @@ def behaviours(net: str, world_name: str, episodes: int, steps: int, seed: int =
     seeds = [cli_episode_seed(seed, k) for k in range(episodes)]
     results = evaluate_episodes([genome] * episodes, [world] * episodes, RobotConfig(), task,
                                 seeds, trace=True)
-    return [phototaxis_behaviour(r, world.for_episode(s), RobotConfig(), steps)
-            for s, r in zip(seeds, results, strict=True)]
+    return episode_behaviours(results, [world] * episodes, seeds, RobotConfig(), steps)
 
 
 def row(net: str, episodes: int, steps: int, seed: int = 11, worlds: str = "heldout") -> str:

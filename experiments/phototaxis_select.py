@@ -43,7 +43,7 @@ from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
 from ens3.common.task import TaskConfig
 from ens3.common.world import load_world
-from ens3.worker.behaviour import phototaxis_behaviour
+from ens3.worker.behaviour import episode_behaviours
 from ens3.worker.evaluate import evaluate_episodes
 
 HERE = Path(__file__).parent / "worlds"
@@ -72,8 +72,8 @@ def successes(genome, worlds, episodes: int, steps: int) -> list[int]:
     seeds = [cli_episode_seed(GEN_SEED, k) for k in range(len(runs))]
     results = evaluate_episodes([genome] * len(runs), runs, RobotConfig(), task, seeds, trace=True)
     out = [0] * len(worlds)
-    for k, (r, w) in enumerate(zip(results, runs, strict=True)):
-        b = phototaxis_behaviour(r, w.for_episode(seeds[k]), RobotConfig(), steps)
+    behaviours = episode_behaviours(results, runs, seeds, RobotConfig(), steps)
+    for k, (b, w) in enumerate(zip(behaviours, runs, strict=True)):
         ok = (b["follow_fraction"] or 0.0) >= FOLLOW_BAR if w.moving_lamps else b["approach_and_stay"]
         out[k // episodes] += int(ok)
     return out
@@ -105,8 +105,8 @@ def stays(genome, world, episodes: int, steps: int) -> float:
     seeds = [cli_episode_seed(SEED, k) for k in range(episodes)]
     results = evaluate_episodes([genome] * episodes, [world] * episodes, RobotConfig(), task,
                                 seeds, trace=True)
-    return sum(phototaxis_behaviour(r, world.for_episode(s), RobotConfig(), steps)
-               ["approach_and_stay"] for s, r in zip(seeds, results, strict=True)) / episodes
+    behaviours = episode_behaviours(results, [world] * episodes, seeds, RobotConfig(), steps)
+    return sum(b["approach_and_stay"] for b in behaviours) / episodes
 
 
 def main() -> None:

@@ -119,7 +119,7 @@ class StoredHeldOut(BaseModel):
 def retest(db: Path, runs: list[RunData], records: dict[int, dict[str, Any]],
            tag: dict[str, Any]) -> None:
     """Re-test every run's final champion in the held-out worlds (fills ``held_out``)."""
-    from ens3.worker.behaviour import phototaxis_behaviour
+    from ens3.worker.behaviour import episode_behaviours
 
     held = validated(StoredHeldOut, tag.get("held_out") or {}, f"{db}: campaign held_out")
     worlds = held.worlds
@@ -139,13 +139,12 @@ def retest(db: Path, runs: list[RunData], records: dict[int, dict[str, Any]],
             # one lockstep batch per (champion, world); the same episodes one by one give
             # the same results (ens3/worker/evaluate.py)
             seeds = [episode_seed(r.seed, HELD_OUT_GENERATION, w, k) for k in range(episodes)]
-            for seed, ep in zip(seeds, evaluate_episodes(
-                    [genome] * episodes, [world] * episodes, robot, task, seeds,
-                    steps=[steps] * episodes, trace=task.kind == "phototaxis"), strict=True):
-                r.held_out.append(ep.fitness - cost(genome, task))
-                if task.kind == "phototaxis" and ep.trace is not None:
-                    drawn = world.for_episode(seed)  # the lamps this episode ran with
-                    r.behaviour.append(phototaxis_behaviour(ep, drawn, robot, steps))
+            light = task.kind == "phototaxis"
+            eps = evaluate_episodes([genome] * episodes, [world] * episodes, robot, task, seeds,
+                                    steps=[steps] * episodes, trace=light)
+            r.held_out += [ep.fitness - cost(genome, task) for ep in eps]
+            if light:
+                r.behaviour += episode_behaviours(eps, [world] * episodes, seeds, robot, steps)
 
 
 def _champions(db: Path, runs: list[RunData]) -> dict[int, Genome]:

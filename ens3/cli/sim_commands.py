@@ -68,7 +68,7 @@ def evaluate(
         if light:
             from ens3.worker.behaviour import phototaxis_behaviour
 
-            for row, r, drawn in zip(rows, results, ran_in, strict=True):
+            for row, r, drawn in zip(rows, results, ran_in, strict=True):  # its own lamps
                 row["behaviour"] = phototaxis_behaviour(r, drawn, RobotConfig(), cfg.steps)
         typer.echo(json.dumps({"episodes": rows, "mean_fitness": mean}))
         return

@@ -19,6 +19,7 @@ row ``n`` is the pose after ``n + 1`` control steps, so the lamps at ``(n + 1)·
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -30,6 +31,16 @@ from ens3.worker.episode import EpisodeResult
 NEAR_MM = 100.0
 FOLLOW_MM = 150.0
 FACING_DEG = 45.0
+
+
+def episode_behaviours(episodes: Sequence[EpisodeResult], worlds: Sequence[World],
+                       seeds: Sequence[int], robot: RobotConfig,
+                       planned_steps: int | None = None) -> list[dict[str, Any]]:
+    """The behaviour of each episode of an ``evaluate_episodes`` call (the same worlds and
+    seeds), measured against the lamps that episode ran with: ``World.for_episode`` of its
+    seed, so a lamp drawn per episode (a ``region``) is taken where it stood."""
+    return [phototaxis_behaviour(ep, world.for_episode(seed), robot, planned_steps)
+            for ep, world, seed in zip(episodes, worlds, seeds, strict=True)]
 
 
 def phototaxis_behaviour(ep: EpisodeResult, world: World, robot: RobotConfig,

@@ -6,7 +6,7 @@ import numpy as np
 
 from ens3.common.robot import RobotConfig
 from ens3.common.world import World
-from ens3.worker.behaviour import phototaxis_behaviour
+from ens3.worker.behaviour import episode_behaviours, phototaxis_behaviour
 from ens3.worker.episode import EpisodeResult
 from ens3.worker.trace import Trace
 
@@ -64,3 +64,19 @@ def test_follow_fraction_of_a_moving_lamp_worked_by_hand() -> None:
     assert static["follow_fraction"] == 1.0  # a lamp that stands still: 50 mm all along
     never = phototaxis_behaviour(episode([100.0] * 200), MOVING, RobotConfig(), 200)
     assert never["follow_fraction"] is None and never["reached_at_s"] is None
+
+
+def test_each_episode_is_measured_against_the_lamp_its_seed_drew() -> None:
+    """``episode_behaviours``: with a lamp drawn per episode, the same trace is measured against
+    the lamp of its own seed — the robot parked 50 mm before the drawn lamp, facing it, stayed
+    there; measured against the file's lamp (or another seed's) it did not."""
+    world = World.model_validate({
+        "name": "drawn", "arena": {"width": 1000, "height": 1000},
+        "lights": [{"position": [500, 500], "region": {"x": [300, 700], "y": [500, 500]}}],
+        "starts": [{"pose": [100, 500, 0]}]})
+    seed = next(s for s in range(100) if abs(world.for_episode(s).lights[0].position[0] - 500) > 150)
+    lamp_x = world.for_episode(seed).lights[0].position[0]
+    parked = episode([lamp_x - 50.0] * 100)
+    (mine,) = episode_behaviours([parked], [world], [seed], RobotConfig(), 100)
+    assert mine["approach_and_stay"] and mine["final_distance_mm"] == 50.0
+    assert not phototaxis_behaviour(parked, world, RobotConfig(), 100)["approach_and_stay"]
