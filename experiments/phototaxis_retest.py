@@ -3,10 +3,12 @@ each (seed 11, never an evolution seed, unless ``--seed`` says otherwise: 12 for
 look), 2000 steps (the paper's episode length) unless ``--steps`` says otherwise; prints one
 table row per champion.
 
-    python experiments/phototaxis_retest.py NET.json [NET.json ...] [--episodes 20] [--steps 2000] [--seed 11] [--set second]
+    python experiments/phototaxis_retest.py NET.json [NET.json ...] [--episodes 20] [--steps 2000] [--seed 11] [--set second|third]
 
 ``--set second`` re-tests on the second held-out set (``experiments/worlds/light_second_*``):
-harder worlds written after the fourth round's champions were chosen (docs/phototaxis.md).
+harder worlds written after the fourth round's champions were chosen (docs/phototaxis.md);
+``--set third`` on the third (``light_third_*``), written in the sixth round before any of its
+champions was run in it.
 
 Per world: approach and stay (reached a lamp facing it within 100 mm, never left its disc, no
 bump), and for the moving lamp also the median follow fraction (within 150 mm after reaching
@@ -37,6 +39,10 @@ SETS = {  # name: (still-lamp worlds, the moving-lamp world)
     "second": (("light_second_mid800", "light_second_rect", "light_second_obstacles",
                 "light_second_screen", "light_second_screen_far", "light_second_corner",
                 "light_second_corner_far"), "light_second_moving"),
+    # written in the sixth round before any champion was run in it; never used to choose one
+    "third": (("light_third_partial", "light_third_partial_far", "light_third_nook",
+               "light_third_two_screens", "light_third_long", "light_third_small",
+               "light_third_cylinders"), "light_third_moving"),
 }
 STAY, MOVING = SETS["heldout"]
 STAY_BAR, FOLLOW_BAR = 0.7, 0.6  # issue 19's acceptance bar
@@ -75,7 +81,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--seed", type=int, default=11, help="episode seed (default 11, the re-test's)")
     ap.add_argument("--set", default="heldout", choices=sorted(SETS),
-                    help="heldout (default) or second: the harder set of the fifth round")
+                    help="heldout (default); second: the harder set of the fifth round; third: the sixth round's")
     args = ap.parse_args()
     stay, moving = SETS[args.set]
     print("| champion | " + " | ".join(stay) + f" | {moving}: median follow | meets the bar |")

@@ -26,15 +26,17 @@ HELD_OUT = ("experiments/worlds/light_heldout_open.toml",
 
 
 SECOND = tuple(sorted(str(p) for p in Path("experiments/worlds").glob("light_second_*.toml")))
+THIRD = tuple(sorted(str(p) for p in Path("experiments/worlds").glob("light_third_*.toml")))
 
 
 def test_no_stage_of_the_shipped_experiment_is_a_held_out_world() -> None:
     """The worlds the champion is re-tested in are unseen by evolution: no stage of
     experiments/phototaxis.toml has the name or the lamps of a held-out light world, of the
-    first set or the second (``--set second`` of the re-test script: eight worlds)."""
+    first set, the second or the third (``--set second`` and ``--set third`` of the re-test
+    script: eight worlds each)."""
     stages = prepare(EXPERIMENT).worlds
-    assert len(SECOND) == 8
-    for path in HELD_OUT + SECOND:
+    assert len(SECOND) == len(THIRD) == 8
+    for path in HELD_OUT + SECOND + THIRD:
         held = load_world(path)
         lamps = sorted(tuple(lamp.position) for lamp in held.lights)
         for world in stages:
