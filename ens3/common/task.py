@@ -25,6 +25,8 @@ class TaskConfig(BaseModel):
       default) is eq. (3) alone (ens3/worker/fitness.py, docs/phototaxis.md).
     * phototaxis reversing cost (not the paper's): + k6·(min(0, out_1) + min(0, out_2)) per
       step on the wheel outputs; k6 = 0 (the default) leaves it out.
+    * phototaxis with eq. (2) (not the paper's combination): + k7·(k1·(m1+m2) − k2·|m1−m2|) per
+      step — straight, fast motion while searching; k7 = 0 (the default) leaves it out.
     * total = mean over episodes − cost_neuron·hidden − cost_synapse·synapses.
     """
 
@@ -41,6 +43,8 @@ class TaskConfig(BaseModel):
                       description="facing term: k5·min(−l2, −l3) per step; 0 = eq. (3) alone")
     k6: float = Field(0.0, ge=0, le=L.MAX_PARAM,
                       description="reversing cost: k6·(min(0, out_1) + min(0, out_2)) per step; 0 = none")
+    k7: float = Field(0.0, ge=0, le=L.MAX_PARAM,
+                      description="phototaxis: + k7 × eq. (2) (k1, k2) per step; 0 = none")
     cost_neuron: float = Field(0.0, ge=0, le=L.MAX_PARAM)
     cost_synapse: float = Field(0.0, ge=0, le=L.MAX_PARAM)
 

@@ -13,6 +13,9 @@
 * the reversing cost (ens3's; ``k6``, default 0), per step: ``k6·(min(0, out_1) + min(0, out_2))``
   on the wheel outputs — ≤ 0, and 0 unless a wheel turns backwards. It makes a robot brake at a
   lamp rather than rock back and forth in front of it (docs/phototaxis.md).
+* eq. (2) inside a phototaxis task (``k7``, default 0), per step: ``k7`` times eq. (2) with the
+  task's k1 and k2 — pays straight, fast motion, the paper's obstacle-avoiding "random walk",
+  while the light terms pay for finding the lamp and staying (docs/phototaxis.md).
 * total = mean over an individual's episodes − cost_neuron·hidden − cost_synapse·synapses.
 
 Episode sums are raw (no cost); the cost is taken once per individual by
@@ -63,24 +66,24 @@ def reverse_term_at(left: float, right: float, k6: float) -> float:
 
 
 @jit
-def add_step_terms(kind: int, ka: float, kb: float, kc: float, kd: float, out: np.ndarray,
-                   inputs: np.ndarray, fitness: np.ndarray) -> None:
-    """Add each robot's step term to its episode sum: eq. (2) from the wheel outputs ``out``
-    (K, 2) with (k1, k2) = (ka, kb), or eq. (3) and the facing term from the light inputs with
-    (k3, k4, k5) = (ka, kb, kc) plus the reversing cost with k6 = kd."""
-    for k in range(len(fitness)):
+def add_step_terms(kind: int, k: np.ndarray, out: np.ndarray, inputs: np.ndarray,
+                   fitness: np.ndarray) -> None:
+    """Add each robot's step term to its episode sum, ``k`` being (k1, …, k7): eq. (2) from the
+    wheel outputs ``out`` (K, 2), or eq. (3), the facing term and the reversing cost, plus k7
+    times eq. (2)."""
+    for r in range(len(fitness)):
+        motion = obstacle_term_at(out[r, 0], out[r, 1], k[0], k[1])
         if kind == OBSTACLE:
-            fitness[k] += obstacle_term_at(out[k, 0], out[k, 1], ka, kb)
+            fitness[r] += motion
         else:
-            fitness[k] += (phototaxis_term_at(inputs[k, LIGHT_OFFSET:], ka, kb, kc)
-                           + reverse_term_at(out[k, 0], out[k, 1], kd))
+            fitness[r] += (phototaxis_term_at(inputs[r, LIGHT_OFFSET:], k[2], k[3], k[4])
+                           + reverse_term_at(out[r, 0], out[r, 1], k[5]) + k[6] * motion)
 
 
-def task_terms(task: TaskConfig) -> tuple[int, float, float, float, float]:
-    """The task as ``add_step_terms`` takes it: kind and its constants."""
-    if task.kind == "obstacle":
-        return OBSTACLE, task.k1, task.k2, 0.0, 0.0
-    return PHOTOTAXIS, task.k3, task.k4, task.k5, task.k6
+def task_terms(task: TaskConfig) -> tuple[int, np.ndarray]:
+    """The task as ``add_step_terms`` takes it: kind and its constants k1 … k7."""
+    k = np.array([task.k1, task.k2, task.k3, task.k4, task.k5, task.k6, task.k7])
+    return (OBSTACLE if task.kind == "obstacle" else PHOTOTAXIS), k
 
 
 def obstacle_term(left: np.ndarray | float, right: np.ndarray | float,
@@ -110,7 +113,7 @@ def step_fitness(task: TaskConfig) -> StepFitness:
         return lambda left, right, _inputs: obstacle_term(left, right, task)
     return lambda left, right, inputs: phototaxis_term(
         inputs[:, LIGHT_OFFSET : LIGHT_OFFSET + 8], task
-    ) + reverse_term(left, right, task)
+    ) + reverse_term(left, right, task) + task.k7 * obstacle_term(left, right, task)
 
 
 _obstacle = np.vectorize(obstacle_term_at, otypes=[float])

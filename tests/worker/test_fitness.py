@@ -9,7 +9,14 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from ens3.common.task import TaskConfig
-from ens3.worker.fitness import obstacle_term, phototaxis_term, reverse_term, step_fitness
+from ens3.worker.fitness import (
+    add_step_terms,
+    obstacle_term,
+    phototaxis_term,
+    reverse_term,
+    step_fitness,
+    task_terms,
+)
 
 OUT = st.floats(-1, 1)
 K = st.floats(0, 3)
@@ -105,3 +112,24 @@ def test_the_phototaxis_step_is_the_light_terms_plus_the_reversing_cost() -> Non
     step = step_fitness(task)(np.array([-0.5, 0.2]), np.array([0.4, 0.2]), inputs)
     light_terms = 1.4 * 1.5 + 0.6
     assert step == pytest.approx([light_terms - 1.5, light_terms])
+
+
+def test_k7_adds_eq_2_to_the_phototaxis_step_worked_by_hand() -> None:
+    """k7 > 0 adds k7 times eq. (2) (with the task's k1, k2) to the phototaxis step, in the
+    compiled episode loop and in ``step_fitness`` alike; the default k7 = 0 adds nothing."""
+    light = [0, 0, -0.8, -0.6, 0, 0, 0, 0]
+    inputs = np.array([[0.0] * 8 + light] * 3)
+    left, right = np.array([0.6, 0.9, -0.5]), np.array([0.8, 0.3, 0.5])
+    # eq. (2) at k1 = 2, k2 = 1: 2·(m1 + m2) − |m1 − m2|, m = max(0, out)
+    eq2 = np.array([2 * 1.4 - 0.2, 2 * 1.2 - 0.6, 2 * 0.5 - 0.5])
+    light_terms = 1.4 * 1.5  # eq. (3) at the defaults k3 = −1, k4 = 0.5 (k5 = 0)
+    reverse = np.array([0.0, 0.0, -1.5])  # k6 = 3 on the backward wheel
+    task = TaskConfig(kind="phototaxis", k1=2.0, k2=1.0, k6=3.0, k7=0.25)
+    expected = light_terms + reverse + 0.25 * eq2
+    assert step_fitness(task)(left, right, inputs) == pytest.approx(expected)
+    summed = np.zeros(3)
+    add_step_terms(*task_terms(task), np.stack([left, right], axis=1), inputs, summed)
+    assert summed == pytest.approx(expected)
+    without = TaskConfig(kind="phototaxis", k1=2.0, k2=1.0, k6=3.0)
+    assert without.k7 == 0.0
+    assert step_fitness(without)(left, right, inputs) == pytest.approx(light_terms + reverse)
