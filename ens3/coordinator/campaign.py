@@ -141,11 +141,21 @@ def _tag(run: RunInfo) -> dict[str, Any] | None:
     return tag
 
 
+def _as_read_now(stored: dict[str, Any]) -> dict[str, Any] | None:
+    """A stored experiment as this version reads it: a field added since the run started (a
+    new ``[task]`` term, say) takes its default, so the run stays resumable; None if it no
+    longer reads at all."""
+    try:
+        return parse_experiment(stored).model_dump(mode="json")
+    except Ens3Error:
+        return None
+
+
 def _check_unchanged(path: Path, run: RunInfo, cell: Cell) -> None:
     """A resumed cell must be the one its run started as; the comparison settings too."""
     stored = run.experiment
     label = f"{cell.slot.label} (run {run.id})"
-    if stored["experiment"] != cell.prepared.experiment.model_dump(mode="json"):
+    if _as_read_now(stored["experiment"]) != cell.prepared.experiment.model_dump(mode="json"):
         raise Ens3Error(f"{path}: {label} differs from the run already in the DB (the campaign "
                         "or experiment file changed); use a new --db")
     if stored["worlds"] != cell.prepared.worlds:

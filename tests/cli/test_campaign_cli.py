@@ -119,6 +119,22 @@ def test_resume_with_a_file_the_db_disagrees_with_changes_nothing(
     assert not (tmp_path / "no.sqlite").exists()
 
 
+def test_a_campaign_stored_before_a_field_was_added_still_resumes(
+        tmp_path: Path, cli: Any, campaign_db: Path) -> None:
+    """A run stored by a version without a field added since (``task.k7``, whose default
+    leaves the run as it was) is still the campaign's run: --resume finds it, not a
+    disagreement; a field changed from its default still disagrees."""
+    db = tmp_path / "c.sqlite"
+    shutil.copy(campaign_db, db)
+    shutil.copy(CAMPAIGN.with_name("tiny.toml"), tmp_path / "tiny.toml")
+    edit(db, "UPDATE runs SET experiment = json_remove(experiment, '$.experiment.task.k7')")
+    done = cli("campaign", str(CAMPAIGN), "--db", str(db), "--resume", "-n", "1")
+    assert done.returncode == 0 and "all 3 runs already finished" in done.stdout, done.stderr
+    edit(db, "UPDATE runs SET experiment = json_set(experiment, '$.experiment.task.k7', 1.0)")
+    one_line_error(cli("campaign", str(CAMPAIGN), "--db", str(db), "--resume", "-n", "1"),
+                   "differs from the run already in the DB")
+
+
 def test_compare_says_what_it_cannot_compare(tmp_path: Path, cli: Any, campaign_db: Path) -> None:
     """ens3 compare: a missing DB, a DB without campaigns, an output path that is a file, a
     DB with two campaigns (without --campaign) → one line `compare: …`, exit 2, no output
