@@ -68,16 +68,32 @@ def test_expansion_keeps_the_dynamics(
 def test_mode_sets_every_module_mark(
     module: Genome, more_in: int, more_out: int, mode: ModuleMode
 ) -> None:
-    """restricted → "all", semi-restricted → "structure", free → none, on every module item;
-    new outputs are never frozen."""
+    """restricted → "all", semi-restricted → "structure", free → none, on every module item,
+    except that semi-restricted keeps an "all" the module file gave an item (a part of the
+    module that must not drift); new outputs are never frozen."""
     mark = {"restricted": "all", "semi-restricted": "structure", "free": None}[mode]
+
+    def expected(carried: str | None) -> str | None:
+        return "all" if mode == "semi-restricted" and carried == "all" else mark
+
     m, k = module.inputs + more_in, module.outputs + more_out
     g = expand_module(module, m, k, mode)
     new_outputs = set(g.output_ids[module.outputs :])
     assert all(n.frozen is None for n in g.neurons if n.id in new_outputs)
-    assert all(n.frozen == mark for n in g.neurons if n.id not in new_outputs)
-    assert all(s.frozen == mark for s in g.synapses)
+    carried = {n.id: n.frozen for n in module.neurons}
+    for n in g.neurons:
+        if n.id not in new_outputs:
+            old = n.id if n.id < m else next(o for o in carried if _moved(o, module, m, k) == n.id)
+            assert n.frozen == expected(carried[old])
+    assert [s.frozen for s in g.synapses] == [expected(s.frozen) for s in module.synapses]
     assert len(g.synapses) == len(module.synapses)
+
+
+def _moved(old: int, module: Genome, m: int, k: int) -> int:
+    """Where the docstring's renumbering sends a module neuron id."""
+    if old < module.inputs + module.outputs:
+        return old + (m - module.inputs)
+    return old + (m + k) - (module.inputs + module.outputs)
 
 
 def test_restricted_module_survives_variation() -> None:

@@ -10,8 +10,11 @@ number of unconnected input and output neurons if task β is demanding it", in o
   (never deleted; weights and biases vary under V_p);
 * ``free``: nothing fixed → no frozen marks at all (marks the module carried are cleared).
 
-The mode sets the marks of every module item exactly (a stricter mark the module carried is
-not kept). What stays fixed in both restricted modes is A's architecture: "modules A will be
+The mode sets the marks of every module item, with one exception: under semi-restricted, an item
+the module file itself marks ``"all"`` stays ``"all"`` — a module may hold a part that must not
+drift while the rest of A is tuned (a hand-built oscillator, docs/phototaxis.md, whose rotation
+angle a weight step of ±0.5 would destroy). Restricted marks everything ``"all"``; free clears
+every mark. What stays fixed in both restricted modes is A's architecture: "modules A will be
 fixed subnetworks of evolving larger networks B which now may use additional connections and
 internal neurons", so variation adds no synapse between two of A's neurons (A's induced subgraph
 is unchanged), only synapses and neurons from or to outside A
@@ -55,11 +58,12 @@ def expand_module(module: Genome, inputs: int, outputs: int, mode: ModuleMode) -
     if mode not in _MARK:
         raise Ens3Error(f"module: mode {mode!r} is not one of {', '.join(_MARK)}")
     new_id = _renumbering(module, inputs, outputs)
-    mark = _MARK[mode]
-    neurons = [_marked({"id": new_id(n.id), "bias": n.bias}, mark) for n in module.neurons]
+    neurons = [_marked({"id": new_id(n.id), "bias": n.bias}, _mark(mode, n.frozen))
+               for n in module.neurons]
     neurons += [{"id": i} for i in range(inputs + module.outputs, inputs + outputs)]
     synapses = [
-        _marked({"source": new_id(s.source), "target": new_id(s.target), "weight": s.weight}, mark)
+        _marked({"source": new_id(s.source), "target": new_id(s.target), "weight": s.weight},
+                _mark(mode, s.frozen))
         for s in module.synapses
     ]
     # outputs first, then hidden: new outputs go between the module's outputs and its hidden ones
@@ -80,6 +84,13 @@ def _renumbering(module: Genome, inputs: int, outputs: int) -> Callable[[int], i
         return old + (shift_out if old < m0 + k0 else shift_hidden)
 
     return new_id
+
+
+def _mark(mode: ModuleMode, carried: Frozen | None) -> Frozen | None:
+    """The mark of a module item under ``mode``, given the mark the module file gave it."""
+    if mode == "semi-restricted" and carried == "all":
+        return "all"
+    return _MARK[mode]
 
 
 def _marked(fields: dict[str, Any], mark: Frozen | None) -> dict[str, Any]:
