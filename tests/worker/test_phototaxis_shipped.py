@@ -45,18 +45,21 @@ def test_no_stage_of_the_shipped_experiment_is_a_held_out_world() -> None:
 
 
 def test_the_champion_approaches_a_lamp_and_stays_in_the_held_out_open_world() -> None:
-    """The acceptance bar on a small sample: in 10 fresh 600-step episodes of the held-out
-    open world (seed 11, never an evolution seed) the champion comes within 100 mm of a lamp
-    facing it and stays, without a bump, in at least 7."""
-    genome, world = load_genome(CHAMPION), load_world(HELD_OUT[0])
-    task = TaskConfig(kind="phototaxis", steps=600)
-    n = 10
-    results = evaluate_episodes([genome] * n, [world] * n, RobotConfig(), task,
-                                [cli_episode_seed(11, k) for k in range(n)], [None] * n,
-                                trace=True)
-    stayed = [phototaxis_behaviour(r, world, RobotConfig(), task.steps)["approach_and_stay"]
-              for r in results]
+    """The acceptance bar on a small sample: in 10 fresh episodes of the held-out open world
+    (2000 steps, the paper's episode length; seed 11, never an evolution seed) the champion
+    comes within 100 mm of a lamp facing it and stays, without a bump, in at least 7."""
+    stayed = [b["approach_and_stay"] for b in _behaviours(HELD_OUT[0], 10, 2000)]
     assert sum(stayed) >= 7, stayed
+
+
+def test_the_champion_finds_a_lamp_hidden_behind_a_screen_from_its_far_side() -> None:
+    """The sixth round's gain (docs/phototaxis.md): with the lamp 200 mm behind an 800 mm
+    screen in the middle of the room and every start on the other side (the second held-out
+    set's ``screen_far``; 2000 steps, seed 11) the champion gets round the screen, approaches
+    the lamp and stays in at least 7 of 10 episodes (the champion shipped before it, which
+    falls into one loop below the screen, fails it)."""
+    far = _behaviours("experiments/worlds/light_second_screen_far.toml", 10, 2000)
+    assert sum(b["approach_and_stay"] for b in far) >= 7, far
 
 
 def _behaviours(world_path: str, n: int, steps: int) -> list[dict]:
