@@ -52,14 +52,17 @@ def test_the_champion_approaches_a_lamp_and_stays_in_the_held_out_open_world() -
     assert sum(stayed) >= 7, stayed
 
 
-def test_the_champion_finds_a_lamp_hidden_behind_a_screen_from_its_far_side() -> None:
-    """The sixth round's gain (docs/phototaxis.md): with the lamp 200 mm behind an 800 mm
-    screen in the middle of the room and every start on the other side (the second held-out
-    set's ``screen_far``; 2000 steps, seed 11) the champion gets round the screen, approaches
-    the lamp and stays in at least 7 of 10 episodes (the champion shipped before it, which
-    falls into one loop below the screen, fails it)."""
-    far = _behaviours("experiments/worlds/light_second_screen_far.toml", 10, 2000)
-    assert sum(b["approach_and_stay"] for b in far) >= 7, far
+def test_the_champion_finds_a_lamp_hidden_behind_a_wall_from_its_far_side() -> None:
+    """The sixth round's gain (docs/phototaxis.md), 10 episodes of 2000 steps each, seed 11,
+    every start on the far side of a wall from the lamp: the lamp 200 mm behind an 800 mm
+    screen in the middle of the room (the second held-out set's ``screen_far``), and 200 mm
+    behind a wall that juts 800 mm out of an arena wall (the third set's ``partial_far``). In
+    each the champion gets round the wall, approaches the lamp and stays in at least 7 (the
+    champion shipped before it, which falls into one loop on the near side, fails both)."""
+    for world in ("experiments/worlds/light_second_screen_far.toml",
+                  "experiments/worlds/light_third_partial_far.toml"):
+        far = _behaviours(world, 10, 2000)
+        assert sum(b["approach_and_stay"] for b in far) >= 7, (world, far)
 
 
 def _behaviours(world_path: str, n: int, steps: int) -> list[dict]:
