@@ -9,9 +9,11 @@ traceback or a boxed panel. A signal handler a command installs is restored when
 
 from __future__ import annotations
 
+import _thread
 import importlib
 import signal
 import sys
+import threading
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
@@ -47,8 +49,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     """Console entry point: run the app; known errors and usage errors → one line, exit 2."""
     app = build_app()
     try:
-        code = app(args=list(sys.argv[1:] if argv is None else argv), prog_name="ens3",
-                   standalone_mode=False)
+        with interrupts_redelivered():
+            code = app(args=list(sys.argv[1:] if argv is None else argv), prog_name="ens3",
+                       standalone_mode=False)
     except Ens3Error as exc:
         _fail(str(exc))
     except _CLICK_ERROR as exc:
@@ -84,6 +87,32 @@ def signals_handled(signals: Iterable[signal.Signals],
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+
+
+@contextmanager
+def interrupts_redelivered() -> Iterator[None]:
+    """Ctrl-C (or SIGTERM through :func:`raise_interrupt`) stops the command even when it
+    lands while a finaliser runs: Python prints a KeyboardInterrupt raised in a ``__del__`` or
+    a weakref callback and drops it, and the command would go on as if nothing had happened
+    (a run then finished instead of being saved 'interrupted'). For the duration such a
+    dropped interrupt is raised again in the main thread, at its next bytecode, unprinted."""
+    previous = sys.unraisablehook
+
+    def hook(unraisable: Any) -> None:
+        if unraisable.exc_type is KeyboardInterrupt:
+            # from another thread, a moment later: the main thread is out of the finaliser (and
+            # of this hook, where the SIGINT handler would run at once and be dropped again)
+            later = threading.Timer(0.01, _thread.interrupt_main)
+            later.daemon = True
+            later.start()
+        else:
+            previous(unraisable)
+
+    sys.unraisablehook = hook
+    try:
+        yield
+    finally:
+        sys.unraisablehook = previous
 
 
 def raise_interrupt(*_: object) -> None:

@@ -3,14 +3,22 @@ and signal handlers a command installs are put back when it ends."""
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 
-from ens3.cli.main import build_app, main, signals_handled
+from ens3.cli.main import (
+    build_app,
+    interrupts_redelivered,
+    main,
+    raise_interrupt,
+    signals_handled,
+)
 from tests.integration.helpers import TINY, query
 
 
@@ -86,3 +94,28 @@ def test_signal_handlers_are_restored_when_a_command_ends(
         assert signal.getsignal(signal.SIGTERM) is mine
         assert signal.getsignal(signal.SIGINT) is before
     assert query(db, "SELECT status FROM runs") == [("finished",)]
+
+
+class _SignalsWhenFinalised:
+    """Sends this process SIGTERM from its finaliser: the handler's KeyboardInterrupt is
+    then raised inside ``__del__``, where Python prints it and drops it."""
+
+    def __del__(self) -> None:
+        os.kill(os.getpid(), signal.SIGTERM)
+        for _ in range(100):  # the handler runs at one of these bytecodes, in the finaliser
+            pass
+
+
+def test_an_interrupt_dropped_by_a_finaliser_is_raised_again(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """SIGTERM turned into Ctrl-C (raise_interrupt) that lands while a finaliser runs still
+    stops the command: interrupts_redelivered raises it again in the main thread, and the
+    dropped one is not printed (CI saw `ens3 run` finish a run it had been told to stop)."""
+    with (signals_handled([signal.SIGTERM], raise_interrupt), interrupts_redelivered(),
+          pytest.raises(KeyboardInterrupt)):
+        _SignalsWhenFinalised()  # finalised at once: no reference is kept
+        for _ in range(200):
+            time.sleep(0.005)
+    assert "Exception ignored" not in capsys.readouterr().err
+    assert signal.getsignal(signal.SIGTERM) is not raise_interrupt
