@@ -126,14 +126,19 @@ def test_a_hidden_neuron_is_removed_from_the_keyboard(live: Live, page: Any) -> 
 
 
 def test_the_key_table_rows_insert_from_the_keyboard(live: Live, page: Any) -> None:
-    """On the run page, the key table's rows are reachable by Tab and Enter inserts the key
-    with its current value into the steering form."""
+    """On the run page, the key table's rows are reachable by Tab, the focus stays on a row
+    while the run's live updates come in (they redrew the table and took it: a flake in CI),
+    and Enter inserts the key with its current value into the steering form."""
     page.goto(live.url + "/runs/0/1")
     page.wait_for_selector(READY, timeout=30_000)
     _tab_to(page, "details summary")
     page.keyboard.press("Enter")
     _tab_to(page, ".keys tbody tr")
-    key = page.evaluate("document.activeElement.cells[0].textContent")
+    key = page.evaluate("document.activeElement.dataset.key")
+    seen = int(page.evaluate("Number(document.body.dataset.updates || 0)"))
+    page.wait_for_function("n => Number(document.body.dataset.updates || 0) >= n",
+                           arg=seen + 2, timeout=60_000)
+    assert page.evaluate("document.activeElement.dataset.key") == key
     page.keyboard.press("Enter")
     # the page's key handler runs after the press returns: wait for it (a loaded machine)
     page.wait_for_function("document.querySelector('#assignments').value !== ''",

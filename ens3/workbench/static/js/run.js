@@ -102,6 +102,8 @@ function showStatus(data) {
     "counters", el("span", {id: "live-counters"}, counters)));
 }
 
+let shownKeys = "";  // the key table as last drawn: an update that changes nothing leaves it
+
 function showKeys(params) {
   const rows = [];
   for (const section of ["variation", "selection", "task"]) {
@@ -112,13 +114,21 @@ function showKeys(params) {
   }
   rows.push(["generations", JSON.stringify(params.generations)]);
   rows.push(["stage", JSON.stringify(params.stage ?? null)]);
+  // every generation's update redraws the run; redrawing the rows would take the keyboard
+  // focus from the row being read, so they are redrawn only when a value changed, and the
+  // focus then goes back to the row of the same key
+  const drawn = JSON.stringify(rows);
+  if (drawn === shownKeys) return;
+  shownKeys = drawn;
+  const focused = document.activeElement?.closest?.(".keys tbody tr")?.dataset.key;
   $("keys").replaceChildren(el("table", {class: "keys"},
     el("thead", {}, el("tr", {}, el("th", {}, "key"), el("th", {}, "value"))),
     el("tbody", {}, rows.map(([k, v]) =>
-      el("tr", {tabindex: 0, "aria-label": `${k} = ${v}: Enter inserts it`,
+      el("tr", {tabindex: 0, "data-key": k, "aria-label": `${k} = ${v}: Enter inserts it`,
                 onclick: () => insertKey(k, v),
                 onkeydown: (e) => { if (e.key === "Enter" || e.key === " ") { e.preventDefault(); insertKey(k, v); } }},
         el("td", {}, k), el("td", {}, v))))));
+  if (focused) [...$("keys").querySelectorAll("tbody tr")].find((r) => r.dataset.key === focused)?.focus();
 }
 
 function insertKey(key, value) {
