@@ -165,15 +165,17 @@ def test_a_run_across_a_router_survives_stolen_worker_certificates(lab: Lab,
         # a job seen settled once counts: given back, it may go to the hoarder next, whose
         # lapsed lease then writes its own name over w2's in last_error
         seen: set[int] = set()
+        given_back: set[int] = set()  # seen with w2's name in last_error, for the same reason
+        went_back = f"SELECT id FROM jobs WHERE id IN ({ids}) AND last_error LIKE ?"
 
         def all_settled() -> bool:
             with contextlib.suppress(sqlite3.OperationalError):  # unreadable a moment: polled
                 seen.update(j for (j,) in query(db, settled, w2, f"%{w2}%", w2))
+                given_back.update(j for (j,) in query(db, went_back, f"%{w2}%"))
             return len(seen) == len(held)
 
         wait_for(all_settled, timeout=60, every=0.2)
-        given_back = (f"SELECT count(*) FROM jobs WHERE id IN ({ids}) AND last_error LIKE ?")
-        assert query(db, given_back, f"%{w2}%")[0][0] > 0, "no lease of w2 went back"
+        assert given_back, "no lease of w2 went back"
         lab.link("w2", up=True)
         back = time.time()
         wait_for(lambda: attackers["liar"].poll() is not None, timeout=180)
