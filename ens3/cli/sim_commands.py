@@ -62,8 +62,8 @@ def evaluate(
     ran_in = [w.for_episode(cli_episode_seed(seed, k)) for k in range(len(results))]
     if as_json:
         rows = [r.summary() for r in results]
-        for row, drawn in zip(rows, ran_in, strict=True):
-            if w.drawn_lamps:
+        if w.drawn_lamps:
+            for row, drawn in zip(rows, ran_in, strict=True):
                 row["lamps"] = [[round(v, 1) for v in lamp.position] for lamp in drawn.lights]
         if light:
             from ens3.worker.behaviour import phototaxis_behaviour
