@@ -21,13 +21,28 @@ Algorithm = Literal["ens3", "neat", "cmaes"]
 
 
 class Stage(BaseModel):
-    """One stage of incremental evolution: a world, and when to move on to the next stage."""
+    """One stage of incremental evolution: a world, or several that the episodes of every
+    evaluation take in turn, and when to move on to the next stage."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    world: str = Field(description="built-in world name or path to a world TOML file")
+    world: str | None = Field(None, description="built-in world name or path to a world TOML file")
+    worlds: list[str] | None = Field(
+        None, min_length=1, max_length=L.MAX_EPISODES,
+        description="instead of world: several; episode k of every evaluation runs in worlds[k mod n]")
     until_generation: int | None = Field(None, ge=1, le=L.MAX_GENERATIONS, description="leave at this generation")
     until_fitness: float | None = Field(None, description="leave when the best fitness passes")
+
+    @model_validator(mode="after")
+    def _one_of(self) -> Stage:
+        if (self.world is None) == (self.worlds is None):
+            raise ValueError("a stage names world or worlds (a list), exactly one of them")
+        return self
+
+    @property
+    def world_names(self) -> list[str]:
+        """The stage's worlds as the file names them, in episode order."""
+        return [self.world] if self.world is not None else list(self.worlds or [])
 
 
 class ModuleSeed(BaseModel):

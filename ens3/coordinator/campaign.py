@@ -24,7 +24,7 @@ from ens3.common.experiment import parse_experiment
 from ens3.common.live import LiveParams
 from ens3.common.network import load_genome
 from ens3.common.world import load_world
-from ens3.coordinator.runner import CODE_VERSION, Prepared, RunRef, run_key
+from ens3.coordinator.runner import CODE_VERSION, Prepared, RunRef, run_key, stored_stage_worlds
 from ens3.coordinator.store.records import RunInfo, RunStore
 
 T = TypeVar("T")
@@ -67,8 +67,8 @@ def prepare_arm(path: Path, campaign: Campaign, arm: Arm, seed: int) -> Prepared
     data["name"] = f"{campaign.name}-{arm.name}-s{seed}"
     exp = parse_experiment(data, f"arm {arm.name} ({exp_path} with its overrides)")
     base = exp_path.parent
-    worlds = [_in(where, partial(load_world, _resolve(s.world, base))).model_dump(mode="json")
-              for s in exp.stages]
+    worlds = [[_in(where, partial(load_world, _resolve(name, base))).model_dump(mode="json")
+               for name in s.world_names] for s in exp.stages]
     module = None
     if exp.module is not None:
         network = Path(_resolve(exp.module.network, base))
@@ -158,7 +158,7 @@ def _check_unchanged(path: Path, run: RunInfo, cell: Cell) -> None:
     if _as_read_now(stored["experiment"]) != cell.prepared.experiment.model_dump(mode="json"):
         raise Ens3Error(f"{path}: {label} differs from the run already in the DB (the campaign "
                         "or experiment file changed); use a new --db")
-    if stored["worlds"] != cell.prepared.worlds:
+    if stored_stage_worlds(stored) != cell.prepared.stage_worlds:
         raise Ens3Error(f"{path}: {label}: a world file changed since the run started; "
                         "use a new --db")
     tag = stored["campaign"]

@@ -115,17 +115,21 @@ class Candidate(Protocol):
     def genome(self) -> dict[str, Any]: ...
 
 
-def episode_worlds(world: dict[str, Any], run_seed: int, generation: int,
+def episode_worlds(worlds: Sequence[dict[str, Any]], run_seed: int, generation: int,
                    episodes: int) -> list[dict[str, Any]]:
-    """The stage's world for each episode of a generation's selection jobs. Lamps the world
-    draws (a ``region``) are drawn here, once per episode number, so every individual of the
-    generation meets the same lamps in its episode k (common random numbers: a lucky lamp
-    does not decide selection), and the next generation meets new ones."""
-    if not any(isinstance(lamp, dict) and lamp.get("region") for lamp in world.get("lights", [])):
-        return [world] * episodes  # nothing drawn: the world as it was checked at the start
-    model = World.model_validate(world)
-    return [model.for_episode(lamp_seed(run_seed, generation, k)).model_dump(mode="json")
-            for k in range(episodes)]
+    """The stage's world for each episode of a generation's selection jobs: episode k runs in
+    ``worlds[k mod n]`` (a stage of several worlds: every evaluation meets each of them). Lamps
+    a world draws (a ``region``) are drawn here, once per episode number, so every individual
+    of the generation meets the same lamps in its episode k (common random numbers: a lucky
+    lamp does not decide selection), and the next generation meets new ones."""
+    out = []
+    for k in range(episodes):
+        world = worlds[k % len(worlds)]
+        if any(isinstance(lamp, dict) and lamp.get("region") for lamp in world.get("lights", [])):
+            world = World.model_validate(world).for_episode(
+                lamp_seed(run_seed, generation, k)).model_dump(mode="json")
+        out.append(world)  # nothing drawn: the world as it was checked at the start
+    return out
 
 
 def transfer_jobs(
@@ -201,7 +205,7 @@ class Evolution:
         dispatcher: Dispatcher,
         run_id: int,
         experiment: Experiment,
-        worlds: Sequence[dict[str, Any]],
+        worlds: Sequence[dict[str, Any] | Sequence[dict[str, Any]]],
         params: Callable[[], LiveParams],
         module: Genome | None = None,
         on_generation: Callable[[GenerationReport], None] | None = None,
@@ -209,7 +213,8 @@ class Evolution:
         strategy: Strategy | None = None,
     ):
         self.store, self.dispatcher, self.run_id = store, dispatcher, run_id
-        self.exp, self.worlds, self.params = experiment, list(worlds), params
+        self.exp, self.params = experiment, params
+        self.worlds = [[w] if isinstance(w, dict) else list(w) for w in worlds]
         self.module = module
         self.on_generation = on_generation
         self.clear_stage_request = clear_stage_request
@@ -341,11 +346,12 @@ class Evolution:
         if not every or (g + 1) % every:
             return []
         best = next(m for m in members if m.number == stats["best_individual"])
-        return transfer_jobs(self.run_id, self.exp, best, self.worlds[stage], p.task,
+        return transfer_jobs(self.run_id, self.exp, best, self.worlds[stage][0], p.task,
                              self.exp.robot_tests.episodes, g)
 
     def _world_name(self, stage: int) -> str:
-        return str(self.worlds[stage].get("name", self.exp.stages[stage].world))
+        names = zip(self.worlds[stage], self.exp.stages[stage].world_names, strict=True)
+        return " + ".join(str(w.get("name", name)) for w, name in names)
 
     def _report(self, g: int, stage: int, stats: dict[str, Any], started: float) -> None:
         if self.on_generation:

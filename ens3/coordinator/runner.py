@@ -49,19 +49,32 @@ class Prepared:
     """An experiment with its worlds and module read from disk, ready to store."""
 
     experiment: Experiment
-    worlds: list[dict[str, Any]]
+    stage_worlds: list[list[dict[str, Any]]]  # per stage, its worlds in episode order
     module: Genome | None
 
+    @property
+    def worlds(self) -> list[dict[str, Any]]:
+        """Each stage's first world: the one a transfer test or a display uses."""
+        return [ws[0] for ws in self.stage_worlds]
+
     def record(self, key: str) -> dict[str, Any]:
-        return {"experiment": self.experiment.model_dump(mode="json"), "worlds": self.worlds,
-                "module": self.module.model_dump(exclude_none=True) if self.module else None,
-                "key": key}
+        module = self.module.model_dump(exclude_none=True) if self.module else None
+        rec: dict[str, Any] = {"experiment": self.experiment.model_dump(mode="json"),
+                               "worlds": self.worlds, "module": module, "key": key}
+        if any(len(ws) > 1 for ws in self.stage_worlds):  # else stored as before stages had several
+            rec["stage_worlds"] = self.stage_worlds
+        return rec
 
     @classmethod
     def from_record(cls, rec: dict[str, Any]) -> Prepared:
         module = Genome.model_validate(rec["module"]) if rec.get("module") else None
-        return cls(parse_experiment(rec["experiment"], "stored experiment"), rec["worlds"],
-                   module)
+        return cls(parse_experiment(rec["experiment"], "stored experiment"),
+                   stored_stage_worlds(rec), module)
+
+
+def stored_stage_worlds(rec: dict[str, Any]) -> list[list[dict[str, Any]]]:
+    """A stored run's worlds per stage; a run stored with one world per stage has only ``worlds``."""
+    return rec.get("stage_worlds") or [[w] for w in rec["worlds"]]
 
 
 def prepare(path: str | Path, seed: int | None = None) -> Prepared:
@@ -75,7 +88,8 @@ def prepare_experiment(exp: Experiment, base: Path, seed: int | None = None) -> 
     module loaded; their file names are relative to ``base``."""
     if seed is not None:
         exp = exp.model_copy(update={"seed": seed})
-    worlds = [_world(s.world, base).model_dump(mode="json") for s in exp.stages]
+    worlds = [[_world(name, base).model_dump(mode="json") for name in s.world_names]
+              for s in exp.stages]
     module = None
     if exp.module is not None:
         module = load_genome(_relative(exp.module.network, base))
@@ -155,7 +169,7 @@ class Coordinator:
         open transfer jobs (robot tests: outside selection) for up to ``linger_s`` seconds."""
         exp = self.prepared.experiment
         evolution = Evolution(self.store, self.dispatcher, self.run_id, exp,
-                              self.prepared.worlds, self.params, self.prepared.module,
+                              self.prepared.stage_worlds, self.params, self.prepared.module,
                               self._generation_done, self._clear_stage_request)
         self.store.set_run_status(self.run_id, "running")
         self.store.release_run(self.run_id)

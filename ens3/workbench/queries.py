@@ -52,7 +52,8 @@ def run_header(store: Store, run_id: int) -> dict[str, Any]:
     return {
         "id": run.id, "name": run.name, "seed": run.seed, "status": run.status,
         "key": record.get("key"), "params": run.params,
-        "stages": [st.get("world") for st in experiment.get("stages", [])],
+        "stages": [st.get("world") or " + ".join(st.get("worlds") or [])
+                   for st in experiment.get("stages", [])],
         "worlds": [w.get("name") for w in record.get("worlds") or []],
         "generation": None if last is None else int(last[0]),
         "world": None if last is None else last[2],

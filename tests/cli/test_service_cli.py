@@ -19,7 +19,8 @@ def fails(*args: str) -> str:
 
 
 def test_missing_and_invalid_experiment_files(tmp_path: Path) -> None:
-    """A missing file, bad TOML, and a bad field each name the file and the problem."""
+    """A missing file, bad TOML, a bad field and a bad stage (an unknown world among several, both
+    world and worlds, an empty list) each name the file and the problem."""
     assert "cannot read" in fails("run", str(tmp_path / "nope.toml"), "--inline")
     bad = tmp_path / "bad.toml"
     bad.write_text("name = 'x'\n[[stages]]\nworld = 'simple'\n[selection]\ngamma = -1\n")
@@ -28,6 +29,12 @@ def test_missing_and_invalid_experiment_files(tmp_path: Path) -> None:
     assert "bad.toml: not valid TOML" in fails("run", str(bad))
     bad.write_text("name = 'x'\n[[stages]]\nworld = 'atlantis'\n")
     assert "unknown world 'atlantis'" in fails("run", str(bad), "--inline")
+    bad.write_text("name = 'x'\n[[stages]]\nworlds = ['simple', 'atlantis']\n")
+    assert "unknown world 'atlantis'" in fails("run", str(bad), "--inline")
+    bad.write_text("name = 'x'\n[[stages]]\nworld = 'simple'\nworlds = ['simple']\n")
+    assert "stages.0: a stage names world or worlds (a list), exactly one" in fails("run", str(bad))
+    bad.write_text("name = 'x'\n[[stages]]\nworlds = []\n")
+    assert "stages.0.worlds: List should have at least 1 item" in fails("run", str(bad))
 
 
 def test_a_file_that_is_not_a_database_is_refused_and_left_alone(tmp_path: Path) -> None:

@@ -272,3 +272,38 @@ def test_a_generation_meets_the_same_drawn_lamps_and_the_next_new_ones() -> None
     assert len(by_episode) == 9 and all(len(v) == 1 for v in by_episode.values())
     places = [next(iter(v)) for v in by_episode.values()]
     assert len(set(places)) == 9 and (450, 450) not in places
+
+
+class WorldRecordingStore(MemoryStore):
+    """The in-memory store, noting every selection job's (generation, number, episode) → the
+    name of the world it carries, and each generation's world label."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.worlds: dict[tuple[int, int, int], str] = {}
+        self.labels: dict[int, str] = {}
+
+    def start_generation(self, run_id, index, stage, world, new_individuals, members, jobs,
+                         finish=None):
+        self.worlds.update(((j.generation, j.number, j.episode), j.payload["world"]["name"])
+                           for j in jobs if j.purpose == "selection")
+        self.labels[index] = world
+        return super().start_generation(run_id, index, stage, world, new_individuals, members,
+                                        jobs, finish)
+
+
+def test_a_stage_of_several_worlds_gives_episode_k_the_world_k_mod_n() -> None:
+    """A stage that names several worlds: every individual's episode k runs in world k mod n,
+    in every generation of the stage; a one-world stage after it gets its world in every
+    episode; a generation is labelled with its stage's world names."""
+    store = WorldRecordingStore()
+    exp = experiment(task={"steps": 10, "episodes": 5}, generations=4,
+                     stages=[{"worlds": ["a", "b"], "until_generation": 2}, {"world": "c"}])
+    run_id = store.create_run("t", {}, exp.seed, "test", LiveParams.initial(exp).to_dict())
+    worlds = [[{"name": "a"}, {"name": "b"}], {"name": "c"}]
+    Evolution(store, FakeDispatcher(store), run_id, exp, worlds,
+              lambda: LiveParams.from_dict(store.run(run_id).params)).run()
+    assert {g for g, _n, _e in store.worlds} == {0, 1, 2, 3}
+    for (g, _n, e), name in store.worlds.items():
+        assert name == ("c" if g >= 2 else "ab"[e % 2]), (g, e, name)
+    assert store.labels == {0: "a + b", 1: "a + b", 2: "c", 3: "c"}

@@ -3,6 +3,7 @@ evaluation (the zenoh transport: tests/integration)."""
 
 from __future__ import annotations
 
+import sqlite3
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -10,7 +11,7 @@ from typing import Any
 import pytest
 
 from ens3.coordinator.dispatch.dispatcher import DispatchSettings
-from ens3.coordinator.runner import Transport, coordinate, create_run, prepare
+from ens3.coordinator.runner import Prepared, Transport, coordinate, create_run, prepare
 from ens3.coordinator.store.sqlite import Store
 from tests.campaigndb import Quiet
 from tests.coordinator.test_evolution import lineage
@@ -76,3 +77,28 @@ def test_the_runs_of_one_zenoh_link_share_one_probation_ledger(fresh_db: Path) -
             a.close()
             b.close()
     session.close()
+
+
+def test_a_stage_of_several_worlds_is_stored_with_its_run_and_run_in_turn(
+        fresh_db: Path, tmp_path: Path) -> None:
+    """A stage naming several worlds: the run's record holds every world of the stage (a
+    one-world experiment is stored as before, without them), the record read back gives the
+    same stage worlds, and episode k of every stored selection job carries world k mod n."""
+    exp = tmp_path / "two.toml"
+    exp.write_text(TINY.read_text().replace('world = "open_arena"',
+                                            'worlds = ["open_arena", "simple"]'))
+    prepared = prepare(exp)
+    assert [[w["name"] for w in ws] for ws in prepared.stage_worlds] == [
+        ["open_arena", "simple"], ["simple"]]
+    assert "stage_worlds" not in prepare(TINY).record("k")
+    with Store.open(fresh_db) as store:
+        run_id = create_run(store, prepared)
+        assert Prepared.from_record(store.run(run_id).experiment).stage_worlds == \
+            prepared.stage_worlds
+        coordinate(store, run_id, INLINE, watch=Quiet())
+        con = sqlite3.connect(fresh_db)
+        rows = con.execute("SELECT generation, episode, json_extract(payload, '$.world.name') "
+                           "FROM jobs WHERE purpose = 'selection'").fetchall()
+    assert {g for g, _e, _w in rows} == {0, 1, 2, 3}
+    for g, e, name in rows:
+        assert name == ("simple" if g >= 2 else ("open_arena", "simple")[e % 2]), (g, e, name)
