@@ -124,11 +124,11 @@ def episode_worlds(worlds: Sequence[dict[str, Any]], run_seed: int, generation: 
     lamp does not decide selection), and the next generation meets new ones."""
     out = []
     for k in range(episodes):
-        world = worlds[k % len(worlds)]
+        world = worlds[k % len(worlds)]  # without a region: the world as checked at the start
         if any(isinstance(lamp, dict) and lamp.get("region") for lamp in world.get("lights", [])):
             world = World.model_validate(world).for_episode(
                 lamp_seed(run_seed, generation, k)).model_dump(mode="json")
-        out.append(world)  # nothing drawn: the world as it was checked at the start
+        out.append(world)
     return out
 
 
