@@ -23,6 +23,7 @@ import argparse
 import statistics
 from pathlib import Path
 
+from ens3.common.errors import script_main
 from ens3.common.network import load_genome
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
@@ -91,4 +92,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    script_main(main, Path(__file__).name)

@@ -38,6 +38,7 @@ import sys
 import time
 from pathlib import Path
 
+from ens3.common.errors import Ens3Error, script_main
 from ens3.common.network import parse_genome, save_genome
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
@@ -133,9 +134,12 @@ def main() -> None:
     ap.add_argument("--from-scores", nargs="+",
                     help="re-score these --scores files (their worlds pooled); no simulation")
     args = ap.parse_args()
-    db = sqlite3.connect(f"file:{args.db}?mode=ro", uri=True)
-    last = args.last if args.last is not None else \
-        db.execute("SELECT MAX(generation) FROM members").fetchone()[0]
+    try:
+        db = sqlite3.connect(f"file:{args.db}?mode=ro", uri=True)
+        last = args.last if args.last is not None else \
+            db.execute("SELECT MAX(generation) FROM members").fetchone()[0]
+    except sqlite3.Error as exc:
+        raise Ens3Error(f"{args.db}: not a run database ({exc})") from None
     if args.generated or args.from_scores:
         choose_generated(db, last, args)
         return
@@ -213,4 +217,4 @@ def choose_generated(db: sqlite3.Connection, last: int, args: argparse.Namespace
 
 
 if __name__ == "__main__":
-    main()
+    script_main(main, Path(__file__).name)

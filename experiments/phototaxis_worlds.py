@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from ens3.common.errors import Ens3Error
+from ens3.common.errors import Ens3Error, script_main
 from ens3.common.world import World, parse_world
 
 KINDS = ("mid", "screen", "wall", "moving", "mid", "screen", "wall", "mid")
@@ -227,4 +227,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    script_main(main, Path(__file__).name)

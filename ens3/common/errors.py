@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import sys
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -47,3 +49,13 @@ def parse_toml(text: str, origin: str) -> dict[str, Any]:
         raise Ens3Error(f"{origin}: not valid TOML: {exc}") from None
     except RecursionError:  # tomllib recurses per nesting level
         raise Ens3Error(f"{origin}: nested too deeply") from None
+
+
+def script_main(main: Callable[[], None], name: str) -> None:
+    """Run a script of experiments/ as the CLI runs a command: an Ens3Error is one line on
+    stderr, ``NAME: error: …``, and exit 2 — never a traceback."""
+    try:
+        main()
+    except Ens3Error as exc:
+        print(f"{name}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        raise SystemExit(2) from None

@@ -119,3 +119,20 @@ def test_an_interrupt_dropped_by_a_finaliser_is_raised_again(
             time.sleep(0.005)
     assert "Exception ignored" not in capsys.readouterr().err
     assert signal.getsignal(signal.SIGTERM) is not raise_interrupt
+
+
+@pytest.mark.parametrize("script, args, words", [
+    ("phototaxis_retest.py", ["nope.json"], "nope.json: cannot read"),
+    ("phototaxis_select.py", ["nope.sqlite", "-o", "net.json"], "nope.sqlite: not a run database"),
+])
+def test_experiment_scripts_say_a_bad_file_in_one_line(tmp_path: Path, script: str,
+                                                       args: list[str], words: str) -> None:
+    """The scripts of experiments/ the README gives end a bad file as the CLI does: one line
+    `SCRIPT: error: …` naming the file, exit 2, no traceback, nothing made."""
+    path = Path(__file__).resolve().parents[2] / "experiments" / script
+    done = subprocess.run([sys.executable, str(path), *args], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120)
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(lines) == 1, done.stderr
+    assert lines[0].startswith(f"{script}: error: ") and words in lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
