@@ -20,7 +20,7 @@ from typing import Any
 
 import typer
 
-from ens3.common.errors import Ens3Error
+from ens3.common.errors import Ens3Error, fail
 
 MODULES = tuple(f"{group}_commands" for group in (
     "service", "campaign", "sim", "analysis", "transfer", "robot", "ui", "deploy"))
@@ -63,8 +63,7 @@ def main(argv: Sequence[str] | None = None) -> None:
 
 
 def _fail(message: str) -> None:
-    print(f"ens3: error: {' '.join(message.split())}", file=sys.stderr)
-    sys.exit(2)
+    fail("ens3", message)
 
 
 def _usage_error(exc: Any) -> None:

@@ -6,7 +6,7 @@ import sys
 import tomllib
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, NoReturn, TypeVar
 
 from pydantic import BaseModel, ValidationError
 
@@ -51,11 +51,17 @@ def parse_toml(text: str, origin: str) -> dict[str, Any]:
         raise Ens3Error(f"{origin}: nested too deeply") from None
 
 
+def fail(prog: str, message: str) -> NoReturn:
+    """A user-facing failure as every entry point ends it: ``PROG: error: …`` on one line of
+    stderr, exit 2."""
+    print(f"{prog}: error: {' '.join(message.split())}", file=sys.stderr)
+    sys.exit(2)
+
+
 def script_main(main: Callable[[], None], name: str) -> None:
-    """Run a script of experiments/ as the CLI runs a command: an Ens3Error is one line on
-    stderr, ``NAME: error: …``, and exit 2 — never a traceback."""
+    """Run a script of experiments/ as the CLI runs a command: an Ens3Error is one line
+    (:func:`fail`), never a traceback."""
     try:
         main()
     except Ens3Error as exc:
-        print(f"{name}: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        raise SystemExit(2) from None
+        fail(name, str(exc))

@@ -205,7 +205,7 @@ class Evolution:
         dispatcher: Dispatcher,
         run_id: int,
         experiment: Experiment,
-        worlds: Sequence[dict[str, Any] | Sequence[dict[str, Any]]],
+        worlds: Sequence[Sequence[dict[str, Any]]],
         params: Callable[[], LiveParams],
         module: Genome | None = None,
         on_generation: Callable[[GenerationReport], None] | None = None,
@@ -214,7 +214,7 @@ class Evolution:
     ):
         self.store, self.dispatcher, self.run_id = store, dispatcher, run_id
         self.exp, self.params = experiment, params
-        self.worlds = [[w] if isinstance(w, dict) else list(w) for w in worlds]
+        self.worlds = [list(ws) for ws in worlds]  # per stage, its worlds in episode order
         self.module = module
         self.on_generation = on_generation
         self.clear_stage_request = clear_stage_request

@@ -36,6 +36,6 @@ def build_run_db(path: Path) -> Path:
                                              len(prepared.experiment.stages))
                 store.set_params(run_id, new, changes, report.generation + 2)
 
-        Evolution(store, InlineDispatcher(store, run_id), run_id, prepared.experiment, prepared.worlds,
-                  params, prepared.module, steer).run()
+        Evolution(store, InlineDispatcher(store, run_id), run_id, prepared.experiment,
+                  prepared.stage_worlds, params, prepared.module, steer).run()
     return path

@@ -15,7 +15,7 @@ from ens3.coordinator.evolution import Evolution, generation_stats, next_stage, 
 from ens3.coordinator.store.memory import MemoryStore
 from ens3.coordinator.store.records import EvaluationInfo, EvaluationResult, MemberInfo
 
-WORLDS = [{"name": "a"}, {"name": "b"}]
+WORLDS = [[{"name": "a"}], [{"name": "b"}]]  # per stage, its worlds
 
 
 def experiment(**kw) -> Experiment:
@@ -264,7 +264,7 @@ def test_a_generation_meets_the_same_drawn_lamps_and_the_next_new_ones() -> None
     exp = experiment(task={"steps": 10, "episodes": 3}, stages=[{"world": "drawn"}],
                      generations=3)
     run_id = store.create_run("t", {}, exp.seed, "test", LiveParams.initial(exp).to_dict())
-    Evolution(store, FakeDispatcher(store), run_id, exp, [world],
+    Evolution(store, FakeDispatcher(store), run_id, exp, [[world]],
               lambda: LiveParams.from_dict(store.run(run_id).params)).run()
     by_episode: dict[tuple[int, int], set[tuple[float, float]]] = {}
     for (g, _n, e), lamp in store.lamps.items():
@@ -300,7 +300,7 @@ def test_a_stage_of_several_worlds_gives_episode_k_the_world_k_mod_n() -> None:
     exp = experiment(task={"steps": 10, "episodes": 5}, generations=4,
                      stages=[{"worlds": ["a", "b"], "until_generation": 2}, {"world": "c"}])
     run_id = store.create_run("t", {}, exp.seed, "test", LiveParams.initial(exp).to_dict())
-    worlds = [[{"name": "a"}, {"name": "b"}], {"name": "c"}]
+    worlds = [[{"name": "a"}, {"name": "b"}], [{"name": "c"}]]
     Evolution(store, FakeDispatcher(store), run_id, exp, worlds,
               lambda: LiveParams.from_dict(store.run(run_id).params)).run()
     assert {g for g, _n, _e in store.worlds} == {0, 1, 2, 3}
