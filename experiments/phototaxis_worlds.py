@@ -13,7 +13,9 @@ the same seed. Each world:
   of a robot circling 150 mm in from the walls, whose light disc is ~250 mm), ``wall`` (one or
   two lamps, the first 60–250 mm from a wall), ``screen`` (one lamp; a straight screen
   400–700 mm long, 150–300 mm from it, stands between it and every start) or ``moving`` (one
-  lamp on a closed path of 1–3 waypoints, 10–20 mm/s). Kinds come in a fixed cycle
+  lamp on a closed path of 1–3 waypoints, 10–20 mm/s), ``bay`` (as ``screen``, but the wall juts
+  from an arena wall across 45–70 % of the floor, so the only way to the lamp is round its free
+  end; only when asked for, seventh round). Kinds come in a fixed cycle
   (``KINDS``), so any 8 consecutive worlds hold 3 mid, 2 screen, 2 wall, 1 moving (``centre``
   only when asked for: ``generated_worlds(seed, n, kinds=("centre",))``);
 * 1–4 boxes and cylinders, none within 150 mm of a lamp (or of a lamp's path), none on the screen;
@@ -109,6 +111,37 @@ def _screen(rng: np.random.Generator, w: float, h: float) -> tuple[dict, tuple[f
     return {"from": list(a), "to": list(b)}, lamp, region
 
 
+def _bay(rng: np.random.Generator, w: float, h: float) -> tuple[dict, tuple[float, float], dict] | None:
+    """A wall jutting from one arena wall across 45–70 % of the floor, the lamp in the bay behind
+    it (150–300 mm from it) and every start on the other side: the only way in is round the
+    wall's free end. None when the draw does not fit (the caller draws again)."""
+    side = int(rng.integers(4))  # the arena wall it leaves: 0 left, 1 right, 2 bottom, 3 top
+    flip = bool(rng.uniform() < 0.5)  # the bay on the high or the low side of the jut
+    span_along, span_across = (w, h) if side < 2 else (h, w)
+    length = _u(rng, 0.45 * span_along, 0.7 * span_along)
+    pos, gap = _u(rng, 0.35 * span_across, 0.65 * span_across), _u(rng, 150, 300)
+    if pos + gap > span_across - 120 or pos - 60 < EDGE + 150:
+        return None
+    lamp_along = _u(rng, 120, length - 120)
+
+    def put(along: float, across: float) -> tuple[float, float]:
+        """From (along the jut from its arena wall, across it) to arena (x, y)."""
+        across = span_across - across if flip else across
+        if side == 0:
+            return round(along, 1), round(across, 1)
+        if side == 1:
+            return round(w - along, 1), round(across, 1)
+        if side == 2:
+            return round(across, 1), round(along, 1)
+        return round(across, 1), round(h - along, 1)
+
+    a, b = put(0.0, pos), put(length, pos)
+    lamp = put(lamp_along, pos + gap)
+    (x0, y0), (x1, y1) = put(EDGE, EDGE), put(span_along - EDGE, pos - 60)  # the start side
+    region = {"x": [min(x0, x1), max(x0, x1)], "y": [min(y0, y1), max(y0, y1)]}
+    return {"from": list(a), "to": list(b)}, lamp, region
+
+
 def _obstacles(rng: np.random.Generator, w: float, h: float, keep_clear: list[tuple[tuple[float, float], tuple[float, float]]],
                screens: list[dict]) -> tuple[list[dict], list[dict]]:
     """1–4 boxes and cylinders, each ≥ LAMP_CLEAR from every segment in ``keep_clear`` (lamps
@@ -145,8 +178,8 @@ def random_world(rng: np.random.Generator, name: str, kind: str | None = None) -
         region: dict[str, Any] = {"x": [EDGE, round(w - EDGE, 1)], "y": [EDGE, round(h - EDGE, 1)]}
         lights: list[dict[str, Any]] = []
         walls: list[dict] = []
-        if kind == "screen":
-            drawn = _screen(rng, w, h)
+        if kind in ("screen", "bay"):
+            drawn = _screen(rng, w, h) if kind == "screen" else _bay(rng, w, h)
             if drawn is None:
                 continue
             wall, lamp, region = drawn

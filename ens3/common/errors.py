@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import tomllib
 from collections.abc import Callable
@@ -60,8 +61,14 @@ def fail(prog: str, message: str) -> NoReturn:
 
 def script_main(main: Callable[[], None], name: str) -> None:
     """Run a script of experiments/ as the CLI runs a command: an Ens3Error is one line
-    (:func:`fail`), never a traceback."""
+    (:func:`fail`), never a traceback; output cut short by a closed pipe (``| head``) ends it
+    quietly."""
     try:
         main()
     except Ens3Error as exc:
         fail(name, str(exc))
+    except BrokenPipeError:
+        # Python would report the pipe again when it flushes stdout at exit: point it at
+        # /dev/null first (the recipe of the `signal` module's documentation).
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        sys.exit(1)

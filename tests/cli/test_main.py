@@ -136,3 +136,17 @@ def test_experiment_scripts_say_a_bad_file_in_one_line(tmp_path: Path, script: s
     assert done.returncode == 2 and len(lines) == 1, done.stderr
     assert lines[0].startswith(f"{script}: error: ") and words in lines[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_an_experiment_script_cut_short_by_a_closed_pipe_ends_quietly(tmp_path: Path) -> None:
+    """A script of experiments/ whose reader goes away (`| head -1`) stops without a traceback:
+    no `BrokenPipeError` on stderr, a non-zero exit."""
+    path = Path(__file__).resolve().parents[2] / "experiments" / "phototaxis_worlds.py"
+    with subprocess.Popen([sys.executable, str(path), "-n", "40", "-o", str(tmp_path)],
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE) as script:
+        assert script.stdout is not None and script.stderr is not None
+        script.stdout.readline()
+        script.stdout.close()  # the reader goes away after one line
+        err = script.stderr.read().decode()
+        code = script.wait(timeout=120)
+    assert code == 1 and "Traceback" not in err, err

@@ -101,3 +101,29 @@ def test_centre_worlds_put_the_lamp_far_from_every_wall() -> None:
         assert kind == "centre" and min(width, height) >= 1200
         assert min(x, y, width - x, height - y) >= 550
         assert w.start_region is not None and w.start_region.min_lamp_distance == 350
+
+
+def _side(p: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+    """Which side of the line a→b the point p is on (the sign of the cross product)."""
+    return (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
+
+
+def test_bay_worlds_hide_the_lamp_behind_a_wall_jutting_from_an_arena_wall() -> None:
+    """Asked for the bay kind, the generator puts one wall from an arena wall across 45–70 % of
+    the floor, the lamp 150–300 mm behind it and within its length, and every start (all four
+    corners of the start region) on the other side of it: the robot must go round its free end."""
+    for kind, w in gen.generated_worlds(1100, 16, ("bay",)):
+        (wall,) = w.walls
+        a, b, lamp = wall.start, wall.end, w.lights[0].position
+        vertical = a[0] == b[0]
+        span = w.arena.height if vertical else w.arena.width
+        root = a[1] if vertical else a[0]
+        assert kind == "bay" and root in (0.0, span)  # it leaves an arena wall
+        assert 0.45 * span - 0.1 <= math.dist(a, b) <= 0.7 * span + 0.1
+        across = abs(lamp[0] - a[0]) if vertical else abs(lamp[1] - a[1])
+        along = abs(lamp[1] - root) if vertical else abs(lamp[0] - root)
+        assert 150 - 0.1 <= across <= 300 + 0.1 and along < math.dist(a, b)
+        region = w.start_region
+        assert region is not None and region.min_lamp_distance == 350
+        corners = [(x, y) for x in region.x for y in region.y]
+        assert all(_side(c, a, b) * _side(lamp, a, b) < 0 for c in corners)
