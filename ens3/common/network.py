@@ -24,7 +24,10 @@ from ens3.common import limits as L
 from ens3.common.errors import Ens3Error, read_text, validated
 
 FORMAT: Literal["ens3.network/1"] = "ens3.network/1"
-Frozen = Literal["structure", "all"]
+# Module marks (ens3/coordinator/algorithms/variation.py): "structure" never deleted, "all" also
+# never varied, "sealed" also never fed by a new synapse (a hand-built generator whose dynamics
+# nothing evolved may override).
+Frozen = Literal["structure", "all", "sealed"]
 
 
 class Neuron(BaseModel):

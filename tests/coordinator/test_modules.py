@@ -70,10 +70,13 @@ def test_mode_sets_every_module_mark(
 ) -> None:
     """restricted → "all", semi-restricted → "structure", free → none, on every module item,
     except that semi-restricted keeps an "all" the module file gave an item (a part of the
-    module that must not drift); new outputs are never frozen."""
+    module that must not drift) and both restricted modes keep a "sealed" (nothing new may feed
+    it); new outputs are never frozen."""
     mark = {"restricted": "all", "semi-restricted": "structure", "free": None}[mode]
 
     def expected(carried: str | None) -> str | None:
+        if carried == "sealed" and mode != "free":
+            return "sealed"
         return "all" if mode == "semi-restricted" and carried == "all" else mark
 
     m, k = module.inputs + more_in, module.outputs + more_out

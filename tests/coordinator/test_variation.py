@@ -13,7 +13,7 @@ from ens3.common.network import Genome
 from ens3.common.params import VariationParams
 from ens3.coordinator.algorithms.variation import MutationRecord, mutate, parse_record
 
-FROZEN = st.sampled_from([None, None, "structure", "all"])
+FROZEN = st.sampled_from([None, None, "structure", "all", "sealed"])
 
 
 @st.composite
@@ -116,7 +116,8 @@ def test_new_neurons_are_fresh_and_connected(g: Genome, p: VariationParams, seed
 @settings(max_examples=25, deadline=None)
 @given(genomes(), params_st, seeds)
 def test_frozen_parts_never_change(g: Genome, p: VariationParams, seed: int) -> None:
-    """Over 40 mutations: frozen items are never deleted; "all" items keep weight and bias."""
+    """Over 40 mutations: frozen items are never deleted; "all" and "sealed" items keep weight
+    and bias; a sealed neuron is fed by the synapses it had and no other."""
     rng = np.random.default_rng(seed)
     child = g
     for _ in range(40):
@@ -126,12 +127,15 @@ def test_frozen_parts_never_change(g: Genome, p: VariationParams, seed: int) -> 
     for n in g.neurons:
         if n.frozen:
             assert neurons[n.id].frozen == n.frozen
-        if n.frozen == "all":
+        if n.frozen in ("all", "sealed"):
             assert neurons[n.id].bias == n.bias
+        if n.frozen == "sealed":
+            fed = {s.source for s in child.synapses if s.target == n.id}
+            assert fed <= {s.source for s in g.synapses if s.target == n.id}
     for s in g.synapses:
         if s.frozen:
             assert synapses[(s.source, s.target)].frozen == s.frozen
-        if s.frozen == "all":
+        if s.frozen in ("all", "sealed"):
             assert synapses[(s.source, s.target)].weight == s.weight
 
 
@@ -226,6 +230,26 @@ def test_neuron_insertion_feeds_the_chosen_neuron() -> None:
     assert {(s.source, s.target) for s in child.synapses} >= {(5, 3), (6, 4)}
     assert all(s.source in range(5) for s in child.synapses if s.target in (5, 6))
     assert [parse_record(r).kind for r in records] == ["+neuron", "+synapse", "+synapse"] * 2
+
+
+def test_nothing_new_feeds_a_sealed_neuron() -> None:
+    """With every insertion certain, an unsealed neuron gains synapses and a feeding neuron, a
+    sealed one (an oscillator's) neither, though its output may feed new synapses."""
+    g = Genome.model_validate(
+        {
+            "inputs": 2,
+            "outputs": 1,
+            "neurons": [{"id": 2}, {"id": 3, "frozen": "sealed"}, {"id": 4, "frozen": "all"}],
+            "synapses": [{"source": 3, "target": 3, "weight": 1.05, "frozen": "all"}],
+        }
+    )
+    p = VariationParams(insert_neuron=1, insert_synapse=1, weight_change=1, bias_change=1,
+                        max_synapses=40)
+    child, _ = mutate(g, p, np.random.default_rng(5))
+    fed = {t: {s.source for s in child.synapses if s.target == t} for t in (2, 3, 4)}
+    assert fed[3] == {3} and len(fed[2]) > 1 and len(fed[4]) > 1
+    assert any(s.source == 3 and s.target != 3 for s in child.synapses)
+    assert {n.id: n.bias for n in child.neurons}[3] == 0.0
 
 
 def test_full_insertion_stops_at_the_synapse_cap() -> None:

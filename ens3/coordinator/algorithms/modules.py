@@ -13,8 +13,9 @@ number of unconnected input and output neurons if task β is demanding it", in o
 The mode sets the marks of every module item, with one exception: under semi-restricted, an item
 the module file itself marks ``"all"`` stays ``"all"`` — a module may hold a part that must not
 drift while the rest of A is tuned (a hand-built oscillator, docs/phototaxis.md, whose rotation
-angle a weight step of ±0.5 would destroy). Restricted marks everything ``"all"``; free clears
-every mark. What stays fixed in both restricted modes is A's architecture: "modules A will be
+angle a weight step of ±0.5 would destroy); and under both restricted modes a neuron the file
+marks ``"sealed"`` stays sealed (nothing new may feed it). Restricted marks everything else
+``"all"``; free clears every mark. What stays fixed in both restricted modes is A's architecture: "modules A will be
 fixed subnetworks of evolving larger networks B which now may use additional connections and
 internal neurons", so variation adds no synapse between two of A's neurons (A's induced subgraph
 is unchanged), only synapses and neurons from or to outside A
@@ -88,6 +89,8 @@ def _renumbering(module: Genome, inputs: int, outputs: int) -> Callable[[int], i
 
 def _mark(mode: ModuleMode, carried: Frozen | None) -> Frozen | None:
     """The mark of a module item under ``mode``, given the mark the module file gave it."""
+    if mode != "free" and carried == "sealed":
+        return "sealed"
     if mode == "semi-restricted" and carried == "all":
         return "all"
     return _MARK[mode]

@@ -33,6 +33,9 @@ Frozen parts (module expansion, paper 2.1; ``Neuron.frozen`` / ``Synapse.frozen`
 
 * ``"structure"``: the item is never deleted; its weight or bias still varies (V_p applies);
 * ``"all"``: the item is never deleted and its weight or bias never changes;
+* ``"sealed"`` (a neuron): as ``"all"``, and no synapse is ever inserted into it, nor a new
+  neuron feeding it: a hand-built generator (an oscillator) whose dynamics nothing evolved can
+  drive to a fixed point; evolution may still use its output. On a synapse it means ``"all"``;
 * a hidden neuron that is not frozen but carries a frozen synapse is not deleted either (that
   would delete the synapse);
 * A's induced subgraph stays as it was: no synapse is inserted whose source and target are
@@ -71,8 +74,9 @@ import numpy as np
 from ens3.common.network import Frozen, Genome
 from ens3.common.params import VariationParams
 
-_NONE, _STRUCTURE, _ALL = 0, 1, 2
-_CODE: dict[Frozen | None, int] = {None: _NONE, "structure": _STRUCTURE, "all": _ALL}
+_NONE, _STRUCTURE, _ALL, _SEALED = 0, 1, 2, 3  # from _ALL up, a weight or bias never varies
+_CODE: dict[Frozen | None, int] = {None: _NONE, "structure": _STRUCTURE, "all": _ALL,
+                                   "sealed": _SEALED}
 _MARK: dict[int, Frozen | None] = {v: k for k, v in _CODE.items()}
 
 
@@ -207,8 +211,9 @@ def _delete_synapses(d: _Draft, p: float, rng: np.random.Generator, records: lis
 def _insert_neurons(
     d: _Draft, params: VariationParams, rng: np.random.Generator, records: list[str]
 ) -> None:
-    """V_s: each non-input neuron, with ``insert_neuron``, gets a new hidden neuron feeding it."""
-    targets = d.ids[rng.random(len(d.ids)) < params.insert_neuron]
+    """V_s: each non-input neuron, with ``insert_neuron``, gets a new hidden neuron feeding it
+    (a sealed one never)."""
+    targets = d.ids[(rng.random(len(d.ids)) < params.insert_neuron) & (d.nfz != _SEALED)]
     room = min(
         params.max_hidden - int(d.hidden_mask().sum()),
         (params.max_synapses - len(d.src)) // 2,
@@ -249,6 +254,7 @@ def _insert_synapses(
         present[np.searchsorted(sources, src), np.searchsorted(targets, tgt)] = True
     inside = d.module_members()  # A's induced subgraph gets no new synapse (paper 2.1)
     present |= np.isin(sources, inside)[:, None] & np.isin(targets, inside)[None, :]
+    present[:, np.isin(targets, d.ids[d.nfz == _SEALED])] = True  # nothing new into a sealed one
     chosen = np.argwhere((rng.random(present.shape) < params.insert_synapse) & ~present)
     room = max(params.max_synapses - len(d.src), 0)
     if len(chosen) > room:
@@ -268,7 +274,7 @@ def _perturb_weights(
 ) -> None:
     """V_p: each weight not frozen "all" moves by a ``weight_step`` draw w.p. ``weight_change``."""
     n = len(d.w)
-    hit = (rng.random(n) < params.weight_change) & (d.sfz != _ALL)
+    hit = (rng.random(n) < params.weight_change) & (d.sfz < _ALL)
     step = rng.uniform(*params.weight_step, size=n)
     new = _clip(d.w[hit] + step[hit], params.weight_limit)
     delta = new - d.w[hit]
@@ -285,7 +291,7 @@ def _perturb_biases(
     n = len(d.bias)
     hit = rng.random(n) < params.bias_change
     step = rng.uniform(*params.bias_step, size=n)
-    hit &= (d.nfz != _ALL) & (step != 0.0)
+    hit &= (d.nfz < _ALL) & (step != 0.0)
     d.bias[hit] += step[hit]
     records.extend(f"b {i} {x:+.2f}" for i, x in zip(d.ids[hit], step[hit].tolist(), strict=True))
 
