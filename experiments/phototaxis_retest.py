@@ -19,11 +19,11 @@ world and a median follow fraction ≥ 60 %.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 from pathlib import Path
 
-from ens3.common.errors import script_main
+from ens3.common import limits as L
+from ens3.common.errors import ScriptParser, int_in, script_main
 from ens3.common.network import load_genome
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
@@ -76,14 +76,17 @@ def row(net: str, episodes: int, steps: int, seed: int = 11, worlds: str = "held
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
+    ap = ScriptParser(prog=Path(__file__).name)
     ap.add_argument("nets", nargs="+")
-    ap.add_argument("--episodes", type=int, default=20)
-    ap.add_argument("--steps", type=int, default=2000)
-    ap.add_argument("--seed", type=int, default=11, help="episode seed (default 11, the re-test's)")
+    ap.add_argument("--episodes", type=int_in(1, 1000), default=20)
+    ap.add_argument("--steps", type=int_in(1, L.MAX_STEPS), default=2000)
+    ap.add_argument("--seed", type=int_in(0, L.MAX_ID), default=11,
+                    help="episode seed (default 11, the re-test's)")
     ap.add_argument("--set", default="heldout", choices=sorted(SETS),
                     help="heldout (default); second: the harder set of the fifth round; third: the sixth round's")
     args = ap.parse_args()
+    for net in args.nets:  # every file is read before the table starts
+        load_genome(net)
     stay, moving = SETS[args.set]
     print("| champion | " + " | ".join(stay) + f" | {moving}: median follow | meets the bar |")
     print("|---" * (len(stay) + 3) + "|")

@@ -38,7 +38,8 @@ import sys
 import time
 from pathlib import Path
 
-from ens3.common.errors import Ens3Error, script_main
+from ens3.common import limits as L
+from ens3.common.errors import Ens3Error, ScriptParser, int_in, read_text, script_main
 from ens3.common.network import parse_genome, save_genome
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
@@ -111,21 +112,22 @@ def stays(genome, world, episodes: int, steps: int) -> float:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
+    ap = ScriptParser(prog=Path(__file__).name)
     ap.add_argument("db")
     ap.add_argument("-o", "--output", required=True)
-    ap.add_argument("--last", type=int, help="last generation of the window (default: the run's)")
-    ap.add_argument("--gens", type=int, default=10)
-    ap.add_argument("--top", type=int, default=3)
-    ap.add_argument("--episodes", type=int, default=10)
-    ap.add_argument("--steps", type=int, default=2000)
-    ap.add_argument("--generated", type=int, default=0,
+    ap.add_argument("--last", type=int_in(0, L.MAX_GENERATIONS),
+                    help="last generation of the window (default: the run's)")
+    ap.add_argument("--gens", type=int_in(1, L.MAX_GENERATIONS), default=10)
+    ap.add_argument("--top", type=int_in(1, L.MAX_POPULATION), default=3)
+    ap.add_argument("--episodes", type=int_in(1, 1000), default=10)
+    ap.add_argument("--steps", type=int_in(1, L.MAX_STEPS), default=2000)
+    ap.add_argument("--generated", type=int_in(0, 10_000), default=0,
                     help="score in this many generated worlds (0: the five fixed worlds)")
-    ap.add_argument("--world-seed", type=int, default=1000)
+    ap.add_argument("--world-seed", type=int_in(0, L.MAX_ID - 1), default=1000)
     ap.add_argument("--kinds", help="comma-separated world kinds to cycle through (default: the "
                     "generator's KINDS; e.g. centre)")
-    ap.add_argument("--gen-episodes", type=int, default=3)
-    ap.add_argument("--centre", type=int, default=0,
+    ap.add_argument("--gen-episodes", type=int_in(1, 1000), default=3)
+    ap.add_argument("--centre", type=int_in(0, 10_000), default=0,
                     help="also this many 'centre' worlds (generator seed world-seed + 1)")
     ap.add_argument("--score", choices=("pooled", "kinds"), default="pooled")
     ap.add_argument("--only", help="comma-separated individual numbers: these candidates only "
@@ -134,48 +136,79 @@ def main() -> None:
     ap.add_argument("--from-scores", nargs="+",
                     help="re-score these --scores files (their worlds pooled); no simulation")
     args = ap.parse_args()
+    if not Path(args.output).parent.is_dir():  # said now, not after minutes of episodes
+        raise Ens3Error(f"-o {args.output}: no such folder")
     try:
         db = sqlite3.connect(f"file:{args.db}?mode=ro", uri=True)
         last = args.last if args.last is not None else \
             db.execute("SELECT MAX(generation) FROM members").fetchone()[0]
     except sqlite3.Error as exc:
         raise Ens3Error(f"{args.db}: not a run database ({exc})") from None
+    if last is None:
+        raise Ens3Error(f"{args.db}: no generation has been run")
     if args.generated or args.from_scores:
         choose_generated(db, last, args)
         return
     worlds = [load_world(str(HERE / f"{name}.toml")) for name in WORLDS]
     best = None
-    for n in candidates(db, last, args.gens, args.top):
-        row = db.execute("SELECT genome FROM individuals WHERE number = ?", (n,)).fetchone()
-        genome = parse_genome(json.loads(row[0]), f"{args.db}:{n}")
+    for n in _pool(db, last, args):
+        genome = _genome(db, n, args.db)
         fractions = [stays(genome, w, args.episodes, args.steps) for w in worlds]
         score = (min(fractions), sum(fractions) / len(fractions))
         print(f"individual {n}: " + ", ".join(f"{w} {100 * f:.0f} %"
                                               for w, f in zip(WORLDS, fractions, strict=True)), flush=True)
         if best is None or score > best[0]:
             best = (score, n, genome)
-    assert best is not None, "no candidates"
+    assert best is not None, "_pool gives at least one"
     save_genome(best[2], args.output)
     print(f"chosen: individual {best[1]} (worst world {100 * best[0][0]:.0f} %, "
           f"mean {100 * best[0][1]:.0f} %) -> {args.output}")
 
 
 def _pool(db: sqlite3.Connection, last: int, args: argparse.Namespace) -> list[int]:
-    """The candidates: ``--only`` if given (in its order), else the usual window."""
+    """The candidates: ``--only`` if given (in its order), else the usual window; never none."""
     if args.only:
-        return [int(n) for n in args.only.split(",")]
-    return candidates(db, last, args.gens, args.top)
+        try:
+            return [int(n) for n in args.only.split(",")]
+        except ValueError:
+            raise Ens3Error(f"--only {args.only!r}: not comma-separated individual numbers") from None
+    pool = candidates(db, last, args.gens, args.top)
+    if not pool:
+        raise Ens3Error(f"{args.db}: no evaluated member in generations "
+                        f"{last - args.gens + 1}–{last}")
+    return pool
+
+
+def _genome(db: sqlite3.Connection, n: int, origin: str):
+    row = db.execute("SELECT genome FROM individuals WHERE number = ?", (n,)).fetchone()
+    if row is None:
+        raise Ens3Error(f"{origin}: no individual {n}")
+    return parse_genome(json.loads(row[0]), f"{origin}:{n}")
+
+
+def _scores(paths: list[str], pool: list[int]) -> tuple[list[str], int, dict[str, list[int]]]:
+    """Kinds, episodes and each candidate's successes per world, from ``--scores`` files."""
+    files = []
+    for path in paths:
+        try:
+            f = json.loads(read_text(Path(path)))
+            files.append((f["kinds"], int(f["episodes"]), f["candidates"]))
+        except (ValueError, KeyError, TypeError):
+            raise Ens3Error(f"{path}: not a --scores file of phototaxis_select.py") from None
+    episodes = files[0][1]
+    if any(e != episodes for _, e, _ in files):
+        raise Ens3Error("--from-scores: the files were scored with different episode counts")
+    missing = [n for n in pool if any(str(n) not in c for _, _, c in files)]
+    if missing:
+        raise Ens3Error(f"--from-scores: individual {missing[0]} is not in every file")
+    kinds = [k for ks, _, _ in files for k in ks]
+    return kinds, episodes, {str(n): [x for _, _, c in files for x in c[str(n)]] for n in pool}
 
 
 def choose_generated(db: sqlite3.Connection, last: int, args: argparse.Namespace) -> None:
     """The fourth round's choice: every candidate in K generated worlds."""
     if args.from_scores:
-        files = [json.loads(Path(f).read_text()) for f in args.from_scores]
-        episodes = files[0]["episodes"]
-        assert all(f["episodes"] == episodes for f in files), "one episode count in every file"
-        kinds = [k for f in files for k in f["kinds"]]
-        pool = _pool(db, last, args)
-        table = {str(n): [x for f in files for x in f["candidates"][str(n)]] for n in pool}
+        kinds, episodes, table = _scores(args.from_scores, _pool(db, last, args))
     else:
         gen = _generator()
         kinds_cycle = tuple(args.kinds.split(",")) if args.kinds else gen.KINDS
@@ -185,8 +218,7 @@ def choose_generated(db: sqlite3.Connection, last: int, args: argparse.Namespace
         kinds, episodes = [k for ws in sets for k, _ in ws], args.gen_episodes
         table = {}
         for n in _pool(db, last, args):
-            row = db.execute("SELECT genome FROM individuals WHERE number = ?", (n,)).fetchone()
-            genome = parse_genome(json.loads(row[0]), f"{args.db}:{n}")
+            genome = _genome(db, n, args.db)
             t0 = time.perf_counter()
             # one call a set: each set's episode seeds start at 0, as when run on its own
             table[str(n)] = [x for ws in sets
@@ -202,12 +234,11 @@ def choose_generated(db: sqlite3.Connection, last: int, args: argparse.Namespace
         score = score_of(per_world, kinds, episodes, args.score)
         if best is None or score > best[0]:
             best = (score, int(key))
-    assert best is not None, "no candidates"
+    assert best is not None, "_pool gives at least one"
     ranking = sorted(table, key=lambda key: score_of(table[key], kinds, episodes, args.score),
                      reverse=True)  # stable: generation order on a tie
     print("ranking: " + ",".join(ranking))
-    row = db.execute("SELECT genome FROM individuals WHERE number = ?", (best[1],)).fetchone()
-    save_genome(parse_genome(json.loads(row[0]), f"{args.db}:{best[1]}"), args.output)
+    save_genome(_genome(db, best[1], args.db), args.output)
     per_kind: dict[str, list[int]] = {}
     for kind, n in zip(kinds, table[str(best[1])], strict=True):
         per_kind.setdefault(kind, []).append(n)

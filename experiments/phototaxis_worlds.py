@@ -25,7 +25,6 @@ the same seed. Each world:
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import math
 from pathlib import Path
@@ -33,10 +32,12 @@ from typing import Any
 
 import numpy as np
 
-from ens3.common.errors import Ens3Error, script_main
+from ens3.common import limits as L
+from ens3.common.errors import Ens3Error, ScriptParser, int_in, script_main
 from ens3.common.world import World, parse_world
 
 KINDS = ("mid", "screen", "wall", "moving", "mid", "screen", "wall", "mid")
+ALL_KINDS = ("mid", "centre", "wall", "screen", "bay", "moving")
 DARK = 350.0  # min_lamp_distance of every generated world, mm
 MID = 400.0  # a mid-floor lamp is at least this far from every arena wall, mm
 CENTRE = 550.0  # a centre lamp is at least this far from every arena wall, mm
@@ -219,6 +220,10 @@ def random_world(rng: np.random.Generator, name: str, kind: str | None = None) -
 
 def generated_worlds(seed: int, n: int, kinds: tuple[str, ...] = KINDS) -> list[tuple[str, World]]:
     """``n`` worlds from generator seed ``seed``: (kind, world), kinds cycling through ``kinds``."""
+    unknown = [k for k in kinds if k not in ALL_KINDS]
+    if unknown or not kinds:
+        raise Ens3Error(f"kinds: {unknown[0] if unknown else 'none'} is not one of "
+                        f"{', '.join(ALL_KINDS)}")
     rng = np.random.default_rng(seed)
     out = []
     for i in range(n):
@@ -244,16 +249,17 @@ def to_toml(doc: dict[str, Any]) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--seed", type=int, default=1000)
-    ap.add_argument("-n", type=int, default=20)
+    ap = ScriptParser(prog=Path(__file__).name)
+    ap.add_argument("--seed", type=int_in(0, L.MAX_ID), default=1000)
+    ap.add_argument("-n", type=int_in(1, 10_000), default=20)
     ap.add_argument("--kinds", help="comma-separated kinds to cycle through (default: KINDS)")
     ap.add_argument("-o", "--output", required=True, help="a folder for the TOML files")
     args = ap.parse_args()
+    kinds = tuple(args.kinds.split(",")) if args.kinds else KINDS
+    worlds = generated_worlds(args.seed, args.n, kinds)  # a bad kind is said before any file
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
-    kinds = tuple(args.kinds.split(",")) if args.kinds else KINDS
-    for _kind, world in generated_worlds(args.seed, args.n, kinds):
+    for _kind, world in worlds:
         path = out / f"{world.name}.toml"
         path.write_text(to_toml(world.model_dump(exclude_defaults=True)))
         print(path)

@@ -123,12 +123,18 @@ def test_an_interrupt_dropped_by_a_finaliser_is_raised_again(
 
 @pytest.mark.parametrize("script, args, words", [
     ("phototaxis_retest.py", ["nope.json"], "nope.json: cannot read"),
+    ("phototaxis_retest.py", ["nope.json", "--episodes", "0"], "--episodes: 0 is not from 1"),
+    ("phototaxis_retest.py", ["nope.json", "--seed", str(2**64)], f"--seed: {2**64} is not from"),
     ("phototaxis_select.py", ["nope.sqlite", "-o", "net.json"], "nope.sqlite: not a run database"),
+    ("phototaxis_select.py", ["nope.sqlite", "-o", "no/such/net.json"], "no/such/net.json: no such"),
+    ("phototaxis_select.py", ["nope.sqlite", "-o", "n.json", "--gens", "x"], "--gens: 'x' is not"),
+    ("phototaxis_worlds.py", ["-o", "w", "--kinds", "mid,nope"], "nope is not one of mid"),
+    ("phototaxis_worlds.py", ["-o", "w", "-n", "0"], "-n: 0 is not from 1"),
 ])
 def test_experiment_scripts_say_a_bad_file_in_one_line(tmp_path: Path, script: str,
                                                        args: list[str], words: str) -> None:
-    """The scripts of experiments/ the README gives end a bad file as the CLI does: one line
-    `SCRIPT: error: …` naming the file, exit 2, no traceback, nothing made."""
+    """The scripts of experiments/ the README gives end a bad file or flag as the CLI does: one
+    line `SCRIPT: error: …` naming it, exit 2, no traceback, nothing made."""
     path = Path(__file__).resolve().parents[2] / "experiments" / script
     done = subprocess.run([sys.executable, str(path), *args], cwd=tmp_path, capture_output=True,
                           text=True, timeout=120)
