@@ -96,7 +96,7 @@ def _screen(rng: np.random.Generator, w: float, h: float) -> tuple[dict, tuple[f
             return round(w - across, 1), round(along, 1)
         if side == 2:
             return round(along, 1), round(across, 1)
-        return along, round(h - across, 1)
+        return along, round(h - across, 1)  # unrounded, so the shipped rooms regenerate byte for byte
 
     a, b = put(pos, mid_along - length / 2), put(pos, mid_along + length / 2)
     lamp = put(lamp_across, lamp_along)
