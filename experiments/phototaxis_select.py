@@ -151,8 +151,7 @@ def main() -> None:
         return
     worlds = [load_world(str(HERE / f"{name}.toml")) for name in WORLDS]
     best = None
-    for n in _pool(db, last, args):
-        genome = _genome(db, n, args.db)
+    for n, genome in {n: _genome(db, n, args.db) for n in _pool(db, last, args)}.items():
         fractions = [stays(genome, w, args.episodes, args.steps) for w in worlds]
         score = (min(fractions), sum(fractions) / len(fractions))
         print(f"individual {n}: " + ", ".join(f"{w} {100 * f:.0f} %"
@@ -217,8 +216,8 @@ def choose_generated(db: sqlite3.Connection, last: int, args: argparse.Namespace
             sets.append(gen.generated_worlds(args.world_seed + 1, args.centre, ("centre",)))
         kinds, episodes = [k for ws in sets for k, _ in ws], args.gen_episodes
         table = {}
-        for n in _pool(db, last, args):
-            genome = _genome(db, n, args.db)
+        pool = {n: _genome(db, n, args.db) for n in _pool(db, last, args)}  # all read first
+        for n, genome in pool.items():
             t0 = time.perf_counter()
             # one call a set: each set's episode seeds start at 0, as when run on its own
             table[str(n)] = [x for ws in sets
