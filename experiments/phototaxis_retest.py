@@ -24,7 +24,7 @@ from pathlib import Path
 
 from ens3.common import limits as L
 from ens3.common.errors import ScriptParser, int_in, script_main
-from ens3.common.network import load_genome
+from ens3.common.network import Genome, load_genome
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
 from ens3.common.task import TaskConfig
@@ -49,8 +49,9 @@ STAY, MOVING = SETS["heldout"]
 STAY_BAR, FOLLOW_BAR = 0.7, 0.6  # issue 19's acceptance bar
 
 
-def behaviours(net: str, world_name: str, episodes: int, steps: int, seed: int = 11) -> list[dict]:
-    genome, world = load_genome(net), load_world(str(HERE / f"{world_name}.toml"))
+def behaviours(genome: Genome, world_name: str, episodes: int, steps: int,
+               seed: int = 11) -> list[dict]:
+    world = load_world(str(HERE / f"{world_name}.toml"))
     task = TaskConfig(kind="phototaxis", steps=steps)
     seeds = [cli_episode_seed(seed, k) for k in range(episodes)]
     results = evaluate_episodes([genome] * episodes, [world] * episodes, RobotConfig(), task,
@@ -58,15 +59,16 @@ def behaviours(net: str, world_name: str, episodes: int, steps: int, seed: int =
     return episode_behaviours(results, [world] * episodes, seeds, RobotConfig(), steps)
 
 
-def row(net: str, episodes: int, steps: int, seed: int = 11, worlds: str = "heldout") -> str:
+def row(net: str, genome: Genome, episodes: int, steps: int, seed: int = 11,
+        worlds: str = "heldout") -> str:
     stay, moving = SETS[worlds]
     cells, meets = [], True
     for name in stay:
-        b = behaviours(net, name, episodes, steps, seed)
+        b = behaviours(genome, name, episodes, steps, seed)
         stayed = sum(x["approach_and_stay"] for x in b) / episodes
         meets = meets and stayed >= STAY_BAR
         cells.append(f"{100 * stayed:.0f} %")
-    b = behaviours(net, moving, episodes, steps, seed)
+    b = behaviours(genome, moving, episodes, steps, seed)
     follow = [x["follow_fraction"] or 0.0 for x in b]  # never reached: followed for none of it
     good = sum(f >= FOLLOW_BAR for f in follow)
     meets = meets and statistics.median(follow) >= FOLLOW_BAR
@@ -85,13 +87,12 @@ def main() -> None:
     ap.add_argument("--set", default="heldout", choices=sorted(SETS),
                     help="heldout (default); second: the harder set of the fifth round; third: the sixth round's")
     args = ap.parse_args()
-    for net in args.nets:  # every file is read before the table starts
-        load_genome(net)
+    genomes = [load_genome(net) for net in args.nets]  # every file read before the table starts
     stay, moving = SETS[args.set]
     print("| champion | " + " | ".join(stay) + f" | {moving}: median follow | meets the bar |")
     print("|---" * (len(stay) + 3) + "|")
-    for net in args.nets:
-        print(row(net, args.episodes, args.steps, args.seed, args.set), flush=True)
+    for net, genome in zip(args.nets, genomes, strict=True):
+        print(row(net, genome, args.episodes, args.steps, args.seed, args.set), flush=True)
 
 
 if __name__ == "__main__":

@@ -40,7 +40,7 @@ from pathlib import Path
 
 from ens3.common import limits as L
 from ens3.common.errors import Ens3Error, ScriptParser, int_in, read_text, script_main
-from ens3.common.network import parse_genome, save_genome
+from ens3.common.network import Genome, parse_genome, save_genome
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
 from ens3.common.task import TaskConfig
@@ -178,7 +178,7 @@ def _pool(db: sqlite3.Connection, last: int, args: argparse.Namespace) -> list[i
     return pool
 
 
-def _genome(db: sqlite3.Connection, n: int, origin: str):
+def _genome(db: sqlite3.Connection, n: int, origin: str) -> Genome:
     row = db.execute("SELECT genome FROM individuals WHERE number = ?", (n,)).fetchone()
     if row is None:
         raise Ens3Error(f"{origin}: no individual {n}")

@@ -15,7 +15,7 @@ the same seed. Each world:
   400–700 mm long, 150–300 mm from it, stands between it and every start) or ``moving`` (one
   lamp on a closed path of 1–3 waypoints, 10–20 mm/s), ``bay`` (as ``screen``, but the wall juts
   from an arena wall across 45–70 % of the floor, so the only way to the lamp is round its free
-  end; only when asked for, seventh round). Kinds come in a fixed cycle
+  end; only when asked for, eighth round). Kinds come in a fixed cycle
   (``KINDS``), so any 8 consecutive worlds hold 3 mid, 2 screen, 2 wall, 1 moving (``centre``
   only when asked for: ``generated_worlds(seed, n, kinds=("centre",))``);
 * 1–4 boxes and cylinders, none within 150 mm of a lamp (or of a lamp's path), none on the screen;
@@ -169,8 +169,11 @@ def _obstacles(rng: np.random.Generator, w: float, h: float, keep_clear: list[tu
 
 
 def random_world(rng: np.random.Generator, name: str, kind: str | None = None) -> dict[str, Any]:
-    """One world document (docs/worlds.md) of ``kind`` (one of ``KINDS``; drawn if None)."""
+    """One world document (docs/worlds.md) of ``kind`` (one of ``ALL_KINDS``; drawn from
+    ``KINDS`` if None)."""
     kind = kind or str(rng.choice(sorted(set(KINDS))))
+    if kind not in ALL_KINDS:  # else it would quietly become a wall room
+        raise Ens3Error(f"kinds: {kind} is not one of {', '.join(ALL_KINDS)}")
     least = 1200 if kind == "centre" else 1000
     while True:
         w = _u(rng, least, 1600)
@@ -220,10 +223,8 @@ def random_world(rng: np.random.Generator, name: str, kind: str | None = None) -
 
 def generated_worlds(seed: int, n: int, kinds: tuple[str, ...] = KINDS) -> list[tuple[str, World]]:
     """``n`` worlds from generator seed ``seed``: (kind, world), kinds cycling through ``kinds``."""
-    unknown = [k for k in kinds if k not in ALL_KINDS]
-    if unknown or not kinds:
-        raise Ens3Error(f"kinds: {unknown[0] if unknown else 'none'} is not one of "
-                        f"{', '.join(ALL_KINDS)}")
+    if not kinds:
+        raise Ens3Error("kinds: none given")
     rng = np.random.default_rng(seed)
     out = []
     for i in range(n):

@@ -272,7 +272,8 @@ def _insert_synapses(
 def _perturb_weights(
     d: _Draft, params: VariationParams, rng: np.random.Generator, records: list[str]
 ) -> None:
-    """V_p: each weight not frozen "all" moves by a ``weight_step`` draw w.p. ``weight_change``."""
+    """V_p: each weight not frozen "all" or "sealed" moves by a ``weight_step`` draw w.p.
+    ``weight_change``."""
     n = len(d.w)
     hit = (rng.random(n) < params.weight_change) & (d.sfz < _ALL)
     step = rng.uniform(*params.weight_step, size=n)
@@ -287,7 +288,8 @@ def _perturb_weights(
 def _perturb_biases(
     d: _Draft, params: VariationParams, rng: np.random.Generator, records: list[str]
 ) -> None:
-    """V_p: each bias not frozen "all" moves, w.p. ``bias_change``, by a ``bias_step`` draw."""
+    """V_p: each bias not frozen "all" or "sealed" moves, w.p. ``bias_change``, by a
+    ``bias_step`` draw."""
     n = len(d.bias)
     hit = rng.random(n) < params.bias_change
     step = rng.uniform(*params.bias_step, size=n)
