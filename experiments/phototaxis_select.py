@@ -4,7 +4,8 @@
     python experiments/phototaxis_select.py RUN.sqlite -o NET.json [--last 109] [--gens 10] [--top 3]
 
 Candidates: the `top` best members of each of the generations last−gens+1 … last (distinct
-individuals; `last` defaults to the run's last generation). Each runs 10 episodes of 2000
+individuals; `last` defaults to the run's last generation; ``--last 179 329`` takes the
+candidates of both windows, the earlier first, so that it wins a tie). Each runs 10 episodes of 2000
 steps, seed 23 (neither an evolution seed nor the held-out re-test's 11), in `light_mid`,
 `light_anywhere`, `light_search` (stages of experiments/phototaxis.toml), `light_hidden` and
 `light_centre` (worlds of experiments/worlds/ that are no stage and not held out). Its score is
@@ -92,9 +93,11 @@ def score_of(per_world: list[int], kinds: list[str], episodes: int, how: str) ->
     return (worst, pooled)
 
 
-def candidates(db: sqlite3.Connection, last: int, gens: int, top: int) -> list[int]:
+def candidates(db: sqlite3.Connection, lasts: list[int], gens: int, top: int) -> list[int]:
+    """The ``top`` best members of each generation of the windows of ``gens`` generations that
+    end at ``lasts``, in window then generation order, each individual once."""
     out: list[int] = []
-    for g in range(last - gens + 1, last + 1):
+    for g in (g for last in lasts for g in range(max(0, last - gens + 1), last + 1)):
         for (n,) in db.execute("SELECT number FROM members WHERE generation = ? AND fitness IS NOT "
                                "NULL ORDER BY fitness DESC LIMIT ?", (g, top)):
             if n not in out:
@@ -115,8 +118,9 @@ def main() -> None:
     ap = ScriptParser(prog=Path(__file__).name)
     ap.add_argument("db")
     ap.add_argument("-o", "--output", required=True)
-    ap.add_argument("--last", type=int_in(0, L.MAX_GENERATIONS),
-                    help="last generation of the window (default: the run's)")
+    ap.add_argument("--last", type=int_in(0, L.MAX_GENERATIONS), nargs="+",
+                    help="last generation of the window (default: the run's); several: the "
+                    "candidates of every window")
     ap.add_argument("--gens", type=int_in(1, L.MAX_GENERATIONS), default=10)
     ap.add_argument("--top", type=int_in(1, L.MAX_POPULATION), default=3)
     ap.add_argument("--episodes", type=int_in(1, 1000), default=10)
@@ -140,12 +144,12 @@ def main() -> None:
         raise Ens3Error(f"-o {args.output}: no such folder")
     try:
         db = sqlite3.connect(f"file:{args.db}?mode=ro", uri=True)
-        last = args.last if args.last is not None else \
-            db.execute("SELECT MAX(generation) FROM members").fetchone()[0]
+        final = db.execute("SELECT MAX(generation) FROM members").fetchone()[0]
     except sqlite3.Error as exc:
         raise Ens3Error(f"{args.db}: not a run database ({exc})") from None
-    if last is None:
+    if final is None:
         raise Ens3Error(f"{args.db}: no generation has been run")
+    last = args.last or [final]
     if args.generated or args.from_scores:
         choose_generated(db, last, args)
         return
@@ -164,7 +168,7 @@ def main() -> None:
           f"mean {100 * best[0][1]:.0f} %) -> {args.output}")
 
 
-def _pool(db: sqlite3.Connection, last: int, args: argparse.Namespace) -> list[int]:
+def _pool(db: sqlite3.Connection, last: list[int], args: argparse.Namespace) -> list[int]:
     """The candidates: ``--only`` if given (in its order), else the usual window; never none."""
     if args.only:
         try:
@@ -173,8 +177,8 @@ def _pool(db: sqlite3.Connection, last: int, args: argparse.Namespace) -> list[i
             raise Ens3Error(f"--only {args.only!r}: not comma-separated individual numbers") from None
     pool = candidates(db, last, args.gens, args.top)
     if not pool:
-        raise Ens3Error(f"{args.db}: no evaluated member in generations "
-                        f"{last - args.gens + 1}–{last}")
+        windows = ", ".join(f"{max(0, g - args.gens + 1)}–{g}" for g in last)
+        raise Ens3Error(f"{args.db}: no evaluated member in generations {windows}")
     return pool
 
 
@@ -204,7 +208,7 @@ def _scores(paths: list[str], pool: list[int]) -> tuple[list[str], int, dict[str
     return kinds, episodes, {str(n): [x for _, _, c in files for x in c[str(n)]] for n in pool}
 
 
-def choose_generated(db: sqlite3.Connection, last: int, args: argparse.Namespace) -> None:
+def choose_generated(db: sqlite3.Connection, last: list[int], args: argparse.Namespace) -> None:
     """The fourth round's choice: every candidate in K generated worlds."""
     if args.from_scores:
         kinds, episodes, table = _scores(args.from_scores, _pool(db, last, args))
