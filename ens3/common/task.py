@@ -27,6 +27,9 @@ class TaskConfig(BaseModel):
       step on the wheel outputs; k6 = 0 (the default) leaves it out.
     * phototaxis with eq. (2) (not the paper's combination): + k7·(k1·(m1+m2) − k2·|m1−m2|) per
       step — straight, fast motion while searching; k7 = 0 (the default) leaves it out.
+    * phototaxis search term (not the paper's): + k8 for each 100 mm cell of the floor the robot
+      enters for the first time in the episode, until it first faces a lamp; k8 = 0 (the
+      default) leaves it out. It reads the robot's position, so only a simulated robot has it.
     * total = mean over episodes − cost_neuron·hidden − cost_synapse·synapses.
     """
 
@@ -45,6 +48,9 @@ class TaskConfig(BaseModel):
                       description="reversing cost: k6·(min(0, out_1) + min(0, out_2)) per step; 0 = none")
     k7: float = Field(0.0, ge=0, le=L.MAX_PARAM,
                       description="phototaxis: + k7 × eq. (2) (k1, k2) per step; 0 = none")
+    k8: float = Field(0.0, ge=0, le=L.MAX_PARAM,
+                      description="phototaxis search term: + k8 for each new 100 mm cell of the "
+                      "floor entered before the robot first faces a lamp; 0 = none")
     cost_neuron: float = Field(0.0, ge=0, le=L.MAX_PARAM)
     cost_synapse: float = Field(0.0, ge=0, le=L.MAX_PARAM)
 

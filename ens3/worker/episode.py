@@ -27,7 +27,7 @@ from ens3.common.network import Network
 from ens3.common.robot import RobotConfig
 from ens3.common.task import TaskConfig
 from ens3.worker.body import Bodies, Body, OneBody
-from ens3.worker.fitness import add_step_terms, task_terms
+from ens3.worker.fitness import SearchTerm, add_step_terms, task_terms
 from ens3.worker.jit import jit
 from ens3.worker.netbatch import NetworkBatch
 from ens3.worker.trace import Trace, TraceRecorder
@@ -145,6 +145,10 @@ class Lockstep:
         self.prox: np.ndarray = np.empty((k, 0))  # raw readings of the last sense
         self.light: np.ndarray | None = None
         self.constants = (self.robot.ir_max, self.robot.light_dark, self.robot.light_gain)
+        self.search = SearchTerm(task.k8, k) if self.with_light and task.k8 > 0 else None
+        if self.search is not None and k and bodies.poses() is None:
+            raise ValueError("the search term (k8) reads the robot's position: a real robot "
+                             "cannot be scored by it")
 
     def sense(self) -> np.ndarray:
         """Read the sensors of every live row; the network inputs (K, 8 or 16), in a buffer
@@ -164,6 +168,10 @@ class Lockstep:
         self.bodies.advance()  # the one place the world moves on
         terms = np.zeros(len(self.live))
         add_step_terms(*self.terms, out, self.inputs, terms)
+        if self.search is not None:
+            poses = self.bodies.poses()
+            assert poses is not None, "checked when the episodes started"
+            terms += self.search(self.live, poses, self.inputs)
         self.fitness += terms
         bumped = np.array(self.bodies.touching(), dtype=bool)
         self.done += 1

@@ -16,6 +16,12 @@
 * eq. (2) inside a phototaxis task (``k7``, default 0), per step: ``k7`` times eq. (2) with the
   task's k1 and k2 — pays straight, fast motion, the paper's obstacle-avoiding "random walk",
   while the light terms pay for finding the lamp and staying (docs/phototaxis.md).
+* the search term (ens3's; ``k8``, default 0): ``k8`` for each cell of ``SEARCH_CELL`` mm the
+  robot enters for the first time in the episode, until its two front light inputs first both
+  read ``FOUND`` (a lamp ~110 mm dead ahead). A loop that covers the same floor over and over
+  earns nothing more; a search that reaches new floor does, and finding the lamp is what ends
+  it, so it never pays to leave a lamp (docs/phototaxis.md, ninth round). It reads the
+  robot's position: only a simulated robot can be scored by it.
 * total = mean over an individual's episodes − cost_neuron·hidden − cost_synapse·synapses.
 
 Episode sums are raw (no cost); the cost is taken once per individual by
@@ -40,6 +46,32 @@ StepFitness = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 """(left (K,), right (K,), inputs (K, m)) -> the step's term for each of K robots."""
 
 OBSTACLE, PHOTOTAXIS = 0, 1  # the task kinds as the compiled loop takes them
+SEARCH_CELL = 100.0  # mm: the floor's grid for the search term, about a robot's length
+FOUND = 0.5  # facing value min(−l2, −l3) that ends the search: a lamp ~110 mm dead ahead
+
+
+class SearchTerm:
+    """The search term of K episodes: which cells each has entered, and whether it has found
+    a lamp yet. Rows are named by episode index, so robots that end drop out of nothing."""
+
+    def __init__(self, k8: float, episodes: int):
+        self.k8 = k8
+        self.found = np.zeros(episodes, dtype=bool)
+        self.entered: set[tuple[int, int, int]] = set()
+
+    def __call__(self, episodes: np.ndarray, poses: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+        """The step's term of each row: ``episodes`` (K,) their episode indices, ``poses``
+        (K, 3) where the robots are now, ``inputs`` (K, 16) what they sensed this step."""
+        light = inputs[:, LIGHT_OFFSET:]
+        self.found[episodes] |= np.minimum(-light[:, 2], -light[:, 3]) >= FOUND
+        cells = np.floor(poses[:, :2] / SEARCH_CELL).astype(np.int64)
+        terms = np.zeros(len(episodes))
+        for row, ep in enumerate(episodes.tolist()):
+            key = (ep, int(cells[row, 0]), int(cells[row, 1]))
+            if not self.found[ep] and key not in self.entered:
+                self.entered.add(key)
+                terms[row] = self.k8
+        return terms
 
 
 @jit

@@ -7,10 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from ens3.common.network import Genome, Network
+from ens3.common.network import Genome, Network, load_genome
 from ens3.common.robot import RobotConfig
 from ens3.common.task import TaskConfig
+from ens3.common.world import load_world
 from ens3.worker.episode import preprocess, run_episode
+from ens3.worker.evaluate import evaluate_episode
 from ens3.worker.fitness import cost, phototaxis_term, total_fitness
 
 from .networks import constant_drive
@@ -133,3 +135,54 @@ def test_phototaxis_reads_light_and_trace_records_it() -> None:
     assert tr.pose[:, 0].tolist() == list(range(1, 13))  # pose after each step
     # in_f = −2, in_r = −1: per step 2 + 0.5
     assert result.fitness == pytest.approx(12 * 2.5)
+
+
+@pytest.mark.parametrize(("light", "paid"), [
+    (500.0, 3),  # dark: x = 1 … 250 mm crosses cells 0, 1 and 2
+    (275.0, 0),  # both front inputs at −0.5 from the first step: the lamp is faced at once
+])
+def test_the_search_term_in_the_episode_loop(light: float, paid: int) -> None:
+    """With k8 the loop adds k8 for each new 100 mm cell the robot's pose enters, until the
+    lamp is faced: the FakeBody moves 1 mm a step along x, so 250 dark steps pay 3·k8 on top
+    of the same episode without it, and a lamp faced from the start pays nothing."""
+    net = Network(constant_drive(0.2, 0.2, inputs=16))
+    fitness = {k8: run_episode(net, FakeBody([[0.0] * 8], light=light),
+                               TaskConfig(kind="phototaxis", k8=k8), steps=250).fitness
+               for k8 in (0.0, 10.0)}
+    assert fitness[10.0] - fitness[0.0] == pytest.approx(10.0 * paid)
+
+
+class _Unplaced(FakeBody):
+    def pose(self) -> None:  # type: ignore[override]
+        return None  # a real robot: nobody knows where it is
+
+
+def test_the_search_term_is_refused_where_the_pose_is_unknown() -> None:
+    """A body that cannot say where it is (a real robot) cannot be scored by k8: refused
+    before the first step, the motors never driven; without k8 the same body runs."""
+    net = Network(constant_drive(0.2, 0.2, inputs=16))
+    body = _Unplaced([[0.0] * 8])
+    with pytest.raises(ValueError, match="search term"):
+        run_episode(net, body, TaskConfig(kind="phototaxis", k8=1.0), steps=5)
+    assert body.wheels == []
+    assert run_episode(net, _Unplaced([[0.0] * 8]), TaskConfig(kind="phototaxis"),
+                       steps=5).steps == 5
+
+
+def test_the_search_term_in_a_simulated_room_is_the_cells_of_its_trace() -> None:
+    """In the simulator, k8 adds k8 × the number of distinct 100 mm cells of the episode's
+    poses (after each step) up to the first step whose front light inputs both read ≥ 0.5,
+    counted here by hand from the trace of the same episode run without k8 (same seed)."""
+    world = load_world("experiments/worlds/light_heldout_behind.toml")
+    genome = load_genome("experiments/phototaxis_champion.json")  # it searches without bumping
+    runs = {k8: evaluate_episode(genome, world, ROBOT, TaskConfig(kind="phototaxis", steps=600,
+                                                                  k8=k8), 6, trace=True)
+            for k8 in (0.0, 2.5)}
+    trace = runs[0.0].trace
+    assert trace is not None
+    facing = np.minimum(-trace.inputs[:, 10], -trace.inputs[:, 11]) >= 0.5
+    found = int(np.argmax(facing))
+    assert facing.any() and found < 500  # it faced the lamp, then stayed a while
+    cells = {(math.floor(x / 100), math.floor(y / 100)) for x, y, _ in trace.pose[:found]}
+    assert len(cells) > 10  # it searched the dark first
+    assert runs[2.5].fitness - runs[0.0].fitness == pytest.approx(2.5 * len(cells))

@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 
 from ens3.common.task import TaskConfig
 from ens3.worker.fitness import (
+    SearchTerm,
     add_step_terms,
     obstacle_term,
     phototaxis_term,
@@ -133,3 +134,34 @@ def test_k7_adds_eq_2_to_the_phototaxis_step_worked_by_hand() -> None:
     without = TaskConfig(kind="phototaxis", k1=2.0, k2=1.0, k6=3.0)
     assert without.k7 == 0.0
     assert step_fitness(without)(left, right, inputs) == pytest.approx(light_terms + reverse)
+
+
+def _dark_then(light_at: int | None, steps: int) -> np.ndarray:
+    """(steps, 16) inputs: dark, then from step ``light_at`` on both front light inputs at
+    −0.5 (the facing value 0.5 that ends the search)."""
+    inputs = np.zeros((steps, 16))
+    if light_at is not None:
+        inputs[light_at:, 8 + 2] = inputs[light_at:, 8 + 3] = -0.5
+    return inputs
+
+
+def test_the_search_term_pays_each_new_cell_once_until_a_lamp_is_faced() -> None:
+    """k8 for each 100 mm cell an episode enters for the first time: a cell entered again
+    earns nothing, another episode's cells are its own, and from the step the front light
+    inputs first both read the facing value 0.5, nothing more at all (even for new floor)."""
+    search = SearchTerm(4.0, episodes=2)
+    path = [(50, 50), (150, 50), (150, 150), (50, 50), (250, 50)]  # the 4th is a cell seen before
+    a, b = _dark_then(3, 5), _dark_then(None, 5)  # episode 0 faces a lamp at step 3
+    paid = [search(np.array([0, 1]), np.array([[x, y, 0.0], [x, y, 0.0]]),
+                   np.stack([a[t], b[t]])) for t, (x, y) in enumerate(path)]
+    assert [p.tolist() for p in paid] == [[4, 4], [4, 4], [4, 4], [0, 0], [0, 4]]
+    assert search.found.tolist() == [True, False]
+
+
+def test_the_search_term_counts_cells_across_the_zero_line() -> None:
+    """Cells are floor(x / 100 mm): −50 mm and +50 mm lie in two cells, not one."""
+    search = SearchTerm(1.0, episodes=1)
+    dark = _dark_then(None, 1)
+    first = search(np.array([0]), np.array([[-50.0, 10.0, 0.0]]), dark)
+    second = search(np.array([0]), np.array([[50.0, 10.0, 0.0]]), dark)
+    assert first.tolist() == second.tolist() == [1.0]

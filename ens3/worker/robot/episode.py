@@ -45,6 +45,9 @@ def run_robot_episode(
 ) -> RobotEpisode:
     """Run ``genome`` on the robot behind ``link`` for ``steps`` (default ``task.steps``)."""
     check_fits(genome, task)
+    # The search term (k8) reads where the robot is, which a real one does not know: its
+    # episodes are scored by the terms its own sensors and wheels give (docs/experiment.md).
+    task = task.model_copy(update={"k8": 0.0})
     # The loop's kernels are loaded (or compiled) before the motors start, not in its first
     # steps: a robot waits for nobody, and a signal that lands in LLVM's code is dropped there.
     warm_up()

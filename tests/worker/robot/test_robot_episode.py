@@ -179,3 +179,21 @@ def test_lost_link_raises_and_attempts_a_stop(tmp_path: Path) -> None:
                 run_episode(Network(_genome(0.5)), body, TaskConfig(steps=100))
         assert body.stop_error is not None  # the stop was attempted, and could not get through
         assert emu.last_speed() != (0, 0)  # a real robot would keep driving: hence the attempt
+
+
+def test_a_real_robot_is_scored_without_the_search_term(open_emu: Emulator) -> None:
+    """A phototaxis task with the search term (k8, which reads the robot's position) still
+    runs on a robot, whose position nobody knows: scored by the terms its sensors and wheels
+    give, all its steps run, the motors stopped at the end."""
+    since = len(open_emu.speeds())
+    genome = Genome.model_validate({
+        "format": "ens3.network/1", "inputs": 16, "outputs": 2,
+        "neurons": [{"id": 16, "bias": 0.3}, {"id": 17, "bias": 0.3}], "synapses": [],
+    })  # fmt: skip
+    task = TaskConfig(kind="phototaxis", steps=20, k8=1000.0)
+    with KheperaLink.open(open_emu.where, timeout=2.0) as link:
+        episode = run_robot_episode(genome, link, task, FAST)
+    assert episode.result.steps == 20 and not episode.result.bumped
+    # the start cell alone would pay 1000; eq. (3) on sensor noise in the dark pays ~0
+    assert abs(episode.result.fitness) < 100
+    _moved_then_stopped(open_emu, since)
