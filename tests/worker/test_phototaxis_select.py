@@ -3,7 +3,6 @@ docs/phototaxis.md): the best members of each generation of one window, or of se
 
 from __future__ import annotations
 
-import importlib.util
 import sqlite3
 import subprocess
 import sys
@@ -11,12 +10,10 @@ from pathlib import Path
 
 import pytest
 
-_PATH = Path(__file__).resolve().parents[2] / "experiments" / "phototaxis_select.py"
-_SPEC = importlib.util.spec_from_file_location("phototaxis_select", _PATH)
-assert _SPEC is not None and _SPEC.loader is not None
-select = importlib.util.module_from_spec(_SPEC)
-sys.modules["phototaxis_select"] = select
-_SPEC.loader.exec_module(select)
+from .scripts import EXPERIMENTS, load_script
+
+select = load_script("phototaxis_select")
+_PATH = EXPERIMENTS / "phototaxis_select.py"
 
 
 @pytest.fixture

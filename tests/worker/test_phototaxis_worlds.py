@@ -3,22 +3,16 @@ docs/phototaxis.md, fourth round of issue 19)."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from ens3.common.world import load_world, parse_world
 
-_PATH = Path(__file__).resolve().parents[2] / "experiments" / "phototaxis_worlds.py"
-_SPEC = importlib.util.spec_from_file_location("phototaxis_worlds", _PATH)
-assert _SPEC is not None and _SPEC.loader is not None
-gen = importlib.util.module_from_spec(_SPEC)
-sys.modules["phototaxis_worlds"] = gen
-_SPEC.loader.exec_module(gen)
+from .scripts import load_script
+
+gen = load_script("phototaxis_worlds")
 
 N = 32
 
