@@ -150,31 +150,43 @@ def test_a_run_across_a_router_survives_stolen_worker_certificates(lab: Lab,
         leased = "SELECT id FROM jobs WHERE state = 'leased' AND lease_owner = ?"
         # a lease w2 took a moment ago: it is still computing that batch when its link goes
         fresh = leased + " AND lease_deadline > ?"
-        wait_for(lambda: polled(db, fresh.replace("SELECT id", "SELECT count(*)"), w2,
-                                time.time() + LEASE_S - 0.5) > 0, timeout=60, every=0.01)
-        lab.link("w2", up=False)  # zenoh's lease ends: its token goes, its leases go back
-        held = [j for (j,) in query(db, leased, w2)]
-        # every job w2 held is given back (its last error names w2) — unless w2's submit of it
-        # had reached the coordinator before the cut and was still being written when `held`
-        # was read: then w2's evaluation of it is stored (batches take milliseconds now)
-        ids = ",".join(map(str, held))
-        settled = (f"SELECT j.id FROM jobs j WHERE j.id IN ({ids}) "
-                   "AND (j.state != 'leased' OR j.lease_owner != ?) AND (j.last_error LIKE ? "
-                   "OR EXISTS (SELECT 1 FROM evaluations e WHERE e.job_id = j.id "
-                   "AND e.worker_id = ?))")
-        # a job seen settled once counts: given back, it may go to the hoarder next, whose
-        # lapsed lease then writes its own name over w2's in last_error
-        seen: set[int] = set()
-        given_back: set[int] = set()  # seen with w2's name in last_error, for the same reason
-        went_back = f"SELECT id FROM jobs WHERE id IN ({ids}) AND last_error LIKE ?"
 
-        def all_settled() -> bool:
-            with contextlib.suppress(sqlite3.OperationalError):  # unreadable a moment: polled
-                seen.update(j for (j,) in query(db, settled, w2, f"%{w2}%", w2))
-                given_back.update(j for (j,) in query(db, went_back, f"%{w2}%"))
-            return len(seen) == len(held)
+        def cut_w2() -> set[int]:
+            """Cut w2's link while it holds a fresh lease; the held jobs it gives back."""
+            wait_for(lambda: polled(db, fresh.replace("SELECT id", "SELECT count(*)"), w2,
+                                    time.time() + LEASE_S - 0.5) > 0, timeout=60, every=0.01)
+            lab.link("w2", up=False)  # zenoh's lease ends: its token goes, its leases go back
+            held = [j for (j,) in query(db, leased, w2)]
+            # every job w2 held is given back (its last error names w2) — unless w2's submit of it
+            # had reached the coordinator before the cut and was still being written when `held`
+            # was read: then w2's evaluation of it is stored (batches take milliseconds now)
+            ids = ",".join(map(str, held))
+            settled = (f"SELECT j.id FROM jobs j WHERE j.id IN ({ids}) "
+                       "AND (j.state != 'leased' OR j.lease_owner != ?) AND (j.last_error LIKE ? "
+                       "OR EXISTS (SELECT 1 FROM evaluations e WHERE e.job_id = j.id "
+                       "AND e.worker_id = ?))")
+            # a job seen settled once counts: given back, it may go to the hoarder next, whose
+            # lapsed lease then writes its own name over w2's in last_error
+            seen: set[int] = set()
+            given_back: set[int] = set()  # seen with w2's name in last_error, for the same reason
+            went_back = f"SELECT id FROM jobs WHERE id IN ({ids}) AND last_error LIKE ?"
 
-        wait_for(all_settled, timeout=60, every=0.2)
+            def all_settled() -> bool:
+                with contextlib.suppress(sqlite3.OperationalError):  # unreadable a moment: polled
+                    seen.update(j for (j,) in query(db, settled, w2, f"%{w2}%", w2))
+                    given_back.update(j for (j,) in query(db, went_back, f"%{w2}%"))
+                return len(seen) == len(held)
+
+            wait_for(all_settled, timeout=60, every=0.2)
+            return given_back
+
+        # the cut can fall just after w2 submitted all it held (batches take milliseconds):
+        # then nothing was left to give back, and the link is cut again, up to three times
+        for _ in range(3):
+            given_back = cut_w2()
+            if given_back:
+                break
+            lab.link("w2", up=True)
         assert given_back, "no lease of w2 went back"
         lab.link("w2", up=True)
         back = time.time()
