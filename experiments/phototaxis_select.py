@@ -93,11 +93,16 @@ def score_of(per_world: list[int], kinds: list[str], episodes: int, how: str) ->
     return (worst, pooled)
 
 
+def _window(last: int, gens: int) -> range:
+    """The generations of the window of ``gens`` that ends at ``last`` (none before 0)."""
+    return range(max(0, last - gens + 1), last + 1)
+
+
 def candidates(db: sqlite3.Connection, lasts: list[int], gens: int, top: int) -> list[int]:
     """The ``top`` best members of each generation of the windows of ``gens`` generations that
     end at ``lasts``, in window then generation order, each individual once."""
     out: list[int] = []
-    for g in (g for last in lasts for g in range(max(0, last - gens + 1), last + 1)):
+    for g in (g for last in lasts for g in _window(last, gens)):
         for (n,) in db.execute("SELECT number FROM members WHERE generation = ? AND fitness IS NOT "
                                "NULL ORDER BY fitness DESC LIMIT ?", (g, top)):
             if n not in out:
@@ -177,7 +182,7 @@ def _pool(db: sqlite3.Connection, last: list[int], args: argparse.Namespace) -> 
             raise Ens3Error(f"--only {args.only!r}: not comma-separated individual numbers") from None
     pool = candidates(db, last, args.gens, args.top)
     if not pool:
-        windows = ", ".join(f"{max(0, g - args.gens + 1)}–{g}" for g in last)
+        windows = ", ".join(f"{w[0]}–{w[-1]}" for w in (_window(g, args.gens) for g in last))
         raise Ens3Error(f"{args.db}: no evaluated member in generations {windows}")
     return pool
 

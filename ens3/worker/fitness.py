@@ -66,9 +66,9 @@ class SearchTerm:
         self.found[episodes] |= np.minimum(-light[:, 2], -light[:, 3]) >= FOUND
         cells = np.floor(poses[:, :2] / SEARCH_CELL).astype(np.int64)
         terms = np.zeros(len(episodes))
-        for row, ep in enumerate(episodes.tolist()):
-            key = (ep, int(cells[row, 0]), int(cells[row, 1]))
-            if not self.found[ep] and key not in self.entered:
+        for row in np.flatnonzero(~self.found[episodes]).tolist():  # still searching
+            key = (int(episodes[row]), int(cells[row, 0]), int(cells[row, 1]))
+            if key not in self.entered:
                 self.entered.add(key)
                 terms[row] = self.k8
         return terms

@@ -20,6 +20,7 @@ from ens3.cli.main import (
     signals_handled,
 )
 from tests.integration.helpers import TINY, query
+from tests.worker.scripts import EXPERIMENTS
 
 
 def _main(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
@@ -135,7 +136,7 @@ def test_experiment_scripts_say_a_bad_file_in_one_line(tmp_path: Path, script: s
                                                        args: list[str], words: str) -> None:
     """The scripts of experiments/ the README gives end a bad file or flag as the CLI does: one
     line `SCRIPT: error: …` naming it, exit 2, no traceback, nothing made."""
-    path = Path(__file__).resolve().parents[2] / "experiments" / script
+    path = EXPERIMENTS / script
     done = subprocess.run([sys.executable, str(path), *args], cwd=tmp_path, capture_output=True,
                           text=True, timeout=120)
     lines = done.stderr.strip().splitlines()
@@ -147,7 +148,7 @@ def test_experiment_scripts_say_a_bad_file_in_one_line(tmp_path: Path, script: s
 def test_an_experiment_script_cut_short_by_a_closed_pipe_ends_quietly(tmp_path: Path) -> None:
     """A script of experiments/ whose reader goes away (`| head -1`) stops without a traceback:
     no `BrokenPipeError` on stderr, a non-zero exit."""
-    path = Path(__file__).resolve().parents[2] / "experiments" / "phototaxis_worlds.py"
+    path = EXPERIMENTS / "phototaxis_worlds.py"
     with subprocess.Popen([sys.executable, str(path), "-n", "40", "-o", str(tmp_path)],
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE) as script:
         assert script.stdout is not None and script.stderr is not None
