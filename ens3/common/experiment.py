@@ -8,15 +8,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from ens3.common import limits as L
-from ens3.common.errors import parse_toml, read_text, validated
+from ens3.common.errors import describe, parse_toml, read_text, validated
 from ens3.common.params import SelectionParams, VariationParams
 from ens3.common.robot import RobotConfig
 from ens3.common.task import TaskConfig
 
 ModuleMode = Literal["restricted", "semi-restricted", "free"]
+WEIGHTS = ("k1", "k2", "k3", "k4", "k5", "k6", "k7", "k8")  # what a stage's task may set
 Algorithm = Literal["ens3", "neat", "cmaes"]
 
 
@@ -32,12 +33,35 @@ class Stage(BaseModel):
         description="instead of world: several; episode k of every evaluation runs in worlds[k mod n]")
     until_generation: int | None = Field(None, ge=1, le=L.MAX_GENERATIONS, description="leave at this generation")
     until_fitness: float | None = Field(None, description="leave when the best fitness passes")
+    task: dict[str, float] | None = Field(
+        None, max_length=len(WEIGHTS),
+        description="fitness weights of this stage: each one named replaces [task]'s")
 
     @model_validator(mode="after")
     def _one_of(self) -> Stage:
         if (self.world is None) == (self.worlds is None):
             raise ValueError("a stage names world or worlds (a list), exactly one of them")
         return self
+
+    @field_validator("task")
+    @classmethod
+    def _weights(cls, task: dict[str, float] | None) -> dict[str, float] | None:
+        for key in task or {}:
+            if key not in WEIGHTS:
+                raise ValueError(f"{key} is not a weight a stage may set (k1 … k8)")
+        try:  # the weights' bounds are TaskConfig's, written once there
+            TaskConfig.model_validate(task or {})
+        except ValidationError as exc:
+            raise ValueError(describe(exc)) from None
+        return task
+
+    def task_for(self, task: TaskConfig) -> TaskConfig:
+        """The task this stage's episodes are scored by: the run's, with the stage's weights.
+
+        Only weights: steps, episodes and the network cost stay the run's, so a stage changes
+        what an episode pays for, not how many jobs a generation has or how they are summed.
+        """
+        return task.model_copy(update=self.task) if self.task else task
 
     @property
     def world_names(self) -> list[str]:

@@ -68,15 +68,31 @@ def step_range(task: dict[str, Any]) -> tuple[float, float]:
       inputs in [−1, 0]) and ``in_r ∈ [−2, 0]``; linear on each side of ``in_f = in_r``, so the
       extremes lie on the box's corners and where that line leaves the box: (0, 0), (−4, 0),
       (−4, −2), (0, −2), (−2, −2).
+    * phototaxis's added terms (``TaskConfig``), each over its own range: the facing term
+      ``k5·min(−l2, −l3)``, ``min(−l2, −l3) ∈ [0, 1]``; the reversing cost
+      ``k6·(min(0, out_1) + min(0, out_2)) ∈ k6·[−2, 0]``; ``k7`` times eq. (2)'s range; the
+      search term, at most one new cell a step, ``[0, k8]``. They share inputs with eq. (3),
+      so their sum is a bound that one step may not reach; each term alone is reached.
     """
-    if task.get("kind", "obstacle") == "phototaxis":
-        k3, k4 = float(task.get("k3", -1.0)), float(task.get("k4", 0.5))
-        corners = [(0, 0), (-4, 0), (-4, -2), (0, -2), (-2, -2)]
-        values = [k3 * f + k4 * abs(f - r) for f, r in corners]
-    else:
-        k1, k2 = float(task.get("k1", 1.0)), float(task.get("k2", 1.0))
-        values = [0.0, 2 * k1, k1 - k2]
-    return min(values), max(values)
+    k1, k2 = float(task.get("k1", 1.0)), float(task.get("k2", 1.0))
+    motion = (min(0.0, 2 * k1, k1 - k2), max(0.0, 2 * k1, k1 - k2))
+    if task.get("kind", "obstacle") != "phototaxis":
+        return motion
+    k3, k4 = float(task.get("k3", -1.0)), float(task.get("k4", 0.5))
+    corners = [(0, 0), (-4, 0), (-4, -2), (0, -2), (-2, -2)]
+    values = [k3 * f + k4 * abs(f - r) for f, r in corners]
+    terms = [(min(values), max(values)),
+             _scaled(float(task.get("k5", 0.0)), (0.0, 1.0)),
+             _scaled(float(task.get("k6", 0.0)), (-2.0, 0.0)),
+             _scaled(float(task.get("k7", 0.0)), motion),
+             _scaled(float(task.get("k8", 0.0)), (0.0, 1.0))]
+    return sum(t[0] for t in terms), sum(t[1] for t in terms)
+
+
+def _scaled(k: float, span: tuple[float, float]) -> tuple[float, float]:
+    """``k·x`` over ``x ∈ span``, as [min, max] whatever the sign of k."""
+    a, b = k * span[0], k * span[1]
+    return min(a, b), max(a, b)
 
 
 def fitness_range(task: dict[str, Any], steps: int) -> tuple[float, float]:

@@ -327,7 +327,7 @@ class Evolution:
     ) -> list[NewJob]:
         worlds = episode_worlds(self.worlds[stage], self.exp.seed, g, p.task.episodes)
         robot = self.exp.robot.model_dump(mode="json")
-        task = p.task.model_dump(mode="json")
+        task = self.exp.stages[stage].task_for(p.task).model_dump(mode="json")
         jobs = []
         for ind in sorted(individuals, key=lambda i: i.number):
             for ep, world in enumerate(worlds):
@@ -346,7 +346,8 @@ class Evolution:
         if not every or (g + 1) % every:
             return []
         best = next(m for m in members if m.number == stats["best_individual"])
-        return transfer_jobs(self.run_id, self.exp, best, self.worlds[stage][0], p.task,
+        return transfer_jobs(self.run_id, self.exp, best, self.worlds[stage][0],
+                             self.exp.stages[stage].task_for(p.task),
                              self.exp.robot_tests.episodes, g)
 
     def _world_name(self, stage: int) -> str:

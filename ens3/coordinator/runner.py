@@ -216,9 +216,10 @@ class Coordinator:
             return ControlReply(ok=False, error=f"run {self.key} has no individual {number}")
         g = self._current_generation()
         last = self.store.last_generation(self.run_id)
-        world = self.prepared.worlds[last.stage if last else 0]
-        jobs = transfer_jobs(self.run_id, self.prepared.experiment, ind, world,
-                             self.params().task, episodes, g)
+        stage = last.stage if last else 0
+        exp = self.prepared.experiment
+        jobs = transfer_jobs(self.run_id, exp, ind, self.prepared.worlds[stage],
+                             exp.stages[stage].task_for(self.params().task), episodes, g)
         return ControlReply(ok=True, generation=g, jobs=self.store.create_jobs(jobs))
 
     def change(self, changes: dict[str, str]) -> ControlReply:

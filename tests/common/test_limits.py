@@ -10,11 +10,12 @@ import pytest
 
 from ens3.common import limits
 from ens3.common.errors import Ens3Error
-from ens3.common.experiment import load_experiment
+from ens3.common.experiment import load_experiment, parse_experiment
 from ens3.common.live import LiveParams
 from ens3.common.messages import JobSpec, SubmitRequest, decode
 from ens3.coordinator.dispatch.leases import LeaseBook
 from ens3.coordinator.steering import apply_changes
+from ens3.worker import fitness
 
 TINY = Path(__file__).parents[1] / "integration" / "tiny.toml"
 
@@ -51,6 +52,46 @@ def test_experiment_file_with_absurd_episodes_is_refused(tmp_path: Path) -> None
     bad.write_text(TINY.read_text().replace("episodes = 2", "episodes = 100000000"))
     with pytest.raises(Ens3Error, match=r"task\.episodes"):
         load_experiment(bad)
+
+
+@pytest.mark.parametrize("weights, error", [
+    ({"steps": 5}, "steps is not a weight"), ({"k9": 1.0}, "k9 is not a weight"),
+    ({"k6": -1.0}, "k6"), ({"k5": float("nan")}, "k5"), ({"k8": 1e308}, "k8"),
+])
+def test_a_stages_task_names_only_weights_within_their_bounds(weights: dict, error: str) -> None:
+    """A stage's ``task`` may set only k1…k8, each within [task]'s bounds, finite: anything
+    else is refused at load with the stage's index and the key."""
+    data = {"name": "x", "stages": [{"world": "a", "until_generation": 2},
+                                    {"world": "b", "task": weights}]}
+    with pytest.raises(Ens3Error, match=rf"stages\.1\.task.*{error}"):
+        parse_experiment(data)
+
+
+def test_added_phototaxis_terms_widen_the_fitness_range_by_what_they_reach() -> None:
+    """Each term of phototaxis beside eq. (3), alone, scores exactly the per-step range the
+    lease book allows, sampled through the worker's own functions: the facing term k5, the
+    reversing cost k6, k7 × eq. (2) and the search term k8 (at most one new cell a step).
+    Before this, the shipped recipe's every positive result was refused over zenoh."""
+    lights = np.linspace(-1.0, 0.0, 5)
+    wheels = np.linspace(-1.0, 1.0, 9)
+    for name, k, per_step in (
+        ("k5", 6.0, [fitness.phototaxis_term_at(np.array([0, 0, a, b, 0, 0, 0, 0.0]), 0, 0, 6.0)
+                     for a in lights for b in lights]),
+        ("k5", -2.0, [fitness.phototaxis_term_at(np.array([0, 0, a, a, 0, 0, 0, 0.0]), 0, 0,
+                                                 -2.0) for a in lights]),
+        ("k6", 3.0, [fitness.reverse_term_at(a, b, 3.0) for a in wheels for b in wheels]),
+        ("k7", 2.0, [2.0 * fitness.obstacle_term_at(a, b, 1.0, 1.0) for a in wheels
+                     for b in wheels]),
+    ):
+        task = {"kind": "phototaxis", "k3": 0.0, "k4": 0.0, name: k}
+        assert limits.step_range(task) == pytest.approx((min(per_step), max(per_step))), name
+    search = fitness.SearchTerm(5.0, 1)
+    walk = [search(np.array([0]), np.array([[150.0 * t, 40.0, 0.0]]), np.full((1, 16), -0.0))[0]
+            for t in range(4)]  # dark, a new cell each step
+    assert max(walk) == limits.step_range({"kind": "phototaxis", "k3": 0, "k4": 0, "k8": 5})[1]
+    shipped = {"kind": "phototaxis", "k3": 0.0, "k4": 0.0, "k5": 6.0, "k6": 3.0}
+    assert limits.check_fitness(3600.0, 1000, 1000, shipped) is None
+    assert limits.check_fitness(6000.1, 1000, 1000, shipped) is not None
 
 
 def test_job_spec_and_submit_bounds() -> None:

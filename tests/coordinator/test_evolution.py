@@ -281,12 +281,15 @@ class WorldRecordingStore(MemoryStore):
     def __init__(self) -> None:
         super().__init__()
         self.worlds: dict[tuple[int, int, int], str] = {}
+        self.tasks: dict[tuple[int, int, int], dict] = {}
         self.labels: dict[int, str] = {}
 
     def start_generation(self, run_id, index, stage, world, new_individuals, members, jobs,
                          finish=None):
         self.worlds.update(((j.generation, j.number, j.episode), j.payload["world"]["name"])
                            for j in jobs if j.purpose == "selection")
+        self.tasks.update(((j.generation, j.number, j.episode), j.payload["task"])
+                          for j in jobs if j.purpose == "selection")
         self.labels[index] = world
         return super().start_generation(run_id, index, stage, world, new_individuals, members,
                                         jobs, finish)
@@ -307,3 +310,22 @@ def test_a_stage_of_several_worlds_gives_episode_k_the_world_k_mod_n() -> None:
     for (g, _n, e), name in store.worlds.items():
         assert name == ("c" if g >= 2 else "ab"[e % 2]), (g, e, name)
     assert store.labels == {0: "a + b", 1: "a + b", 2: "c", 3: "c"}
+
+
+def test_a_stage_scores_by_its_own_weights_and_the_runs_task_otherwise() -> None:
+    """A stage's ``task`` weights replace the run's in the jobs of that stage only: earlier
+    stages' jobs carry the run's weights, steps and episodes stay the run's everywhere, and a
+    weight the stage does not name stays the run's, as ``ens3 set`` left it."""
+    store = WorldRecordingStore()
+    exp = experiment(task={"kind": "phototaxis", "steps": 10, "episodes": 2, "k5": 6.0,
+                           "k6": 3.0}, generations=4,
+                     stages=[{"world": "a", "until_generation": 2},
+                             {"world": "b", "task": {"k8": 4.0, "k5": 2.0}}])
+    run_id = store.create_run("t", {}, exp.seed, "test", LiveParams.initial(exp).to_dict())
+    Evolution(store, FakeDispatcher(store), run_id, exp, WORLDS,
+              lambda: LiveParams.from_dict(store.run(run_id).params)).run()
+    assert {g for g, _n, _e in store.tasks} == {0, 1, 2, 3}
+    for (g, _n, _e), task in store.tasks.items():
+        k5, k8 = (2.0, 4.0) if g >= 2 else (6.0, 0.0)
+        assert (task["k5"], task["k8"], task["k6"]) == (k5, k8, 3.0), (g, task)
+        assert (task["steps"], task["episodes"], task["kind"]) == (10, 2, "phototaxis")

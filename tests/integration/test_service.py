@@ -58,6 +58,22 @@ def test_same_seed_same_lineage_with_one_and_three_workers(reference: Path, tmp_
     assert canonical_lineage(three) == canonical_lineage(reference)
 
 
+def test_a_phototaxis_run_over_zenoh_takes_its_stages_weights(tmp_path: Path) -> None:
+    """The shipped phototaxis weights (facing term, reversing cost) over real workers: every
+    result is taken (the lease book's range knows every term) and the run finishes; the last
+    stage's jobs carry its search term, the first stage's the run's weights."""
+    db = tmp_path / "light.sqlite"
+    ens3("run", str(TINY.with_name("tiny_light.toml")), "--workers", "1", "--db", str(db),
+         timeout=90)
+    assert query(db, "SELECT status FROM runs") == [("finished",)]
+    assert generations_done(db) == 3
+    rows = query(db, "SELECT j.generation, json_extract(j.payload, '$.task.k8'), "
+                     "json_extract(j.payload, '$.task.k5'), max(e.fitness) FROM jobs j "
+                     "JOIN evaluations e ON e.job_id = j.id GROUP BY j.generation")
+    assert [(g, k8, k5) for g, k8, k5, _ in rows] == [(0, 0.0, 6.0), (1, 0.0, 6.0), (2, 5.0, 6.0)]
+    assert max(best for *_, best in rows) > 0  # positive results were refused before
+
+
 def test_sigkill_of_a_worker_loses_nothing(reference: Path, tmp_path: Path) -> None:
     """A worker killed mid-generation: its leases come back, the run completes, no evaluation twice."""
     db = tmp_path / "k.sqlite"
