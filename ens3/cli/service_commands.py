@@ -217,6 +217,10 @@ def _print_status(s: dict[str, Any]) -> None:
     for section in ("variation", "selection"):
         vals = ", ".join(f"{k}={v}" for k, v in s["params"][section].items())
         print(f"  {section}: {vals}")
+    own = s.get("stage_task") or {}  # a stage's weights replace the run's while it lasts
+    task = {**s["params"]["task"], **own}
+    print("  task: " + ", ".join(f"{k}={v}" + (" (stage)" if k in own else "")
+                                 for k, v in task.items()))
 
 
 def set_params(

@@ -118,3 +118,17 @@ def test_sigterm_saves_the_run_as_interrupted(tmp_path: Path, mode: list[str]) -
     whole = tmp_path / "whole.sqlite"
     ens3("run", str(PACED), "--generations", "16", "--db", str(whole), "--inline")
     assert canonical_lineage(db) == canonical_lineage(whole)
+
+
+def test_status_shows_the_task_a_stage_scores_by(capsys: pytest.CaptureFixture[str]) -> None:
+    """``ens3 status`` prints the task the current stage's episodes are scored by: the run's
+    weights, with those the stage sets in their place and marked as the stage's."""
+    from ens3.cli.service_commands import _print_status
+
+    status = {"run": "r", "name": "n", "status": "running", "db": "x.sqlite", "generation": 3,
+              "stage": 1, "world": "w", "workers": {}, "jobs": {}, "best": None,
+              "counters": {}, "stage_task": {"k8": 5.0},
+              "params": {"generations": 9, "variation": {}, "selection": {},
+                         "task": {"kind": "phototaxis", "k5": 6.0, "k8": 0.0}}}
+    _print_status(status)
+    assert "  task: kind=phototaxis, k5=6.0, k8=5.0 (stage)\n" in capsys.readouterr().out
