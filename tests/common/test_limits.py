@@ -7,12 +7,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ens3.common import limits
 from ens3.common.errors import Ens3Error
 from ens3.common.experiment import load_experiment, parse_experiment
 from ens3.common.live import LiveParams
 from ens3.common.messages import JobSpec, SubmitRequest, decode
+from ens3.common.task import TaskConfig
 from ens3.coordinator.dispatch.leases import LeaseBook
 from ens3.coordinator.steering import apply_changes
 from ens3.worker import fitness
@@ -92,6 +95,31 @@ def test_added_phototaxis_terms_widen_the_fitness_range_by_what_they_reach() -> 
     shipped = {"kind": "phototaxis", "k3": 0.0, "k4": 0.0, "k5": 6.0, "k6": 3.0}
     assert limits.check_fitness(3600.0, 1000, 1000, shipped) is None
     assert limits.check_fitness(6000.1, 1000, 1000, shipped) is not None
+
+
+weights = st.floats(-50, 50, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(k=st.tuples(*[weights] * 5), costs=st.tuples(*[st.floats(0, 50)] * 3),
+       light=st.lists(st.floats(-1, 0), min_size=8, max_size=8),
+       wheels=st.tuples(st.floats(-1, 1), st.floats(-1, 1)), new_cell=st.booleans())
+def test_every_step_the_worker_scores_lies_in_the_lease_books_range(
+    k: tuple, costs: tuple, light: list, wheels: tuple, new_cell: bool,
+) -> None:
+    """Whatever the weights k1 … k8, one step as the worker scores it (all of its terms: eq.
+    (3), facing, reversing, k7 × eq. (2), the search term) lies in ``limits.step_range``: a
+    term added to the worker but not to the range would have every result refused."""
+    task = TaskConfig(kind="phototaxis", k1=k[0], k2=k[1], k3=k[2], k4=k[3], k5=k[4],
+                      k6=costs[0], k7=costs[1], k8=costs[2])
+    kind, constants = fitness.task_terms(task)
+    inputs = np.zeros((1, 16))
+    inputs[0, 8:] = light
+    step = np.zeros(1)
+    fitness.add_step_terms(kind, constants, np.array([wheels]), inputs, step)
+    step += task.k8 * new_cell  # the search term: one new cell, or none, a step
+    low, high = limits.step_range(task.model_dump())
+    assert low - 1e-9 <= step[0] <= high + 1e-9
 
 
 def test_job_spec_and_submit_bounds() -> None:
