@@ -111,6 +111,7 @@ class ZenohDispatcher:
         self.verifier = (Verifier(held=Counter() if held is None else held)
                          if settings.verify else None)
         self._quarantined: dict[str, str] = {}  # identity → why, when not for its errors
+        self._refused_once: set[str] = set()  # identities told of once (_say_refused)
         self._inbox: queue.SimpleQueue[tuple[str, str, int, Any]] = queue.SimpleQueue()
         self._next_reap = self._next_announce = 0.0
         self._entities: list[Any] = [
@@ -381,6 +382,7 @@ class ZenohDispatcher:
             if why is not None:
                 self.counters["rejected"] += 1
                 self.counters["rejected_token" if "token" in why else "rejected_result"] += 1
+                self._say_refused(identity, r.job_id, why)
             elif r.error is not None:
                 outcomes[i] = self._fail(r, identity, now)
             else:
@@ -400,6 +402,15 @@ class ZenohDispatcher:
                           f"{self.settings.max_strikes} jobs other workers then evaluated",
                           file=sys.stderr, flush=True)
         return encode(SubmitReply(outcomes=outcomes))
+
+    def _say_refused(self, identity: str, job_id: int, why: str) -> None:
+        """One line the first time an identity's result is refused for what it says: a run
+        whose every result is refused would otherwise stall in silence (the counters say it)."""
+        if "token" in why or identity in self._refused_once or len(self._refused_once) >= 64:
+            return
+        self._refused_once.add(identity)
+        print(f"coordinator: refused a result of job {job_id} from {identity}: {why} (later "
+              "refusals are counted in `ens3 status`)", file=sys.stderr, flush=True)
 
     def _fail(self, r: Result, identity: str, now: float) -> str:
         """An error result, counted against the identity (``LeaseBook.failed``)."""
