@@ -1,8 +1,8 @@
 """Live parameter changes (``ens3 set KEY=VALUE``): validated in full before anything applies.
 
 Keys: ``variation.<field>``, ``selection.<field>``, ``task.<field>`` (cost terms, episodes,
-steps, k1..k4), ``generations`` and ``stage``. Values are JSON (``0.2``, ``[-0.3, 0.3]``) or
-bare words.
+steps, k1..k8; a stage that sets a weight overrides it while it lasts), ``generations`` and
+``stage``. Values are JSON (``0.2``, ``[-0.3, 0.3]``) or bare words.
 """
 
 from __future__ import annotations
