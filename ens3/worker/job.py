@@ -7,6 +7,7 @@ are run again one by one, so the failure lands on the job that caused it.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -33,6 +34,12 @@ class _Job:
     spec: JobSpec
 
 
+# One simulation at a time per process. Pymunk's objects are not synchronised, and a process
+# that simulates in several threads (a campaign's inline runs, each in its own thread) crashed
+# once with a bus error inside pymunk. Under the GIL the threads gained little from overlapping.
+_SIMULATING = threading.Lock()
+
+
 def run_job(job_id: int, spec: JobSpec) -> Result:
     """Evaluate one episode in the simulator. A bad spec becomes a Result with ``error`` set."""
     return run_jobs([(job_id, spec)])[0]
@@ -49,8 +56,9 @@ def run_jobs(jobs: Sequence[tuple[int, JobSpec]]) -> list[Result]:
         else:
             key = (parsed.robot.model_dump_json(), parsed.task.model_dump_json())
             groups.setdefault(key, []).append(parsed)
-    for group in groups.values():
-        results.update(_run_group(group))
+    with _SIMULATING:
+        for group in groups.values():
+            results.update(_run_group(group))
     return [results[job_id] for job_id, _ in jobs]
 
 
