@@ -17,8 +17,8 @@ from ens3.common.robot import RobotConfig
 from ens3.common.task import TaskConfig
 
 ModuleMode = Literal["restricted", "semi-restricted", "free"]
-WEIGHTS = ("k1", "k2", "k3", "k4", "k5", "k6", "k7", "k8")  # what a stage's task may set
 Algorithm = Literal["ens3", "neat", "cmaes"]
+WEIGHTS = ("k1", "k2", "k3", "k4", "k5", "k6", "k7", "k8")  # what a stage's task may set
 
 
 class Stage(BaseModel):

@@ -244,12 +244,13 @@ class Coordinator:
         done = self.store.generation(self.run_id, g - 1) if g else None
         counts = self.store.job_counts(self.run_id, g)
         run = self.store.run(self.run_id)
-        stage = self.prepared.experiment.stages[last.stage if last else 0]
+        stage = last.stage if last else 0
         return {
             "run": self.key, "run_id": self.run_id, "name": run.name, "status": run.status,
             "db": str(self.store.path), "generation": g,
-            "stage": last.stage if last else 0, "world": last.world if last else None,
-            "stage_task": stage.task or {},  # the weights the stage sets over params' task
+            "stage": stage, "world": last.world if last else None,
+            # the weights the stage sets over params' task
+            "stage_task": self.prepared.experiment.stages[stage].task or {},
             "workers": dict(sorted(self.dispatcher.workers.items())), "jobs": counts,
             "best": (done.stats or {}).get("best") if done else None,
             "last_generation": done.stats if done else None,

@@ -74,8 +74,9 @@ def run_key(db: Path) -> str:
 def test_hostile_peer_neither_poisons_nor_kills_a_run(tmp_path: Path, inline_reference: Path,
                                                      cli: Any) -> None:
     """Forged, unleased, other-run, out-of-bounds, 2^63, NaN, 1e308, 30 MB and deep submits are
-    refused (an impossible result is said once on the coordinator's stderr); three rounds of lease-then-error quarantine no job and get the liar quarantined;
-    absurd `set` values are refused; the run then ends with the undisturbed lineage."""
+    refused (an impossible result is said once on the coordinator's stderr); three rounds of
+    lease-then-error quarantine no job and get the liar quarantined; absurd `set` values are
+    refused; the run then ends with the undisturbed lineage."""
     other_db = tmp_path / "b.sqlite"
     with served(tmp_path, "a") as served_run:
         s, db, endpoint = served_run.session, served_run.db, served_run.endpoint
@@ -94,8 +95,8 @@ def test_hostile_peer_neither_poisons_nor_kills_a_run(tmp_path: Path, inline_ref
         assert served_run.coordinator.poll() is None, served_run.output()
         served_run.also("worker", "--connect", endpoint, "-n", "2")
         assert served_run.coordinator.wait(120) == 0, served_run.output()
-        refusals = [line for line in served_run.output().splitlines() if "refused a result" in line]
-        assert len(refusals) == 1 and "from evil" in refusals[0], refusals  # said once, not per lie
+        refusals = [ln for ln in served_run.output().splitlines() if "refused a result" in ln]
+        assert len(refusals) == 1 and "from evil" in refusals[0], refusals  # once, not per lie
     assert canonical_lineage(db) == canonical_lineage(inline_reference)
     assert query(db, "SELECT count(*) FROM evaluations WHERE worker_id = 'evil'") == [(0,)]
     assert query(db, "SELECT count(*) FROM jobs WHERE state = 'quarantined'") == [(0,)]

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import threading
+import time
+
 import pytest
 
 from ens3.common.messages import JobSpec, LeasedJob
@@ -40,3 +43,29 @@ def test_a_crash_is_the_jobs_error(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(job_module, "run_jobs", boom)
     r = evaluate_in_sim([leased()])[0]
     assert r.error == "worker failed: RuntimeError: chipmunk exploded"
+
+
+def test_one_simulation_at_a_time_per_process(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Threads of one process (a campaign's inline runs) that evaluate jobs at once take turns
+    in the simulator: no two lockstep batches overlap."""
+    inside, most = [0], [0]
+    real = job_module._run_group
+
+    def counted(group: list) -> dict:
+        inside[0] += 1
+        most[0] = max(most[0], inside[0])
+        time.sleep(0.05)  # long enough that an unguarded second thread would enter meanwhile
+        try:
+            return real(group)
+        finally:
+            inside[0] -= 1
+
+    monkeypatch.setattr(job_module, "_run_group", counted)
+    job = leased()
+    threads = [threading.Thread(target=job_module.run_jobs, args=([(job.job_id, job.spec)],))
+               for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert most[0] == 1

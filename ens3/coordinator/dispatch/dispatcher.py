@@ -381,8 +381,11 @@ class ZenohDispatcher:
                    self.book.refuse(r.job_id, r.token, r.fitness, r.steps, r.error, identity))
             if why is not None:
                 self.counters["rejected"] += 1
-                self.counters["rejected_token" if "token" in why else "rejected_result"] += 1
-                self._say_refused(identity, r.job_id, why)
+                if "token" in why:
+                    self.counters["rejected_token"] += 1
+                else:
+                    self.counters["rejected_result"] += 1
+                    self._say_refused(identity, r.job_id, why)
             elif r.error is not None:
                 outcomes[i] = self._fail(r, identity, now)
             else:
@@ -404,9 +407,9 @@ class ZenohDispatcher:
         return encode(SubmitReply(outcomes=outcomes))
 
     def _say_refused(self, identity: str, job_id: int, why: str) -> None:
-        """One line the first time an identity's result is refused for what it says: a run
-        whose every result is refused would otherwise stall in silence (the counters say it)."""
-        if "token" in why or identity in self._refused_once or len(self._refused_once) >= 64:
+        """One line the first time an identity's result is refused for what it reports (not
+        for its token): a run whose every result is refused would otherwise stall in silence."""
+        if identity in self._refused_once or len(self._refused_once) >= 64:
             return
         self._refused_once.add(identity)
         print(f"coordinator: refused a result of job {job_id} from {identity}: {why} (later "
