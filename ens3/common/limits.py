@@ -71,7 +71,9 @@ def step_range(task: dict[str, Any]) -> tuple[float, float]:
     * phototaxis's added terms (``TaskConfig``), each over its own range: the facing term
       ``k5·min(−l2, −l3)``, ``min(−l2, −l3) ∈ [0, 1]``; the reversing cost
       ``k6·(min(0, out_1) + min(0, out_2)) ∈ k6·[−2, 0]``; ``k7`` times eq. (2)'s range; the
-      search term, at most one new cell a step, ``[0, k8]``. They share inputs with eq. (3),
+      search term, at most one new cell a step, ``[0, k8]`` (paid at the lamp, an episode's
+      cells come at one step, but never more than one a step over the episode, which is what
+      the lease book checks). They share inputs with eq. (3),
       so their sum is a bound that one step may not reach; each term alone is reached.
     """
     k1, k2 = float(task.get("k1", 1.0)), float(task.get("k2", 1.0))

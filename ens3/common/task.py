@@ -11,6 +11,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from ens3.common import limits as L
 
 TaskKind = Literal["obstacle", "phototaxis"]
+SearchPays = Literal["always", "at_lamp"]
 
 
 class TaskConfig(BaseModel):
@@ -30,6 +31,9 @@ class TaskConfig(BaseModel):
     * phototaxis search term (not the paper's): + k8 for each 100 mm cell of the floor the robot
       enters for the first time in the episode, until it first faces a lamp; k8 = 0 (the
       default) leaves it out. It reads the robot's position, so only a simulated robot has it.
+      ``search_pays = "at_lamp"`` pays those cells together at the step the lamp is first
+      faced, so a search that never reaches a lamp earns nothing ("always", the default, pays
+      each cell as it is entered).
     * total = mean over episodes − cost_neuron·hidden − cost_synapse·synapses.
     """
 
@@ -51,6 +55,9 @@ class TaskConfig(BaseModel):
     k8: float = Field(0.0, ge=0, le=L.MAX_PARAM,
                       description="phototaxis search term: + k8 for each new 100 mm cell of the "
                       "floor entered before the robot first faces a lamp; 0 = none")
+    search_pays: SearchPays = Field(
+        "always", description="search term: pay each cell as it is entered (always) or all "
+        "of them when the lamp is first faced (at_lamp: a search that finds nothing earns 0)")
     cost_neuron: float = Field(0.0, ge=0, le=L.MAX_PARAM)
     cost_synapse: float = Field(0.0, ge=0, le=L.MAX_PARAM)
 

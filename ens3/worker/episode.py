@@ -145,7 +145,8 @@ class Lockstep:
         self.prox: np.ndarray = np.empty((k, 0))  # raw readings of the last sense
         self.light: np.ndarray | None = None
         self.constants = (self.robot.ir_max, self.robot.light_dark, self.robot.light_gain)
-        self.search = SearchTerm(task.k8, k) if self.with_light and task.k8 > 0 else None
+        self.search = (SearchTerm(task.k8, k, task.search_pays == "at_lamp")
+                       if self.with_light and task.k8 > 0 else None)
         if self.search is not None and k and bodies.poses() is None:
             raise ValueError("the search term (k8) reads the robot's position: a real robot "
                              "cannot be scored by it")

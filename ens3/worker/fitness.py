@@ -20,8 +20,10 @@
   robot enters for the first time in the episode, until its two front light inputs first both
   read ``FOUND`` (a lamp ~110 mm dead ahead). A loop that covers the same floor over and over
   earns nothing more; a search that reaches new floor does, and finding the lamp is what ends
-  it, so it never pays to leave a lamp (docs/phototaxis.md, ninth round). It reads the
-  robot's position: only a simulated robot can be scored by it.
+  it, so it never pays to leave a lamp (docs/phototaxis.md, ninth round). With
+  ``search_pays = "at_lamp"`` the cells are paid together at the step the lamp is first faced,
+  so a robot that never faces one earns nothing by it (eleventh round). It reads the robot's
+  position: only a simulated robot can be scored by it.
 * total = mean over an individual's episodes − cost_neuron·hidden − cost_synapse·synapses.
 
 Episode sums are raw (no cost); the cost is taken once per individual by
@@ -52,17 +54,23 @@ FOUND = 0.5  # facing value min(−l2, −l3) that ends the search: a lamp ~110 
 
 class SearchTerm:
     """The search term of K episodes: which cells each has entered, and whether it has found
-    a lamp yet. Rows are named by episode index, so robots that end drop out of nothing."""
+    a lamp yet. Rows are named by episode index, so robots that end drop out of nothing.
 
-    def __init__(self, k8: float, episodes: int):
+    ``at_lamp`` pays an episode's cells together at the step its lamp is first faced, so a
+    search that never reaches a lamp earns nothing (docs/phototaxis.md, eleventh round)."""
+
+    def __init__(self, k8: float, episodes: int, at_lamp: bool = False):
         self.k8 = k8
+        self.at_lamp = at_lamp
         self.found = np.zeros(episodes, dtype=bool)
+        self.owed = np.zeros(episodes)  # at_lamp: cells entered, not paid yet
         self.entered: set[tuple[int, int, int]] = set()
 
     def __call__(self, episodes: np.ndarray, poses: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         """The step's term of each row: ``episodes`` (K,) their episode indices, ``poses``
         (K, 3) where the robots are now, ``inputs`` (K, 16) what they sensed this step."""
         light = inputs[:, LIGHT_OFFSET:]
+        before = self.found[episodes]
         self.found[episodes] |= np.minimum(-light[:, 2], -light[:, 3]) >= FOUND
         cells = np.floor(poses[:, :2] / SEARCH_CELL).astype(np.int64)
         terms = np.zeros(len(episodes))
@@ -71,6 +79,12 @@ class SearchTerm:
             if key not in self.entered:
                 self.entered.add(key)
                 terms[row] = self.k8
+        if not self.at_lamp:
+            return terms
+        self.owed[episodes] += terms
+        paid = np.flatnonzero(self.found[episodes] & ~before)  # the lamp faced this step
+        terms = np.zeros(len(episodes))
+        terms[paid] = self.owed[episodes[paid]]
         return terms
 
 

@@ -122,6 +122,27 @@ def test_every_step_the_worker_scores_lies_in_the_lease_books_range(
     assert low - 1e-9 <= step[0] <= high + 1e-9
 
 
+@settings(max_examples=50, deadline=None)
+@given(moves=st.lists(st.tuples(st.floats(-120, 120), st.floats(-120, 120)), min_size=1,
+                      max_size=60), found_at=st.integers(0, 70))
+def test_a_search_paid_at_the_lamp_stays_in_the_episode_range(moves: list, found_at: int) -> None:
+    """Paid at the lamp, the search term pays many cells at one step, but never more in an
+    episode than paying each as entered, so the episode range (k8 a step) still holds it: a
+    lease book that checked steps one by one would refuse it."""
+    poses = np.cumsum(np.array([[0.0, 0.0], *moves]), axis=0)[1:]
+    steps = len(poses)
+    inputs = np.zeros((steps, 16))
+    inputs[found_at:, 8 + 2] = inputs[found_at:, 8 + 3] = -0.5
+    totals = []
+    for at_lamp in (False, True):
+        search = fitness.SearchTerm(7.0, 1, at_lamp=at_lamp)
+        totals.append(sum(float(search(np.array([0]), np.array([[x, y, 0.0]]), inputs[t:t + 1])[0])
+                          for t, (x, y) in enumerate(poses)))
+    task = {"kind": "phototaxis", "k3": 0.0, "k4": 0.0, "k8": 7.0, "search_pays": "at_lamp"}
+    assert totals[1] == (totals[0] if found_at < steps else 0.0)
+    assert limits.check_fitness(totals[1], steps, steps, task) is None
+
+
 def test_job_spec_and_submit_bounds() -> None:
     """A job of 10**9 steps or 1.5 M neurons, a job id of 2^63 and a payload over the cap
     are refused at decoding."""

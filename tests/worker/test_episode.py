@@ -152,6 +152,21 @@ def test_the_search_term_in_the_episode_loop(light: float, paid: int) -> None:
     assert fitness[10.0] - fitness[0.0] == pytest.approx(10.0 * paid)
 
 
+@pytest.mark.parametrize(("light", "paid"), [
+    (500.0, 0),  # dark: the cells it crosses are never paid
+    (275.0, 0),  # the lamp faced at once: no cell entered before it
+])
+def test_the_search_term_paid_at_the_lamp_in_the_episode_loop(light: float, paid: int) -> None:
+    """With ``search_pays = "at_lamp"`` the loop pays nothing for floor crossed in the dark
+    when the lamp is never faced (the FakeBody's 250 dark steps cross 3 cells)."""
+    net = Network(constant_drive(0.2, 0.2, inputs=16))
+    fitness = {k8: run_episode(net, FakeBody([[0.0] * 8], light=light),
+                               TaskConfig(kind="phototaxis", k8=k8, search_pays="at_lamp"),
+                               steps=250).fitness
+               for k8 in (0.0, 10.0)}
+    assert fitness[10.0] - fitness[0.0] == pytest.approx(10.0 * paid)
+
+
 class _Unplaced(FakeBody):
     def pose(self) -> None:  # type: ignore[override]
         return None  # a real robot: nobody knows where it is
@@ -172,7 +187,8 @@ def test_the_search_term_is_refused_where_the_pose_is_unknown() -> None:
 def test_the_search_term_in_a_simulated_room_is_the_cells_of_its_trace() -> None:
     """In the simulator, k8 adds k8 × the number of distinct 100 mm cells of the episode's
     poses (after each step) up to the first step whose front light inputs both read ≥ 0.5,
-    counted here by hand from the trace of the same episode run without k8 (same seed)."""
+    counted here by hand from the trace of the same episode run without k8 (same seed). Paid
+    at the lamp instead, an episode that finds it scores the same and drives the same path."""
     world = load_world("experiments/worlds/light_heldout_behind.toml")
     genome = load_genome("experiments/phototaxis_champion.json")  # it searches without bumping
     runs = {k8: evaluate_episode(genome, world, ROBOT, TaskConfig(kind="phototaxis", steps=600,
@@ -186,3 +202,7 @@ def test_the_search_term_in_a_simulated_room_is_the_cells_of_its_trace() -> None
     cells = {(math.floor(x / 100), math.floor(y / 100)) for x, y, _ in trace.pose[:found]}
     assert len(cells) > 10  # it searched the dark first
     assert runs[2.5].fitness - runs[0.0].fitness == pytest.approx(2.5 * len(cells))
+    at_lamp = TaskConfig(kind="phototaxis", steps=600, k8=2.5, search_pays="at_lamp")
+    later = evaluate_episode(genome, world, ROBOT, at_lamp, 6, trace=True)
+    assert later.fitness == pytest.approx(runs[2.5].fitness)  # found: the same cells, paid later
+    assert later.trace is not None and np.array_equal(later.trace.pose, trace.pose)

@@ -158,6 +158,18 @@ def test_the_search_term_pays_each_new_cell_once_until_a_lamp_is_faced() -> None
     assert search.found.tolist() == [True, False]
 
 
+def test_at_lamp_the_search_term_pays_its_cells_at_the_step_the_lamp_is_faced() -> None:
+    """With ``at_lamp`` an episode's new cells are paid together at the step it first faces a
+    lamp, the same sum as paying each as it is entered; an episode that never faces a lamp
+    earns nothing, whatever floor it covers."""
+    search = SearchTerm(4.0, episodes=2, at_lamp=True)
+    path = [(50, 50), (150, 50), (150, 150), (50, 50), (250, 50)]
+    a, b = _dark_then(3, 5), _dark_then(None, 5)  # episode 0 faces a lamp at step 3
+    paid = [search(np.array([0, 1]), np.array([[x, y, 0.0], [x, y, 0.0]]),
+                   np.stack([a[t], b[t]])) for t, (x, y) in enumerate(path)]
+    assert [p.tolist() for p in paid] == [[0, 0], [0, 0], [0, 0], [12, 0], [0, 0]]
+
+
 def test_the_search_term_counts_cells_across_the_zero_line() -> None:
     """Cells are floor(x / 100 mm): −50 mm and +50 mm lie in two cells, not one."""
     search = SearchTerm(1.0, episodes=1)
