@@ -82,10 +82,8 @@ class SearchTerm:
         if not self.at_lamp:
             return terms
         self.owed[episodes] += terms
-        paid = np.flatnonzero(self.found[episodes] & ~before)  # the lamp faced this step
-        terms = np.zeros(len(episodes))
-        terms[paid] = self.owed[episodes[paid]]
-        return terms
+        faced_now = self.found[episodes] & ~before
+        return np.where(faced_now, self.owed[episodes], 0.0)
 
 
 @jit

@@ -152,15 +152,28 @@ def test_the_search_term_in_the_episode_loop(light: float, paid: int) -> None:
     assert fitness[10.0] - fitness[0.0] == pytest.approx(10.0 * paid)
 
 
-@pytest.mark.parametrize(("light", "paid"), [
-    (500.0, 0),  # dark: the cells it crosses are never paid
-    (275.0, 0),  # the lamp faced at once: no cell entered before it
+class _LampFrom(FakeBody):
+    """A FakeBody in the dark until step ``lit``, then facing a lamp (light reading 275)."""
+
+    def __init__(self, lit: int):
+        super().__init__([[0.0] * 8])
+        self.lit = lit
+
+    def read_light(self) -> np.ndarray:
+        return np.full(8, 275.0 if self.t >= self.lit else 500.0)
+
+
+@pytest.mark.parametrize(("lit", "paid"), [
+    (10**6, 0),  # never lit: the 3 cells it crosses in the dark are never paid
+    (150, 2),  # lit at step 150: the 2 cells entered before it (x < 150 mm), paid then
+    (0, 0),  # lit from the start: no cell entered before the lamp is faced
 ])
-def test_the_search_term_paid_at_the_lamp_in_the_episode_loop(light: float, paid: int) -> None:
-    """With ``search_pays = "at_lamp"`` the loop pays nothing for floor crossed in the dark
-    when the lamp is never faced (the FakeBody's 250 dark steps cross 3 cells)."""
+def test_the_search_term_paid_at_the_lamp_in_the_episode_loop(lit: int, paid: int) -> None:
+    """With ``search_pays = "at_lamp"`` the loop pays k8 for each cell entered before the lamp
+    is faced, and nothing for floor crossed in an episode that never faces one (the FakeBody
+    moves 1 mm a step along x for 250 steps)."""
     net = Network(constant_drive(0.2, 0.2, inputs=16))
-    fitness = {k8: run_episode(net, FakeBody([[0.0] * 8], light=light),
+    fitness = {k8: run_episode(net, _LampFrom(lit),
                                TaskConfig(kind="phototaxis", k8=k8, search_pays="at_lamp"),
                                steps=250).fitness
                for k8 in (0.0, 10.0)}
