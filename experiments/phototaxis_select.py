@@ -119,7 +119,8 @@ def stays(genome, world, episodes: int, steps: int) -> float:
     return sum(b["approach_and_stay"] for b in behaviours) / episodes
 
 
-def main() -> None:
+def parser() -> ScriptParser:
+    """The script's flags (experiments/phototaxis_restarts.py passes them on)."""
     ap = ScriptParser(prog=Path(__file__).name)
     ap.add_argument("db")
     ap.add_argument("-o", "--output", required=True)
@@ -144,16 +145,26 @@ def main() -> None:
     ap.add_argument("--scores", help="write every candidate's successes per world to this JSON")
     ap.add_argument("--from-scores", nargs="+",
                     help="re-score these --scores files (their worlds pooled); no simulation")
-    args = ap.parse_args()
-    if not Path(args.output).parent.is_dir():  # said now, not after minutes of episodes
-        raise Ens3Error(f"-o {args.output}: no such folder")
+    return ap
+
+
+def open_run(path: str) -> tuple[sqlite3.Connection, int]:
+    """A run database, read-only, and its last generation; one line if it is none."""
     try:
-        db = sqlite3.connect(f"file:{args.db}?mode=ro", uri=True)
+        db = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
         final = db.execute("SELECT MAX(generation) FROM members").fetchone()[0]
     except sqlite3.Error as exc:
-        raise Ens3Error(f"{args.db}: not a run database ({exc})") from None
+        raise Ens3Error(f"{path}: not a run database ({exc})") from None
     if final is None:
-        raise Ens3Error(f"{args.db}: no generation has been run")
+        raise Ens3Error(f"{path}: no generation has been run")
+    return db, final
+
+
+def main() -> None:
+    args = parser().parse_args()
+    if not Path(args.output).parent.is_dir():  # said now, not after minutes of episodes
+        raise Ens3Error(f"-o {args.output}: no such folder")
+    db, final = open_run(args.db)
     last = args.last or [final]
     if args.generated or args.from_scores:
         choose_generated(db, last, args)
@@ -213,8 +224,10 @@ def _scores(paths: list[str], pool: list[int]) -> tuple[list[str], int, dict[str
     return kinds, episodes, {str(n): [x for _, _, c in files for x in c[str(n)]] for n in pool}
 
 
-def choose_generated(db: sqlite3.Connection, last: list[int], args: argparse.Namespace) -> None:
-    """The fourth round's choice: every candidate in K generated worlds."""
+def choose_generated(db: sqlite3.Connection, last: list[int],
+                     args: argparse.Namespace) -> tuple[int, float]:
+    """The fourth round's choice: every candidate in K generated worlds. Returns the chosen
+    individual and its score (the first number of its score: pooled, or the worst kind's)."""
     if args.from_scores:
         kinds, episodes, table = _scores(args.from_scores, _pool(db, last, args))
     else:
@@ -253,6 +266,7 @@ def choose_generated(db: sqlite3.Connection, last: list[int], args: argparse.Nam
     print(f"chosen: individual {best[1]} (score {', '.join(f'{100 * x:.0f} %' for x in best[0])}; "
           + ", ".join(f"{k} {100 * sum(v) / (episodes * len(v)):.0f} %" for k, v in per_kind.items())
           + f") -> {args.output}")
+    return best[1], best[0][0]
 
 
 if __name__ == "__main__":
