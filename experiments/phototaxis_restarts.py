@@ -20,7 +20,6 @@ the runs scored under the bar.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import shlex
 import sqlite3
@@ -28,7 +27,8 @@ import subprocess
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from types import ModuleType
+
+import phototaxis_select as select  # a sibling script: experiments/ is the script's sys.path[0]
 
 from ens3.common import limits as L
 from ens3.common.errors import Ens3Error, ScriptParser, int_in, script_main
@@ -57,17 +57,6 @@ def pick(choices: list[Choice], bar: float) -> Choice | None:
 def best(choices: list[Choice]) -> Choice:
     """The highest score; the earliest run on a tie."""
     return max(choices, key=lambda c: (c.score, -c.run))
-
-
-def _select() -> ModuleType:
-    """experiments/phototaxis_select.py as a module (a script, not part of ens3)."""
-    path = Path(__file__).parent / "phototaxis_select.py"
-    spec = importlib.util.spec_from_file_location("phototaxis_select", path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["phototaxis_select"] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def run_status(db: Path) -> str | None:
@@ -102,7 +91,7 @@ def evolve(experiment: str, seed: int, db: Path, workers: int | None) -> None:
                         "was finished; run this again to go on")
 
 
-def choice_flags(select: ModuleType, text: str) -> list[str]:
+def choice_flags(text: str) -> list[str]:
     """``--choice``'s flags, checked before any run: phototaxis_select.py's own, and F's kind."""
     flags = shlex.split(text)
     if "--from-scores" in flags or "--scores" in flags or "-o" in flags:
@@ -112,7 +101,7 @@ def choice_flags(select: ModuleType, text: str) -> list[str]:
     return flags
 
 
-def choose(select: ModuleType, db: Path, flags: list[str], k: int, seed: int) -> Choice:
+def choose(db: Path, flags: list[str], k: int, seed: int) -> Choice:
     """F's choice of run ``db``, written beside it; from its scores file when there is one."""
     scores = db.with_suffix(".scores.json")
     more = ["--from-scores", str(scores)] if scores.exists() else ["--scores", str(scores)]
@@ -145,13 +134,14 @@ def main() -> None:
             raise Ens3Error(f"{what} {path}: no such folder")
     if not Path(args.experiment).is_file():
         raise Ens3Error(f"{args.experiment}: no such experiment file")
-    select, choices, chosen = _select(), [], None
-    flags = choice_flags(select, args.choice)
+    choices: list[Choice] = []
+    chosen = None
+    flags = choice_flags(args.choice)
     for k in range(args.runs):
         seed = run_seed(args.seed, k)
         db = folder / f"seed{args.seed}_run{k}.sqlite"
         evolve(args.experiment, seed, db, args.workers)
-        choices.append(choose(select, db, flags, k, seed))
+        choices.append(choose(db, flags, k, seed))
         c = choices[-1]
         print(f"run {k} (seed {seed}): individual {c.individual}, F {100 * c.score:.0f} %", flush=True)
         chosen = pick(choices, args.bar / 100)

@@ -14,6 +14,7 @@ import pytest
 
 from .scripts import EXPERIMENTS, load_script
 
+load_script("phototaxis_select")  # imported by the next as its sibling
 restarts = load_script("phototaxis_restarts")
 _PATH = EXPERIMENTS / "phototaxis_restarts.py"
 _TINY = Path(__file__).resolve().parents[1] / "integration" / "tiny_light.toml"
