@@ -87,8 +87,8 @@ def evolve(experiment: str, seed: int, db: Path, workers: int | None) -> None:
     how = ["--inline"] if workers is None else ["--workers", str(workers)]
     done = subprocess.run([sys.executable, "-m", "ens3", "run", *where, *how], check=False)
     if done.returncode != 0 or run_status(db) != "finished":
-        raise Ens3Error(f"{db}: ens3 run ended with status {done.returncode} before the run "
-                        "was finished; run this again to go on")
+        raise Ens3Error(f"{db}: ens3 run stopped (exit {done.returncode}) before the run was "
+                        "finished; this command goes on from there when run again")
 
 
 def choice_flags(text: str) -> list[str]:

@@ -82,6 +82,26 @@ def test_real_runs_stop_at_the_bar_then_go_on_from_what_is_there(tmp_path: Path)
     assert (tmp_path / "net.json").read_text() == chosen.read_text()
 
 
+def test_an_unfinished_run_goes_on_from_its_database(tmp_path: Path) -> None:
+    """A run left unfinished (its coordinator killed) is resumed with `ens3 run --resume`, not
+    started afresh: its members stay as they were and it ends finished."""
+    assert _run(tmp_path, "--bar", "0", _CHOICE).returncode == 0
+    db = tmp_path / "seed3_run0.sqlite"
+    con = sqlite3.connect(db)
+    with con:
+        con.execute("UPDATE runs SET status = 'interrupted', finished_at = NULL")
+    members = con.execute("SELECT generation, number, fitness FROM members ORDER BY 1, 2").fetchall()
+    con.close()
+    (tmp_path / "seed3_run0.scores.json").unlink()  # so that F runs again on the resumed run
+    again = _run(tmp_path, "--bar", "0", _CHOICE)
+    assert again.returncode == 0, again.stderr
+    assert "run 1 finished" in again.stdout and _seed_in(db) == (3, "finished")
+    con = sqlite3.connect(db)
+    assert con.execute("SELECT generation, number, fitness FROM members ORDER BY 1, 2").fetchall() \
+        == members
+    con.close()
+
+
 @pytest.mark.parametrize(("flags", "message"), [
     (["--dir", "/nonexistent/runs"], "--dir /nonexistent/runs: no such folder"),
     (["--choice=--gens 1"], "--choice='--gens 1': F needs --generated K (generated worlds)"),
