@@ -14,8 +14,8 @@ in generated worlds only, never a held-out one.
 What DIR already holds is used: a finished run is not run again, an unfinished one goes on
 (``ens3 run --resume``), and a run whose scores file exists is re-scored from it without
 simulating. A restart that is killed goes on where it stopped, and the same S gives the same
-champion. A restart costs a whole run. In the twelfth round (docs/phototaxis.md) about half of
-the runs scored under the bar.
+champion. A restart costs a whole run: in the twelfth round (docs/phototaxis.md) six run seeds
+took 17 runs, and the champions met the held-out bar on 4 of 6 (one run each: 2 of 6).
 """
 
 from __future__ import annotations
