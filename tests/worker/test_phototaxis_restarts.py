@@ -58,6 +58,7 @@ def _seed_in(db: Path) -> tuple[int, str]:
         con.close()
 
 
+@pytest.mark.slow
 def test_real_runs_stop_at_the_bar_then_go_on_from_what_is_there(tmp_path: Path) -> None:
     """Real `ens3 run`s on SQLite files: at bar 0 the first run's choice is the champion and no
     second run is made; asked again with a bar no choice reaches, run 0 is used as it is (no
@@ -82,6 +83,7 @@ def test_real_runs_stop_at_the_bar_then_go_on_from_what_is_there(tmp_path: Path)
     assert (tmp_path / "net.json").read_text() == chosen.read_text()
 
 
+@pytest.mark.slow
 def test_an_unfinished_run_goes_on_from_its_database(tmp_path: Path) -> None:
     """A run left unfinished (its coordinator killed) is resumed with `ens3 run --resume`, not
     started afresh: its members stay as they were and it ends finished."""
