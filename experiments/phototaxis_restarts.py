@@ -94,7 +94,7 @@ def evolve(experiment: str, seed: int, db: Path, workers: int | None) -> None:
 def choice_flags(text: str) -> list[str]:
     """``--choice``'s flags, checked before any run: phototaxis_select.py's own, and F's kind."""
     flags = shlex.split(text)
-    if "--from-scores" in flags or "--scores" in flags or "-o" in flags:
+    if {"--from-scores", "--scores", "-o", "--output"} & set(flags):
         raise Ens3Error(f"--choice={text!r}: the files are this script's to name")
     if not select.parser().parse_args(["run.sqlite", "-o", "net.json", *flags]).generated:
         raise Ens3Error(f"--choice={text!r}: F needs --generated K (generated worlds)")
@@ -134,27 +134,25 @@ def main() -> None:
             raise Ens3Error(f"{what} {path}: no such folder")
     if not Path(args.experiment).is_file():
         raise Ens3Error(f"{args.experiment}: no such experiment file")
+    flags, bar = choice_flags(args.choice), args.bar / 100
     choices: list[Choice] = []
-    chosen = None
-    flags = choice_flags(args.choice)
+    over: Choice | None = None
     for k in range(args.runs):
         seed = run_seed(args.seed, k)
         db = folder / f"seed{args.seed}_run{k}.sqlite"
         evolve(args.experiment, seed, db, args.workers)
-        choices.append(choose(db, flags, k, seed))
-        c = choices[-1]
+        c = choose(db, flags, k, seed)
+        choices.append(c)
         print(f"run {k} (seed {seed}): individual {c.individual}, F {100 * c.score:.0f} %", flush=True)
-        chosen = pick(choices, args.bar / 100)
-        if chosen is not None:
+        if (over := pick(choices, bar)) is not None:
             break
-    if chosen is None:
-        chosen = best(choices)
+    chosen = over or best(choices)
     source = folder / f"seed{args.seed}_run{chosen.run}.json"
     output.write_text(source.read_text())
-    summary = {"experiment": args.experiment, "seed": args.seed, "bar": args.bar / 100,
+    summary = {"experiment": args.experiment, "seed": args.seed, "bar": bar,
                "runs": [vars(c) for c in choices], "chosen": vars(chosen)}
     output.with_suffix(".restarts.json").write_text(json.dumps(summary, indent=1) + "\n")
-    reached = "over the bar" if chosen.score >= args.bar / 100 else "none over the bar: the best"
+    reached = "over the bar" if over else "none over the bar: the best"
     print(f"champion: run {chosen.run} (seed {chosen.seed}), individual {chosen.individual}, "
           f"F {100 * chosen.score:.0f} % ({reached}) -> {output}")
 

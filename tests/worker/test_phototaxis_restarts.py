@@ -109,6 +109,8 @@ def test_an_unfinished_run_goes_on_from_its_database(tmp_path: Path) -> None:
     (["--choice=--gens 1"], "--choice='--gens 1': F needs --generated K (generated worlds)"),
     (["--choice=--generated 1 --scores x.json"],
      "--choice='--generated 1 --scores x.json': the files are this script's to name"),
+    (["--choice=--generated 1 --output n.json"],
+     "--choice='--generated 1 --output n.json': the files are this script's to name"),
     (["--bar", "101"], "argument --bar: 101 is not from 0 to 100 (see --help)"),
 ])
 def test_bad_flags_are_one_line_before_any_run(tmp_path: Path, flags: list[str],
