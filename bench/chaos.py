@@ -61,6 +61,7 @@ from ens3.common.messages import (
     submit_header,
 )
 from ens3.deployment.zenoh_config import make_config, open_session
+from ens3.worker.pool import loopback_endpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "tests" / "integration" / "tiny.toml"
@@ -296,9 +297,7 @@ def main() -> None:
                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         undisturbed_s = time.monotonic() - started
         db, log = t / "chaos.sqlite", t / "chaos.log"
-        with __import__("socket").socket() as sock:
-            sock.bind(("127.0.0.1", 0))
-            endpoint = f"tcp/127.0.0.1:{sock.getsockname()[1]}"
+        endpoint = loopback_endpoint()
         listen = ["--listen", endpoint]
         started = time.monotonic()
         coord = spawn(["coordinator", str(TINY), "--db", str(db), "--generations", gens,

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import multiprocessing
+import random
 import socket
 import time
 from pathlib import Path
@@ -14,13 +15,43 @@ from ens3.worker.sim_worker import WorkerSettings, worker_main
 Process = multiprocessing.process.BaseProcess
 
 
+EPHEMERAL = Path("/proc/sys/net/ipv4/ip_local_port_range")
+
+
+def _ephemeral_range() -> tuple[int, int]:
+    """The ports the kernel hands out for outgoing connections and binds to port 0."""
+    try:
+        low, high = (int(x) for x in EPHEMERAL.read_text().split())
+        return low, high
+    except (OSError, ValueError):
+        return 32768, 60999  # Linux's default
+
+
+def free_loopback_port(attempts: int = 100) -> int:
+    """A port free on 127.0.0.1 now, picked at random *outside* the ephemeral range.
+
+    The port is released before the zenoh session binds it. A port from bind(0) sits in the
+    ephemeral range, where any outgoing connection or other bind(0) on the host may take it in
+    that gap; outside it, only another listener asking for that very port can."""
+    low, high = _ephemeral_range()
+    spans = [span for span in ((10000, low), (high + 1, 65536)) if span[1] - span[0] >= 1000]
+    rng = random.SystemRandom()
+    for _ in range(attempts if spans else 0):
+        port = rng.randrange(*rng.choice(spans))
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return port
+    with socket.socket() as s:  # no room outside the range: the kernel's pick
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
 def loopback_endpoint(port: int = 0) -> str:
     """A zenoh TCP endpoint on 127.0.0.1 at ``port`` (0: a free port, picked now)."""
-    if not port:
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            port = int(s.getsockname()[1])
-    return f"tcp/127.0.0.1:{port}"
+    return f"tcp/127.0.0.1:{port or free_loopback_port()}"
 
 
 def spawn_workers(endpoints: list[str], zenoh_config: Path | None, n: int,

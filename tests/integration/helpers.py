@@ -4,16 +4,16 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import sqlite3
 import subprocess
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ens3.worker.pool import free_loopback_port
 from tests.ens3cli import COMMAND, CliResult, child_env
 from tests.ens3cli import ens3 as run_ens3
 
@@ -23,9 +23,8 @@ ENS3 = COMMAND
 
 
 def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    """A free loopback port no outgoing connection of the other test process can take."""
+    return free_loopback_port()
 
 
 def ens3(*args: str, timeout: float = 120, check: bool = True) -> CliResult:
@@ -111,13 +110,24 @@ def query(db: Path, sql: str, *params: Any) -> list[tuple]:
         con.close()
 
 
-def wait_for(predicate: Any, timeout: float = 120, every: float = 0.1) -> None:
+def wait_for(predicate: Any, timeout: float = 120, every: float = 0.1,
+             alive: Sequence[subprocess.Popen[str]] = (), log: Path | None = None) -> None:
+    """Poll ``predicate`` until true; fail at once if a process of ``alive`` has ended (it
+    never will be true then), with ``log``'s text in the message."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if predicate():
             return
+        ended = [proc for proc in alive if proc.poll() is not None]
+        if ended:
+            raise AssertionError(f"{ended[0].args} exited {ended[0].returncode} while waiting "
+                                 f"for {predicate}:\n{_tail(log)}")
         time.sleep(every)
-    raise AssertionError(f"timed out waiting for {predicate}")
+    raise AssertionError(f"timed out waiting for {predicate}:\n{_tail(log)}")
+
+
+def _tail(log: Path | None, chars: int = 4000) -> str:
+    return log.read_text()[-chars:] if log is not None and log.exists() else ""
 
 
 def count(db: Path, sql: str) -> int:

@@ -82,7 +82,8 @@ def _mid_episode(live: Live, proc: subprocess.Popen[str]) -> int:
     """Wait until ``proc`` holds a robot job and drives the wheels; that job's id."""
     since = len(live.emu.speeds())
     wait_for(lambda: _held_by(live, proc) is not None
-             and any(s != (0, 0) for s in live.emu.speeds(since)))
+             and any(s != (0, 0) for s in live.emu.speeds(since)),
+             alive=[proc, live.coordinator], log=live.tmp / "coordinator.log")
     job = _held_by(live, proc)
     assert job is not None
     return job
@@ -130,7 +131,8 @@ def waiting(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Live]:
     experiment = tmp / "waiting.toml"
     experiment.write_text(text)
     with live_run(tmp, experiment, linger=120, speedup=1) as live:  # no bump for a while
-        wait_for(lambda: len(live.robot_jobs()) == 1)
+        wait_for(lambda: len(live.robot_jobs()) == 1, alive=[live.coordinator],
+                 log=tmp / "coordinator.log")
         yield live
 
 
