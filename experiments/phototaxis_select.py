@@ -16,7 +16,8 @@ Fourth round (docs/phototaxis.md): ``--generated K`` scores the candidates in K 
 experiments/phototaxis_worlds.py (generator seed ``--world-seed``, default 1000; kinds mid-floor,
 behind a screen, near a wall, moving lamp; ``--kinds`` another cycle) instead, ``--gen-episodes``
 episodes each (seed 29); ``--centre K2`` adds K2 worlds of the kind ``centre`` (a lamp ≥ 550 mm
-from every wall; generator seed world-seed + 1). Success in an episode: approach and stay; with
+from every wall; generator seed world-seed + 1), ``--pursuit K3`` K3 of the kind ``pursuit`` (a
+lamp round a rectangle; generator seed world-seed + 2; thirteenth stop). Success in an episode: approach and stay; with
 a moving lamp, follow ≥ 60 % of the time after reaching it. ``--score pooled`` (the default):
 the fraction of all (world, episode) pairs; ``--score kinds``: the worst kind's fraction, then
 the pooled one (it did worse). ``--scores FILE.json`` writes every candidate's successes per
@@ -139,6 +140,8 @@ def parser() -> ScriptParser:
     ap.add_argument("--gen-episodes", type=int_in(1, 1000), default=3)
     ap.add_argument("--centre", type=int_in(0, 10_000), default=0,
                     help="also this many 'centre' worlds (generator seed world-seed + 1)")
+    ap.add_argument("--pursuit", type=int_in(0, 10_000), default=0,
+                    help="also this many 'pursuit' worlds (generator seed world-seed + 2)")
     ap.add_argument("--score", choices=("pooled", "kinds"), default="pooled")
     ap.add_argument("--only", help="comma-separated individual numbers: these candidates only "
                     "(e.g. the first of a --from-scores ranking, for a second stage)")
@@ -236,6 +239,8 @@ def choose_generated(db: sqlite3.Connection, last: list[int],
         sets = [gen.generated_worlds(args.world_seed, args.generated, kinds_cycle)]
         if args.centre:  # a second set: K2 centre worlds, generator seed world_seed + 1
             sets.append(gen.generated_worlds(args.world_seed + 1, args.centre, ("centre",)))
+        if args.pursuit:  # a third: a lamp round a rectangle, generator seed world_seed + 2
+            sets.append(gen.generated_worlds(args.world_seed + 2, args.pursuit, ("pursuit",)))
         kinds, episodes = [k for ws in sets for k, _ in ws], args.gen_episodes
         table = {}
         pool = {n: _genome(db, n, args.db) for n in _pool(db, last, args)}  # all read first

@@ -15,7 +15,9 @@ the same seed. Each world:
   400–700 mm long, 150–300 mm from it, stands between it and every start) or ``moving`` (one
   lamp on a closed path of 1–3 waypoints, 10–20 mm/s), ``bay`` (as ``screen``, but the wall juts
   from an arena wall across 45–70 % of the floor, so the only way to the lamp is round its free
-  end; only when asked for, eighth round). Kinds come in a fixed cycle
+  end; only when asked for, eighth round), ``pursuit`` (one lamp going round a rectangle with
+  sides of 400–700 mm, 12–22 mm/s: long straight legs to follow; only when asked for, thirteenth
+  stop). Kinds come in a fixed cycle
   (``KINDS``), so any 8 consecutive worlds hold 3 mid, 2 screen, 2 wall, 1 moving (``centre``
   only when asked for: ``generated_worlds(seed, n, kinds=("centre",))``);
 * 1–4 boxes and cylinders, none within 150 mm of a lamp (or of a lamp's path), none on the screen;
@@ -37,7 +39,7 @@ from ens3.common.errors import Ens3Error, ScriptParser, int_in, script_main
 from ens3.common.world import World, parse_world
 
 KINDS = ("mid", "screen", "wall", "moving", "mid", "screen", "wall", "mid")
-ALL_KINDS = ("mid", "centre", "wall", "screen", "bay", "moving")
+ALL_KINDS = ("mid", "centre", "wall", "screen", "bay", "moving", "pursuit")
 DARK = 350.0  # min_lamp_distance of every generated world, mm
 MID = 400.0  # a mid-floor lamp is at least this far from every arena wall, mm
 CENTRE = 550.0  # a centre lamp is at least this far from every arena wall, mm
@@ -66,6 +68,18 @@ def _lamp_wall(rng: np.random.Generator, w: float, h: float) -> tuple[float, flo
 
 def _lamp_any(rng: np.random.Generator, w: float, h: float) -> tuple[float, float]:
     return _u(rng, 60, w - 60), _u(rng, 60, h - 60)
+
+
+def _pursuit(rng: np.random.Generator, w: float, h: float) -> dict[str, Any]:
+    """A lamp at a corner of a rectangle (sides 400–700 mm, ≥ 200 mm from the walls) that goes
+    round it, either way, at 12–22 mm/s."""
+    a, b = _u(rng, 400, min(700, w - 400)), _u(rng, 400, min(700, h - 400))
+    x0, y0 = _u(rng, 200, w - 200 - a), _u(rng, 200, h - 200 - b)
+    corners = [[x0, y0], [round(x0 + a, 1), y0], [round(x0 + a, 1), round(y0 + b, 1)],
+               [x0, round(y0 + b, 1)]]
+    if rng.uniform() < 0.5:
+        corners = [corners[0], *corners[:0:-1]]
+    return {"position": corners[0], "path": {"waypoints": corners[1:], "speed": _u(rng, 12, 22)}}
 
 
 def _segment_distance(p: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
@@ -189,6 +203,8 @@ def random_world(rng: np.random.Generator, name: str, kind: str | None = None) -
             wall, lamp, region = drawn
             walls.append(wall)
             lights.append({"position": list(lamp)})
+        elif kind == "pursuit":
+            lights.append(_pursuit(rng, w, h))
         elif kind == "moving":
             lamp = (_u(rng, 200, w - 200), _u(rng, 200, h - 200))
             points = [[_u(rng, 200, w - 200), _u(rng, 200, h - 200)] for _ in range(int(rng.integers(1, 4)))]

@@ -18,7 +18,8 @@ load_script("phototaxis_select")  # imported by the next as its sibling
 restarts = load_script("phototaxis_restarts")
 _PATH = EXPERIMENTS / "phototaxis_restarts.py"
 _TINY = Path(__file__).resolve().parents[1] / "integration" / "tiny_light.toml"
-_CHOICE = "--choice=--generated 2 --centre 1 --gen-episodes 1 --steps 60 --gens 1 --top 2"
+_CHOICE = ("--choice=--generated 2 --centre 1 --pursuit 1 --gen-episodes 1 --steps 60 --gens 1 "
+           "--top 2")
 
 
 def _c(run: int, score: float) -> object:
@@ -69,6 +70,8 @@ def test_real_runs_stop_at_the_bar_then_go_on_from_what_is_there(tmp_path: Path)
     assert _seed_in(tmp_path / "seed3_run0.sqlite") == (3, "finished")
     assert not (tmp_path / "seed3_run1.sqlite").exists()
     assert (tmp_path / "net.json").read_text() == (tmp_path / "seed3_run0.json").read_text()
+    scored = json.loads((tmp_path / "seed3_run0.scores.json").read_text())["kinds"]
+    assert scored[-2:] == ["centre", "pursuit"] and len(scored) == 4  # F's three sets of worlds
 
     again = _run(tmp_path, "--runs", "2", "--bar", "100", _CHOICE)
     assert again.returncode == 0, again.stderr

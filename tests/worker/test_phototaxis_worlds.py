@@ -121,3 +121,24 @@ def test_bay_worlds_hide_the_lamp_behind_a_wall_jutting_from_an_arena_wall() -> 
         assert region is not None and region.min_lamp_distance == 350
         corners = [(x, y) for x in region.x for y in region.y]
         assert all(_side(c, a, b) * _side(lamp, a, b) < 0 for c in corners)
+
+
+def test_pursuit_worlds_send_the_lamp_round_a_rectangle() -> None:
+    """Asked for the pursuit kind, the generator sends the one lamp round a rectangle with sides
+    of 400–700 mm, ≥ 200 mm from every wall, at 12–22 mm/s; both ways round occur."""
+    turns = set()
+    for kind, w in gen.generated_worlds(1002, 16, ("pursuit",)):
+        (lamp,) = w.lights
+        assert kind == "pursuit" and lamp.path is not None and 12 <= lamp.path.speed <= 22
+        corners = [tuple(lamp.position), *(tuple(q) for q in lamp.path.waypoints)]
+        assert len(corners) == 4
+        legs = list(zip(corners, corners[1:] + corners[:1], strict=True))
+        for p, q in legs:  # axis-parallel sides, opposite sides equal
+            assert (p[0] == q[0]) != (p[1] == q[1]) and 400 - 0.1 <= math.dist(p, q) <= 700 + 0.1
+        assert math.isclose(math.dist(*legs[0]), math.dist(*legs[2]), abs_tol=0.2)
+        xs, ys = [c[0] for c in corners], [c[1] for c in corners]
+        assert min(xs) >= 200 and min(ys) >= 200
+        assert max(xs) <= w.arena.width - 200 + 0.1 and max(ys) <= w.arena.height - 200 + 0.1
+        (a, b), (_, c) = legs[0], legs[1]
+        turns.add(np.sign(_side(c, a, b)))
+    assert turns == {-1.0, 1.0}
