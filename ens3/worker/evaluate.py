@@ -100,7 +100,10 @@ def _batch(genomes: Sequence[Genome], worlds: Sequence[World], robot: RobotConfi
     poses = [start_pose(w, s, g)
              for w, s, g in zip(worlds, starts or [None] * k, rngs, strict=True)]
     bodies = SimBodies(worlds, robot, rngs, poses)
-    return run_episodes([Network(g) for g in genomes], bodies, task, steps, trace)
+    try:
+        return run_episodes([Network(g) for g in genomes], bodies, task, steps, trace)
+    finally:  # an interrupt too
+        bodies.close()
 
 
 def evaluate(

@@ -14,6 +14,7 @@ from ens3.common.seeding import cli_episode_seed
 from ens3.common.task import TaskConfig
 from ens3.common.world import load_world
 from ens3.worker.evaluate import evaluate, evaluate_episode, evaluate_episodes
+from ens3.worker.sim.khepera import SimBodies
 
 from .networks import braitenberg, constant_drive, lamp_seeker
 
@@ -123,3 +124,50 @@ def test_an_episode_runs_with_the_lamps_drawn_for_its_seed() -> None:
     assert wrong.fitness != drawn[0].fitness
     with pytest.raises(ValueError, match="for_episode"):
         SimBodies([world], RobotConfig(), [np.random.default_rng(0)])
+
+
+def _spaces(bodies: SimBodies) -> list:
+    return list(bodies._drive._every)
+
+
+def test_close_empties_every_space_of_the_batch_even_of_rows_dropped_before() -> None:
+    """close() takes every shape and body out of every space the batch had (a movable world's
+    own space of a row dropped by keep() too), so no pymunk finalizer has anything to remove
+    later, in whatever order it runs."""
+    worlds = [load_world("simple").for_episode(s) for s in range(3)]  # movable: own spaces
+    worlds += [load_world("light_open").for_episode(s) for s in range(2)]  # static: shared
+    bodies = SimBodies(worlds, RobotConfig(), [np.random.default_rng(s) for s in range(5)])
+    spaces = _spaces(bodies)
+    assert len(spaces) == 4 and all(space.shapes for space in spaces)
+    bodies.keep(np.array([1, 3]))
+    robots = list(bodies._drive.bodies)
+    bodies.close()
+    assert all(not space.shapes and not space.bodies for space in spaces)
+    assert all(robot.space is None for robot in robots)
+
+
+def test_a_batch_closes_its_bodies_when_interrupted(monkeypatch: pytest.MonkeyPatch) -> None:
+    """evaluate_episodes takes its batch's physics apart on the way out, an interrupt
+    (KeyboardInterrupt from SIGINT/SIGTERM mid-episode) included."""
+    import ens3.worker.evaluate as ev
+
+    made: list[SimBodies] = []
+    real = ev.SimBodies
+
+    def recording(*args: object) -> SimBodies:
+        made.append(real(*args))  # type: ignore[arg-type]
+        return made[-1]
+
+    def interrupted(*args: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ev, "SimBodies", recording)
+    genome = load_genome("experiments/braitenberg.json")
+    world = load_world("simple")
+    evaluate_episodes([genome], [world], RobotConfig(), TaskConfig(steps=5), [0])
+    monkeypatch.setattr(ev, "run_episodes", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        evaluate_episodes([genome], [world], RobotConfig(), TaskConfig(steps=5), [1])
+    assert len(made) == 2
+    for bodies in made:
+        assert all(not space.shapes and not space.bodies for space in _spaces(bodies))

@@ -172,6 +172,10 @@ class SimBodies:
         self._left, self._right = np.zeros(len(self)), np.zeros(len(self))
         self._drive.halt()
 
+    def close(self) -> None:
+        """The batch is over: its physics is taken apart now, not by pymunk's finalizers."""
+        self._drive.close()
+
     # --- extras for drawing and tests -----------------------------------------------------
 
     def movable_positions(self, row: int) -> list[tuple[float, float]]:

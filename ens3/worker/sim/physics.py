@@ -118,8 +118,19 @@ class Drive:
         self.bodies, self.spaces = bodies, spaces
         self.fast = fast and _lib is not None
         self._unique = _unique(spaces)
+        self._every = self._unique  # kept through keep(), for close()
         self._handles = [b._body for b in bodies]
         self._cp_spaces = [sp._space for sp in self._unique]
+
+    def close(self) -> None:
+        """Empty every space the batch had (shapes and bodies out) while none is locked.
+
+        Left to themselves, a space, its bodies and shapes are freed by pymunk's finalizers in
+        whatever order the cyclic garbage collector picks; a body freed while its space is being
+        iterated (locked) aborts the whole process in chipmunk. Emptied, nothing is left to
+        remove then."""
+        for space in self._every:
+            space.remove(*space.shapes, *space.bodies)
 
     def poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """x, y, angle (raw, unwrapped) of every row."""
