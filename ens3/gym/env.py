@@ -85,6 +85,7 @@ class _Cohort:
 
     lock: Lockstep
     slots: np.ndarray
+    bodies: SimBodies  # the lock's, taken apart when the cohort ends (SimBodies.close)
 
 
 class _Robots:
@@ -102,8 +103,9 @@ class _Robots:
         worlds = [self.worlds[i].for_episode(seed) for i, seed in zip(slots.tolist(), seeds,
                                                                         strict=True)]
         poses = [start_pose(w, s, g) for w, s, g in zip(worlds, starts, rngs, strict=True)]
-        lock = Lockstep(SimBodies(worlds, self.robot, rngs, poses), self.task)
-        self.cohorts.append(_Cohort(lock, slots.copy()))
+        bodies = SimBodies(worlds, self.robot, rngs, poses)
+        lock = Lockstep(bodies, self.task)
+        self.cohorts.append(_Cohort(lock, slots.copy(), bodies))
         self.running[slots] = True
         return lock.sense().copy()
 
@@ -126,12 +128,16 @@ class _Robots:
             if ended.any():
                 lock.drop(np.flatnonzero(ended))
                 self.running[slots[ended]] = False
+        for cohort in self.cohorts:
+            if not cohort.lock.live.size:
+                cohort.bodies.close()
         self.cohorts = [c for c in self.cohorts if c.lock.live.size]
         return obs, rewards, terminated, truncated
 
     def close(self) -> None:
         for cohort in self.cohorts:
-            cohort.lock.bodies.stop()
+            cohort.bodies.stop()
+            cohort.bodies.close()
         self.cohorts = []
         self.running[:] = False
 

@@ -248,3 +248,20 @@ def test_bad_input_is_a_clear_error() -> None:
         KheperaVectorEnv(3, ["simple", "simple"])
     with pytest.raises(ValueError, match="observation"):
         NetworkPolicy(BRAITENBERG)(np.zeros(16))
+
+
+def test_an_ended_episode_and_a_closed_env_leave_no_physics_behind() -> None:
+    """When an episode ends, and when the env closes, its batch's pymunk spaces are emptied
+    (SimBodies.close), not left to pymunk's finalizers."""
+    env = KheperaVectorEnv(num_envs=2, world="challenging", steps=20)
+    env.reset(seed=1)
+    first = [space for c in env._robots.cohorts for space in c.bodies._drive._every]
+    assert first and all(space.bodies for space in first)
+    for _ in range(20):  # both episodes end at step 20 at the latest
+        env.step(np.zeros((2, 2)))
+    assert all(not space.bodies and not space.shapes for space in first)
+    env.step(np.zeros((2, 2)))  # the autoreset (next-step mode): new episodes, new spaces
+    live = [space for c in env._robots.cohorts for space in c.bodies._drive._every]
+    assert live and all(space.bodies for space in live)
+    env.close()
+    assert all(not space.bodies and not space.shapes for space in live)
