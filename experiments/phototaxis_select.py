@@ -17,7 +17,7 @@ experiments/phototaxis_worlds.py (generator seed ``--world-seed``, default 1000;
 behind a screen, near a wall, moving lamp; ``--kinds`` another cycle) instead, ``--gen-episodes``
 episodes each (seed 29); ``--centre K2`` adds K2 worlds of the kind ``centre`` (a lamp ≥ 550 mm
 from every wall; generator seed world-seed + 1), ``--pursuit K3`` K3 of the kind ``pursuit`` (a
-lamp round a rectangle; generator seed world-seed + 2; thirteenth stop). Success in an episode: approach and stay; with
+lamp round a rectangle; generator seed world-seed + 2; thirteenth round). Success in an episode: approach and stay; with
 a moving lamp, follow ≥ 60 % of the time after reaching it. ``--score pooled`` (the default):
 the fraction of all (world, episode) pairs; ``--score kinds``: the worst kind's fraction, then
 the pooled one (it did worse). ``--scores FILE.json`` writes every candidate's successes per
