@@ -17,8 +17,9 @@ the same seed. Each world:
   from an arena wall across 45–70 % of the floor, so the only way to the lamp is round its free
   end; only when asked for, eighth round), ``pursuit`` (one lamp going round a rectangle with
   sides of 400–700 mm, 12–22 mm/s: long straight legs to follow; only when asked for, thirteenth
-  round). Kinds come in a fixed cycle (``KINDS``), so any 8 consecutive worlds hold 3 mid, 2 screen, 2 wall, 1 moving (``centre``
-  only when asked for: ``generated_worlds(seed, n, kinds=("centre",))``);
+  round). Kinds come in a fixed cycle (``KINDS``), so any 8 consecutive worlds hold 3 mid,
+  2 screen, 2 wall, 1 moving (``centre`` only when asked for:
+  ``generated_worlds(seed, n, kinds=("centre",))``);
 * 1–4 boxes and cylinders, none within 150 mm of a lamp (or of a lamp's path), none on the screen;
 * starts from a ``start_region`` (the whole floor, or the far side of the screen) with
   ``min_lamp_distance = 350``: every episode begins in the dark.
