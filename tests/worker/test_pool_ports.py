@@ -39,16 +39,24 @@ def test_no_room_outside_the_range_falls_back_to_the_kernel(
     ranges.write_text("1024 65535")
     monkeypatch.setattr(pool, "EPHEMERAL", ranges)
     port = pool.free_loopback_port()
+    assert 1024 <= port <= 65535  # the kernel's own pick, never port 0
     with socket.socket() as s:
         s.bind(("127.0.0.1", port))
 
 
 def test_a_taken_port_is_skipped(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A port someone listens on is never returned: the picker tries another."""
+    """A port someone listens on is never returned: drawn twice, the picker draws again."""
+    real = pool.random.SystemRandom.randrange
+    draws: list[int] = []
+
+    def rigged(self: object, a: int, b: int) -> int:
+        draws.append(busy if len(draws) < 2 else real(self, a, b))  # type: ignore[arg-type]
+        return draws[-1]
+
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", pool.free_loopback_port()))
         taken.listen(1)
         busy = taken.getsockname()[1]
-        picks = iter([busy, busy, busy + 1 if busy < 32767 else busy - 1])
-        monkeypatch.setattr(pool.random.SystemRandom, "randrange", lambda self, a, b: next(picks))
-        assert pool.free_loopback_port() != busy
+        monkeypatch.setattr(pool.random.SystemRandom, "randrange", rigged)
+        port = pool.free_loopback_port()
+    assert draws[:2] == [busy, busy] and len(draws) >= 3 and port == draws[-1] != busy
