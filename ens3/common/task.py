@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Literal
 
@@ -34,7 +35,9 @@ class TaskConfig(BaseModel):
       ``search_pays = "at_lamp"`` pays those cells together at the step the lamp is first
       faced, so a search that never reaches a lamp earns nothing ("always", the default, pays
       each cell as it is entered).
-    * total = mean over episodes − cost_neuron·hidden − cost_synapse·synapses.
+    * total = mean over episodes − cost_neuron·hidden − cost_synapse·synapses; with
+      ``worst_share`` s < 1 (not the paper's) the mean is over the worst ⌈s·n⌉ of the n
+      episodes only, so a controller is paid for the starts it handles worst.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
@@ -58,6 +61,9 @@ class TaskConfig(BaseModel):
     search_pays: SearchPays = Field(
         "always", description="search term: pay each cell as it is entered (always) or all "
         "of them when the lamp is first faced (at_lamp: a search that finds nothing earns 0)")
+    worst_share: float = Field(
+        1.0, gt=0.0, le=1.0, description="total fitness: the mean over the worst ⌈share·n⌉ "
+        "of an individual's n episodes; 1 = the mean of all (the paper's)")
     cost_neuron: float = Field(0.0, ge=0, le=L.MAX_PARAM)
     cost_synapse: float = Field(0.0, ge=0, le=L.MAX_PARAM)
 
@@ -71,11 +77,20 @@ class TaskConfig(BaseModel):
         return self.cost_neuron * hidden + self.cost_synapse * synapses
 
     def total_fitness(self, episodes: Sequence[float], hidden: int, synapses: int) -> float:
-        """An individual's fitness: the mean of its episodes' fitness minus its network cost.
+        """An individual's fitness: the mean of its episodes' fitness (of the worst
+        ``worst_share`` of them) minus its network cost.
 
         The one place this formula is written: the coordinator scores with it, the worker
         and analysis use it through ``worker.fitness.total_fitness``.
         """
         if len(episodes) == 0:
             raise ValueError("total fitness needs at least one episode")
-        return float(np.mean(episodes)) - self.network_cost(hidden, synapses)
+        return float(np.mean(self.counted(episodes))) - self.network_cost(hidden, synapses)
+
+    def counted(self, episodes: Sequence[float]) -> Sequence[float]:
+        """The episodes the total is the mean of: all of them, or the worst ⌈share·n⌉."""
+        if self.worst_share >= 1.0:
+            return episodes  # the paper's mean, summed in the given order
+        # the 1e-9: 0.28 · 25 is 7.000000000000001 in floats, and must keep 7 episodes
+        keep = max(1, math.ceil(self.worst_share * len(episodes) - 1e-9))
+        return sorted(episodes)[:keep]

@@ -192,6 +192,15 @@ def test_score_is_episode_mean_minus_costs_and_quarantined_scores_worst() -> Non
     assert stats["best"] == 11.0 and stats["best_individual"] == 0 and stats["size"] == 3
 
 
+def test_score_with_worst_share_is_the_mean_of_the_worst_episodes() -> None:
+    """task.worst_share = 0.5: an individual's total is the mean of its worst half of
+    episodes (here 2 of 4, in any episode order), minus its costs."""
+    task = experiment(task={"worst_share": 0.5, "cost_synapse": 1.0}).task
+    evals = [EvaluationInfo(0, k, f, 5, False, "w", "sim")
+             for k, f in enumerate([9.0, 1.0, 7.0, 3.0])]
+    assert score([member(0, synapses=2)], evals, task) == {0: 2.0 - 2.0}
+
+
 def test_champions_get_robot_jobs_outside_selection() -> None:
     """robot_tests.evaluate_best_every = 2 queues robot jobs for the champion of every 2nd
     generation; they carry a trace request and never block or enter selection."""
