@@ -60,7 +60,8 @@ class GenerationReport:
 def score(
     members: Sequence[MemberInfo], evaluations: Sequence[EvaluationInfo], task: TaskConfig
 ) -> dict[int, float]:
-    """Total fitness per individual: mean over its episodes − cost terms (docs/design.md §3).
+    """Total fitness per individual: mean over its episodes (``task.worst_share``) − cost terms
+    (docs/design.md §3).
 
     An individual whose every episode was quarantined scores as the worst of the generation.
     """

@@ -24,7 +24,8 @@
   ``search_pays = "at_lamp"`` the cells are paid together at the step the lamp is first faced,
   so a robot that never faces one earns nothing by it (eleventh round). It reads the robot's
   position: only a simulated robot can be scored by it.
-* total = mean over an individual's episodes − cost_neuron·hidden − cost_synapse·synapses.
+* total = mean over an individual's episodes (or its worst ``worst_share`` of them) −
+  cost_neuron·hidden − cost_synapse·synapses.
 
 Episode sums are raw (no cost); the cost is taken once per individual by
 ``TaskConfig.total_fitness``, the one place the total is written.
