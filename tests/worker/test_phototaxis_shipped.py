@@ -7,6 +7,8 @@ from __future__ import annotations
 import statistics
 from pathlib import Path
 
+import pytest
+
 from ens3.common.network import load_genome
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
@@ -29,12 +31,16 @@ SECOND = tuple(sorted(str(p) for p in Path("experiments/worlds").glob("light_sec
 THIRD = tuple(sorted(str(p) for p in Path("experiments/worlds").glob("light_third_*.toml")))
 
 
-def test_no_stage_of_the_shipped_experiment_is_a_held_out_world() -> None:
+PILOTS = tuple(sorted(str(p) for p in Path("experiments").glob("phototaxis_i19*/*.toml")))
+
+
+@pytest.mark.parametrize("experiment", (EXPERIMENT, *PILOTS))
+def test_no_stage_of_the_shipped_experiment_is_a_held_out_world(experiment: str) -> None:
     """The worlds the champion is re-tested in are unseen by evolution: no stage of
-    experiments/phototaxis.toml has the name or the lamps of a held-out light world, of the
-    first set, the second or the third (``--set second`` and ``--set third`` of the re-test
-    script: eight worlds each)."""
-    stages = prepare(EXPERIMENT).worlds
+    experiments/phototaxis.toml, nor of any pilot of issue 19 (experiments/phototaxis_i19*/),
+    has the name or the lamps of a held-out light world, of the first set, the second or the
+    third (``--set second`` and ``--set third`` of the re-test script: eight worlds each)."""
+    stages = prepare(experiment).worlds
     assert len(SECOND) == len(THIRD) == 8
     for path in HELD_OUT + SECOND + THIRD:
         held = load_world(path)
