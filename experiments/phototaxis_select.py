@@ -46,7 +46,7 @@ from ens3.common.network import Genome, parse_genome, save_genome
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
 from ens3.common.task import TaskConfig
-from ens3.common.world import load_world
+from ens3.common.world import World, load_world
 from ens3.worker.behaviour import episode_behaviours
 from ens3.worker.evaluate import evaluate_episodes
 
@@ -68,12 +68,13 @@ def _generator():
     return module
 
 
-def successes(genome, worlds, episodes: int, steps: int) -> list[int]:
-    """Per world, in how many of ``episodes`` episodes (seed 29) the genome succeeds: approach
-    and stay, or with a moving lamp follow ≥ 60 %; all episodes in one lockstep call."""
+def successes(genome, worlds, episodes: int, steps: int, seed: int = GEN_SEED) -> list[int]:
+    """Per world, in how many of ``episodes`` episodes (seed 29 unless told) the genome
+    succeeds: approach and stay, or with a moving lamp follow ≥ 60 %; all episodes in one
+    lockstep call."""
     task = TaskConfig(kind="phototaxis", steps=steps)
     runs = [w for w in worlds for _ in range(episodes)]
-    seeds = [cli_episode_seed(GEN_SEED, k) for k in range(len(runs))]
+    seeds = [cli_episode_seed(seed, k) for k in range(len(runs))]
     results = evaluate_episodes([genome] * len(runs), runs, RobotConfig(), task, seeds, trace=True)
     out = [0] * len(worlds)
     behaviours = episode_behaviours(results, runs, seeds, RobotConfig(), steps)
@@ -227,6 +228,21 @@ def _scores(paths: list[str], pool: list[int]) -> tuple[list[str], int, dict[str
     return kinds, episodes, {str(n): [x for _, _, c in files for x in c[str(n)]] for n in pool}
 
 
+def world_sets(world_seed: int, generated: int, centre: int = 0, pursuit: int = 0,
+               kinds: tuple[str, ...] | None = None) -> list[list[tuple[str, World]]]:
+    """F's worlds, (kind, world) pairs in sets: ``generated`` worlds cycling through ``kinds``
+    (the generator's KINDS by default) at generator seed ``world_seed``, then ``centre`` centre
+    worlds at world_seed + 1 and ``pursuit`` pursuit worlds at world_seed + 2 (empty sets left
+    out)."""
+    gen = _generator()
+    sets = [gen.generated_worlds(world_seed, generated, kinds or gen.KINDS)]
+    if centre:  # a lamp ≥ 550 mm from every wall
+        sets.append(gen.generated_worlds(world_seed + 1, centre, ("centre",)))
+    if pursuit:  # a lamp round a rectangle (thirteenth round)
+        sets.append(gen.generated_worlds(world_seed + 2, pursuit, ("pursuit",)))
+    return sets
+
+
 def choose_generated(db: sqlite3.Connection, last: list[int],
                      args: argparse.Namespace) -> tuple[int, float]:
     """The fourth round's choice: every candidate in K generated worlds. Returns the chosen
@@ -234,13 +250,8 @@ def choose_generated(db: sqlite3.Connection, last: list[int],
     if args.from_scores:
         kinds, episodes, table = _scores(args.from_scores, _pool(db, last, args))
     else:
-        gen = _generator()
-        kinds_cycle = tuple(args.kinds.split(",")) if args.kinds else gen.KINDS
-        sets = [gen.generated_worlds(args.world_seed, args.generated, kinds_cycle)]
-        if args.centre:  # a second set: K2 centre worlds, generator seed world_seed + 1
-            sets.append(gen.generated_worlds(args.world_seed + 1, args.centre, ("centre",)))
-        if args.pursuit:  # a third: a lamp round a rectangle, generator seed world_seed + 2
-            sets.append(gen.generated_worlds(args.world_seed + 2, args.pursuit, ("pursuit",)))
+        kinds_cycle = tuple(args.kinds.split(",")) if args.kinds else None
+        sets = world_sets(args.world_seed, args.generated, args.centre, args.pursuit, kinds_cycle)
         kinds, episodes = [k for ws in sets for k, _ in ws], args.gen_episodes
         table = {}
         pool = {n: _genome(db, n, args.db) for n in _pool(db, last, args)}  # all read first

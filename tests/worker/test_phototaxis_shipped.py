@@ -35,7 +35,7 @@ PILOTS = tuple(sorted(str(p) for p in Path("experiments").glob("phototaxis_i19*/
 
 
 @pytest.mark.parametrize("experiment", (EXPERIMENT, *PILOTS))
-def test_no_stage_of_the_shipped_experiment_is_a_held_out_world(experiment: str) -> None:
+def test_no_stage_of_the_shipped_experiment_or_a_pilot_is_a_held_out_world(experiment: str) -> None:
     """The worlds the champion is re-tested in are unseen by evolution: no stage of
     experiments/phototaxis.toml, nor of any pilot of issue 19 (experiments/phototaxis_i19*/),
     has the name or the lamps of a held-out light world, of the first set, the second or the
