@@ -1,4 +1,4 @@
-"""ens3 CLI, simulator commands: ``evaluate``, ``replay``, ``worlds``, ``world show``.
+"""ens3 CLI, simulator commands: ``evaluate``, ``replay``, ``worlds``, ``world show|generate``.
 
 Episode k of ``--seed S`` uses the seed ``common.seeding.cli_episode_seed(S, k)`` (a
 ``numpy.random.SeedSequence`` of (tag, S, k)), so the same flags give the same numbers, and
@@ -163,11 +163,34 @@ def world_show(
     typer.echo(f"{output}: {w.name}")
 
 
+def world_generate(
+    output: Annotated[Path, typer.Option("-o", "--output", help="world-set TOML file to write")],
+    seed: Annotated[int, typer.Option("--seed", min=0, max=2**63 - 1, help="generator seed")] = 1000,
+    n: Annotated[int, typer.Option("-n", min=1, max=1000, help="how many worlds")] = 20,
+    kinds: Annotated[str | None, typer.Option(
+        "--kinds", help="comma-separated kinds to cycle through (mid, centre, wall, screen, bay, "
+                        "moving, pursuit; default mid,screen,wall,moving,mid,screen,wall,mid)")] = None,
+) -> None:
+    """Draw fresh random rooms into one world-set file (stages and suites name one as FILE#NAME)."""
+    from ens3.common.rooms import KINDS, generated_worlds, world_set_toml
+
+    cycle = tuple(k.strip() for k in kinds.split(",")) if kinds else KINDS
+    worlds = [w for _kind, w in generated_worlds(seed, n, cycle)]  # a bad kind fails before writing
+    comment = (f"{n} rooms drawn by: ens3 world generate --seed {seed} -n {n} "
+               f"--kinds {','.join(cycle)} -o {output.name}")
+    try:
+        output.write_text(world_set_toml(worlds, comment))
+    except OSError as exc:
+        raise Ens3Error(f"{output}: cannot write ({exc.strerror})") from None
+    typer.echo(f"{output}: {n} worlds, {worlds[0].name} … {worlds[-1].name}")
+
+
 def register(app: typer.Typer) -> None:
     """Add the simulator commands (and the ``world`` group) to ``app``."""
     app.command()(evaluate)
     app.command()(replay)
     app.command()(worlds)
-    world_app = typer.Typer(help="Look at one world.", no_args_is_help=True)
+    world_app = typer.Typer(help="Look at one world, or draw new ones.", no_args_is_help=True)
     world_app.command("show")(world_show)
+    world_app.command("generate")(world_generate)
     app.add_typer(world_app, name="world")

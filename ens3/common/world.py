@@ -402,10 +402,14 @@ def parse_world(data: dict[str, Any], origin: str = "world") -> World:
 
 
 def load_world(name_or_path: str) -> World:
-    """A built-in world by name, or a world TOML file by path."""
+    """A built-in world by name, a world TOML file by path, or one world of a world set by
+    ``path#name`` (a TOML file of ``[[worlds]]`` tables: many generated rooms in one file)."""
     if name_or_path in builtin_worlds():
         res = resources.files(_WORLDS_PACKAGE).joinpath(f"{name_or_path}.toml")
         return _parse_text(res.read_text(), f"worlds/{name_or_path}.toml")
+    file, member = split_member(name_or_path)
+    if member is not None:
+        return _set_member(Path(file), member)
     path = Path(name_or_path)
     if not path.exists() and path.suffix != ".toml" and len(path.parts) == 1:
         raise Ens3Error(
@@ -413,6 +417,50 @@ def load_world(name_or_path: str) -> World:
             "or give the path of a .toml file"
         )
     return _parse_text(read_text(path), str(path))
+
+
+def split_member(ref: str) -> tuple[str, str | None]:
+    """``"rooms.toml#r7"`` → ``("rooms.toml", "r7")``; a reference without ``#`` (or a file
+    whose own name holds one) has no member."""
+    file, sep, member = ref.rpartition("#")
+    if not sep or not file or Path(ref).exists():
+        return ref, None
+    return file, member
+
+
+def resolve_world_ref(ref: str, base: Path) -> str:
+    """A stage's world reference with its file made relative to ``base`` (the experiment's
+    folder); a built-in name, or a file that is not there, is left as written."""
+    file, member = split_member(ref)
+    p = Path(file)
+    candidate = p if p.is_absolute() else base / p
+    if not candidate.exists():
+        return ref
+    return str(candidate) if member is None else f"{candidate}#{member}"
+
+
+def world_set(path: Path) -> list[World]:
+    """Every world of a world-set file, in file order (names must be unique)."""
+    origin = str(path)
+    data = parse_toml(read_text(path), origin)
+    items = data.get("worlds")
+    if set(data) != {"worlds"} or not isinstance(items, list) or not items:
+        raise Ens3Error(f"{origin}: a world set holds one non-empty [[worlds]] array and nothing else")
+    if len(items) > L.MAX_SHAPES:
+        raise Ens3Error(f"{origin}: {len(items)} worlds; at most {L.MAX_SHAPES} allowed")
+    worlds = [parse_world(w, f"{origin}: worlds.{i}") for i, w in enumerate(items)]
+    names = [w.name for w in worlds]
+    if len(set(names)) != len(names):
+        dup = next(n for n in names if names.count(n) > 1)
+        raise Ens3Error(f"{origin}: world name {dup!r} is given twice")
+    return worlds
+
+
+def _set_member(path: Path, member: str) -> World:
+    worlds = {w.name: w for w in world_set(path)}
+    if member not in worlds:
+        raise Ens3Error(f"{path}: no world named {member!r} in this world set")
+    return worlds[member]
 
 
 def _parse_text(text: str, origin: str) -> World:

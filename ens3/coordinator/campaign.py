@@ -23,7 +23,7 @@ from ens3.common.errors import Ens3Error, parse_toml, read_text
 from ens3.common.experiment import parse_experiment
 from ens3.common.live import LiveParams
 from ens3.common.network import load_genome
-from ens3.common.world import load_world
+from ens3.common.world import load_world, resolve_world_ref
 from ens3.coordinator.runner import CODE_VERSION, Prepared, RunRef, run_key, stored_stage_worlds
 from ens3.coordinator.store.records import RunInfo, RunStore
 
@@ -67,7 +67,7 @@ def prepare_arm(path: Path, campaign: Campaign, arm: Arm, seed: int) -> Prepared
     data["name"] = f"{campaign.name}-{arm.name}-s{seed}"
     exp = parse_experiment(data, f"arm {arm.name} ({exp_path} with its overrides)")
     base = exp_path.parent
-    worlds = [[_in(where, partial(load_world, _resolve(name, base))).model_dump(mode="json")
+    worlds = [[_in(where, partial(load_world, resolve_world_ref(name, base))).model_dump(mode="json")
                for name in s.world_names] for s in exp.stages]
     module = None
     if exp.module is not None:
@@ -87,7 +87,7 @@ def _in(where: str, read: Callable[[], T]) -> T:
 def comparison(path: Path, campaign: Campaign) -> dict[str, Any]:
     """What every run of the campaign is tagged with, whatever its cell (held-out worlds read)."""
     held = campaign.held_out
-    worlds = [_in("held_out", partial(load_world, _resolve(w, path.parent)))
+    worlds = [_in("held_out", partial(load_world, resolve_world_ref(w, path.parent)))
               .model_dump(mode="json") for w in held.worlds]
     return {"name": campaign.name, "arms": [a.name for a in campaign.arms],
             "threshold": campaign.threshold,

@@ -31,7 +31,7 @@ from ens3.common.live import LiveParams
 from ens3.common.messages import DEFAULT_BATCH, ControlReply, ControlRequest
 from ens3.common.network import Genome, load_genome
 from ens3.common.version import __version__
-from ens3.common.world import load_world
+from ens3.common.world import load_world, resolve_world_ref
 from ens3.coordinator.dispatch.dispatcher import DispatchSettings, ZenohDispatcher
 from ens3.coordinator.dispatch.inline import InlineDispatcher
 from ens3.coordinator.dispatch.protocol import Dispatcher
@@ -97,8 +97,7 @@ def prepare_experiment(exp: Experiment, base: Path, seed: int | None = None) -> 
 
 
 def _world(name: str, base: Path) -> Any:
-    candidate = _relative(name, base)
-    return load_world(str(candidate) if candidate.exists() else name)
+    return load_world(resolve_world_ref(name, base))
 
 
 def _relative(name: str, base: Path) -> Path:

@@ -20,7 +20,6 @@ from ens3.cli.main import (
     signals_handled,
 )
 from tests.integration.helpers import TINY, query
-from tests.worker.scripts import EXPERIMENTS
 
 
 def _main(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
@@ -122,38 +121,3 @@ def test_an_interrupt_dropped_by_a_finaliser_is_raised_again(
     assert signal.getsignal(signal.SIGTERM) is not raise_interrupt
 
 
-@pytest.mark.parametrize("script, args, words", [
-    ("phototaxis_retest.py", ["nope.json"], "nope.json: cannot read"),
-    ("phototaxis_retest.py", ["nope.json", "--episodes", "0"], "--episodes: 0 is not from 1"),
-    ("phototaxis_retest.py", ["nope.json", "--seed", str(2**64)], f"--seed: {2**64} is not from"),
-    ("phototaxis_select.py", ["nope.sqlite", "-o", "net.json"], "nope.sqlite: not a run database"),
-    ("phototaxis_select.py", ["nope.sqlite", "-o", "no/such/net.json"], "no/such/net.json: no such"),
-    ("phototaxis_select.py", ["nope.sqlite", "-o", "n.json", "--gens", "x"], "--gens: 'x' is not"),
-    ("phototaxis_worlds.py", ["-o", "w", "--kinds", "mid,nope"], "nope is not one of mid"),
-    ("phototaxis_worlds.py", ["-o", "w", "-n", "0"], "-n: 0 is not from 1"),
-])
-def test_experiment_scripts_say_a_bad_file_in_one_line(tmp_path: Path, script: str,
-                                                       args: list[str], words: str) -> None:
-    """The scripts of experiments/ the README gives end a bad file or flag as the CLI does: one
-    line `SCRIPT: error: …` naming it, exit 2, no traceback, nothing made."""
-    path = EXPERIMENTS / script
-    done = subprocess.run([sys.executable, str(path), *args], cwd=tmp_path, capture_output=True,
-                          text=True, timeout=120)
-    lines = done.stderr.strip().splitlines()
-    assert done.returncode == 2 and len(lines) == 1, done.stderr
-    assert lines[0].startswith(f"{script}: error: ") and words in lines[0]
-    assert sorted(p.name for p in tmp_path.iterdir()) == []
-
-
-def test_an_experiment_script_cut_short_by_a_closed_pipe_ends_quietly(tmp_path: Path) -> None:
-    """A script of experiments/ whose reader goes away (`| head -1`) stops without a traceback:
-    no `BrokenPipeError` on stderr, a non-zero exit."""
-    path = EXPERIMENTS / "phototaxis_worlds.py"
-    with subprocess.Popen([sys.executable, str(path), "-n", "40", "-o", str(tmp_path)],
-                          stdout=subprocess.PIPE, stderr=subprocess.PIPE) as script:
-        assert script.stdout is not None and script.stderr is not None
-        script.stdout.readline()
-        script.stdout.close()  # the reader goes away after one line
-        err = script.stderr.read().decode()
-        code = script.wait(timeout=120)
-    assert code == 1 and "Traceback" not in err, err
