@@ -28,12 +28,10 @@ from __future__ import annotations
 
 import itertools
 import math
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ens3.common import limits as L
 from ens3.common.errors import Ens3Error
 from ens3.common.world import World, parse_world
 

@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import statistics
 
-import pytest
-
 from ens3.common.network import load_genome
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
