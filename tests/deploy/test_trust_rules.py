@@ -15,7 +15,7 @@ from ens3.coordinator.dispatch.admission import Door
 from ens3.coordinator.dispatch.leases import LeaseBook
 from ens3.coordinator.dispatch.verify import Verifier, agrees
 from ens3.coordinator.store.records import DoneJobInfo, RunStore
-from tests.coordinator.test_store_contract import (  # the contract suite's stores
+from tests.coordinator.store.test_store_contract import (  # the contract suite's stores
     NOW,
     _generation0,
     _result,

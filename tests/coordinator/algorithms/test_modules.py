@@ -13,7 +13,7 @@ from ens3.common.network import Genome, Network
 from ens3.common.params import VariationParams
 from ens3.coordinator.algorithms.modules import expand_module, initial_population
 from ens3.coordinator.algorithms.variation import mutate
-from tests.coordinator.test_variation import genomes
+from tests.coordinator.algorithms.test_variation import genomes
 
 MODES = st.sampled_from(["restricted", "semi-restricted", "free"])
 

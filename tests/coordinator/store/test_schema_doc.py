@@ -25,7 +25,7 @@ from ens3.coordinator.store.records import (
 )
 from ens3.coordinator.store.sqlite import Store
 
-DOC = Path(__file__).resolve().parents[2] / "docs" / "schema.md"
+DOC = Path(__file__).resolve().parents[3] / "docs" / "schema.md"
 EPISODES = 2
 T0 = 1_780_000_000.0  # the example's clock for job events (2026-05-28)
 # generation → [(number, parent, role)]; children are new individuals born in that generation

@@ -122,7 +122,7 @@ def test_cmaes_network_is_fully_recurrent_at_the_outputs() -> None:
     assert all(len(q.genome.synapses) == 20 and not q.genome.hidden_ids for q in proposals)
 
 
-MODULE_A = Path(__file__).resolve().parents[2] / "experiments" / "modular" / "module_a.json"
+MODULE_A = Path(__file__).resolve().parents[3] / "experiments" / "modular" / "module_a.json"
 
 
 @pytest.mark.parametrize("mode", ["restricted", "semi-restricted", "free"])
@@ -159,7 +159,7 @@ def test_the_loop_numbers_proposals_kept_ones_keep_their_parents_number() -> Non
     """The loop, not the strategy, numbers: a kept proposal is its parent (same number, role
     elite or survivor, no new row); new ones count on from the first free number in proposal
     order, naming their parent's number; parentless ones are initial in generation 0."""
-    g = load_genome(Path(__file__).resolve().parents[2] / "experiments" / "braitenberg.json")
+    g = load_genome(Path(__file__).resolve().parents[3] / "experiments" / "braitenberg.json")
     first = number_proposals([Proposal(g), Proposal(g)], [], 0, 0)
     assert first.numbers == [0, 1] and [m.role for m in first.roster] == ["initial"] * 2
     proposals = [keep(g, 1, elite=True), keep(g, 0), Proposal(g, 1, ("w 0->8 +0.1",))]
