@@ -289,7 +289,7 @@ def run_experiment(
     file or, for a config, to ``base`` (default: the working directory). ``db`` defaults to
     ``runs/NAME-TIME.sqlite``. One line per generation goes to stdout. If it is interrupted
     (Ctrl-C) the run is saved as such and :func:`resume_run` goes on with it."""
-    from ens3.coordinator.runner import create_run, prepare, prepare_experiment
+    from ens3.coordinator.runs import create_run, prepare, prepare_experiment
 
     if seed is not None:
         seed = _count("seed", seed, L.MAX_ID, 0)
@@ -308,13 +308,14 @@ def run_experiment(
 def resume_run(db: str | Path) -> RunResult:
     """Go on with the unfinished run of ``db`` in this process (``ens3 run --resume DB
     --inline``); it ends with the lineage an uninterrupted run would have had."""
-    from ens3.coordinator.runner import resumable_run
+    from ens3.coordinator.runs import resumable_run
 
     return _coordinate(Path(db), resumable_run)
 
 
 def _coordinate(path: Path, pick: Any) -> RunResult:
-    from ens3.coordinator.runner import Transport, coordinate
+    from ens3.coordinator.dispatch.transport import Transport
+    from ens3.coordinator.runner import coordinate
     from ens3.coordinator.store.sqlite import Store
 
     with Store.open(path) as store:

@@ -5,12 +5,13 @@ one run path (no zenoh, no worker processes: a few seconds)."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 from ens3.common.campaign import load_campaign
 from ens3.coordinator.campaign import read_cells, runs_to_drive
-from ens3.coordinator.runner import Transport, coordinate
+from ens3.coordinator.dispatch.transport import Transport
+from ens3.coordinator.runner import coordinate
 from ens3.coordinator.store.sqlite import Store
+from ens3.coordinator.watch import Watch
 
 CAMPAIGN = Path(__file__).resolve().parent / "integration" / "campaign" / "campaign.toml"
 
@@ -23,10 +24,5 @@ def build_campaign_db(path: Path, campaign: Path = CAMPAIGN) -> Path:
     return path
 
 
-class Quiet:
+class Quiet(Watch):
     """A watch that shows nothing."""
-
-    def generation(self, coord: Any, report: Any) -> None: ...
-    def tick(self, coord: Any) -> None: ...
-    def run_done(self, coord: Any) -> None: ...
-    def close(self) -> None: ...

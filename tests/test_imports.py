@@ -9,6 +9,9 @@ a room is one of the folders of docs/design.md §1's table (``ens3.coordinator.s
 from __future__ import annotations
 
 import ast
+import functools
+import sys
+from collections.abc import Iterable
 from pathlib import Path
 
 import networkx as nx
@@ -60,6 +63,7 @@ def _imports(module: str, path: Path, known: dict[str, Path]) -> set[str]:
     return found
 
 
+@functools.cache  # read once: every test here looks at the same tree
 def _graph() -> nx.DiGraph:
     known = _modules()
     graph = nx.DiGraph()
@@ -69,17 +73,90 @@ def _graph() -> nx.DiGraph:
     return graph
 
 
-# The rooms of docs/design.md §1's table, most specific first; a module's room is the first
-# that holds it (worker/sim and worker/robot are part of the worker's room).
-ROOMS = ("ens3.coordinator.algorithms", "ens3.coordinator.store", "ens3.coordinator.dispatch",
-         "ens3.coordinator", "ens3.common", "ens3.worker", "ens3.deployment", "ens3.analysis",
-         "ens3.workbench", "ens3.cli", "ens3.migrations")
+# docs/design.md §1's table as data: what each room may import. A room is a folder of the
+# package (its sub-folders are in it: ``migrations/versions``), or the one module ``ens3.api``;
+# ``ens3`` is the package's own two files. An ``ens3…`` entry allows that module or package
+# and everything under it (``ens3.coordinator`` is the whole coordinator, sub-rooms included);
+# any other entry is an outside library, by the name it is imported as. The standard library
+# is free, but for ``sqlite3``: SQLite has one adapter, the store.
+DATA = {"numpy", "pydantic"}
+ALLOWED: dict[str, set[str]] = {
+    "ens3": {"ens3.api", "ens3.cli", "ens3.common", "ens3.worker"},
+    "ens3.common": DATA,
+    "ens3.coordinator.algorithms": {"ens3.common", "neat", "cma", *DATA},
+    "ens3.coordinator.store": {"ens3.common", "sqlalchemy", "alembic", "sqlite3", *DATA},
+    "ens3.coordinator.dispatch": {"ens3.common", "ens3.coordinator.store.records",
+                                  "ens3.deployment", "zenoh", *DATA},
+    # Orchestration binds the worker's two entry points a coordinator process runs itself —
+    # the inline evaluator and local worker processes (ens3/coordinator/local.py) — and hands
+    # them to dispatch as arguments: nothing else of the coordinator imports the worker.
+    "ens3.coordinator": {"ens3.common", "ens3.coordinator.algorithms", "ens3.coordinator.store",
+                         "ens3.coordinator.dispatch", "ens3.deployment", "ens3.worker.job",
+                         "ens3.worker.pool", "rich", *DATA},
+    "ens3.worker": {"ens3.common", "ens3.deployment", "ens3.worker.sim", "ens3.worker.robot",
+                    "numba", "zenoh", *DATA},
+    # the simulator: the one room with pymunk; it uses its floor's jit, body and trace
+    "ens3.worker.sim": {"ens3.common", "ens3.worker", "pymunk", "matplotlib", *DATA},
+    "ens3.worker.robot": {"ens3.common", "ens3.worker", "ens3.deployment", "serial", *DATA},
+    "ens3.deployment": {"ens3.common", "zenoh", "cryptography", *DATA},
+    "ens3.analysis": {"ens3.common", "ens3.coordinator", "ens3.worker", "matplotlib", "scipy",
+                      *DATA},
+    # as analysis, and analysis itself; a live run is reached through coordinator.client
+    "ens3.workbench": {"ens3.common", "ens3.coordinator", "ens3.worker", "ens3.analysis",
+                       "starlette", *DATA},
+    "ens3.api": {"ens3.common", "ens3.coordinator", "ens3.worker", *DATA},
+    "ens3.gym": {"ens3.api", "ens3.common", "ens3.worker", "gymnasium", *DATA},
+    "ens3.cli": {"ens3", "typer", "rich", "uvicorn", *DATA},
+    "ens3.migrations": {"ens3.coordinator.store", "alembic", "sqlalchemy"},
+}
+# Imports the table refuses that are left for now, each with its owner (the lead tightens):
+TOLERATED = {
+    # the verifier re-computes results with the worker's evaluator; branch `tail` makes it an
+    # argument, as the inline dispatcher's is
+    ("ens3.coordinator.dispatch.verify", "ens3.worker.job"),
+    # StorageFault belongs in store.records; branch `tail` owns dispatcher.py
+    ("ens3.coordinator.dispatch.dispatcher", "ens3.coordinator.store.database"),
+}
+# Rooms that are parts of one floor, for the circle test only: the worker drives its simulator
+# and its robot bridge, and they use the worker's jit, body and trace.
+PARTS = {"ens3.worker.sim": "ens3.worker", "ens3.worker.robot": "ens3.worker"}
+FREE = frozenset(sys.stdlib_module_names) - {"sqlite3"}
 
 
-def _room(module: str) -> str:
-    """The room of docs/design.md §1 a module sits in; a module outside them (``ens3``,
-    ``ens3.__main__``) is a room of its own."""
-    return next((r for r in ROOMS if module == r or module.startswith(r + ".")), module)
+def _room(module: str) -> str | None:
+    """The room of ALLOWED a module sits in (the longest that holds it); None if none does."""
+    if module in ("ens3", "ens3.__main__"):
+        return "ens3"
+    held = [r for r in ALLOWED if r != "ens3" and (module == r or module.startswith(r + "."))]
+    return max(held, key=len, default=None)
+
+
+def _covers(entry: str, module: str) -> bool:
+    return module == entry or module.startswith(entry + ".")
+
+
+def _room_violations(edges: Iterable[tuple[str, str]]) -> list[str]:
+    """The arrows of ``edges`` that docs/design.md §1's table does not allow."""
+    bad = []
+    for source, target in edges:
+        room = _room(source)
+        if room is None or room == _room(target) or (source, target) in TOLERATED:
+            continue
+        if not any(_covers(e, target) for e in ALLOWED[room] if _covers("ens3", e)):
+            bad.append(f"{source} -> {target} (room {room} may not import it)")
+    return sorted(bad)
+
+
+def _library_violations(imports: dict[str, set[str]]) -> list[str]:
+    """The outside libraries of ``imports`` (module -> names it imports) its room may not."""
+    bad = []
+    for module, names in imports.items():
+        room = _room(module)
+        if room is None:
+            continue
+        for name in sorted(names - FREE - {"ens3"} - ALLOWED[room]):
+            bad.append(f"{module} -> {name} (room {room} may not import it)")
+    return sorted(bad)
 
 
 def _circles(graph: nx.DiGraph) -> list[list[str]]:
@@ -103,11 +180,12 @@ def test_no_circle_between_modules() -> None:
 
 def test_no_circle_between_rooms() -> None:
     """Rooms form layers: no room imports, directly or through others, one that imports it back
-    (the store never reaches up into the run loop, the workbench never into the CLI)."""
+    (the store never reaches up into the run loop, the workbench never into the CLI). The
+    worker's simulator and robot bridge are parts of its floor here (``PARTS``)."""
     graph = _graph()
     rooms = nx.DiGraph()
     for source, target in graph.edges:
-        a, b = _room(source), _room(target)
+        a, b = (PARTS.get(r, r) for r in (_room(source) or source, _room(target) or target))
         if a != b:
             rooms.add_edge(a, b, via=f"{source} -> {target}")
     circles = _circles(rooms)
@@ -147,3 +225,51 @@ def test_one_read_model_the_database_is_read_only_by_the_store() -> None:
         if not module.startswith(inside) and _external_imports(path) & {"sqlalchemy", "sqlite3"}
     )
     assert offenders == []
+
+
+def _library_imports() -> dict[str, set[str]]:
+    return {module: set(names) for module, names in _read_library_imports().items()}
+
+
+@functools.cache
+def _read_library_imports() -> dict[str, frozenset[str]]:
+    return {module: frozenset(_external_imports(path)) for module, path in _modules().items()}
+
+
+def test_every_module_is_in_a_room() -> None:
+    """Every module of the package sits in a room of the table (a new module in an existing
+    folder is in its room at once; a new folder needs its row), and every ens3 name the table
+    allows exists (a misspelt entry would allow nothing)."""
+    modules = _modules()
+    assert sorted(m for m in modules if _room(m) is None) == []
+    named = {e for allowed in ALLOWED.values() for e in allowed if _covers("ens3", e)}
+    assert sorted(e for e in named | set(ALLOWED) if e not in modules) == []
+
+
+def test_each_room_imports_only_what_the_table_allows() -> None:
+    """Every arrow between rooms is one docs/design.md §1's table allows (``ALLOWED``): the
+    algorithms see only common, dispatch only common, store.records and deployment, the
+    simulator nothing of the coordinator; the few ``TOLERATED`` arrows are named with owners."""
+    assert _room_violations(_graph().edges) == []
+
+
+def test_each_room_imports_only_the_outside_libraries_the_table_allows() -> None:
+    """Outside libraries stay in their rooms: zenoh never in the store or the algorithms,
+    SQLAlchemy and sqlite3 only in the store and its migrations, pymunk only in the simulator."""
+    assert _library_violations(_library_imports()) == []
+
+
+def test_the_table_refuses_the_imports_issue_36_found_allowed() -> None:
+    """The four imports that the old checks let through, each added alone to the real tree,
+    are refused: the algorithms reaching SQLite, dispatch reaching analysis, the store reaching
+    zenoh, the simulator reaching the store."""
+    edges = list(_graph().edges)
+    for extra in [("ens3.coordinator.algorithms.selection", "ens3.coordinator.store.sqlite"),
+                  ("ens3.coordinator.dispatch.leases", "ens3.analysis.tables"),
+                  ("ens3.worker.sim.draw", "ens3.coordinator.store.records")]:
+        assert _room_violations([*edges, extra]) == [
+            f"{extra[0]} -> {extra[1]} (room {_room(extra[0])} may not import it)"]
+    libraries = _library_imports()
+    libraries["ens3.coordinator.store.memory"] |= {"zenoh"}
+    assert _library_violations(libraries) == [
+        "ens3.coordinator.store.memory -> zenoh (room ens3.coordinator.store may not import it)"]

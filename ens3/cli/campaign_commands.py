@@ -18,12 +18,14 @@ import typer
 from ens3.cli.main import raise_interrupt, signals_handled
 from ens3.cli.service_commands import Insecure, ZenohConfig, open_store
 from ens3.common.errors import Ens3Error
+from ens3.coordinator.watch import Watch
 
 if TYPE_CHECKING:
     from ens3.common.campaign import Campaign
     from ens3.coordinator.campaign import Cell, Slot
+    from ens3.coordinator.dispatch.transport import Transport
     from ens3.coordinator.evolution import GenerationReport
-    from ens3.coordinator.runner import Coordinator, Transport
+    from ens3.coordinator.watch import RunView
 
 
 def campaign(
@@ -94,7 +96,7 @@ def _transport(workers: int, listen: list[str] | None, zenoh_config: Path | None
                insecure: bool) -> Transport:
     """The campaign's zenoh transport: --listen (default a free loopback port) or the zenoh
     config's endpoints, with ``workers`` local workers; exposure checked."""
-    from ens3.coordinator.runner import Transport
+    from ens3.coordinator.dispatch.transport import Transport
     from ens3.deployment.exposure import check_exposure
     from ens3.worker.pool import loopback_endpoint
 
@@ -109,13 +111,15 @@ def _transport(workers: int, listen: list[str] | None, zenoh_config: Path | None
 def _drive(t: _Todo, lock: Callable[[], None] | None, transport: Transport) -> None:
     """The campaign's runs through the one run path, ``spec.concurrent`` at a time."""
     from ens3.coordinator.campaign import runs_to_drive
-    from ens3.coordinator.runner import coordinate, open_transport
+    from ens3.coordinator.dispatch.transport import open_transport
+    from ens3.coordinator.local import LOCAL_WORK
+    from ens3.coordinator.runner import coordinate
 
     spec, endpoints = t.spec, list(transport.listen)
     # from here on SIGTERM is Ctrl-C: the DB is touched, workers are started, all is undone
     with signals_handled([signal.SIGTERM], raise_interrupt), ExitStack() as stack:
         try:
-            link = open_transport(stack, transport)  # a port in use: no DB made
+            link = open_transport(stack, transport, LOCAL_WORK)  # a port in use: no DB made
             t.path.parent.mkdir(parents=True, exist_ok=True)
             store = stack.enter_context(open_store(t.path))
             if lock is not None:  # a new DB: ours from its creation
@@ -159,33 +163,27 @@ def _plan(path: Path, campaign_file: Path, cells: list[Any], resume: bool
         return plan(store, campaign_file, cells, resume)
 
 
-class CampaignProgress:
-    """One display for the whole campaign (a ``runner.Watch``): a line per run generation, a
-    count of runs done."""
+class CampaignProgress(Watch):
+    """One display for the whole campaign (a ``coordinator.watch.Watch``'s hooks): a line per
+    run generation, a count of runs done."""
 
     def __init__(self, total_runs: int, done: int = 0):
         self.total, self.done = total_runs, done
         self._lock = threading.Lock()
 
-    def generation(self, coord: Coordinator, r: GenerationReport) -> None:
+    def generation(self, coord: RunView, r: GenerationReport) -> None:
         s, label = r.stats, coord.label
         with self._lock:
             print(f"[{self.done}/{self.total} runs done] {label:<24} gen {r.generation:>4} "
                   f"stage {r.stage} n={s['size']:<3} best {s['best']:9.2f} mean {s['mean']:9.2f} "
                   f"net {s['best_hidden']}h/{s['best_synapses']}s", flush=True)
 
-    def tick(self, coord: Coordinator) -> None:
-        pass
-
-    def run_done(self, coord: Coordinator) -> None:
+    def run_done(self, coord: RunView) -> None:
         label = coord.label
         with self._lock:
             self.done += 1
             print(f"[{self.done}/{self.total} runs done] {label} finished (run {coord.run_id})",
                   flush=True)
-
-    def close(self) -> None:
-        pass
 
 
 def compare(

@@ -24,7 +24,7 @@ from ens3.common.messages import DEFAULT_BATCH
 from ens3.coordinator.client import query, send_changes, status_replies
 
 if TYPE_CHECKING:
-    from ens3.coordinator.runner import Transport
+    from ens3.coordinator.dispatch.transport import Transport
     from ens3.coordinator.store.sqlite import Store
 
 Connect = Annotated[list[str], typer.Option("--connect", "-c", help="zenoh endpoint, e.g. tcp/HOST:7447")]
@@ -56,7 +56,8 @@ def run(
     batch: Annotated[int, typer.Option(min=1, max=1024, help="jobs per lease: episodes a worker steps in lockstep")] = DEFAULT_BATCH,
 ) -> None:
     """Run an experiment: the coordinator on loopback plus local workers, the DB under runs/."""
-    from ens3.coordinator.runner import Transport, create_run, prepare, resumable_run
+    from ens3.coordinator.dispatch.transport import Transport
+    from ens3.coordinator.runs import create_run, prepare, resumable_run
     from ens3.worker.pool import loopback_endpoint
 
     if resume is not None:
@@ -132,7 +133,8 @@ def coordinator(
     insecure: Insecure = False,
 ) -> None:
     """Run a coordinator alone; workers on any host join with `ens3 worker --connect`."""
-    from ens3.coordinator.runner import Transport, create_run, prepare, resumable_run
+    from ens3.coordinator.dispatch.transport import Transport
+    from ens3.coordinator.runs import create_run, prepare, resumable_run
     from ens3.deployment.exposure import check_exposure
 
     if resume is not None:

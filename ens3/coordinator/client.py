@@ -2,7 +2,9 @@
 panel (``ens3 ui --connect``) both send to a coordinator (docs/design.md §5).
 
 A :data:`Query` is a function (selector, payload) → reply payloads; the CLI opens a session per
-command (:func:`query`), the workbench keeps one open and wraps it with :func:`session_query`.
+command (:func:`query`), the workbench keeps one open (:func:`open_client`) and wraps it with
+:func:`session_query`. This module is the one place a client's session is opened, so the
+workbench needs no zenoh and no deployment of its own (docs/design.md §1).
 """
 
 from __future__ import annotations
@@ -20,14 +22,21 @@ from ens3.common.messages import ControlReply, ControlRequest, decode, encode
 Query = Callable[[str, bytes | None], list[bytes]]
 
 
-def query(connect: list[str], zenoh_config: Path | None, selector: str,
-          payload: bytes | None = None, timeout: float = 3.0) -> list[bytes]:
-    """One query on a session opened for it (and closed after)."""
+def open_client(connect: list[str], zenoh_config: Path | None) -> Any:
+    """A zenoh session to the coordinators at ``connect``, its link given time to come up
+    before the first query goes out; the caller closes it."""
     from ens3.deployment.zenoh_config import make_config, open_session
 
     session = open_session(make_config(connect=connect, config_file=zenoh_config))
+    time.sleep(0.3)
+    return session
+
+
+def query(connect: list[str], zenoh_config: Path | None, selector: str,
+          payload: bytes | None = None, timeout: float = 3.0) -> list[bytes]:
+    """One query on a session opened for it (and closed after)."""
+    session = open_client(connect, zenoh_config)
     try:
-        time.sleep(0.3)  # let the link come up before the query goes out
         return session_query(session, selector, payload, timeout)
     finally:
         session.close()

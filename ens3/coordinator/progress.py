@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import time
+from collections.abc import Sequence
 from typing import Any
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
 from ens3.coordinator.evolution import GenerationReport
+from ens3.coordinator.runs import RunRef
+from ens3.coordinator.store.records import RunStore
+from ens3.coordinator.watch import RunView, Watch
 
 
 class RunProgress:
@@ -47,3 +52,30 @@ class RunProgress:
         if self._bar is not None:
             self._bar.stop()
             self._bar = None
+
+
+class RunWatch(Watch):
+    """The progress view of one run (``RunProgress``: a bar on a terminal, lines elsewhere)."""
+
+    def __init__(self, store: RunStore, runs: Sequence[RunRef], every_s: float = 0.25):
+        first = next((r for r in runs if isinstance(r, int)), None)
+        total = int(store.run(first).params["generations"]) if first is not None else 0
+        self.progress, self.every_s, self._last = RunProgress(total), every_s, 0.0
+
+    def generation(self, run: RunView, report: GenerationReport) -> None:
+        """The per-generation report, with the evaluations it took."""
+        done = run.store.job_counts(run.run_id, report.generation, "selection")["done"]
+        self.progress.generation(report, done)
+
+    def tick(self, run: RunView) -> None:
+        """The job counter, refreshed at most every ``every_s`` (a count per tick)."""
+        now = time.monotonic()
+        if now - self._last < self.every_s:
+            return
+        self._last = now
+        counts = run.store.job_counts(run.run_id, run.generation, "selection")
+        self.progress.jobs(run.generation, counts["done"] + counts["quarantined"],
+                           sum(counts.values()))
+
+    def close(self) -> None:
+        self.progress.close()

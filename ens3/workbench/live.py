@@ -9,12 +9,11 @@ opens one per command, the workbench keeps this one open while it serves.
 from __future__ import annotations
 
 import threading
-import time
 from pathlib import Path
 from typing import Any
 
 from ens3.common.errors import Ens3Error
-from ens3.coordinator.client import send_changes, session_query, status_replies
+from ens3.coordinator.client import open_client, send_changes, session_query, status_replies
 
 STATUS_TIMEOUT_S = 2.0
 CONTROL_TIMEOUT_S = 5.0
@@ -24,12 +23,9 @@ class Live:
     """A zenoh session to the coordinators at ``connect``; None-safe to close twice."""
 
     def __init__(self, connect: list[str], zenoh_config: Path | None = None):
-        from ens3.deployment.zenoh_config import make_config, open_session
-
         self.connect = connect
-        self._session: Any = open_session(make_config(connect=connect, config_file=zenoh_config))
+        self._session: Any = open_client(connect, zenoh_config)  # as the CLI's
         self._lock = threading.Lock()
-        time.sleep(0.3)  # as the CLI: let the link come up before the first query
 
     def _query(self, timeout: float) -> Any:
         def query(selector: str, payload: bytes | None) -> list[bytes]:

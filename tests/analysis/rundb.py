@@ -13,9 +13,10 @@ from pathlib import Path
 from ens3.common.live import LiveParams
 from ens3.coordinator.dispatch.inline import InlineDispatcher
 from ens3.coordinator.evolution import Evolution, GenerationReport
-from ens3.coordinator.runner import create_run, prepare
+from ens3.coordinator.runs import create_run, prepare
 from ens3.coordinator.steering import apply_changes
 from ens3.coordinator.store.sqlite import Store
+from ens3.worker.job import run_jobs
 
 TINY = Path(__file__).resolve().parents[1] / "integration" / "tiny.toml"
 CHANGE = ("selection.gamma", "2.0")  # set while generation 1 runs: effective from 2
@@ -36,6 +37,6 @@ def build_run_db(path: Path) -> Path:
                                              len(prepared.experiment.stages))
                 store.set_params(run_id, new, changes, report.generation + 2)
 
-        Evolution(store, InlineDispatcher(store, run_id), run_id, prepared.experiment,
+        Evolution(store, InlineDispatcher(store, run_id, run_jobs), run_id, prepared.experiment,
                   prepared.stage_worlds, params, prepared.module, steer).run()
     return path

@@ -11,7 +11,9 @@ from typing import Any
 import pytest
 
 from ens3.coordinator.dispatch.dispatcher import DispatchSettings
-from ens3.coordinator.runner import Prepared, Transport, coordinate, create_run, prepare
+from ens3.coordinator.dispatch.transport import Transport
+from ens3.coordinator.runner import coordinate
+from ens3.coordinator.runs import Prepared, create_run, prepare
 from ens3.coordinator.store.sqlite import Store
 from tests.campaigndb import Quiet
 from tests.coordinator.test_evolution import lineage
@@ -59,7 +61,7 @@ def test_the_runs_of_one_zenoh_link_share_one_probation_ledger(fresh_db: Path) -
     process, not once per run (40 runs re-computed every result of 64 workers)."""
     from types import SimpleNamespace
 
-    from ens3.coordinator.runner import ZenohLink
+    from ens3.coordinator.dispatch.transport import ZenohLink
     from ens3.deployment.zenoh_config import make_config, open_session
     from ens3.worker.pool import loopback_endpoint
 

@@ -9,7 +9,7 @@ import pytest
 
 from ens3.common.errors import Ens3Error
 from ens3.common.world import load_world
-from ens3.coordinator.runner import create_run, prepare
+from ens3.coordinator.runs import create_run, prepare
 from ens3.coordinator.store.sqlite import Store
 from ens3.workbench import queries
 from ens3.workbench.access import Database, resolve_world, world_choices, world_toml, write_world

@@ -14,7 +14,7 @@ from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
 from ens3.common.task import TaskConfig
 from ens3.common.world import load_world
-from ens3.coordinator.runner import prepare
+from ens3.coordinator.runs import prepare
 from ens3.worker.behaviour import phototaxis_behaviour
 from ens3.worker.evaluate import evaluate_episodes
 

@@ -3,7 +3,8 @@
 The seam the zenoh dispatcher also fills (``wait``, ``serve``, ``close``, ``workers``,
 ``counters``); with it the ``Coordinator`` runs ``ens3 run --inline`` through the very same
 path as a zenoh run — status, lease hand-back on resume, interruption — without any transport.
-It serves sim jobs only: robot transfer jobs stay queued for a later zenoh coordinator.
+It serves sim jobs only: robot transfer jobs stay queued for a later zenoh coordinator. The
+evaluator is handed in (``ens3.coordinator.local``): dispatch never imports the worker.
 """
 
 from __future__ import annotations
@@ -14,15 +15,16 @@ from collections.abc import Callable
 
 from ens3.common.errors import Ens3Error
 from ens3.common.messages import JobSpec
+from ens3.coordinator.dispatch.protocol import Evaluator
 from ens3.coordinator.store.records import EvaluationResult, RunStore
-from ens3.worker.job import run_jobs
 
 WORKER_ID = "inline"
 
 
 class InlineDispatcher:
-    def __init__(self, store: RunStore, run_id: int, on_job: Callable[[], None] | None = None):
-        self.store, self.run_id, self.on_job = store, run_id, on_job
+    def __init__(self, store: RunStore, run_id: int, evaluate: Evaluator,
+                 on_job: Callable[[], None] | None = None):
+        self.store, self.run_id, self.evaluate, self.on_job = store, run_id, evaluate, on_job
         self.workers: dict[str, str] = {WORKER_ID: "sim"}
         self.counters: Counter[str] = Counter()
 
@@ -46,7 +48,7 @@ class InlineDispatcher:
                                        self.run_id):
             self.counters["leased"] += len(jobs)
             done = []
-            results = run_jobs([(job.id, JobSpec.model_validate(job.payload)) for job in jobs])
+            results = self.evaluate([(job.id, JobSpec.model_validate(job.payload)) for job in jobs])
             for job, r in zip(jobs, results, strict=True):  # one lockstep batch per lease
                 if r.error:
                     raise Ens3Error(f"job {job.id}: {r.error}")

@@ -5,7 +5,10 @@ by the zenoh dispatcher (``dispatcher.ZenohDispatcher``) and the inline one
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Sequence
 from typing import Protocol
+
+from ens3.common.messages import JobSpec, Result
 
 
 class Dispatcher(Protocol):
@@ -23,3 +26,10 @@ class Dispatcher(Protocol):
         ...
 
     def close(self) -> None: ...
+
+
+class Evaluator(Protocol):
+    """Job specs in, results out, in order (``ens3.worker.job.run_jobs``). Dispatch never
+    imports the worker (docs/design.md §1): the orchestration hands an evaluator in."""
+
+    def __call__(self, jobs: Sequence[tuple[int, JobSpec]]) -> list[Result]: ...
