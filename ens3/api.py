@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 from ens3.common import limits as L
 from ens3.common.errors import Ens3Error, validated
-from ens3.common.experiment import Experiment, load_experiment, parse_experiment
+from ens3.common.experiment import Experiment
 from ens3.common.network import Genome, save_genome
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
@@ -40,6 +40,13 @@ __all__ = [
     "Evaluation", "RunDB", "RunResult", "evaluate", "load_experiment", "load_network",
     "load_world", "open_db", "replay", "resume_run", "run_experiment", "save_network", "worlds",
 ]
+
+def load_experiment(path: str | Path) -> Experiment:
+    """Read and validate an experiment TOML file, the strategies' tables (``[neat]``) with it."""
+    from ens3.coordinator.algorithms.registry import load_experiment as load
+
+    return load(path)
+
 
 NetworkArg = Genome | str | Path
 WorldArg = World | str | Path
@@ -289,6 +296,7 @@ def run_experiment(
     file or, for a config, to ``base`` (default: the working directory). ``db`` defaults to
     ``runs/NAME-TIME.sqlite``. One line per generation goes to stdout. If it is interrupted
     (Ctrl-C) the run is saved as such and :func:`resume_run` goes on with it."""
+    from ens3.coordinator.algorithms.registry import parse_experiment
     from ens3.coordinator.runs import create_run, prepare, prepare_experiment
 
     if seed is not None:

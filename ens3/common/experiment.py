@@ -1,12 +1,18 @@
 """Experiment files (TOML): what to evolve, where, and with which ENS³ parameters.
 
 Every field is documented in ``docs/experiment.md``; every error names the field.
+
+The strategies are plug-ins of the coordinator (``ens3.coordinator.algorithms.registry``): this
+ground floor knows none of them. :class:`Experiment` holds what every run has, with
+``algorithm`` a plain name; the registry derives from it the model an experiment file is read
+with — ``algorithm`` one of the registered names, and each strategy's own table (``[neat]``,
+``[cmaes]``) its config model — and reads files with it (``registry.load_experiment``).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
@@ -17,7 +23,6 @@ from ens3.common.robot import RobotConfig
 from ens3.common.task import TaskConfig
 
 ModuleMode = Literal["restricted", "semi-restricted", "free"]
-Algorithm = Literal["ens3", "neat", "cmaes"]
 WEIGHTS = ("k1", "k2", "k3", "k4", "k5", "k6", "k7", "k8")  # what a stage's task may set
 
 
@@ -89,34 +94,6 @@ class RobotTests(BaseModel):
     in_selection: bool = Field(False, description="let robot fitness enter selection")
 
 
-class NeatParams(BaseModel):
-    """``algorithm = "neat"``: neat-python with ens3's network semantics (docs/peers.md).
-
-    The rest of neat-python's configuration is fixed in ``ens3/coordinator/algorithms/neat_strategy.py`` and
-    printed in full by docs/peers.md; these are the knobs a comparison varies.
-    """
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    pop_size: int = Field(30, ge=2, le=10_000, description="NEAT's fixed population size")
-    conn_add_prob: float = Field(0.3, ge=0, le=1)
-    node_add_prob: float = Field(0.1, ge=0, le=1)
-    compatibility_threshold: float = Field(3.0, gt=0, le=1e6)
-    elitism: int = Field(1, ge=0, le=10_000, description="best of each species kept unchanged")
-
-
-class CmaesParams(BaseModel):
-    """``algorithm = "cmaes"``: CMA-ES (``cma``) over the weights of a fixed network: every
-    input and every output feeds every output, self-loops included (8→2: 16 + 4 = 20 weights,
-    biases 0 as in ENS³'s default)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    popsize: int = Field(12, ge=2, le=10_000, description="λ, candidates per generation")
-    sigma0: float = Field(0.5, gt=0, le=100, description="initial step size")
-    weight_limit: float = Field(10.0, gt=0, le=1e6, description="weights are clipped to ±this")
-
-
 class Experiment(BaseModel):
     """An experiment file, validated."""
 
@@ -133,9 +110,7 @@ class Experiment(BaseModel):
     stages: list[Stage] = Field(min_length=1, max_length=1000)
     module: ModuleSeed | None = None
     robot_tests: RobotTests = RobotTests()
-    algorithm: Algorithm = Field("ens3", description="ens3 (default), neat or cmaes")
-    neat: NeatParams = NeatParams()
-    cmaes: CmaesParams = CmaesParams()
+    algorithm: str = Field("ens3", max_length=64, description="the strategy, by its registered name")
 
     @model_validator(mode="after")
     def _stages(self) -> Experiment:
@@ -146,12 +121,24 @@ class Experiment(BaseModel):
             raise ValueError(f"module: module expansion is ENS³'s; algorithm is {self.algorithm}")
         return self
 
+    def strategy_table(self, name: str) -> BaseModel | None:
+        """The strategy ``name``'s own table (``[neat]``), as its config model read it; None
+        if the model this experiment was read with has none of that name."""
+        table = getattr(self, name, None)
+        return table if isinstance(table, BaseModel) else None
 
-def parse_experiment(data: dict[str, Any], origin: str = "experiment") -> Experiment:
-    return validated(Experiment, data, origin)
+
+E = TypeVar("E", bound=Experiment)
 
 
-def load_experiment(path: str | Path) -> Experiment:
-    """Read and validate an experiment TOML file."""
+def parse_experiment(data: dict[str, Any], origin: str = "experiment",
+                     model: type[E] = Experiment) -> E:  # type: ignore[assignment]
+    """``data`` read with ``model`` (the registry's, with the strategies' tables; the bare
+    :class:`Experiment` knows no strategy table), any problem one line."""
+    return validated(model, data, origin)
+
+
+def load_experiment(path: str | Path, model: type[E] = Experiment) -> E:  # type: ignore[assignment]
+    """Read and validate an experiment TOML file (``parse_experiment``)."""
     p = Path(path)
-    return parse_experiment(parse_toml(read_text(p), str(p)), str(p))
+    return parse_experiment(parse_toml(read_text(p), str(p)), str(p), model)

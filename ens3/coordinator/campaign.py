@@ -20,10 +20,10 @@ from typing import Any, TypeVar
 
 from ens3.common.campaign import Arm, Campaign, merged
 from ens3.common.errors import Ens3Error, parse_toml, read_text
-from ens3.common.experiment import parse_experiment
 from ens3.common.live import LiveParams
 from ens3.common.network import load_genome
 from ens3.common.world import load_world
+from ens3.coordinator.algorithms.registry import parse_experiment
 from ens3.coordinator.runs import CODE_VERSION, Prepared, RunRef, run_key, stored_stage_worlds
 from ens3.coordinator.store.records import RunInfo, RunStore
 

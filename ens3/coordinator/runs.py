@@ -16,11 +16,12 @@ from pathlib import Path
 from typing import Any
 
 from ens3.common.errors import Ens3Error
-from ens3.common.experiment import Experiment, load_experiment, parse_experiment
+from ens3.common.experiment import Experiment
 from ens3.common.live import LiveParams
 from ens3.common.network import Genome, load_genome
 from ens3.common.version import __version__
 from ens3.common.world import load_world
+from ens3.coordinator.algorithms.registry import load_experiment, parse_experiment
 from ens3.coordinator.store.records import RunStore
 
 CODE_VERSION = __version__

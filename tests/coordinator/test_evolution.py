@@ -7,9 +7,10 @@ import time
 import numpy as np
 import pytest
 
-from ens3.common.experiment import Experiment, parse_experiment
+from ens3.common.experiment import Experiment
 from ens3.common.live import LiveParams
 from ens3.common.network import Genome
+from ens3.coordinator.algorithms.registry import parse_experiment
 from ens3.coordinator.algorithms.variation import parse_record
 from ens3.coordinator.evolution import Evolution, generation_stats, next_stage, score
 from ens3.coordinator.store.memory import MemoryStore

@@ -25,6 +25,7 @@ import numpy as np
 from ens3.common.experiment import Experiment
 from ens3.common.live import LiveParams
 from ens3.common.network import Genome
+from ens3.coordinator.algorithms.cmaes_params import CmaesParams
 from ens3.coordinator.algorithms.strategy import Proposal
 
 
@@ -69,7 +70,7 @@ class CmaesStrategy:
         self.exp = exp
 
     def init(self, params: LiveParams) -> CmaesState:
-        p = self.exp.cmaes
+        p = CmaesParams.of(self.exp)
         n = len(synapse_pairs(params.task.inputs, self.exp.outputs))
         randn = _Randn()
         opts = {"popsize": p.popsize, "randn": randn, "bounds": [-p.weight_limit, p.weight_limit],

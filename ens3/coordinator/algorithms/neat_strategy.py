@@ -41,6 +41,7 @@ import numpy as np
 from ens3.common.experiment import Experiment
 from ens3.common.live import LiveParams
 from ens3.common.network import Genome
+from ens3.coordinator.algorithms.neat_params import NeatParams
 from ens3.coordinator.algorithms.strategy import Proposal, keep
 
 CONFIG = """\
@@ -117,7 +118,7 @@ min_species_size   = 2
 
 def neat_config(exp: Experiment, inputs: int) -> Any:
     """neat-python's Config for this experiment (it reads only files: a temporary one)."""
-    p = exp.neat
+    p = NeatParams.of(exp)
     text = CONFIG.format(pop_size=p.pop_size, inputs=inputs, outputs=exp.outputs,
                          limit=exp.variation.weight_limit, conn_add_prob=p.conn_add_prob,
                          node_add_prob=p.node_add_prob,

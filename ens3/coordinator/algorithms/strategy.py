@@ -33,10 +33,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, TypeVar
+from typing import ClassVar, Protocol, Self, TypeVar
 
 import numpy as np
+from pydantic import BaseModel
 
+from ens3.common.errors import Ens3Error
+from ens3.common.experiment import Experiment
 from ens3.common.live import LiveParams
 from ens3.common.network import Genome
 
@@ -87,3 +90,18 @@ class Strategy(Protocol[S]):
         """The state right after an ``ask`` that proposed ``population`` (in proposal order);
         asked only of a strategy with ``replays = False``."""
         ...
+
+
+class StrategyConfig(BaseModel):
+    """A strategy's own experiment table (``[neat]``), its model beside the strategy's code; the
+    registry adds it to the experiment model under the strategy's name."""
+
+    @classmethod
+    def of(cls, exp: Experiment) -> Self:
+        """This strategy's table of ``exp`` (its defaults if the file has none)."""
+        table = exp.strategy_table(cls.table)
+        if not isinstance(table, cls):
+            raise Ens3Error(f"{cls.table}: the experiment was read without the strategies' tables")
+        return table
+
+    table: ClassVar[str]  # the table's name: the strategy's registered name
