@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from ens3.common import terms
+
 # -- evolution ----------------------------------------------------------------------------------
 MAX_GENERATIONS = 1_000_000
 MAX_EPISODES = 100  # per individual and generation
@@ -60,41 +62,15 @@ PEER_BYTES_BURST = 32 * 1024 * 1024  # … with this burst
 def step_range(task: dict[str, Any]) -> tuple[float, float]:
     """[min, max] of one step's fitness term: the task's real range, not a loose bound.
 
-    * obstacle, eq. (2): ``k1·(m1+m2) − k2·|m1−m2|`` with ``m_i = max(0, out_i) ∈ [0, 1]``.
-      It is linear on each half of the unit square (m1 ≥ m2, m1 ≤ m2), so its extremes lie on
-      the corners: 0 at (0, 0), ``2·k1`` at (1, 1), ``k1 − k2`` at (1, 0) and (0, 1). With
-      k1 = k2 = 1: [0, 2] per step, [0, 500] for 250 steps.
-    * phototaxis, eq. (3): ``k3·in_f + k4·|in_f − in_r|`` with ``in_f ∈ [−4, 0]`` (four light
-      inputs in [−1, 0]) and ``in_r ∈ [−2, 0]``; linear on each side of ``in_f = in_r``, so the
-      extremes lie on the box's corners and where that line leaves the box: (0, 0), (−4, 0),
-      (−4, −2), (0, −2), (−2, −2).
-    * phototaxis's added terms (``TaskConfig``), each over its own range: the facing term
-      ``k5·min(−l2, −l3)``, ``min(−l2, −l3) ∈ [0, 1]``; the reversing cost
-      ``k6·(min(0, out_1) + min(0, out_2)) ∈ k6·[−2, 0]``; ``k7`` times eq. (2)'s range; the
-      search term, at most one new cell a step, ``[0, k8]`` (paid at the lamp, an episode's
-      cells come at one step, but never more than one a step over the episode, which is what
-      the lease book checks). They share inputs with eq. (3),
-      so their sum is a bound that one step may not reach; each term alone is reached.
+    The sum of the ranges of the task kind's terms (``ens3.common.terms``: each term states
+    its own, with the corners of its formula where they are reached), each term's weights read
+    from ``task`` or, where it has none, the term's default. With k1 = k2 = 1 an obstacle task
+    is [0, 2] per step, [0, 500] for 250 steps. Phototaxis's terms share inputs, so their sum
+    is a bound that one step may not reach; each term alone is reached.
     """
-    k1, k2 = float(task.get("k1", 1.0)), float(task.get("k2", 1.0))
-    motion = (min(0.0, 2 * k1, k1 - k2), max(0.0, 2 * k1, k1 - k2))
-    if task.get("kind", "obstacle") != "phototaxis":
-        return motion
-    k3, k4 = float(task.get("k3", -1.0)), float(task.get("k4", 0.5))
-    corners = [(0, 0), (-4, 0), (-4, -2), (0, -2), (-2, -2)]
-    values = [k3 * f + k4 * abs(f - r) for f, r in corners]
-    terms = [(min(values), max(values)),
-             _scaled(float(task.get("k5", 0.0)), (0.0, 1.0)),
-             _scaled(float(task.get("k6", 0.0)), (-2.0, 0.0)),
-             _scaled(float(task.get("k7", 0.0)), motion),
-             _scaled(float(task.get("k8", 0.0)), (0.0, 1.0))]
-    return sum(t[0] for t in terms), sum(t[1] for t in terms)
-
-
-def _scaled(k: float, span: tuple[float, float]) -> tuple[float, float]:
-    """``k·x`` over ``x ∈ span``, as [min, max] whatever the sign of k."""
-    a, b = k * span[0], k * span[1]
-    return min(a, b), max(a, b)
+    kind = "phototaxis" if task.get("kind", "obstacle") == "phototaxis" else "obstacle"
+    k = {name: float(task.get(name, w.default)) for name, w in terms.weights().items()}
+    return terms.step_range(kind, k)
 
 
 def fitness_range(task: dict[str, Any], steps: int) -> tuple[float, float]:

@@ -4,19 +4,28 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from ens3.common import limits as L
+from ens3.common.terms import NeuronCost, SynapseCost, Weight, weights
 
 TaskKind = Literal["obstacle", "phototaxis"]
 SearchPays = Literal["always", "at_lamp"]
 
 
+def _weight(weight: str | Weight) -> Any:
+    """A weight's field: default, bounds and description as its term states them."""
+    w = weights()[weight] if isinstance(weight, str) else weight
+    return Field(w.default, ge=-L.MAX_PARAM if w.low is None else w.low, le=L.MAX_PARAM,
+                 description=w.description)
+
+
 class TaskConfig(BaseModel):
-    """Fitness parameters.
+    """Fitness parameters; each weight's default, bounds and formula are its term's
+    (``ens3.common.terms``).
 
     * obstacle (eq. 2): F = Σ_t k1·(m1+m2) − k2·|m1−m2|, m_i = max(0, out_i).
     * phototaxis (eq. 3): F = Σ_t k3·in_f + k4·|in_f − in_r|, in_f = l0+l2+l3+l5,
@@ -45,27 +54,22 @@ class TaskConfig(BaseModel):
     kind: TaskKind = "obstacle"
     steps: int = Field(2000, ge=1, le=L.MAX_STEPS, description="episode length T, control steps")
     episodes: int = Field(1, ge=1, le=L.MAX_EPISODES, description="episodes per individual and generation")
-    k1: float = Field(1.0, ge=-L.MAX_PARAM, le=L.MAX_PARAM)
-    k2: float = Field(1.0, ge=-L.MAX_PARAM, le=L.MAX_PARAM)
-    k3: float = Field(-1.0, ge=-L.MAX_PARAM, le=L.MAX_PARAM)
-    k4: float = Field(0.5, ge=-L.MAX_PARAM, le=L.MAX_PARAM)
-    k5: float = Field(0.0, ge=-L.MAX_PARAM, le=L.MAX_PARAM,
-                      description="facing term: k5·min(−l2, −l3) per step; 0 = eq. (3) alone")
-    k6: float = Field(0.0, ge=0, le=L.MAX_PARAM,
-                      description="reversing cost: k6·(min(0, out_1) + min(0, out_2)) per step; 0 = none")
-    k7: float = Field(0.0, ge=0, le=L.MAX_PARAM,
-                      description="phototaxis: + k7 × eq. (2) (k1, k2) per step; 0 = none")
-    k8: float = Field(0.0, ge=0, le=L.MAX_PARAM,
-                      description="phototaxis search term: + k8 for each new 100 mm cell of the "
-                      "floor entered before the robot first faces a lamp; 0 = none")
+    k1: float = _weight("k1")
+    k2: float = _weight("k2")
+    k3: float = _weight("k3")
+    k4: float = _weight("k4")
+    k5: float = _weight("k5")
+    k6: float = _weight("k6")
+    k7: float = _weight("k7")
+    k8: float = _weight("k8")
     search_pays: SearchPays = Field(
         "always", description="search term: pay each cell as it is entered (always) or all "
         "of them when the lamp is first faced (at_lamp: a search that finds nothing earns 0)")
     worst_share: float = Field(
         1.0, gt=0.0, le=1.0, description="total fitness: the mean over the worst ⌈share·n⌉ "
         "of an individual's n episodes; 1 = the mean of all (the paper's)")
-    cost_neuron: float = Field(0.0, ge=0, le=L.MAX_PARAM)
-    cost_synapse: float = Field(0.0, ge=0, le=L.MAX_PARAM)
+    cost_neuron: float = _weight(NeuronCost.weight)
+    cost_synapse: float = _weight(SynapseCost.weight)
 
     @property
     def inputs(self) -> int:
@@ -73,8 +77,9 @@ class TaskConfig(BaseModel):
         return 8 if self.kind == "obstacle" else 16
 
     def network_cost(self, hidden: int, synapses: int) -> float:
-        """``cost_neuron·hidden + cost_synapse·synapses``."""
-        return self.cost_neuron * hidden + self.cost_synapse * synapses
+        """``cost_neuron·hidden + cost_synapse·synapses`` (``terms.NeuronCost``, ``SynapseCost``)."""
+        return (NeuronCost.of(self.cost_neuron, hidden)
+                + SynapseCost.of(self.cost_synapse, synapses))
 
     def total_fitness(self, episodes: Sequence[float], hidden: int, synapses: int) -> float:
         """An individual's fitness: the mean of its episodes' fitness (of the worst

@@ -1,4 +1,5 @@
-"""Fitness functions of the paper (Pasemann et al., eqs. 2 and 3) and the network cost terms.
+"""Fitness functions of the paper (Pasemann et al., eqs. 2 and 3) and the network cost terms,
+compiled from the term objects of ``ens3.common.terms`` (formula, weights, per-step range).
 
 * obstacle avoidance, eq. (2), per step: ``k1·(m1 + m2) − k2·|m1 − m2|``, ``m_i = max(0, out_i)``
   — fast straight forward motion scores, turning and reversing do not.
@@ -39,6 +40,7 @@ import numpy as np
 
 from ens3.common.network import Genome
 from ens3.common.task import TaskConfig
+from ens3.common.terms import Facing, Light, Motion, Reversing
 from ens3.worker.jit import jit
 
 LIGHT_OFFSET = 8  # light inputs follow the 8 proximity inputs
@@ -87,27 +89,22 @@ class SearchTerm:
         return np.where(faced_now, self.owed[episodes], 0.0)
 
 
-@jit
-def obstacle_term_at(left: float, right: float, k1: float, k2: float) -> float:
-    """Eq. (2) for one step of one robot, from its two wheel outputs."""
-    m1, m2 = max(0.0, left), max(0.0, right)
-    return k1 * (m1 + m2) - k2 * abs(m1 - m2)
+# The terms' formulas, compiled as ``ens3.common.terms`` writes them (one source for the
+# worker, the plausibility bound and the tests).
+obstacle_term_at = jit(Motion.at)
+"""Eq. (2) for one step of one robot, from its two wheel outputs."""
+light_term_at = jit(Light.at)
+facing_term_at = jit(Facing.at)
+reverse_term_at = jit(Reversing.at)
+"""The reversing cost for one step of one robot: ``k6`` times the backward part of each
+wheel output."""
 
 
 @jit
 def phototaxis_term_at(light: np.ndarray, k3: float, k4: float, k5: float) -> float:
     """Eq. (3) plus the facing term for one step of one robot, from its 8 preprocessed light
     inputs ``l0..l7``."""
-    in_f = light[0] + light[2] + light[3] + light[5]  # FRONT
-    in_r = light[6] + light[7]  # REAR
-    return k3 * in_f + k4 * abs(in_f - in_r) + k5 * min(-light[2], -light[3])
-
-
-@jit
-def reverse_term_at(left: float, right: float, k6: float) -> float:
-    """The reversing cost for one step of one robot: ``k6`` times the backward part of each
-    wheel output."""
-    return k6 * (min(0.0, left) + min(0.0, right))
+    return light_term_at(light, k3, k4) + facing_term_at(light, k5)
 
 
 @jit
@@ -125,9 +122,12 @@ def add_step_terms(kind: int, k: np.ndarray, out: np.ndarray, inputs: np.ndarray
                            + reverse_term_at(out[r, 0], out[r, 1], k[5]) + k[6] * motion)
 
 
+KERNEL_WEIGHTS = ("k1", "k2", "k3", "k4", "k5", "k6", "k7")  # add_step_terms's k, in order
+
+
 def task_terms(task: TaskConfig) -> tuple[int, np.ndarray]:
     """The task as ``add_step_terms`` takes it: kind and its constants k1 … k7."""
-    k = np.array([task.k1, task.k2, task.k3, task.k4, task.k5, task.k6, task.k7])
+    k = np.array([getattr(task, name) for name in KERNEL_WEIGHTS])
     return (OBSTACLE if task.kind == "obstacle" else PHOTOTAXIS), k
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ens3.common.task import TaskConfig
@@ -177,3 +177,25 @@ def test_the_search_term_counts_cells_across_the_zero_line() -> None:
     first = search(np.array([0]), np.array([[-50.0, 10.0, 0.0]]), dark)
     second = search(np.array([0]), np.array([[50.0, 10.0, 0.0]]), dark)
     assert first.tolist() == second.tolist() == [1.0]
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.floats(-1, 1), min_size=2, max_size=2),
+       st.lists(st.floats(-1, 0), min_size=8, max_size=8), st.floats(-3, 3), st.floats(0, 3),
+       st.sampled_from(["obstacle", "phototaxis"]))
+def test_the_compiled_step_is_the_sum_of_the_term_objects(out: list[float], light: list[float],
+                                                         k5: float, k: float,
+                                                         kind: str) -> None:
+    """The worker's compiled step (``add_step_terms``) adds exactly the terms of
+    ``ens3.common.terms`` for the task's kind, in their order: the same float, not a near one
+    (the search term, stateful, is added by the episode loop on its own)."""
+    from ens3.common import terms
+
+    task = TaskConfig(kind=kind, k1=k, k2=k / 2, k5=k5, k6=k, k7=k)  # type: ignore[arg-type]
+    weights = task.model_dump()
+    expected = sum(t.value(out, light, weights) for t in terms.STEP_TERMS[kind]
+                   if t is not terms.Search)  # 0.0 + x is x: the sum's start changes no bit
+    fitness = np.zeros(1)
+    inputs = np.array([[0.0] * 8 + light])
+    add_step_terms(*task_terms(task), np.array([out]), inputs, fitness)
+    assert fitness[0] == expected
