@@ -20,11 +20,11 @@ from typing import Any, TypeVar
 
 from ens3.common.campaign import Arm, Campaign, merged
 from ens3.common.errors import Ens3Error, parse_toml, read_text
-from ens3.common.experiment import parse_experiment
 from ens3.common.live import LiveParams
 from ens3.common.network import load_genome
 from ens3.common.world import load_world, resolve_world_ref
-from ens3.coordinator.runner import CODE_VERSION, Prepared, RunRef, run_key, stored_stage_worlds
+from ens3.coordinator.algorithms.registry import parse_experiment
+from ens3.coordinator.runs import CODE_VERSION, Prepared, RunRef, run_key, stored_stage_worlds
 from ens3.coordinator.store.records import RunInfo, RunStore
 
 T = TypeVar("T")
