@@ -11,9 +11,9 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from ens3.common import limits as L
-from ens3.common.errors import describe, parse_toml, read_text, validated
+from ens3.common.errors import Ens3Error, describe, parse_toml, read_text, validated
 from ens3.common.params import SelectionParams, VariationParams
-from ens3.common.robot import RobotConfig
+from ens3.common.robot import RobotConfig, resolve_robot_file
 from ens3.common.task import TaskConfig
 
 ModuleMode = Literal["restricted", "semi-restricted", "free"]
@@ -154,4 +154,10 @@ def parse_experiment(data: dict[str, Any], origin: str = "experiment") -> Experi
 def load_experiment(path: str | Path) -> Experiment:
     """Read and validate an experiment TOML file."""
     p = Path(path)
-    return parse_experiment(parse_toml(read_text(p), str(p)), str(p))
+    data = parse_toml(read_text(p), str(p))
+    if "robot" in data:  # [robot] file = "robot.toml": a calibrated model (docs/robot.md)
+        try:
+            data["robot"] = resolve_robot_file(data["robot"], p.parent)
+        except Ens3Error as exc:
+            raise Ens3Error(f"{p}: {exc}") from None
+    return parse_experiment(data, str(p))

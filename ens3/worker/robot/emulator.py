@@ -29,6 +29,7 @@ from typing import TextIO
 
 import numpy as np
 
+from ens3.common.world import World
 from ens3.worker.body import Body
 from ens3.worker.robot.protocol import (
     MAX_LINE,
@@ -53,8 +54,13 @@ class EmulatedKhepera:
     can read it after the process died.
     """
 
-    def __init__(self, body: Body, log: TextIO | None = None) -> None:
+    def __init__(self, body: Body, log: TextIO | None = None, latency: float = 0.0,
+                 drop_every: int = 0) -> None:
         self.body = body
+        self.latency = latency  # seconds before every reply (a slow robot, a slow cable)
+        self.drop_every = drop_every  # lose the reply to every n-th command (0: never)
+        self.commands = 0
+        self.wait: Callable[[float], None] = time.sleep  # how latency passes (virtual time: steps)
         self.log = log
         self.speed = (0, 0)
         self.position = [0.0, 0.0]  # wheel counters, pulses
@@ -69,13 +75,19 @@ class EmulatedKhepera:
         return self.speed
 
     def handle(self, line: bytes) -> bytes:
-        """The reply to one command line (its LF/CR included or not)."""
+        """The reply to one command line (its LF/CR included or not); b"" for a reply lost on
+        purpose (``drop_every``: the command was carried out, its answer never arrives)."""
+        self.commands += 1
+        if self.latency:
+            self.wait(self.latency)
         try:
             letter, args = parse_command(line)
         except ProtocolError:
             return encode_error()
         with self._lock:
             fields = getattr(self, f"_command_{letter}")(*args)
+        if self.drop_every and self.commands % self.drop_every == 0:
+            return b""
         return encode_reply(letter, fields)
 
     def step(self) -> None:
@@ -242,22 +254,23 @@ def run_emulator(
     seed: int = 0,
     announce: Callable[[str], None] = print,
     host: str = "127.0.0.1",
+    robot_path: str | None = None,
+    start: tuple[float, float, float] | None = None,
 ) -> None:
     """Run a virtual Khepera in ``world_name`` until SIGINT/SIGTERM (the CLI's body).
 
     The simulated robot takes the firmware's whole speed range (±127 units of 8 mm/s), so the
-    emulator's max_speed is 127 whatever a controller's RobotConfig says.
+    emulator's max_speed is 127 whatever a controller's RobotConfig says. ``robot_path``: a
+    robot file whose fields and ``[emulator]`` table (the hidden truth) the robot plays;
+    ``start``: x mm, y mm, theta rad (default: drawn from the world).
     """
-    from ens3.common.robot import RobotConfig
     from ens3.common.world import load_world
-    from ens3.worker.sim.khepera import SimBody
 
-    robot = RobotConfig(max_speed=SPEED[1])
-    body = SimBody(load_world(world_name), robot, np.random.default_rng(seed))
+    body, latency, drop = emulated_body(load_world(world_name), robot_path, seed, start)
     stop = threading.Event()
     with contextlib.ExitStack() as stack:
         log = stack.enter_context(open(log_path, "a", encoding="utf-8")) if log_path else None
-        emulator = EmulatedKhepera(body, log=log)
+        emulator = EmulatedKhepera(body, log=log, latency=latency, drop_every=drop)
         stack.enter_context(_stop_on_signals(stop))
         stepper = Stepper(emulator, stop, speedup)
         stepper.start()
@@ -267,6 +280,21 @@ def run_emulator(
             serve_pty(emulator, stop, announce)
         else:
             serve_tcp(emulator, stop, announce, port=tcp, host=host)
+
+
+def emulated_body(world: World, robot_path: str | None, seed: int,
+                  start: tuple[float, float, float] | None = None) -> tuple[Body, float, int]:
+    """The emulator's body in ``world`` (the file's robot and realities, or the default
+    model's), its reply latency and its drop_every."""
+    from ens3.common.robot import RobotConfig
+    from ens3.worker.robot.reality import EmulatedReality, RealBody, load_emulated_robot
+    from ens3.worker.sim.khepera import SimBody
+
+    robot, reality = (RobotConfig(), EmulatedReality()) if robot_path is None \
+        else load_emulated_robot(robot_path)
+    robot = robot.model_copy(update={"max_speed": float(SPEED[1])})
+    body = RealBody(SimBody(world, robot, np.random.default_rng(seed), start), reality)
+    return body, reality.latency, reality.drop_every
 
 
 @contextlib.contextmanager

@@ -40,9 +40,21 @@ from ens3.worker.trace import wheel_positions
 
 CONTACT_TOLERANCE = 0.1  # mm: pymunk's default collision slop; closer than this is contact
 BLOCK = 256  # control steps of noise drawn at a time
+LIGHT_MAX = 1023.0  # the 10-bit converter's top, for a calibrated light reading
 
 Start = tuple[float, float, float]  # x mm, y mm, theta rad
 Mover = tuple[pymunk.Body, Box | Cylinder]  # a movable obstacle's body and what it is
+
+
+def _calibrated(raw: np.ndarray, gains: list[float] | None, offsets: list[float] | None,
+                top: float) -> np.ndarray:
+    """Per-sensor gain and offset of a calibrated model (``ens3 calibrate``), clamped to
+    0..top; the default model has neither and its readings pass untouched."""
+    if gains is None and offsets is None:
+        return raw
+    out = raw * np.asarray(gains if gains is not None else 1.0) + \
+        np.asarray(offsets if offsets is not None else 0.0)
+    return np.clip(out, 0.0, top)
 
 
 class _Stream:
@@ -115,7 +127,7 @@ class SimBodies:
                         self._moving.caps, self._sensors, self._ends, self._layout.reach,
                         self._ir.params, noise, out, nearest)
         self._nearest = nearest
-        return out
+        return _calibrated(out, self.config.ir_gains, self.config.ir_offsets, self.config.ir_max)
 
     def read_light(self) -> np.ndarray:
         """(K, 8) raw ambient-light readings (500 dark, lower is brighter)."""
@@ -126,7 +138,9 @@ class SimBodies:
         kernels.lamp_drops(self.x, self.y, self.angle, self.scene, sc.seg, sc.lo, sc.hi,
                            self._moving.caps, sc.lamps, sc.count, sc.lamp_seg, self._sensors,
                            self._headings, self._layout.radius, self._light.params, total)
-        return self._light.reading(total, noise)
+        light = self._light.reading(total, noise)
+        c = self.config
+        return _calibrated(light, c.light_gains, c.light_offsets, LIGHT_MAX)
 
     def set_wheel_speeds(self, left: np.ndarray, right: np.ndarray) -> None:
         """Commands (K,) in (−1, 1), clipped at the next ``advance``, which applies them."""
@@ -137,6 +151,8 @@ class SimBodies:
         noise = self._wheel_noise.row(self.rngs)
         v = np.empty((len(self), 3))
         c = self.config
+        if c.wheel_bias:  # a calibrated model's wheels (ens3 calibrate); none by default
+            noise = noise * np.array([1.0 - c.wheel_bias, 1.0 + c.wheel_bias])
         kernels.wheel_velocities(self._left, self._right, noise, self.angle, c.speed_mm, c.dt,
                                  c.wheel_base, v)
         self._drive.step(v[:, 0], v[:, 1], v[:, 2], c.dt)
@@ -210,6 +226,39 @@ class SimBodies:
         self.x, self.y, self.angle = self._drive.poses()
         self._moving.update()
         self._nearest = None
+
+
+class PoseSensors:
+    """Noiseless raw readings of robots standing at given poses in one static world, for any
+    sensor model (``ens3 calibrate`` tries many on the same poses): the IR and lamp kernels of
+    :class:`SimBodies`, without its physics. The world's capsules are laid out once."""
+
+    def __init__(self, world: World):
+        if world.moving_lamps or any(i.movable for i in [*world.boxes, *world.cylinders]):
+            raise ValueError("PoseSensors: a world without moving lamps or movable obstacles")
+        self.scenes = _Scenes([world])
+
+    def read(self, robot: RobotConfig, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(IR, light), each (K, sensors), at ``poses`` (K, 3: x mm, y mm, theta rad); the
+        per-sensor gains and offsets of ``robot`` applied, noise none."""
+        sc, k = self.scenes, len(poses)
+        layout, ir, light = SensorLayout(robot), IRModel(robot), LightModel(robot)
+        half = len(layout.rays) // 2
+        sensors = np.ascontiguousarray(layout.positions)
+        ends = np.ascontiguousarray(layout.rays[half:])
+        x, y, angle = (np.ascontiguousarray(poses[:, i], dtype=float) for i in range(3))
+        scene = np.zeros(k, dtype=np.int64)
+        caps = np.zeros((k, 0, 8))
+        prox, nearest = np.empty((k, layout.count)), np.empty(k)
+        kernels.cast_ir(x, y, angle, scene, sc.seg, sc.lo, sc.hi, caps, sensors, ends,
+                        layout.reach, ir.params, np.zeros((k, layout.count)), prox, nearest)
+        total = np.empty((k, layout.count))
+        kernels.lamp_drops(x, y, angle, scene, sc.seg, sc.lo, sc.hi, caps, sc.lamps, sc.count,
+                           sc.lamp_seg, sensors, np.ascontiguousarray(layout.headings),
+                           layout.radius, light.params, total)
+        seen = light.reading(total, 1.0)
+        return (_calibrated(prox, robot.ir_gains, robot.ir_offsets, robot.ir_max),
+                _calibrated(seen, robot.light_gains, robot.light_offsets, LIGHT_MAX))
 
 
 class _Scenes:
