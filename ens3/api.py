@@ -23,7 +23,7 @@ from ens3.common import limits as L
 from ens3.common.errors import Ens3Error, validated
 from ens3.common.experiment import Experiment, load_experiment, parse_experiment
 from ens3.common.network import Genome, save_genome
-from ens3.common.robot import RobotConfig
+from ens3.common.robot import RobotConfig, load_robot
 from ens3.common.seeding import cli_episode_seed
 from ens3.common.task import TaskConfig
 from ens3.common.world import World, builtin_worlds
@@ -107,6 +107,17 @@ def _start(start: Sequence[float] | None) -> Start | None:
     return x, y, theta
 
 
+def _robot(robot: RobotConfig | str | Path | None) -> RobotConfig:
+    """A robot model: as given, from a robot file, or the default."""
+    if robot is None:
+        return RobotConfig()
+    if isinstance(robot, RobotConfig):
+        return robot
+    if isinstance(robot, str | Path):
+        return load_robot(robot)
+    raise Ens3Error(f"robot: expected a RobotConfig or a robot file's path, got {robot!r}")
+
+
 # ---- episodes -----------------------------------------------------------------------------------
 
 
@@ -136,7 +147,7 @@ class Evaluation:
 def evaluate(
     network: NetworkArg, world: WorldArg, *, episodes: int = 1, seed: int = 0,
     task: TaskArg = None, steps: int | None = None, start: Sequence[float] | None = None,
-    trace: bool = False, robot: RobotConfig | None = None,
+    trace: bool = False, robot: RobotConfig | str | Path | None = None,
 ) -> Evaluation:
     """Run ``network`` for ``episodes`` episodes in ``world`` (in lockstep batches), exactly
     ``ens3 evaluate NET --world W --episodes N --seed S``: episode k uses the seed
@@ -145,7 +156,9 @@ def evaluate(
     ``task`` is ``"obstacle"``, ``"phototaxis"``, a :class:`TaskConfig`, or None (from the
     network's 8 or 16 inputs); ``steps`` sets the episode length (default 2000); ``start`` is
     ``(x mm, y mm, theta degrees)`` for every episode (default: drawn from the world);
-    ``trace`` keeps each episode's step-by-step record.
+    ``trace`` keeps each episode's step-by-step record; ``robot`` is the robot model, a
+    :class:`RobotConfig` or the path of a robot file (``ens3 calibrate`` writes them; default:
+    the default model).
     """
     from ens3.worker.evaluate import evaluate_episodes
 
@@ -153,7 +166,7 @@ def evaluate(
     n = _count("episodes", episodes, MAX_EPISODES)
     cfg, pose = _task(task, genome, steps), _start(start)
     seeds = [cli_episode_seed(_count("seed", seed, L.MAX_ID, 0), k) for k in range(n)]
-    results = evaluate_episodes([genome] * n, [w] * n, robot or RobotConfig(), cfg, seeds,
+    results = evaluate_episodes([genome] * n, [w] * n, _robot(robot), cfg, seeds,
                                 [pose] * n, trace=trace)
     return Evaluation(genome, w, cfg, seeds, results)
 
@@ -161,7 +174,7 @@ def evaluate(
 def replay(
     network: NetworkArg, world: WorldArg, *, seed: int = 0, episode: int = 0,
     task: TaskArg = None, steps: int | None = None, start: Sequence[float] | None = None,
-    robot: RobotConfig | None = None,
+    robot: RobotConfig | str | Path | None = None,
 ) -> EpisodeResult:
     """Episode ``episode`` of :func:`evaluate` with ``seed``, with its trace (``.trace``: poses,
     sensors, inputs, activities, outputs per step) — what ``ens3 replay`` draws."""
@@ -170,7 +183,7 @@ def replay(
     genome, w = _network(network), load_world(world)
     cfg, pose = _task(task, genome, steps), _start(start)
     k = _count("episode", episode, L.MAX_ID, 0)
-    return evaluate_episode(genome, w, robot or RobotConfig(), cfg,
+    return evaluate_episode(genome, w, _robot(robot), cfg,
                             cli_episode_seed(_count("seed", seed, L.MAX_ID, 0), k),
                             start=pose, trace=True)
 
@@ -283,24 +296,33 @@ class RunResult:
 def run_experiment(
     experiment: Experiment | dict[str, Any] | str | Path, *, db: str | Path | None = None,
     seed: int | None = None, generations: int | None = None, base: str | Path | None = None,
+    robot: RobotConfig | str | Path | None = None,
 ) -> RunResult:
     """Evolve ``experiment`` in this process (``ens3 run --inline``): a TOML file, an
     :class:`Experiment`, or its fields as a dict. World and module files are relative to the
     file or, for a config, to ``base`` (default: the working directory). ``db`` defaults to
     ``runs/NAME-TIME.sqlite``. One line per generation goes to stdout. If it is interrupted
-    (Ctrl-C) the run is saved as such and :func:`resume_run` goes on with it."""
-    from ens3.coordinator.runner import create_run, prepare, prepare_experiment
+    (Ctrl-C) the run is saved as such and :func:`resume_run` goes on with it. ``robot``
+    replaces the experiment's robot model: a :class:`RobotConfig` or a robot file's path (a
+    dict's ``robot = {file = "robot.toml"}`` is relative to ``base``, as in a TOML file)."""
+    from ens3.common.robot import resolve_robot_file
+    from ens3.coordinator.runner import create_run, prepare_experiment
 
     if seed is not None:
         seed = _count("seed", seed, L.MAX_ID, 0)
     if generations is not None:
         generations = _count("generations", generations, L.MAX_GENERATIONS)
     if isinstance(experiment, str | Path):
-        prepared = prepare(experiment, seed)
+        exp, folder = load_experiment(experiment), Path(experiment).parent
     else:
+        folder = Path(base or ".")
+        if isinstance(experiment, dict) and "robot" in experiment:
+            experiment = {**experiment, "robot": resolve_robot_file(experiment["robot"], folder)}
         exp = experiment if isinstance(experiment, Experiment) \
             else parse_experiment(experiment, "experiment")
-        prepared = prepare_experiment(exp, Path(base or "."), seed)
+    if robot is not None:
+        exp = exp.model_copy(update={"robot": _robot(robot)})
+    prepared = prepare_experiment(exp, folder, seed)
     path = Path(db) if db is not None else _default_db(prepared.experiment.name)
     return _coordinate(path, lambda store: create_run(store, prepared, generations))
 

@@ -9,11 +9,14 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from ens3.common.errors import Ens3Error
+
+if TYPE_CHECKING:
+    from ens3.worker.robot.calibration import Recording
 
 PortOption = Annotated[
     str, typer.Option("--port", help="serial device or URL: /dev/ttyUSB0, socket://host:port")
@@ -135,6 +138,9 @@ def robot_worker(
     recover: Annotated[float, typer.Option(
         min=0, max=3600, help="after a lost link, seconds to wait for the robot to answer "
                               "again before stopping")] = 10.0,
+    speedup: Annotated[float, typer.Option(
+        min=0.001, max=1000, help="an emulator's --speedup: a control step lasts dt / speedup "
+                                  "real seconds")] = 1.0,
 ) -> None:
     """Serve robot jobs (transfer tests) of any run on one robot, one at a time.
 
@@ -157,7 +163,7 @@ def robot_worker(
         print(f"robot on {port}: firmware {version}; motors stopped", flush=True)
         outcome = serve(link, connect, str(zenoh_config) if zenoh_config else None,
                         chosen, clamp, out=lambda line: print(line, flush=True),
-                        recover_s=recover)
+                        recover_s=recover, speedup=speedup)
     print(outcome.message, file=sys.stderr if outcome.code else sys.stdout, flush=True)
     if outcome.code:
         raise typer.Exit(outcome.code)
@@ -241,7 +247,7 @@ def _pose(text: str | None) -> tuple[float, float, float] | None:
 
 def _record(port: str | None, emulate: Path | None, emulator_seed: int, bench: object,
             pose: tuple[float, float, float] | None, speedup: float, baud: int, timeout: float,
-            retries: int, quiet: bool) -> object:
+            retries: int, quiet: bool) -> Recording:
     """Drive the protocol on the robot at ``port``, or on an emulated robot in simulated time."""
     import math
 

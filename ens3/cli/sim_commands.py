@@ -27,6 +27,8 @@ TaskOpt = Annotated[str | None, typer.Option(
     "--task", help="obstacle or phototaxis (default: from the network's 8 or 16 inputs)")]
 SeedOpt = Annotated[int, typer.Option("--seed", help="episode k uses cli_episode_seed(S, k)")]
 StepsOpt = Annotated[int | None, typer.Option("--steps", min=1, help="control steps (default 2000)")]
+RobotOpt = Annotated[Path | None, typer.Option(
+    "--robot", help="robot model file (what ens3 calibrate writes; default: the default model)")]
 StartOpt = Annotated[str | None, typer.Option(
     "--start", metavar="X,Y,THETA_DEG", help="start pose (default: drawn from the world)")]
 
@@ -46,6 +48,7 @@ def evaluate(
     episodes: Annotated[int, typer.Option("--episodes", min=1, max=100_000, help="how many episodes")] = 1,
     seed: SeedOpt = 0, steps: StepsOpt = None, start: StartOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    robot: RobotOpt = None,
 ) -> None:
     """Run a network in the simulator: fitness, steps survived and bumps per episode."""
     from ens3.api import evaluate as evaluate_network  # the one evaluate, in lockstep batches
@@ -53,8 +56,9 @@ def evaluate(
     genome, w = resolve_network(net), load_world(world)
     cfg = task_for(task, genome, steps)
     light = cfg.kind == "phototaxis"  # the behaviour metric reads the trace
+    model = _robot(robot)
     done = evaluate_network(genome, w, episodes=episodes, seed=seed, task=cfg,
-                            start=_start(start), trace=light)
+                            start=_start(start), trace=light, robot=model)
     results, mean = done.episodes, done.mean_fitness
     from ens3.common.seeding import cli_episode_seed
 
@@ -69,11 +73,18 @@ def evaluate(
             from ens3.worker.behaviour import phototaxis_behaviour
 
             for row, r, drawn in zip(rows, results, ran_in, strict=True):  # its own lamps
-                row["behaviour"] = phototaxis_behaviour(r, drawn, RobotConfig(), cfg.steps)
+                row["behaviour"] = phototaxis_behaviour(r, drawn, model, cfg.steps)
         typer.echo(json.dumps({"episodes": rows, "mean_fitness": mean}))
         return
     lamps = ran_in if w.drawn_lamps else None
     _print_results(results, mean, f"{net} in {w.name} ({cfg.kind}, {cfg.steps} steps)", lamps)
+
+
+def _robot(path: Path | None) -> RobotConfig:
+    """The robot model of ``--robot`` (a robot TOML file), or the default."""
+    from ens3.common.robot import load_robot
+
+    return RobotConfig() if path is None else load_robot(path)
 
 
 def _print_results(results: list[EpisodeResult], mean: float, title: str,
@@ -103,6 +114,7 @@ def replay(
     output: Annotated[Path, typer.Option("-o", "--output", help="PNG to write")],
     task: TaskOpt = None, seed: SeedOpt = 0, steps: StepsOpt = None, start: StartOpt = None,
     episode: Annotated[int, typer.Option("--episode", min=0, help="which episode of --seed")] = 0,
+    robot: RobotOpt = None,
     trace: Annotated[Path | None, typer.Option("--trace", help="also write the trace CSV")] = None,
     activity: Annotated[Path | None, typer.Option(
         "--activity", help="also draw inputs, activities, motor outputs over time (.png/.svg)")]
@@ -114,7 +126,8 @@ def replay(
 
     genome, w = resolve_network(net), load_world(world)
     result = replay_episode(genome, w, seed=seed, episode=episode,
-                            task=task_for(task, genome, steps), start=_start(start))
+                            task=task_for(task, genome, steps), start=_start(start),
+                            robot=_robot(robot))
     assert result.trace is not None
     from ens3.common.seeding import cli_episode_seed
 

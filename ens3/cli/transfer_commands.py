@@ -56,19 +56,23 @@ def transfer_report_cmd(
     run: Annotated[int | None, typer.Option("--run", help="run id (default: the latest)")] = None,
     as_json: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
-    """Sim vs robot fitness, steps and bumps for every individual tested on the robot."""
+    """Sim vs robot fitness, steps and bumps for every individual tested on the robot, and
+    which robot model the run was evolved with (a robot file's name and hash, or default)."""
+    from ens3.common.robot import model_name
     from ens3.coordinator.reports import pick_run, transfer_report
 
     with open_store(db, readonly=True) as store:
         info = pick_run(store, run)
         rows = transfer_report(store, info.id)
+        model = model_name(store.run(info.id).experiment.get("robot"))
     if as_json:
-        print(json.dumps([_finite(r.to_dict()) for r in rows], indent=1))
+        print(json.dumps([{**_finite(r.to_dict()), "model": model} for r in rows], indent=1))
         return
     if not rows:
-        print(f"run {info.id}: no individual has been tested on the robot yet")
+        print(f"run {info.id}: no individual has been tested on the robot yet (model: {model})")
         return
-    table = Table(title=f"transfer tests, run {info.id} ({info.name})")
+    table = Table(title=f"transfer tests, run {info.id} ({info.name}), evolved with model: "
+                        f"{model}")
     for col in ("individual", "sim fitness", "robot fitness", "robot/sim", "sim steps",
                 "robot steps", "sim bumps", "robot bumps"):
         table.add_column(col, justify="right")

@@ -304,7 +304,7 @@ def fit(
     asked for that the traces cannot identify, Ens3Error for a field that is not fittable."""
     base = base or RobotConfig()
     if world.moving_lamps or world.drawn_lamps or \
-            any(i.movable for i in [*world.boxes, *world.cylinders]):
+            any(b.movable for b in world.boxes) or any(c.movable for c in world.cylinders):
         raise Ens3Error(f"world {world.name}: calibration needs a world that stands still "
                         "(no moving or drawn lamp, no movable obstacle)")
     asked = fields is not None
@@ -362,6 +362,10 @@ def _solve(problem: _Problem, names: list[str], base: RobotConfig, rng: np.rando
     first = np.clip([float(getattr(base, n)) for n in smooth], lo, hi)
     starts = [first] + [lo + (hi - lo) * rng.uniform(0.25, 0.75, len(smooth))
                         for _ in range(restarts)]
+    if "mm_per_unit" in smooth:  # the scale of every distance: found on a grid first, as
+        # a wrong one puts every event at the wrong sample and least squares sees no slope
+        at = smooth.index("mm_per_unit")
+        first[at] = _scan(problem, base.model_copy(update={GRID: base.ir_range}), "mm_per_unit")
     best: tuple[float, RobotConfig, dict[str, float]] | None = None
     for x in starts:
         robot = base.model_copy(update=dict(zip(smooth, map(float, x), strict=True)))
@@ -380,6 +384,14 @@ def _solve(problem: _Problem, names: list[str], base: RobotConfig, rng: np.rando
             best = (total, robot, sd)
     assert best is not None
     return best[1], {n: best[2].get(n, math.inf) for n in names}
+
+
+def _scan(problem: _Problem, robot: RobotConfig, name: str, points: int = 241) -> float:
+    """The best value of ``name`` on an even grid over its bounds, the rest held."""
+    lo, hi = FIELDS[name]
+    values = np.linspace(lo, hi, points)
+    ssr = [_ssr(problem, robot.model_copy(update={name: float(v)})) for v in values]
+    return float(values[int(np.argmin(ssr))])
 
 
 def _least_squares(problem: _Problem, robot: RobotConfig, names: list[str], lo: np.ndarray,

@@ -42,6 +42,7 @@ def run_robot_episode(
     steps: int | None = None,
     trace: bool = True,
     clamp: int = 10,
+    speedup: float = 1.0,
 ) -> RobotEpisode:
     """Run ``genome`` on the robot behind ``link`` for ``steps`` (default ``task.steps``)."""
     check_fits(genome, task)
@@ -51,7 +52,7 @@ def run_robot_episode(
     # The loop's kernels are loaded (or compiled) before the motors start, not in its first
     # steps: a robot waits for nobody, and a signal that lands in LLVM's code is dropped there.
     warm_up()
-    body = KheperaBody(link, robot or RobotConfig(), clamp=clamp)
+    body = KheperaBody(link, robot or RobotConfig(), clamp=clamp, speedup=speedup)
     with motors_guard(body):
         result = run_episode(Network(genome), body, task, steps=steps, trace=trace)
     return RobotEpisode(result=result, overruns=body.overruns)

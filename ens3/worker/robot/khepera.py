@@ -38,7 +38,9 @@ class KheperaBody:
 
     ``clamp`` caps |speed| in units (8 mm/s each) whatever the network asks: a safety limit for a
     robot on a table. ``realtime=False`` skips the pacing (for tests and for replaying logs).
-    ``overruns`` counts control steps that took longer than ``robot.dt``.
+    ``overruns`` counts control steps that took longer than ``robot.dt``. ``speedup``: an
+    emulator's ``--speedup`` (it runs that much faster than real time), so a step is
+    ``robot.dt / speedup`` of real time.
     """
 
     def __init__(
@@ -49,6 +51,7 @@ class KheperaBody:
         realtime: bool = True,
         clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
+        speedup: float = 1.0,
     ) -> None:
         if not 0 <= clamp <= SPEED[1]:
             raise ValueError(f"clamp {clamp} must lie in [0, {SPEED[1]}] speed units")
@@ -56,6 +59,9 @@ class KheperaBody:
         self.config = robot
         self.clamp = clamp
         self.realtime = realtime
+        if not 0 < speedup <= 1000:
+            raise ValueError(f"speedup {speedup} must lie in (0, 1000]")
+        self.period = robot.dt / speedup  # an emulator run faster than real time: its speedup
         self.overruns = 0
         self.last_speed: tuple[int, int] | None = None  # the last D the robot acknowledged
         self.stop_error: str | None = None  # why the last stop failed, if it did
@@ -84,7 +90,7 @@ class KheperaBody:
         if not self.realtime:
             return
         now = self._clock()
-        deadline = (now if self._tick is None else self._tick) + self.config.dt
+        deadline = (now if self._tick is None else self._tick) + self.period
         if self._tick is not None and now > deadline:
             self.overruns += 1  # late: start the next step now, do not try to catch up
             self._tick = now

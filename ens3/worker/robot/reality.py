@@ -19,18 +19,20 @@ from ens3.common.errors import Ens3Error, validated
 from ens3.common.robot import EMULATOR_TABLE, RobotConfig, robot_file_data
 from ens3.worker.body import Body, Pose
 
-_EIGHT = {"min_length": 1, "max_length": 64}
-
 
 class EmulatedReality(BaseModel):
     """What the emulated robot does that the model does not (each default: no difference)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    ir_gain: list[float] | None = Field(None, **_EIGHT, description="per IR sensor")
-    ir_offset: list[float] | None = Field(None, **_EIGHT, description="per IR sensor")
-    light_gain: list[float] | None = Field(None, **_EIGHT, description="per light sensor")
-    light_offset: list[float] | None = Field(None, **_EIGHT, description="per light sensor")
+    ir_gain: list[float] | None = Field(None, min_length=1, max_length=64,
+                                      description="per IR sensor")
+    ir_offset: list[float] | None = Field(None, min_length=1, max_length=64,
+                                      description="per IR sensor")
+    light_gain: list[float] | None = Field(None, min_length=1, max_length=64,
+                                      description="per light sensor")
+    light_offset: list[float] | None = Field(None, min_length=1, max_length=64,
+                                      description="per light sensor")
     wheel_scale: tuple[float, float] = Field(
         (1.0, 1.0), description="actual ÷ commanded speed, left and right wheel")
     latency: float = Field(0.0, ge=0, le=1, description="seconds before every reply")

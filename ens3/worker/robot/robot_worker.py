@@ -95,12 +95,14 @@ class RobotEvaluator:
     def __init__(self, link: KheperaLink, stop: Event, between: Between = "prompt",
                  clamp: int = 10, prompt: Callable[[str], None] | None = None,
                  out: Callable[[str], None] = print,
-                 moves: RepositionSettings | None = None, recover_s: float = 10.0) -> None:
+                 moves: RepositionSettings | None = None, recover_s: float = 10.0,
+                 speedup: float = 1.0) -> None:
         if between not in BETWEEN:
             raise Ens3Error(f"--between {between!r}: must be one of {', '.join(BETWEEN)}")
         self.link, self.stop, self.between, self.clamp, self.out = link, stop, between, clamp, out
         self.moves = moves or RepositionSettings()
         self.recover_s = recover_s
+        self.speedup = speedup  # an emulator's --speedup: steps of dt / speedup real seconds
         self.prompt = prompt or (lambda message: wait_for_enter(message, stop, out=out))
         self.episodes = 0  # episodes started: the robot has moved since it was placed
         self.current: int | None = None  # the job being run, for the interrupt message
@@ -156,7 +158,7 @@ class RobotEvaluator:
         if self.between == "prompt":
             self.prompt(f"job {job.job_id}: place the robot, then press Enter (Ctrl-C stops)")
         elif self.between == "reposition" and self.episodes:
-            body = KheperaBody(self.link, robot, clamp=self.clamp)
+            body = KheperaBody(self.link, robot, clamp=self.clamp, speedup=self.speedup)
             with motors_guard(body):
                 reposition(body, np.random.default_rng(job.spec.seed), self.moves)
         if self.stop.is_set():
@@ -166,7 +168,8 @@ class RobotEvaluator:
         started = time.perf_counter()
         self.episodes += 1
         run = run_robot_episode(spec.genome, self.link, spec.task, spec.robot,
-                                steps=job.spec.steps, trace=job.spec.trace, clamp=self.clamp)
+                                steps=job.spec.steps, trace=job.spec.trace, clamp=self.clamp,
+                                speedup=self.speedup)
         r = run.result
         took = time.perf_counter() - started
         self.out(f"job {job.job_id}: fitness {r.fitness:.2f}, {r.steps} steps, "
@@ -202,7 +205,8 @@ class Outcome:
 
 def serve(link: KheperaLink, endpoints: list[str], zenoh_config: str | None,
           between: Between = "prompt", clamp: int = 10,
-          out: Callable[[str], None] = print, recover_s: float = 10.0) -> Outcome:
+          out: Callable[[str], None] = print, recover_s: float = 10.0,
+          speedup: float = 1.0) -> Outcome:
     """Serve robot jobs until a signal or a lost link; the zenoh session opens and closes here.
     SIGINT/SIGTERM stop the worker while it serves; the previous handlers are back after."""
     stop = Event()
@@ -210,7 +214,8 @@ def serve(link: KheperaLink, endpoints: list[str], zenoh_config: str | None,
     install_stop_handlers(stop)
     try:
         return _serve(link, endpoints, zenoh_config, stop,
-                      RobotEvaluator(link, stop, between, clamp, out=out, recover_s=recover_s))
+                      RobotEvaluator(link, stop, between, clamp, out=out, recover_s=recover_s,
+                                     speedup=speedup))
     finally:  # the caller's handlers again (Ctrl-C means Ctrl-C once the worker is done)
         for s, handler in previous.items():
             signal.signal(s, handler)

@@ -234,7 +234,8 @@ class PoseSensors:
     :class:`SimBodies`, without its physics. The world's capsules are laid out once."""
 
     def __init__(self, world: World):
-        if world.moving_lamps or any(i.movable for i in [*world.boxes, *world.cylinders]):
+        if world.moving_lamps or any(b.movable for b in world.boxes) or \
+                any(c.movable for c in world.cylinders):
             raise ValueError("PoseSensors: a world without moving lamps or movable obstacles")
         self.scenes = _Scenes([world])
 
