@@ -11,7 +11,7 @@ import pytest
 from ens3.common.errors import Ens3Error
 from ens3.common.world import START_CLEARANCE, World, builtin_worlds, load_world, parse_world
 
-BUILTINS = ["challenging", "light_obstacles", "light_open", "open_arena", "simple"]
+BUILTINS = ["calibration", "challenging", "light_obstacles", "light_open", "open_arena", "simple"]
 
 
 def _write(tmp_path: Path, text: str) -> str:

@@ -116,7 +116,7 @@ def test_unknown_field_and_moving_world_are_one_line_errors() -> None:
     """Rule: a field calibrate does not fit, and a world that does not stand still, are
     refused in one line naming them."""
     rec = hidden_recording()
-    with pytest.raises(Ens3Error, match="^--fields: radius is not a field"):
+    with pytest.raises(Ens3Error, match=r"^--fields: radius is not a field"):
         calibfit.fit(rec, BENCH, fields=["radius"])
     moving = World.model_validate({**BENCH.model_dump(mode="json"), "cylinders": [
         {"center": [150, 150], "radius": 30, "movable": True}]})
