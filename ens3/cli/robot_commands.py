@@ -123,6 +123,8 @@ def robot_worker(
     recover: Annotated[float, typer.Option(
         min=0, max=3600, help="after a lost link, seconds to wait for the robot to answer "
                               "again before stopping")] = 10.0,
+    insecure: Annotated[bool, typer.Option(
+        "--insecure", help="allow dialing a remote router in clear")] = False,
 ) -> None:
     """Serve robot jobs (transfer tests) of any run on one robot, one at a time.
 
@@ -131,8 +133,11 @@ def robot_worker(
     a lost link fails the job at hand; if the robot answers again within --recover seconds the
     worker serves on, otherwise it ends with exit code 1.
     """
+    from ens3.deployment.exposure import check_exposure
     from ens3.worker.robot.protocol import SerialSettings
     from ens3.worker.robot.robot_worker import BETWEEN, open_robot, serve
+
+    check_exposure([], zenoh_config, insecure, connect)  # before the robot is touched
 
     chosen = between or ("prompt" if sys.stdin.isatty() else "reposition")
     if chosen not in BETWEEN:

@@ -33,10 +33,15 @@ OptConnect = Annotated[list[str] | None, typer.Option("--connect", "-c", help="z
 Insecure = Annotated[bool, typer.Option("--insecure", help="allow listening off loopback without TLS and mutual authentication, or dialing a remote router in clear")]
 
 
-def _endpoints(connect: list[str] | None, zenoh_config: Path | None) -> list[str]:
-    """The --connect endpoints; none is fine if the zenoh config names its own."""
+def _endpoints(connect: list[str] | None, zenoh_config: Path | None,
+               insecure: bool = False) -> list[str]:
+    """The --connect endpoints; none is fine if the zenoh config names its own. Clear text
+    to anything but this host is refused unless ``insecure`` (``check_exposure``)."""
+    from ens3.deployment.exposure import check_exposure
+
     if not connect and zenoh_config is None:
         raise Ens3Error("need --connect ENDPOINT or --zenoh-config FILE")
+    check_exposure([], zenoh_config, insecure, connect or ())
     return list(connect or [])
 
 
@@ -166,12 +171,13 @@ def worker(
     n: Annotated[int, typer.Option("-n", min=1, help="worker processes")] = 1,
     zenoh_config: ZenohConfig = None,
     batch: Annotated[int, typer.Option(min=1, max=1024, help="jobs per lease: episodes a worker steps in lockstep")] = DEFAULT_BATCH,
+    insecure: Insecure = False,
 ) -> None:
     """Start N stateless sim workers serving whichever runs announce work."""
     from ens3.deployment.zenoh_config import make_config
     from ens3.worker.pool import spawn_workers, stop_workers
 
-    endpoints = _endpoints(connect, zenoh_config)
+    endpoints = _endpoints(connect, zenoh_config, insecure)
     make_config(connect=endpoints, config_file=zenoh_config)  # fail here, not in N children
     stopping = threading.Event()
     with signals_handled([signal.SIGINT, signal.SIGTERM], lambda *_: stopping.set()):
@@ -190,9 +196,10 @@ def status(
     run_key: Annotated[str | None, typer.Option("--run", help="run key (default: all runs)")] = None,
     as_json: Annotated[bool, typer.Option("--json")] = False,
     zenoh_config: ZenohConfig = None,
+    insecure: Insecure = False,
 ) -> None:
     """Where a live run is: generation, stage, workers, jobs by state, best fitness, parameters."""
-    endpoints = _endpoints(connect, zenoh_config)
+    endpoints = _endpoints(connect, zenoh_config, insecure)
     replies = status_replies(partial(query, endpoints, zenoh_config), run_key)
     if not replies:
         raise Ens3Error(f"no coordinator answered on {_where(endpoints, zenoh_config)}"
@@ -228,9 +235,10 @@ def set_params(
     connect: OptConnect = None,
     run_key: Annotated[str | None, typer.Option("--run", help="run key (needed if several runs)")] = None,
     zenoh_config: ZenohConfig = None,
+    insecure: Insecure = False,
 ) -> None:
     """Change variation, selection or stage parameters of a live run (from the next generation)."""
-    endpoints = _endpoints(connect, zenoh_config)
+    endpoints = _endpoints(connect, zenoh_config, insecure)
     reply = send_changes(partial(query, endpoints, zenoh_config), assignments, run_key,
                          _where(endpoints, zenoh_config))
     for k, v in reply.applied.items():

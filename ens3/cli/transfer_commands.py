@@ -11,7 +11,14 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from ens3.cli.service_commands import OptConnect, ZenohConfig, _endpoints, _where, open_store
+from ens3.cli.service_commands import (
+    Insecure,
+    OptConnect,
+    ZenohConfig,
+    _endpoints,
+    _where,
+    open_store,
+)
 from ens3.common import keys
 from ens3.common.errors import Ens3Error
 from ens3.common.messages import ControlReply, ControlRequest, TransferRequest, decode, encode
@@ -24,9 +31,10 @@ def transfer(
     connect: OptConnect = None,
     episodes: Annotated[int, typer.Option(min=1, max=100)] = 1,
     zenoh_config: ZenohConfig = None,
+    insecure: Insecure = False,
 ) -> None:
     """Queue robot episodes for an individual of a live run (a robot-worker runs them)."""
-    endpoints = _endpoints(connect, zenoh_config)  # the config's own endpoints will do
+    endpoints = _endpoints(connect, zenoh_config, insecure)  # the config's own endpoints will do
     db, number, run_key = _individual(individual)
     payload = encode(ControlRequest(transfer=TransferRequest(number=number, episodes=episodes)))
     replies = query(endpoints, zenoh_config, keys.control(run_key), payload)

@@ -35,7 +35,8 @@ def ui(
     = None,
     keyfile: Annotated[Path | None, typer.Option(help="its private key (PEM)")] = None,
     insecure: Annotated[bool, typer.Option(
-        help="listen off loopback without TLS (the token crosses the network in clear)")]
+        help="listen off loopback without TLS (the token crosses the network in clear), or "
+             "dial a remote coordinator (--connect) in clear")]
     = False,
     allow_host: Annotated[list[str] | None, typer.Option(
         "--allow-host", help="another name the workbench may be reached as (Host header)")]
@@ -55,6 +56,10 @@ def ui(
     from ens3.workbench.work import Work
 
     tls = _tls(host, certfile, keyfile, insecure)
+    if connect:
+        from ens3.deployment.exposure import check_exposure
+
+        check_exposure([], zenoh_config, insecure, connect)
     given = token if token is not None else os.environ.get(TOKEN_ENV)
     secret = check_token(given, "--token" if token is not None else TOKEN_ENV) if given \
         else new_token()

@@ -2,6 +2,7 @@
 
 The ground floor of ``deployment``: ``zenoh_config`` (finding a local run's secret), ``exposure``
 (making one) and ``pki`` (keys) all write or find secrets here, and import nothing of each other.
+Whether an endpoint is loopback is ``locators``' to say (by address, not by spelling).
 """
 
 from __future__ import annotations
@@ -10,15 +11,9 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-LOOPBACK = ("127.", "localhost", "[::1]", "::1")
+from ens3.deployment.locators import is_loopback
 
-
-def _host(endpoint: str) -> str:
-    return endpoint.split("/", 1)[-1].split("#", 1)[0]
-
-
-def is_loopback(endpoint: str) -> bool:
-    return _host(endpoint).startswith(LOOPBACK)
+__all__ = ["is_loopback", "private_dirs", "secret_dir", "secret_for", "write_private"]
 
 
 def secret_dir() -> Path:
