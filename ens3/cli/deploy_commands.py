@@ -85,14 +85,16 @@ def _rewritten(root: Path) -> None:
 
 
 def revoke(root: Dir, name: Annotated[str, typer.Argument()]) -> None:
-    """Remove an identity: the coordinator's access control denies it from its next start."""
+    """Remove an identity: a running coordinator refuses it within seconds (it watches
+    coordinator/revoked.txt), the access control denies it from its next start."""
     from ens3.deployment import plan as deployment
 
     if not (root / "deploy.json").is_file():
         raise Ens3Error(f"{root}: not a deployment made by `ens3 deploy init`")
     cn = deployment.revoke(root, name)
-    print(f"revoked {cn}; {root}/coordinator/zenoh.json5 rewritten: copy it to the "
-          "coordinator and restart it")
+    print(f"revoked {cn}: a coordinator running on {root}/coordinator/zenoh.json5 refuses it "
+          f"within seconds (elsewhere, copy {root}/coordinator/revoked.txt beside its "
+          "zenoh.json5); the zenoh.json5 rewritten denies it from the next start")
 
 
 def router(

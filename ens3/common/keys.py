@@ -41,12 +41,27 @@ def submits(run: str) -> str:
     return f"{PREFIX}/{run}/submit/*"
 
 
-def status(run: str) -> str:
-    return f"{PREFIX}/{run}/status"
+def status(run: str, asker: str | None = None) -> str:
+    """The run's status key; with ``asker``, that identity's own door to it (the access
+    control of ``ens3 deploy`` lets an operator query only ``status/<its CN>``); without, the
+    shared door of a loopback run without certificates."""
+    return f"{PREFIX}/{run}/status" + (f"/{asker}" if asker else "")
 
 
-def control(run: str) -> str:
-    return f"{PREFIX}/{run}/control"
+def control(run: str, asker: str | None = None) -> str:
+    return f"{PREFIX}/{run}/control" + (f"/{asker}" if asker else "")
+
+
+QUERIES = ("status", "control")  # what is asked of a run, rather than leased from it
+
+
+def asked_as(selector: str, asker: str | None) -> str:
+    """``selector`` (a run's status or control key) at the door of identity ``asker``; any
+    other selector, or no asker, unchanged."""
+    parts = selector.split("/")
+    if asker and len(parts) == 3 and parts[0] == PREFIX and parts[2] in QUERIES:
+        return f"{selector}/{asker}"
+    return selector
 
 
 def worker_token(identity: str, instance: str) -> str:

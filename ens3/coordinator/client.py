@@ -3,6 +3,9 @@ panel (``ens3 ui --connect``) both send to a coordinator (docs/design.md §5).
 
 A :data:`Query` is a function (selector, payload) → reply payloads; the CLI opens a session per
 command (:func:`query`), the workbench keeps one open and wraps it with :func:`session_query`.
+With a client certificate in the zenoh config (``ens3 deploy``), status and control are asked
+at the door of its identity (``ens3/<run>/status/<CN>``: ``keys.asked_as``), the only key the
+access control lets it ask on; without one, on the bare key (a loopback run).
 """
 
 from __future__ import annotations
@@ -23,21 +26,25 @@ Query = Callable[[str, bytes | None], list[bytes]]
 def query(connect: list[str], zenoh_config: Path | None, selector: str,
           payload: bytes | None = None, timeout: float = 3.0) -> list[bytes]:
     """One query on a session opened for it (and closed after)."""
+    from ens3.deployment.pki import config_identity
     from ens3.deployment.zenoh_config import make_config, open_session
 
-    session = open_session(make_config(connect=connect, config_file=zenoh_config))
+    config = make_config(connect=connect, config_file=zenoh_config)
+    asker = config_identity(config)
+    session = open_session(config)
     try:
         time.sleep(0.3)  # let the link come up before the query goes out
-        return session_query(session, selector, payload, timeout)
+        return session_query(session, selector, payload, timeout, asker)
     finally:
         session.close()
 
 
 def session_query(session: Any, selector: str, payload: bytes | None = None,
-                  timeout: float = 3.0) -> list[bytes]:
-    """Every reply's payload; a reply that is an error becomes an Ens3Error."""
+                  timeout: float = 3.0, asker: str | None = None) -> list[bytes]:
+    """Every reply's payload; a reply that is an error becomes an Ens3Error. ``asker``: the
+    identity of the session's certificate, whose door status and control are asked at."""
     out = []
-    for reply in session.get(selector, payload=payload, timeout=timeout):
+    for reply in session.get(keys.asked_as(selector, asker), payload=payload, timeout=timeout):
         if reply.ok is not None:
             out.append(bytes(reply.ok.payload.to_bytes()))
         elif reply.err is not None:

@@ -39,6 +39,7 @@ from ens3.coordinator.evolution import Evolution, GenerationReport, transfer_job
 from ens3.coordinator.progress import RunProgress
 from ens3.coordinator.steering import apply_changes
 from ens3.coordinator.store.records import RunStore
+from ens3.deployment.revocation import Revocations, beside
 
 CODE_VERSION = __version__
 WORKER_GRACE_S = 3.0  # local workers, after the coordinator stopped: then killed
@@ -306,12 +307,15 @@ class ZenohLink:
     session: zenoh.Session
     where: str
     held: Counter[str] = field(default_factory=Counter)
+    # the revocation list beside the zenoh config (``ens3 deploy revoke``), shared by every
+    # run's dispatcher; None without a config of one's own
+    revoked: Revocations | None = None
 
     def dispatcher(self, coord: Coordinator, settings: DispatchSettings,
                    tick: Callable[[], None] | None) -> Dispatcher:
         return ZenohDispatcher(self.session, coord.store, coord.run_id, coord.key, settings,
                                status=coord.status, control=coord.control, on_tick=tick,
-                               held=self.held)
+                               held=self.held, revoked=self.revoked)
 
 
 Link = InlineLink | ZenohLink
@@ -464,7 +468,8 @@ def open_transport(stack: ExitStack, t: Transport) -> Link:
     session = open_session(make_config(listen=list(t.listen), connect=list(t.connect),
                                        config_file=config_file))
     stack.callback(session.close)
-    return ZenohLink(session, ", ".join(t.listen) or "zenoh config")
+    revoked = Revocations(beside(t.config_file)) if t.config_file is not None else None
+    return ZenohLink(session, ", ".join(t.listen) or "zenoh config", revoked=revoked)
 
 
 class RunWatch:

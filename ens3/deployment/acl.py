@@ -8,9 +8,12 @@ each identity gets rules of its own:
 * a worker (and a robot-worker) ``CN`` may query only ``ens3/*/lease/CN`` and
   ``ens3/*/submit/CN`` — so the key of a lease or submit names its sender, which is how the
   coordinator learns who sent it — hold liveliness tokens only under ``ens3/workers/CN/``,
-  query ``status`` and subscribe to announces;
-* an operator may query ``status`` and ``control`` (``ens3 set``, ``ens3 transfer``) and
-  lease nothing;
+  and subscribe to announces; it may not ask status or control (it has no business there,
+  and a flood of its queries never reaches the coordinator);
+* an operator ``CN`` may query only ``ens3/*/status/CN`` and ``ens3/*/control/CN`` (``ens3
+  status``, ``ens3 set``, ``ens3 transfer``, the workbench's ``--connect`` with an operator's
+  config) — so the coordinator admits each operator's queries at a door of its own
+  (``dispatch/admission.py``) — and lease nothing;
 * nobody remote may declare a queryable, put an announce or reply to a query: only the
   coordinator's own session serves runs, so a peer holding worker credentials cannot pose
   as a coordinator, and no message reaches a worker except the coordinator's; replies on a
@@ -27,31 +30,33 @@ from collections.abc import Sequence
 from typing import Any
 
 SHARED: list[dict[str, Any]] = [
-    {"id": "ask-status", "messages": ["query"], "flows": ["ingress"],
-     "key_exprs": ["ens3/*/status"]},
-    {"id": "ask-control", "messages": ["query"], "flows": ["ingress"],
-     "key_exprs": ["ens3/*/control"]},
     {"id": "hear-announces", "messages": ["declare_subscriber"], "flows": ["ingress"],
      "key_exprs": ["ens3/*/announce"]},
     {"id": "get-announces", "messages": ["put"], "flows": ["egress"],
      "key_exprs": ["ens3/*/announce"]},
     {"id": "see-service", "messages": ["declare_queryable"], "flows": ["egress"],
-     "key_exprs": ["ens3/*/lease/*", "ens3/*/submit/*", "ens3/*/status", "ens3/*/control"]},
-    {"id": "get-status", "messages": ["reply"], "flows": ["egress"],
-     "key_exprs": ["ens3/*/status"]},
-    {"id": "get-control", "messages": ["reply"], "flows": ["egress"],
-     "key_exprs": ["ens3/*/control"]},
+     "key_exprs": ["ens3/*/lease/*", "ens3/*/submit/*"]},
+    {"id": "see-queries", "messages": ["declare_queryable"], "flows": ["egress"],
+     "key_exprs": ["ens3/*/status/*", "ens3/*/control/*"]},
 ]
 GRANTS = {
-    "worker": ["ask-status", "hear-announces", "get-announces", "see-service", "get-status"],
-    "operator": ["ask-status", "ask-control", "hear-announces", "get-announces", "see-service",
-                 "get-status", "get-control"],
+    "worker": ["hear-announces", "get-announces", "see-service"],
+    "operator": ["hear-announces", "get-announces", "see-queries"],
 }
 GRANTS["robot-worker"] = GRANTS["worker"]
 
 
-def own_rules(cn: str) -> list[dict[str, Any]]:
-    """A worker identity's own key space: its lease and submit keys, its liveliness tokens."""
+def own_rules(cn: str, role: str = "worker") -> list[dict[str, Any]]:
+    """An identity's own key space: a worker's lease and submit keys and its liveliness
+    tokens; an operator's status and control doors."""
+    if role == "operator":
+        doors = [f"ens3/*/status/{cn}", f"ens3/*/control/{cn}"]
+        return [
+            {"id": f"ask-own.{cn}", "messages": ["query"], "flows": ["ingress"],
+             "key_exprs": doors},
+            {"id": f"get-own.{cn}", "messages": ["reply"], "flows": ["egress"],
+             "key_exprs": doors},
+        ]
     return [
         {"id": f"ask-own.{cn}", "messages": ["query"], "flows": ["ingress"],
          "key_exprs": [f"ens3/*/lease/{cn}", f"ens3/*/submit/{cn}"]},
@@ -82,7 +87,7 @@ def access_control(by_role: dict[str, list[str]], mesh: Sequence[str] = ()) -> d
         policies.append({"id": "policy.mesh", "subjects": ["mesh"], "rules": ["mesh"]})
     for role, names in by_role.items():
         for cn in sorted(names):
-            own = own_rules(cn) if role != "operator" else []
+            own = own_rules(cn, role)
             rules.extend(own)
             subjects.append({"id": cn, "cert_common_names": [cn]})
             policies.append({"id": f"policy.{cn}", "subjects": [cn],

@@ -4,7 +4,8 @@ Layout (docs/deploy.md)::
 
     DIR/deploy.json                   hosts, port, identities, revoked names (no secrets)
     DIR/ca/ca.pem, ca.key             the CA: stays with the administrator, never copied out
-    DIR/coordinator/                  ca.pem, coordinator.pem, coordinator.key, zenoh.json5
+    DIR/coordinator/                  ca.pem, coordinator.pem, coordinator.key, zenoh.json5,
+                                      revoked.txt (``revocation``: watched while it runs)
     DIR/workers/NAME/                 ca.pem, NAME.pem, NAME.key, zenoh.json5
     DIR/robot-workers/NAME/, DIR/operators/NAME/   the same
     DIR/routers/NAME/                 ca.pem, NAME.pem, NAME.key, zenoh.json5 (``add-router``)
@@ -17,7 +18,8 @@ the router it is attached to (``--via``; the coordinator by default); clients ne
 each other. Every router carries the access control (``ens3.deployment.acl``) naming each
 identity's certificate, since an identity is checked where it attaches; so adding or revoking
 an identity rewrites every router's config (restart them to apply it: zenoh reads access
-control at start).
+control at start). A revocation also takes effect without a restart: the coordinator watches
+``revoked.txt`` beside its config and refuses a listed identity everything from then on.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from typing import Any
 
 from ens3.common import limits
 from ens3.common.errors import Ens3Error
-from ens3.deployment import acl, pki
+from ens3.deployment import acl, pki, revocation
 from ens3.deployment.secrets import write_private
 from ens3.deployment.zenoh_config import RETRY
 
@@ -177,6 +179,7 @@ def _save(root: Path, inv: dict[str, Any]) -> None:
                         (coord / "coordinator.key").read_bytes())
     config = coordinator_config(inv, ca_pem, server)
     write_private(coord / "zenoh.json5", json.dumps(config, indent=1).encode())
+    revocation.write(revocation.beside(coord / "zenoh.json5"), inv["revoked"])
     for name in inv.get("routers", {}):
         where = root / "routers" / name
         own = pki.Issued((where / f"{name}.pem").read_bytes(),

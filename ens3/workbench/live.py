@@ -24,16 +24,19 @@ class Live:
     """A zenoh session to the coordinators at ``connect``; None-safe to close twice."""
 
     def __init__(self, connect: list[str], zenoh_config: Path | None = None):
+        from ens3.deployment.pki import config_identity
         from ens3.deployment.zenoh_config import make_config, open_session
 
         self.connect = connect
-        self._session: Any = open_session(make_config(connect=connect, config_file=zenoh_config))
+        config = make_config(connect=connect, config_file=zenoh_config)
+        self._asker = config_identity(config)  # status and control at its own door
+        self._session: Any = open_session(config)
         self._lock = threading.Lock()
         time.sleep(0.3)  # as the CLI: let the link come up before the first query
 
     def _query(self, timeout: float) -> Any:
         def query(selector: str, payload: bytes | None) -> list[bytes]:
-            return session_query(self._session, selector, payload, timeout)
+            return session_query(self._session, selector, payload, timeout, self._asker)
         return query
 
     def status(self, run_key: str | None) -> dict[str, Any] | None:

@@ -65,14 +65,14 @@ def test_configs_are_tls_only_mutual_and_name_every_identity(tmp_path: Path, cli
     names = ["worker.w1", "worker.w2", "robot-worker.k1", "operator.op"]
     assert subjects == {cn: [cn] for cn in names}  # one subject per certificate
     grants = {p["subjects"][0]: set(p["rules"]) for p in acl["policies"]}
-    assert "ask-control" in grants["operator.op"] and "ask-control" not in grants["worker.w1"]
     rules = {r["id"]: r for r in acl["rules"]}
-    for cn in names[:3]:  # a worker's lease/submit keys and tokens name it, and only it
-        own = [rules[r] for r in grants[cn] if r not in ("ask-status", "ask-control")
-               and "ingress" in rules[r]["flows"] and rules[r]["messages"] != [
-                   "declare_subscriber"]]
-        assert {k for r in own for k in r["key_exprs"]} == {
+    for cn in names:  # what each may send names it, and only it: workers ask no status
+        own = [rules[r] for r in grants[cn] if "ingress" in rules[r]["flows"]
+               and rules[r]["messages"] != ["declare_subscriber"]]
+        assert {k for r in own for k in r["key_exprs"]} == ({
             f"ens3/*/lease/{cn}", f"ens3/*/submit/{cn}", f"ens3/workers/{cn}/*"}
+            if cn.startswith(("worker.", "robot-worker.")) else {
+            f"ens3/*/status/{cn}", f"ens3/*/control/{cn}"})
     assert not any("lease" in k for r in grants["operator.op"]  # operators lease nothing
                    for k in rules[r]["key_exprs"] if "ingress" in rules[r]["flows"])
     assert not any("declare_queryable" in r["messages"] and "ingress" in r["flows"]

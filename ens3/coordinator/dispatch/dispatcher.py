@@ -49,7 +49,7 @@ from ens3.common.messages import (
     encode,
     read_header,
 )
-from ens3.coordinator.dispatch.admission import Door
+from ens3.coordinator.dispatch.admission import Door, Inbox, door_identity
 from ens3.coordinator.dispatch.leases import LeaseBook
 from ens3.coordinator.dispatch.verify import Verifier
 from ens3.coordinator.store.database import StorageFault
@@ -59,6 +59,7 @@ from ens3.coordinator.store.records import (
     RunStore,
     SubmitOutcome,
 )
+from ens3.deployment.revocation import Revocations
 
 BURST = 256  # requests answered in one store transaction at most
 
@@ -95,6 +96,7 @@ class ZenohDispatcher:
         control: Callable[[ControlRequest], ControlReply] | None = None,
         on_tick: Callable[[], None] | None = None,
         held: Counter[str] | None = None,
+        revoked: Revocations | None = None,
     ):
         self.session, self.store, self.run_id, self.key = session, store, run_id, run_key
         self.settings, self.status, self.control, self.on_tick = settings, status, control, on_tick
@@ -112,13 +114,20 @@ class ZenohDispatcher:
                          if settings.verify else None)
         self._quarantined: dict[str, str] = {}  # identity → why, when not for its errors
         self._refused_once: set[str] = set()  # identities told of once (_say_refused)
-        self._inbox: queue.SimpleQueue[tuple[str, str, int, Any]] = queue.SimpleQueue()
+        # revoked identities (``ens3 deploy revoke``): refused at the door, their leases back
+        self.revoked, self._given_back = revoked or Revocations(None), frozenset[str]()
+        self._inbox = Inbox()  # operators' requests first (admission.Inbox)
         self._next_reap = self._next_announce = 0.0
         self._entities: list[Any] = [
             session.declare_queryable(keys.leases(run_key), lambda q: self._arrive("lease", q)),
             session.declare_queryable(keys.submits(run_key), lambda q: self._arrive("submit", q)),
             session.declare_queryable(keys.status(run_key), lambda q: self._arrive("status", q)),
             session.declare_queryable(keys.control(run_key),
+                                      lambda q: self._arrive("control", q)),
+            # each asker's own door (admission.door_identity): ``status/<identity>``
+            session.declare_queryable(keys.status(run_key, "*"),
+                                      lambda q: self._arrive("status", q)),
+            session.declare_queryable(keys.control(run_key, "*"),
                                       lambda q: self._arrive("control", q)),
             session.liveliness().declare_subscriber(
                 keys.WORKERS, lambda s: self._inbox.put(
@@ -159,11 +168,13 @@ class ZenohDispatcher:
     def _arrive(self, kind: str, q: Any) -> None:
         """A zenoh callback: admit the query to the inbox or drop it unanswered (a flood, a
         key naming no identity, a body too big for what its identity holds)."""
-        identity = keys.identity_of(str(q.key_expr)) if kind in ("lease", "submit") else f"~{kind}"
+        identity = door_identity(kind, str(q.key_expr))
         size = len(q.payload) if q.payload is not None else 0
         why = None
         if identity is None:
             why = "no_identity"
+        elif identity in self.revoked.names:
+            why = "revoked"
         elif (kind == "submit" and size > limits.MAX_SUBMIT_BYTES
               and not self.book.traces.get(identity)):
             why = "oversized"  # only a holder of a trace job's lease may send a large body
@@ -268,6 +279,8 @@ class ZenohDispatcher:
     def _answer(self, kind: str, identity: str, item: Any) -> tuple[bool, bytes]:
         """(ok, reply) for one request; a refused one changes nothing in the store."""
         try:
+            if identity in self.revoked.names:  # revoked since it was admitted
+                raise Ens3Error(f"{identity} is revoked")
             if kind == "lease":
                 return True, self._lease(identity, _payload(item))
             if kind == "submit":
@@ -304,7 +317,8 @@ class ZenohDispatcher:
             return keys.lease(self.key, identity)
         if kind == "submit":
             return keys.submit(self.key, identity)
-        return keys.status(self.key) if kind == "status" else keys.control(self.key)
+        asker = None if identity.startswith("~") else identity  # the shared door: bare key
+        return keys.status(self.key, asker) if kind == "status" else keys.control(self.key, asker)
 
     def _lease(self, identity: str, payload: bytes) -> bytes:
         req = decode(LeaseRequest, payload)
@@ -443,7 +457,7 @@ class ZenohDispatcher:
         """Liveliness tokens, counted per identity: an identity is alive while it holds one."""
         identity = keys.token_identity(key)
         target = keys.target_of(identity) if identity else None
-        if identity is None or target is None:
+        if identity is None or target is None or identity in self.revoked.names:
             return
         tokens = self._tokens.setdefault(identity, set())
         if kind == zenoh.SampleKind.DELETE:
@@ -464,7 +478,26 @@ class ZenohDispatcher:
                 self.workers[identity] = target
                 self.store.touch_worker(identity, target, "", time.time())
 
+    def _revocations(self) -> None:
+        """Identities newly on the revocation list: forgotten as workers, their leases back
+        to pending at once (as if their last token went: ``LeaseBook.vanished``)."""
+        names = self.revoked.refresh()
+        if names is self._given_back:  # the same list (replaced whole when it changes)
+            return
+        for identity in sorted(names - self._given_back):
+            self._tokens.pop(identity, None)
+            self.workers.pop(identity, None)
+            self.book.vanished(identity)
+            released = self.store.release_worker(identity, None)
+            self.counters["revoked_released"] += released
+            if released:
+                self._next_announce = 0.0
+                print(f"coordinator: {identity} revoked: {released} leased job(s) back to "
+                      "pending", file=sys.stderr, flush=True)
+        self._given_back = names
+
     def _housekeeping(self) -> None:
+        self._revocations()
         now = time.monotonic()
         if now >= self._next_reap:
             # Expired leases go back to pending, never to quarantine (a hoarder must not
