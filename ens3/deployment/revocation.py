@@ -64,7 +64,8 @@ class Revocations:
         self._seen: tuple[int, int, int] | None = None  # (inode, size, mtime) last looked at
         self._next = 0.0
         self._lock = threading.Lock()
-        self.refresh()
+        if path is not None:  # in force from the start
+            self._look(path)
 
     def __contains__(self, identity: object) -> bool:
         return identity in self.names

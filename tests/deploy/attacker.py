@@ -4,10 +4,11 @@ Prints one JSON object: what each attempt got. Modes:
 
 * ``nocreds ENDPOINT FOREIGN_CONFIG``: status queries with no credentials over tls/ and tcp/,
   and with a certificate from another CA;
-* ``liar CONFIG``: with a stolen worker certificate (identity ``worker.mallory``): frame
+* ``liar CONFIG [OPERATOR_CONFIG]``: with a stolen worker certificate (identity ``worker.mallory``): frame
   another worker (lease, error and submit as it), Sybil 1,000 liveliness tokens, lease jobs
   and submit plausible lies with their real tokens, pose as a coordinator, and once caught
-  flood 7 MB submits;
+  flood 7 MB submits; a worker certificate may not ask status (issue 35), so what status
+  says is read with the operator's config;
 * ``hoarder CONFIG``: with another stolen certificate (``worker.trudy``): lease everything
   it can as a robot-worker and never submit, ask again once the lease expired, then lease
   and vanish and report errors under made-up ids.
@@ -70,9 +71,40 @@ def nocreds(endpoint: str, foreign: str) -> dict[str, Any]:
             "foreign_ca": status_replies(endpoint, foreign)}
 
 
-def status(s: zenoh.Session) -> dict[str, Any]:
-    replies = [json.loads(r) for r in ask(s, keys.status("*")) if not r.startswith(b"ERR")]
+def status(s: zenoh.Session, asker: str | None = None) -> dict[str, Any]:
+    replies = [json.loads(r) for r in ask(s, keys.asked_as(keys.status("*"), asker))
+               if not r.startswith(b"ERR")]
     return replies[0] if replies else {}
+
+
+def announced_run(s: zenoh.Session, timeout: float = 60.0) -> str:
+    """The key of a run that announces work (what a worker learns runs by)."""
+    found: list[str] = []
+    sub = s.declare_subscriber(keys.ALL_ANNOUNCE, lambda x: found.append(
+        str(x.key_expr).split("/")[1]))
+    deadline = time.monotonic() + timeout
+    while not found and time.monotonic() < deadline:
+        time.sleep(0.05)
+    sub.undeclare()
+    return found[0] if found else ""
+
+
+class Observer:
+    """Status as the operator sees it (``--zenoh-config`` of an operator), or as ``s`` does."""
+
+    def __init__(self, s: zenoh.Session, config: str | None):
+        from ens3.deployment.pki import config_identity
+
+        self.own = open_session(make_config(config_file=config)) if config else None
+        self.s = self.own or s
+        self.asker = config_identity(make_config(config_file=config)) if config else None
+
+    def __call__(self) -> dict[str, Any]:
+        return status(self.s, self.asker)
+
+    def close(self) -> None:
+        if self.own is not None:
+            self.own.close()
 
 
 def lease(s: zenoh.Session, run: str, me: str, key_as: str | None = None, **kw: Any
@@ -107,15 +139,20 @@ def lease_some(s: zenoh.Session, run: str, me: str, **kw: Any) -> list[LeasedJob
     return []
 
 
-def liar(config: str) -> dict[str, Any]:
+def liar(config: str, observer: str | None = None) -> dict[str, Any]:
     me = "worker.mallory"
     s = open_session(make_config(config_file=config))
     token = s.liveliness().declare_token(keys.worker_token(me, "0"))
     out: dict[str, Any] = {}
+    look = Observer(s, observer)
     try:
         time.sleep(1.0)
-        st = status(s)
-        run = st["run"]
+        run = announced_run(s)
+        # status and control are the operators': a worker certificate is answered on no key
+        out["status_as_worker"] = sum(len([r for r in ask(s, k) if not r.startswith(b"ERR")])
+                                      for k in (keys.status("*"), keys.status("*", me),
+                                                keys.status("*", "operator.op")))
+        st = look()
         out["status_workers"] = sorted(st["workers"])
         # framing: the victim's keys are not ours; our key with its name is refused
         out["lease_as_victim_key"] = len(lease(s, run, me, key_as=VICTIM, worker_id=VICTIM))
@@ -132,7 +169,7 @@ def liar(config: str) -> dict[str, Any]:
         sybil += [s.liveliness().declare_token(keys.worker_token(f"worker.fake{i}", "0"))
                   for i in range(20)]
         time.sleep(2.0)
-        out["workers_with_sybil"] = sorted(status(s)["workers"])
+        out["workers_with_sybil"] = sorted(look()["workers"])
         # plausible lies with real tokens, near the largest fitness eq. (2) allows
         jobs = lease_some(s, run, me, max_jobs=8)
         lies = [Result(job_id=j.job_id, fitness=1.99 * j.spec.steps, steps=j.spec.steps,
@@ -168,7 +205,7 @@ def liar(config: str) -> dict[str, Any]:
         answered, slowest = 0, 0.0
         while time.monotonic() < end:
             asked = time.monotonic()
-            answered += bool(status(s))
+            answered += bool(look())
             slowest = max(slowest, time.monotonic() - asked)
         for th in threads:
             th.join()
@@ -177,6 +214,7 @@ def liar(config: str) -> dict[str, Any]:
         out["status_slowest_s"] = round(slowest, 3)  # reported, not asserted
     finally:
         token.undeclare()
+        look.close()
         s.close()
     return out
 
@@ -187,7 +225,7 @@ def hoarder(config: str, lease_s: float) -> dict[str, Any]:
     out: dict[str, Any] = {"vanished_with": 0, "errors": []}
     try:
         time.sleep(1.0)
-        run = status(s)["run"]
+        run = announced_run(s)
         for i in range(3):  # lease and vanish: a token, a lease, an error, the token gone
             token = s.liveliness().declare_token(keys.worker_token(me, f"v{i}"))
             time.sleep(0.5)
@@ -232,6 +270,6 @@ def pose_as_coordinator(s: zenoh.Session, seconds: float) -> int:
 
 if __name__ == "__main__":
     mode, *args = sys.argv[1:]
-    result = (nocreds(*args) if mode == "nocreds" else liar(args[0]) if mode == "liar"
+    result = (nocreds(*args) if mode == "nocreds" else liar(*args) if mode == "liar"
               else hoarder(args[0], float(args[1])))
     print(json.dumps(result), flush=True)

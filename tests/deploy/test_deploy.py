@@ -135,7 +135,8 @@ def test_a_run_across_a_router_survives_stolen_worker_certificates(lab: Lab,
         transfer = lab.run("op", [*ENS3, "transfer", f"{db}:best", *op])  # robot jobs queued
         assert transfer.returncode == 0, transfer.stderr
         attackers |= {
-            "liar": lab.start("atk", [*attack, "liar", str(root / "workers/mallory/zenoh.json5")],
+            "liar": lab.start("atk", [*attack, "liar", str(root / "workers/mallory/zenoh.json5"),
+                                      str(root / "operators/op/zenoh.json5")],
                               logs / "liar.log"),
             "hoarder": lab.start("atk", [*attack, "hoarder",
                                          str(root / "workers/trudy/zenoh.json5"), str(LEASE_S)],
@@ -219,6 +220,7 @@ def test_a_run_across_a_router_survives_stolen_worker_certificates(lab: Lab,
     assert codes["liar"] == 0 and set(liar["status_workers"]) <= {
         "worker.w1", "worker.w2", "worker.mallory", "worker.trudy"}  # identities only
     assert liar["lease_as_victim_key"] == liar["lease_wildcard_key"] == 0  # denied by the ACL
+    assert liar["status_as_worker"] == 0  # status is the operators' (issue 35)
     assert liar["error_as_victim_key"] == 0
     assert "not the identity" in liar["lease_victim_name"]
     assert set(liar["workers_with_sybil"]) <= set(liar["status_workers"]) | {"worker.mallory",

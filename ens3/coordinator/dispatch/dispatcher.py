@@ -117,6 +117,7 @@ class ZenohDispatcher:
         # revoked identities (``ens3 deploy revoke``): refused at the door, their leases back
         self.revoked, self._given_back = revoked or Revocations(None), frozenset[str]()
         self._inbox = Inbox()  # operators' requests first (admission.Inbox)
+        self._status_json: bytes | None = None
         self._next_reap = self._next_announce = 0.0
         self._entities: list[Any] = [
             session.declare_queryable(keys.leases(run_key), lambda q: self._arrive("lease", q)),
@@ -259,6 +260,7 @@ class ZenohDispatcher:
         commit, one fsync) and reply only once it is committed: a result acknowledged is a
         result on disk."""
         answers: list[tuple[str, str, Any, bool, bytes]] = []
+        self._status_json = None  # one status a burst, however many ask it
         try:
             with self.store.batch():
                 for kind, identity, size, item in burst:
@@ -443,7 +445,11 @@ class ZenohDispatcher:
         return state
 
     def _status(self, payload: bytes) -> bytes:
-        return json.dumps(self.status()).encode()
+        """The run's status, worked out once per burst: a burst of 64 status queries (a
+        flooder's queue) costs one, and the operator's query behind it waits for none."""
+        if self._status_json is None:
+            self._status_json = json.dumps(self.status()).encode()
+        return self._status_json
 
     def _control(self, payload: bytes) -> bytes:
         req = decode(ControlRequest, payload)
