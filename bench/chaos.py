@@ -23,6 +23,8 @@ memory (VmHWM, the largest of its lives).
     python bench/chaos.py [--generations 240] [--worker-kills 20] [--coordinator-kills 10]
                           [--hostile 10000]
     python bench/chaos.py --smoke     # a tiny size, for the suite: seconds
+    python bench/chaos.py --status-flood  # 2,000 status queries/s from a worker certificate
+                                          # while an operator asks: bench/flood.py
 """
 
 from __future__ import annotations
@@ -281,7 +283,13 @@ def main() -> None:
     ap.add_argument("--smoke", action="store_true",
                     help="a tiny size for the suite: 6 generations, 2 worker kills, 1 "
                          "coordinator kill, 400 hostile messages, short hoards and floods")
+    ap.add_argument("--status-flood", action="store_true",
+                    help="instead: the status flooder of bench/flood.py (the share of operator "
+                         "queries answered within 1 s)")
     args = ap.parse_args()
+    if args.status_flood:  # a module of its own (bench/flood.py), run as a script
+        sys.exit(subprocess.call([sys.executable, str(Path(__file__).with_name("flood.py")),
+                                  *(["--smoke"] if args.smoke else [])]))
     if args.smoke:
         args.generations, args.worker_kills, args.coordinator_kills = 6, 2, 1
         args.hostile = 400

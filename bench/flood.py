@@ -1,20 +1,22 @@
 """Status-flood benchmark (issue 35): an operator's `ens3 status` while a worker certificate
 sends 2,000 status queries a second.
 
-In one run of the tiny experiment with one honest worker, three phases of ``--seconds`` each,
-an operator asking status every 0.1 s (timeout 1 s) in each:
+In runs of the tiny experiment with one honest worker, phases of ``--seconds`` each, an
+operator asking status every 0.1 s (timeout 1 s) in each, the flood from 4 processes:
 
-* ``quiet``: no flood (the baseline);
-* ``deploy``: on `ens3 deploy` credentials over tls/ on loopback, a process holding a worker
-  certificate floods status at ``--rate`` (on its own door key, the operator's and the bare
-  key, in turn): the access control denies all of it at the router;
-* ``door``: a loopback coordinator without certificates (no access control), the flooder on
-  ``status/worker.flood`` — only the coordinator's per-identity door stands between it and
-  the operator's ``status/operator.op`` —, and ``shared``: the same flood and the operator
-  both on the bare key (one door for everyone: what every asker had before issue 35).
+* ``quiet``: a loopback coordinator without certificates, no flood (the baseline);
+* ``door``: the same coordinator (no access control), the flooder on ``status/worker.flood``:
+  only the coordinator's per-identity door stands between it and the operator's
+  ``status/operator.op``;
+* ``shared``: the same flood and the operator both on the bare key — one door for everyone,
+  what every asker had before issue 35;
+* ``tls_quiet`` and ``deploy`` (not at ``--smoke``): on `ens3 deploy` credentials over tls/
+  on loopback, without and with a process holding a worker certificate flooding status (on
+  its own door key, the operator's and the bare key in turn): the access control denies all
+  of it at the router.
 
 It prints, per phase, the share of operator queries answered within 1 s and the ratio to the
-quiet baseline, and what the coordinator counted of the flood.
+quiet baseline, and what the coordinators dropped of the floods.
 
     python bench/flood.py [--rate 2000] [--seconds 10]
     python bench/flood.py --smoke        # a tiny size, for the suite
