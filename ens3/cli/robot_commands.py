@@ -141,6 +141,8 @@ def robot_worker(
     speedup: Annotated[float, typer.Option(
         min=0.001, max=1000, help="an emulator's --speedup: a control step lasts dt / speedup "
                                   "real seconds")] = 1.0,
+    insecure: Annotated[bool, typer.Option(
+        "--insecure", help="allow dialing a remote router in clear")] = False,
 ) -> None:
     """Serve robot jobs (transfer tests) of any run on one robot, one at a time.
 
@@ -149,8 +151,11 @@ def robot_worker(
     a lost link fails the job at hand; if the robot answers again within --recover seconds the
     worker serves on, otherwise it ends with exit code 1.
     """
+    from ens3.deployment.exposure import check_exposure
     from ens3.worker.robot.protocol import SerialSettings
     from ens3.worker.robot.robot_worker import BETWEEN, open_robot, serve
+
+    check_exposure([], zenoh_config, insecure, connect)  # before the robot is touched
 
     chosen = between or ("prompt" if sys.stdin.isatty() else "reposition")
     if chosen not in BETWEEN:

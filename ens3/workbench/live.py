@@ -24,12 +24,12 @@ class Live:
 
     def __init__(self, connect: list[str], zenoh_config: Path | None = None):
         self.connect = connect
-        self._session: Any = open_client(connect, zenoh_config)  # as the CLI's
+        self._session, self._asker = open_client(connect, zenoh_config)  # as the CLI's
         self._lock = threading.Lock()
 
     def _query(self, timeout: float) -> Any:
         def query(selector: str, payload: bytes | None) -> list[bytes]:
-            return session_query(self._session, selector, payload, timeout)
+            return session_query(self._session, selector, payload, timeout, self._asker)
         return query
 
     def status(self, run_key: str | None) -> dict[str, Any] | None:

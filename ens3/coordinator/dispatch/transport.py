@@ -22,6 +22,7 @@ from ens3.coordinator.dispatch.dispatcher import DispatchSettings, ZenohDispatch
 from ens3.coordinator.dispatch.inline import InlineDispatcher
 from ens3.coordinator.dispatch.protocol import Dispatcher, Evaluator
 from ens3.coordinator.store.records import RunStore
+from ens3.deployment.revocation import Revocations, beside
 
 WORKER_GRACE_S = 3.0  # local workers, after the coordinator stopped: then killed
 
@@ -86,12 +87,15 @@ class ZenohLink:
     session: zenoh.Session
     where: str
     held: Counter[str] = field(default_factory=Counter)
+    # the revocation list beside the zenoh config (``ens3 deploy revoke``), shared by every
+    # run's dispatcher; None without a config of one's own
+    revoked: Revocations | None = None
 
     def dispatcher(self, run: Served, settings: DispatchSettings,
                    tick: Callable[[], None] | None) -> Dispatcher:
         return ZenohDispatcher(self.session, run.store, run.run_id, run.key, settings,
                                status=run.status, control=run.control, on_tick=tick,
-                               held=self.held)
+                               held=self.held, revoked=self.revoked)
 
 
 Link = InlineLink | ZenohLink
@@ -123,4 +127,5 @@ def open_transport(stack: ExitStack, t: Transport, local: LocalWork) -> Link:
     session = open_session(make_config(listen=list(t.listen), connect=list(t.connect),
                                        config_file=config_file))
     stack.callback(session.close)
-    return ZenohLink(session, ", ".join(t.listen) or "zenoh config")
+    revoked = Revocations(beside(t.config_file)) if t.config_file is not None else None
+    return ZenohLink(session, ", ".join(t.listen) or "zenoh config", revoked=revoked)
