@@ -97,7 +97,9 @@ ALLOWED: dict[str, set[str]] = {
                     "numba", "zenoh", *DATA},
     # the simulator: the one room with pymunk; it uses its floor's jit, body and trace
     "ens3.worker.sim": {"ens3.common", "ens3.worker", "pymunk", "matplotlib", *DATA},
-    "ens3.worker.robot": {"ens3.common", "ens3.worker", "ens3.deployment", "serial", *DATA},
+    # the Khepera bridge, emulator and calibration (its fit: scipy.optimize)
+    "ens3.worker.robot": {"ens3.common", "ens3.worker", "ens3.deployment", "serial", "scipy",
+                          *DATA},
     "ens3.deployment": {"ens3.common", "zenoh", "cryptography", *DATA},
     "ens3.analysis": {"ens3.common", "ens3.coordinator", "ens3.worker", "matplotlib", "scipy",
                       *DATA},
