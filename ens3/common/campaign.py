@@ -77,6 +77,9 @@ class Campaign(BaseModel):
     threshold: float | None = Field(None, description="best fitness that counts as solved")
     arms: list[Arm] = Field(min_length=1, max_length=MAX_ARMS)
     held_out: HeldOut = HeldOut()
+    sealed: list[str] = Field(default_factory=list, max_length=1000,
+                              description="sealed suite files (relative to this file) no arm may "
+                              "train or validate on (docs/suites.md)")
 
     @field_validator("name")
     @classmethod

@@ -14,6 +14,7 @@ from ens3.common import limits as L
 from ens3.common.errors import describe, parse_toml, read_text, validated
 from ens3.common.params import SelectionParams, VariationParams
 from ens3.common.robot import RobotConfig
+from ens3.common.suite import MAX_SUITE_EPISODES, MAX_SUITE_WORLDS, Criterion
 from ens3.common.task import TaskConfig
 
 ModuleMode = Literal["restricted", "semi-restricted", "free"]
@@ -117,6 +118,27 @@ class CmaesParams(BaseModel):
     weight_limit: float = Field(10.0, gt=0, le=1e6, description="weights are clipped to ±this")
 
 
+class ChampionSelection(BaseModel):
+    """``[champion]``: when the run ends, score the ``top`` members of each of the last
+    ``last_generations`` generations on validation ``worlds`` (``episodes`` each, through the
+    workers) and store the best as the run's champion (ens3/coordinator/champion.py,
+    docs/experiment.md)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    worlds: list[str] = Field(min_length=1, max_length=MAX_SUITE_WORLDS,
+                              description="validation worlds: built-in names or TOML paths")
+    episodes: int = Field(10, ge=1, le=MAX_SUITE_EPISODES, description="per world and candidate")
+    last_generations: int = Field(10, ge=1, le=L.MAX_GENERATIONS)
+    top: int = Field(3, ge=1, le=L.MAX_POPULATION, description="candidates per generation")
+    steps: int | None = Field(None, ge=1, le=L.MAX_STEPS, description="default: the task's steps")
+    criterion: Criterion | None = Field(
+        None, description="success in an episode; default: survive (obstacle), reach_and_stay "
+        "with the episode's end as deadline (phototaxis)")
+    score: Literal["pooled", "worst_world"] = Field(
+        "pooled", description="rank by all successes, or by the worst world's first")
+
+
 class Experiment(BaseModel):
     """An experiment file, validated."""
 
@@ -136,6 +158,11 @@ class Experiment(BaseModel):
     algorithm: Algorithm = Field("ens3", description="ens3 (default), neat or cmaes")
     neat: NeatParams = NeatParams()
     cmaes: CmaesParams = CmaesParams()
+    champion: ChampionSelection | None = None
+    sealed: list[str] = Field(default_factory=list, max_length=1000,
+                              description="sealed suite files (relative to the experiment) whose "
+                              "worlds no stage or validation world may use; suites/ beside "
+                              "the experiment is searched too (docs/suites.md)")
 
     @model_validator(mode="after")
     def _stages(self) -> Experiment:

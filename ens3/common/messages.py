@@ -47,6 +47,9 @@ class JobSpec(BaseModel):
     steps: int = Field(ge=1, le=L.MAX_STEPS)
     start: tuple[float, float, float] | None = None  # x mm, y mm, theta degrees
     trace: bool = False
+    # A champion job (ens3/coordinator/champion.py): judge the episode by this suite criterion
+    # (ens3.common.suite) and return 1.0 (success) or 0.0 as its fitness.
+    criterion: dict[str, Any] | None = Field(None, max_length=16)
 
     @model_validator(mode="after")
     def _sizes(self) -> JobSpec:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-_EPISODE, _BREED, _CLI, _LAMPS = 1, 2, 3, 4  # domain tags keep the streams apart
+_EPISODE, _BREED, _CLI, _LAMPS, _CHAMPION = 1, 2, 3, 4, 5  # domain tags keep the streams apart
 
 
 def _seed(*words: int) -> int:
@@ -36,3 +36,9 @@ def breeding_rng(run_seed: int, generation: int) -> np.random.Generator:
 def cli_episode_seed(seed: int, episode: int) -> int:
     """Seeds of ``ens3 evaluate --seed S``: episode k gets its own stream."""
     return _seed(_CLI, seed, episode)
+
+
+def champion_seed(run_seed: int, world: int, episode: int) -> int:
+    """Episode ``episode`` in validation world ``world`` of a run's champion selection: the same
+    for every candidate (common random numbers), apart from every evolution stream."""
+    return _seed(_CHAMPION, run_seed, world, episode)

@@ -24,6 +24,7 @@ from ens3.common.experiment import parse_experiment
 from ens3.common.live import LiveParams
 from ens3.common.network import load_genome
 from ens3.common.world import load_world
+from ens3.coordinator.champion import prepare_champion
 from ens3.coordinator.runner import CODE_VERSION, Prepared, RunRef, run_key, stored_stage_worlds
 from ens3.coordinator.store.records import RunInfo, RunStore
 
@@ -73,7 +74,9 @@ def prepare_arm(path: Path, campaign: Campaign, arm: Arm, seed: int) -> Prepared
     if exp.module is not None:
         network = Path(_resolve(exp.module.network, base))
         module = _in(f"{where}: module", lambda: load_genome(network))
-    return Prepared(exp, worlds, module)
+    sealed = [path.parent / s for s in campaign.sealed]
+    return Prepared(exp, worlds, module,
+                    _in(where, lambda: prepare_champion(exp, base, worlds, sealed)))
 
 
 def _in(where: str, read: Callable[[], T]) -> T:

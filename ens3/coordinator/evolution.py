@@ -30,6 +30,7 @@ from ens3.common.task import TaskConfig
 from ens3.common.world import World
 from ens3.coordinator.algorithms.registry import make_strategy
 from ens3.coordinator.algorithms.strategy import Proposal, Strategy
+from ens3.coordinator.champion import select_champion
 from ens3.coordinator.dispatch.protocol import Dispatcher
 from ens3.coordinator.store.records import (
     EvaluationInfo,
@@ -228,6 +229,7 @@ class Evolution:
         g = self._resume_or_start()
         while g is not None:
             g = self._step(g)
+        select_champion(self.store, self.dispatcher, self.run_id, self.exp)  # [champion] only
         self.store.set_run_status(self.run_id, "finished")
 
     def _resume_or_start(self) -> int | None:

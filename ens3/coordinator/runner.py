@@ -32,6 +32,7 @@ from ens3.common.messages import DEFAULT_BATCH, ControlReply, ControlRequest
 from ens3.common.network import Genome, load_genome
 from ens3.common.version import __version__
 from ens3.common.world import load_world
+from ens3.coordinator.champion import prepare_champion
 from ens3.coordinator.dispatch.dispatcher import DispatchSettings, ZenohDispatcher
 from ens3.coordinator.dispatch.inline import InlineDispatcher
 from ens3.coordinator.dispatch.protocol import Dispatcher
@@ -51,6 +52,7 @@ class Prepared:
     experiment: Experiment
     stage_worlds: list[list[dict[str, Any]]]  # per stage, its worlds in episode order
     module: Genome | None
+    champion_worlds: list[dict[str, Any]] = field(default_factory=list)  # [champion]'s
 
     @property
     def worlds(self) -> list[dict[str, Any]]:
@@ -63,13 +65,15 @@ class Prepared:
                                "worlds": self.worlds, "module": module, "key": key}
         if any(len(ws) > 1 for ws in self.stage_worlds):  # else stored as before stages had several
             rec["stage_worlds"] = self.stage_worlds
+        if self.champion_worlds:
+            rec["champion_worlds"] = self.champion_worlds
         return rec
 
     @classmethod
     def from_record(cls, rec: dict[str, Any]) -> Prepared:
         module = Genome.model_validate(rec["module"]) if rec.get("module") else None
         return cls(parse_experiment(rec["experiment"], "stored experiment"),
-                   stored_stage_worlds(rec), module)
+                   stored_stage_worlds(rec), module, rec.get("champion_worlds") or [])
 
 
 def stored_stage_worlds(rec: dict[str, Any]) -> list[list[dict[str, Any]]]:
@@ -93,7 +97,7 @@ def prepare_experiment(exp: Experiment, base: Path, seed: int | None = None) -> 
     module = None
     if exp.module is not None:
         module = load_genome(_relative(exp.module.network, base))
-    return Prepared(exp, worlds, module)
+    return Prepared(exp, worlds, module, prepare_champion(exp, base, worlds))
 
 
 def _world(name: str, base: Path) -> Any:

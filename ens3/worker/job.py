@@ -7,21 +7,27 @@ are run again one by one, so the failure lands on the job that caused it.
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import ValidationError
+from pydantic import TypeAdapter, ValidationError
 
 from ens3.common.errors import Ens3Error, describe
 from ens3.common.messages import JobSpec, Result
 from ens3.common.network import Genome
 from ens3.common.robot import RobotConfig
+from ens3.common.suite import Criterion
 from ens3.common.task import TaskConfig
 from ens3.common.world import World
+from ens3.worker.criteria import judge
+from ens3.worker.episode import EpisodeResult
 from ens3.worker.evaluate import check_fits, evaluate_episodes, start_pose
+
+_CRITERION: TypeAdapter[Criterion] = TypeAdapter(Criterion)
 
 
 @dataclass
@@ -32,6 +38,7 @@ class _Job:
     robot: RobotConfig
     task: TaskConfig
     spec: JobSpec
+    criterion: Criterion | None = None  # a champion job: fitness is 1.0 if it met this
 
 
 # One simulation at a time per process. Pymunk's objects are not synchronised, and a process
@@ -48,13 +55,14 @@ def run_job(job_id: int, spec: JobSpec) -> Result:
 def run_jobs(jobs: Sequence[tuple[int, JobSpec]]) -> list[Result]:
     """Evaluate every job, in lockstep batches; one result per job, in order."""
     results: dict[int, Result] = {}
-    groups: dict[tuple[str, str], list[_Job]] = {}
+    groups: dict[tuple[str, str, str], list[_Job]] = {}
     for job_id, spec in jobs:
         parsed = _parse(job_id, spec)
         if isinstance(parsed, Result):
             results[job_id] = parsed
         else:
-            key = (parsed.robot.model_dump_json(), parsed.task.model_dump_json())
+            key = (parsed.robot.model_dump_json(), parsed.task.model_dump_json(),
+                   json.dumps(spec.criterion, sort_keys=True))
             groups.setdefault(key, []).append(parsed)
     with _SIMULATING:
         for group in groups.values():
@@ -66,7 +74,7 @@ def _parse(job_id: int, spec: JobSpec) -> _Job | Result:
     try:
         job = _Job(job_id, Genome.model_validate(spec.genome), World.model_validate(spec.world),
                    RobotConfig.model_validate(spec.robot), TaskConfig.model_validate(spec.task),
-                   spec)
+                   spec, None if spec.criterion is None else _CRITERION.validate_python(spec.criterion))
     except ValidationError as exc:
         return Result(job_id=job_id, error=f"bad job: {describe(exc)}")
     try:
@@ -84,7 +92,7 @@ def _run_group(group: list[_Job]) -> dict[int, Result]:
         episodes = evaluate_episodes(
             [j.genome for j in group], [j.world for j in group], group[0].robot, group[0].task,
             [j.spec.seed for j in group], [j.spec.start for j in group],
-            [j.spec.steps for j in group])
+            [j.spec.steps for j in group], trace=group[0].criterion is not None)
     except (Ens3Error, ValueError) as exc:
         if len(group) == 1:
             return {group[0].job_id: Result(job_id=group[0].job_id, error=f"cannot evaluate: {exc}")}
@@ -94,6 +102,15 @@ def _run_group(group: list[_Job]) -> dict[int, Result]:
         return out
     elapsed = time.perf_counter() - started
     total = sum(e.steps for e in episodes) or 1
-    return {j.job_id: Result(job_id=j.job_id, fitness=e.fitness, steps=e.steps, bumped=e.bumped,
-                             duration_s=elapsed * e.steps / total)
+    return {j.job_id: Result(job_id=j.job_id, fitness=_fitness(j, e), steps=e.steps,
+                             bumped=e.bumped, duration_s=elapsed * e.steps / total)
             for j, e in zip(group, episodes, strict=True)}
+
+
+def _fitness(job: _Job, ep: EpisodeResult) -> float:
+    """The episode's fitness, or for a champion job whether it met the criterion (1.0 / 0.0),
+    judged against the lamps of its seed."""
+    if job.criterion is None:
+        return ep.fitness
+    ok = judge(job.criterion, ep, job.world.for_episode(job.spec.seed), job.robot, job.spec.steps)
+    return 1.0 if ok else 0.0

@@ -18,6 +18,7 @@ from ens3.common.errors import Ens3Error
 from ens3.coordinator.store.records import (
     JOB_STATES,
     RUN_STATUSES,
+    ChampionRecord,
     DoneJobInfo,
     EvaluationInfo,
     EvaluationResult,
@@ -34,6 +35,7 @@ from ens3.coordinator.store.records import (
     RunStore,
     Submission,
     SubmitOutcome,
+    SuiteUse,
     WorkerInfo,
 )
 
@@ -68,6 +70,8 @@ class MemoryStore:
         self._jobs: dict[int, _Job] = {}
         self._evals: dict[int, tuple[str, EvaluationResult]] = {}
         self._workers: dict[str, WorkerInfo] = {}
+        self._champions: dict[int, ChampionRecord] = {}
+        self._suite_uses: list[SuiteUse] = []
 
     # ---- runs -----------------------------------------------------------------------------------
 
@@ -295,6 +299,22 @@ class MemoryStore:
                     and purpose in (None, s.purpose):
                 counts[j.state] += 1
         return counts
+
+    # ---- champions and sealed suites ------------------------------------------------------------
+
+    def set_champion(self, champion: ChampionRecord) -> None:
+        if champion.run_id in self._champions:
+            raise ValueError(f"run {champion.run_id} has chosen its champion already")
+        self._champions[champion.run_id] = champion
+
+    def champion(self, run_id: int) -> ChampionRecord | None:
+        return self._champions.get(run_id)
+
+    def record_suite_use(self, use: SuiteUse) -> None:
+        self._suite_uses.append(use)
+
+    def suite_uses(self, suite_hash: str | None = None) -> list[SuiteUse]:
+        return [u for u in self._suite_uses if suite_hash in (None, u.suite_hash)]
 
     # ---- workers --------------------------------------------------------------------------------
 

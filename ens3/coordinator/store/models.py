@@ -235,3 +235,35 @@ class TraceRow(Base):
     number: Mapped[int] = mapped_column(Integer)
     format: Mapped[str] = mapped_column(String)
     data: Mapped[dict[str, Any]]
+
+
+class ChampionRow(Base):
+    """The champion a run chose on its validation worlds when it ended (rev. suites_tables)."""
+
+    __tablename__ = "champions"
+    __table_args__ = (
+        ForeignKeyConstraint(["run_id", "number"], ["individuals.run_id", "individuals.number"]),
+    )
+
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id"), primary_key=True)
+    number: Mapped[int] = mapped_column(Integer)
+    successes: Mapped[int] = mapped_column(Integer)
+    episodes: Mapped[int] = mapped_column(Integer)
+    scores: Mapped[dict[str, Any]]
+    chosen_at: Mapped[float] = mapped_column(Float)
+
+
+class SuiteUseRow(Base):
+    """One consultation of a sealed behaviour suite (rev. suites_tables)."""
+
+    __tablename__ = "suite_uses"
+    __table_args__ = (Index("ix_suite_uses_suite_hash", "suite_hash"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    suite_hash: Mapped[str] = mapped_column(String)
+    suite_name: Mapped[str] = mapped_column(String)
+    used_at: Mapped[float] = mapped_column(Float)
+    command: Mapped[str] = mapped_column(String)
+    network: Mapped[str] = mapped_column(String)
+    network_hash: Mapped[str] = mapped_column(String)
+    passed: Mapped[bool]

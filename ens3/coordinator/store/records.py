@@ -32,7 +32,7 @@ from typing import Any, Protocol
 TOUCH_EVERY_S = 5.0  # workers' last_seen granularity: presence is zenoh's job, this row a record
 RUN_STATUSES = ("running", "finished", "interrupted", "failed")
 TARGETS = ("sim", "robot")
-PURPOSES = ("selection", "transfer")
+PURPOSES = ("selection", "transfer", "champion")  # champion: validation episodes (rev. suites_tables)
 JOB_STATES = ("pending", "leased", "done", "quarantined")
 ROLES = ("initial", "elite", "survivor", "child")
 
@@ -90,6 +90,36 @@ class EvaluationResult:
 
 
 Submission = tuple[int, str, EvaluationResult]  # (job id, worker id, result)
+
+
+@dataclass(frozen=True)
+class ChampionRecord:
+    """A run's champion as the run chose it (ens3/coordinator/champion.py): individual
+    ``number``, its ``successes`` of ``episodes`` validation episodes, and every candidate's
+    successes per validation world (``scores``: candidates in the order they were ranked
+    from, ``{"worlds": [...], "candidates": [{"number": n, "successes": [...]}, ...]}``)."""
+
+    run_id: int
+    number: int
+    successes: int
+    episodes: int
+    scores: dict[str, Any]
+    chosen_at: float
+
+
+@dataclass(frozen=True)
+class SuiteUse:
+    """One consultation of a sealed suite (docs/suites.md): which suite (``suite_hash``, the
+    test it sets, and its name), when, by what command, on which network (as named, and the
+    hash of its genome) and with what verdict."""
+
+    suite_hash: str
+    suite_name: str
+    used_at: float
+    command: str
+    network: str
+    network_hash: str
+    passed: bool
 
 
 # ---- out of the store --------------------------------------------------------------------------
@@ -280,6 +310,10 @@ class RunStore(Protocol):
     # verification (ens3/coordinator/dispatch/verify.py)
     def done_jobs(self, run_id: int, generation: int) -> list[DoneJobInfo]: ...
     def discard(self, run_id: int, generation: int, worker_id: str, why: str) -> int: ...
+
+    # the champion chosen at the end of a run (ens3/coordinator/champion.py)
+    def set_champion(self, champion: ChampionRecord) -> None: ...
+    def champion(self, run_id: int) -> ChampionRecord | None: ...
 
     # workers
     def touch_worker(self, worker_id: str, kind: str, host: str, now: float) -> None: ...

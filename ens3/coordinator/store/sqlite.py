@@ -21,7 +21,8 @@ reads the loop needs). Its **public read API** — safe on a file opened with
   ``lineage(run_id, n, forward)`` (steps with fitness, for ``ens3 lineage``);
 * evaluations and jobs: ``evaluations(run_id, g, purpose)``, ``job_counts``, ``pending``,
   ``trace(job_id)``, ``traces(run_id, n)``, ``transfer_counts(run_id)``;
-* workers: ``workers()``.
+* workers: ``workers()``;
+* champions and sealed suites: ``champion(run_id)``, ``suite_uses(suite_hash=None)``.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ from sqlalchemy import Engine, func, insert, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from ens3.common.errors import Ens3Error
-from ens3.coordinator.store import generations, jobqueue, lineage, queries
+from ens3.coordinator.store import champions, generations, jobqueue, lineage, queries
 from ens3.coordinator.store.database import (
     StorageFault,
     fault_of,
@@ -56,6 +57,7 @@ from ens3.coordinator.store.queries import GenerationPoint, Ranked, RunSummary, 
 from ens3.coordinator.store.records import (
     RUN_STATUSES,
     TOUCH_EVERY_S,
+    ChampionRecord,
     DoneJobInfo,
     EvaluationInfo,
     EvaluationResult,
@@ -71,6 +73,7 @@ from ens3.coordinator.store.records import (
     RunInfo,
     Submission,
     SubmitOutcome,
+    SuiteUse,
     WorkerInfo,
 )
 
@@ -533,6 +536,28 @@ class Store:
         with self._write() as s:
             self._jobs_put_back()
             return jobqueue.create_jobs(s, jobs, time.time())
+
+    # ---- champions and sealed suites (docs/suites.md) ------------------------------------------
+
+    def set_champion(self, champion: ChampionRecord) -> None:
+        """Store the champion a run chose (once per run)."""
+        with self._write() as s:
+            champions.set_champion(s, champion)
+
+    def champion(self, run_id: int) -> ChampionRecord | None:
+        """The champion the run chose on its validation worlds; None if it chose none (yet)."""
+        with self._read() as s:
+            return champions.champion(s, run_id)
+
+    def record_suite_use(self, use: SuiteUse) -> None:
+        """Record one consultation of a sealed suite."""
+        with self._write() as s:
+            champions.record_suite_use(s, use)
+
+    def suite_uses(self, suite_hash: str | None = None) -> list[SuiteUse]:
+        """Every recorded consultation of a sealed suite (of one, by its hash), oldest first."""
+        with self._read() as s:
+            return champions.suite_uses(s, suite_hash)
 
     # ---- workers --------------------------------------------------------------------------------
 
