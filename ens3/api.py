@@ -32,7 +32,7 @@ from ens3.common.world import load_world as _load_world
 if TYPE_CHECKING:
     from ens3.coordinator.store.lineage import LineageStep
     from ens3.coordinator.store.queries import GenerationPoint, Ranked, RunSummary
-    from ens3.coordinator.store.records import IndividualInfo, RunInfo
+    from ens3.coordinator.store.records import ChampionRecord, IndividualInfo, RunInfo
     from ens3.coordinator.store.sqlite import Store
     from ens3.worker.episode import EpisodeResult
 
@@ -182,7 +182,8 @@ class RunDB:
     """A run database opened read-only — safe while a run writes it. Close it, or use ``with``.
 
     ``run`` None means the newest run of the file; ``individual`` is a number, ``"best"`` (the
-    fittest of the last completed generation) or ``"RUN/ID"`` as on the command line.
+    fittest of the last completed generation), ``"champion"`` (the one the run chose on its
+    validation worlds) or ``"RUN/ID"`` as on the command line.
     """
 
     def __init__(self, store: Store):
@@ -220,8 +221,8 @@ class RunDB:
         """One individual: its genome, parent, birth generation and mutations."""
         from ens3.coordinator.reports import find_individual
 
-        run_id, number = self._ref(individual, run)
-        return find_individual(self._store, run_id, number)[1]
+        run_id, number, champion = self._ref(individual, run)
+        return find_individual(self._store, run_id, number, champion)[1]
 
     def network(self, individual: int | str = "best", run: int | None = None) -> Genome:
         """An individual's network, ready for :func:`evaluate` or :func:`save_network`."""
@@ -235,17 +236,27 @@ class RunDB:
         it and all its offspring — each with its mutations and fitness (``ens3 lineage``)."""
         from ens3.coordinator.reports import find_individual
 
-        run_id, number = self._ref(individual, run)
-        found_run, me = find_individual(self._store, run_id, number)
+        run_id, number, champion = self._ref(individual, run)
+        found_run, me = find_individual(self._store, run_id, number, champion)
         return self._store.lineage(found_run, me.number, forward=descendants)
 
-    def _ref(self, individual: int | str, run: int | None) -> tuple[int | None, int | None]:
+    def champion(self, run: int | None = None) -> ChampionRecord:
+        """The champion the run chose on its validation worlds (an experiment's ``[champion]``):
+        its number, successes of its validation episodes, every candidate's successes per
+        world. Its network: ``network("champion")``. Without a ``[champion]`` section, or
+        before the run chose, an :class:`Ens3Error` says so (never the fittest instead)."""
+        from ens3.coordinator.reports import champion_of
+
+        return champion_of(self._store, self.run(run).id)
+
+    def _ref(self, individual: int | str,
+             run: int | None) -> tuple[int | None, int | None, bool]:
         from ens3.coordinator.netref import parse_individual
 
         if isinstance(individual, int) and not isinstance(individual, bool):
-            return run, individual
+            return run, individual, False
         ref = parse_individual(str(individual), self.path)
-        return (ref.run if ref.run is not None else run), ref.number
+        return (ref.run if ref.run is not None else run), ref.number, ref.champion
 
     def close(self) -> None:
         self._store.close()

@@ -9,6 +9,9 @@ the same counts and two networks meet the same starts (common random numbers).
 
 from __future__ import annotations
 
+import hashlib
+import json
+import time
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -17,10 +20,11 @@ from scipy.stats import binomtest
 from ens3.common.network import Genome
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
-from ens3.common.suite import Suite
+from ens3.common.suite import Suite, suite_hash
 from ens3.common.task import TaskConfig
 from ens3.common.world import World
 from ens3.coordinator.netref import task_for
+from ens3.coordinator.store.records import SuiteUse
 from ens3.worker.criteria import judge_all
 from ens3.worker.evaluate import MAX_BATCH, evaluate_episodes
 
@@ -100,3 +104,25 @@ def retest(network: Genome, suite: Suite) -> SuiteReport:
     """Run the suite on the network and report it (no record of the use: the CLI records the
     uses of a sealed suite, ``ens3.coordinator.store``'s ``record_suite_use``)."""
     return suite_report(suite, successes(network, suite))
+
+
+def network_hash(network: Genome) -> str:
+    """A hash of what a network computes: its genome, canonical JSON (not the file's layout)."""
+    doc = network.model_dump(mode="json", exclude_none=True)
+    return hashlib.sha256(json.dumps(doc, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def suite_use(suite: Suite, report: SuiteReport, network: Genome, named: str,
+              command: str) -> SuiteUse:
+    """The record of one consultation of ``suite`` (``Store.record_suite_use`` stores it): the
+    suite's hash, now, the command, the network as named and its hash, the verdict."""
+    return SuiteUse(suite_hash(suite), suite.name, time.time(), command, named,
+                    network_hash(network), report.passed)
+
+
+def consultations(uses: list[SuiteUse]) -> dict[str, int]:
+    """How many times each suite (by hash) was consulted."""
+    out: dict[str, int] = {}
+    for u in uses:
+        out[u.suite_hash] = out.get(u.suite_hash, 0) + 1
+    return out

@@ -22,7 +22,7 @@ if TYPE_CHECKING:
 
 Db = Annotated[Path, typer.Argument(help="SQLite file of a run (ens3 run --db)")]
 Net = Annotated[str, typer.Argument(help="network: FILE.json, DB:ID, DB:RUN/ID or DB:best")]
-Ind = Annotated[str, typer.Argument(help="individual: ID, RUN/ID, best or RUN/best")]
+Ind = Annotated[str, typer.Argument(help="individual: ID, RUN/ID, best, RUN/best or champion")]
 Json = Annotated[bool, typer.Option("--json", help="print JSON instead of a table")]
 RunOpt = Annotated[int | None, typer.Option("--run", "-r", help="run id (default: the newest)")]
 Out = Annotated[Path, typer.Option("--output", "-o", help="picture file: .png, .svg or .pdf")]

@@ -4,9 +4,10 @@ A network argument (``evaluate``, ``replay``, ``robot-episode``, the analysis co
 
 * ``path/to/net.json`` — an ``ens3.network/1`` file;
 * ``DB:REF`` — an individual stored in a run database, read-only: ``runs/x.sqlite:42``,
-  ``runs/x.sqlite:3/42``, ``runs/x.sqlite:best``, ``runs/x.sqlite:3/best``.
+  ``runs/x.sqlite:3/42``, ``runs/x.sqlite:best``, ``runs/x.sqlite:3/best``,
+  ``runs/x.sqlite:champion`` (the champion the run chose, docs/experiment.md).
 
-``REF`` alone (``42``, ``3/42``, ``best``, ``3/best``) names an individual where the DB is its
+``REF`` alone (``42``, ``3/42``, ``best``, ``3/best``, ``champion``) names an individual where the DB is its
 own argument (``lineage``, ``export``). ``best`` is the fittest of the last completed
 generation; without ``RUN/`` the newest run is meant. :func:`task_for` is the one place a task
 is inferred from a network's input count (8: obstacle, 16: phototaxis).
@@ -27,32 +28,35 @@ if TYPE_CHECKING:
     from ens3.coordinator.store.records import IndividualInfo
     from ens3.coordinator.store.sqlite import Store
 
-_REF = re.compile(r"(?:(?P<run>\d+)/)?(?P<who>\d+|best)")
+_REF = re.compile(r"(?:(?P<run>\d+)/)?(?P<who>\d+|best|champion)")
 _BY_INPUTS = {8: "obstacle", 16: "phototaxis"}
 
 
 @dataclass(frozen=True)
 class IndividualRef:
-    """``RUN/ID`` parsed: ``run`` None = the newest run, ``number`` None = ``best``."""
+    """``RUN/ID`` parsed: ``run`` None = the newest run, ``number`` None = ``best`` (or, with
+    ``champion``, the champion the run chose: an experiment's ``[champion]``)."""
 
     run: int | None
     number: int | None
+    champion: bool = False
 
     @classmethod
     def parse(cls, text: str) -> IndividualRef | None:
         m = _REF.fullmatch(text.strip())
         if m is None:
             return None
+        who = m["who"]
         return cls(int(m["run"]) if m["run"] else None,
-                   None if m["who"] == "best" else int(m["who"]))
+                   None if who in ("best", "champion") else int(who), who == "champion")
 
 
 def parse_individual(text: str, where: Path) -> IndividualRef:
     """The individual ``text`` names; Ens3Error (naming ``where``) if it names none."""
     ref = IndividualRef.parse(text)
     if ref is None:
-        raise Ens3Error(f"{where}: {text!r} names no individual (use ID, RUN/ID, best or "
-                        f"RUN/best)")
+        raise Ens3Error(f"{where}: {text!r} names no individual (use ID, RUN/ID, best, "
+                        f"RUN/best, champion or RUN/champion)")
     return ref
 
 
@@ -61,7 +65,7 @@ def find_individual(store: Store, text: str) -> tuple[int, IndividualInfo]:
     from ens3.coordinator.reports import find_individual as find
 
     ref = parse_individual(text, store.path)
-    return find(store, ref.run, ref.number)
+    return find(store, ref.run, ref.number, ref.champion)
 
 
 def split_db_ref(arg: str) -> tuple[Path, str] | None:

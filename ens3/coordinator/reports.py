@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from ens3.common.errors import Ens3Error
-from ens3.coordinator.store.records import IndividualInfo, RunInfo
+from ens3.coordinator.store.records import ChampionRecord, IndividualInfo, RunInfo
 from ens3.coordinator.store.sqlite import Store
 
 
@@ -41,18 +41,35 @@ def completed_generation(store: Store, run_id: int, generation: int | None) -> i
 
 
 def find_individual(
-    store: Store, run_id: int | None, number: int | None
+    store: Store, run_id: int | None, number: int | None, champion: bool = False,
 ) -> tuple[int, IndividualInfo]:
     """(run id, individual): individual ``number`` of run ``run_id`` (None: the newest run);
-    ``number`` None means the fittest of the run's last completed generation."""
+    ``number`` None means the fittest of the run's last completed generation or, with
+    ``champion``, the champion the run chose (:func:`champion_of`)."""
     run = pick_run(store, run_id)
-    if number is None:
+    if champion:
+        number = champion_of(store, run.id).number
+    elif number is None:
         generation = completed_generation(store, run.id, None)
         number = store.ranked(run.id, generation, 1)[0].number
     found = store.individual(run.id, number)
     if found is None:
         raise Ens3Error(f"{store.path}: run {run.id} has no individual {number}")
     return run.id, found
+
+
+def champion_of(store: Store, run_id: int) -> ChampionRecord:
+    """The champion run ``run_id`` chose on its validation worlds; Ens3Error saying why there is
+    none — never the fittest member instead."""
+    found = store.champion(run_id)
+    if found is not None:
+        return found
+    run = store.run(run_id)
+    if run.experiment.get("experiment", {}).get("champion") is None:
+        raise Ens3Error(f"{store.path}: run {run_id} chose no champion: its experiment has no "
+                        "[champion] section (best is the fittest of the last generation)")
+    raise Ens3Error(f"{store.path}: run {run_id} has not chosen its champion yet (it is "
+                    f"{run.status}; a run chooses when its last generation is scored)")
 
 
 @dataclass(frozen=True)
