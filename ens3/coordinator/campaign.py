@@ -161,7 +161,8 @@ def _check_unchanged(path: Path, run: RunInfo, cell: Cell) -> None:
     if _as_read_now(stored["experiment"]) != cell.prepared.experiment.model_dump(mode="json"):
         raise Ens3Error(f"{path}: {label} differs from the run already in the DB (the campaign "
                         "or experiment file changed); use a new --db")
-    if stored_stage_worlds(stored) != cell.prepared.stage_worlds:
+    if stored_stage_worlds(stored) != cell.prepared.stage_worlds \
+            or (stored.get("champion_worlds") or []) != cell.prepared.champion_worlds:
         raise Ens3Error(f"{path}: {label}: a world file changed since the run started; "
                         "use a new --db")
     tag = stored["campaign"]

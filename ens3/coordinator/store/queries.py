@@ -98,8 +98,8 @@ _HISTORY = text("""
 _REPORT = text("""
     SELECT e.number AS number, e.target AS target, count(*) AS episodes,
            avg(e.fitness) AS fitness, avg(e.steps) AS steps, sum(e.bumped) AS bumps
-      FROM evaluations e
-     WHERE e.run_id = :run_id
+      FROM evaluations e JOIN jobs j ON j.id = e.job_id
+     WHERE e.run_id = :run_id AND j.purpose != 'champion'  -- validation episodes score 0/1
        AND e.number IN (SELECT number FROM evaluations WHERE run_id = :run_id AND target = 'robot')
      GROUP BY e.number, e.target
      ORDER BY e.number, e.target""")

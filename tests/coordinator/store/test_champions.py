@@ -13,7 +13,13 @@ from alembic import command
 
 from ens3.coordinator.store.database import alembic_config, make_engine, writer
 from ens3.coordinator.store.memory import MemoryStore
-from ens3.coordinator.store.records import ChampionRecord, NewIndividual, NewJob, NewMember, SuiteUse
+from ens3.coordinator.store.records import (
+    ChampionRecord,
+    NewIndividual,
+    NewJob,
+    NewMember,
+    SuiteUse,
+)
 from ens3.coordinator.store.sqlite import Store
 
 GENOME = {"format": "ens3.network/1", "inputs": 8, "outputs": 2,
