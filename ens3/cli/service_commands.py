@@ -115,6 +115,9 @@ def _summary(store: Store, run_id: int) -> None:
           f"best fitness {stats.get('best', float('nan')):.2f} (individual "
           f"{stats.get('best_individual')}, {stats.get('best_hidden')} hidden, "
           f"{stats.get('best_synapses')} synapses)")
+    if (champion := store.champion(run_id)) is not None:  # [champion]: docs/experiment.md
+        print(f"champion: individual {champion.number} ({champion.successes}/"
+              f"{champion.episodes} validation episodes; ens3 export {store.path} champion)")
     print(f"database: {store.path}")
 
 

@@ -113,3 +113,19 @@ def test_a_sealed_suite_on_a_db_network_is_recorded_in_that_db(tmp_path: Path, r
     with Store.open(db, readonly=True) as store:
         [use] = store.suite_uses()
     assert (use.network, use.passed) == (f"{db}:best", report["passed"])
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    (None, "cannot read"),
+    ("name = [", "not valid TOML"),
+    ('name = "x"\nworlds = []\nepisodes = 1\nsteps = 1\nseed = 1\nbar = 1\n'
+     '[criterion]\nkind = "survive"\n', "worlds: List should have at least 1 item"),
+])
+def test_a_bad_suite_file_is_one_line_and_exit_2(tmp_path: Path, text: str | None,
+                                                message: str) -> None:
+    """``ens3 retest`` on a missing, broken or invalid suite file: one line naming it, no
+    episode run."""
+    suite = tmp_path / "s.toml"
+    if text is not None:
+        suite.write_text(text)
+    assert message in ens3_error("retest", CHAMPION, suite)

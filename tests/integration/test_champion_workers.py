@@ -17,13 +17,13 @@ pytestmark = pytest.mark.slow
 
 
 def test_workers_choose_the_champion_an_inline_run_chooses(tmp_path: Path) -> None:
-    """Every champion job is evaluated by a worker process (not inline), and the stored
-    champion and every candidate's successes equal the inline run's."""
+    """Every champion job is evaluated by a worker process (not inline), the stored champion
+    and every candidate's successes equal the inline run's, and the run's summary names it."""
     experiment = tmp_path / "tiny.toml"
     experiment.write_text(CHAMPION_EXPERIMENT)
     inline = ens3.run_experiment(experiment, db=tmp_path / "inline.sqlite").db
     workers = tmp_path / "workers.sqlite"
-    run_ens3("run", str(experiment), "--workers", "2", "--db", str(workers))
+    out = run_ens3("run", str(experiment), "--workers", "2", "--db", str(workers)).stdout
     evaluated_by = query(workers, "SELECT DISTINCT e.worker_id FROM evaluations e JOIN jobs j "
                                   "ON j.id = e.job_id WHERE j.purpose = 'champion'")
     assert evaluated_by and all(w != "inline" for (w,) in evaluated_by)
@@ -31,3 +31,4 @@ def test_workers_choose_the_champion_an_inline_run_chooses(tmp_path: Path) -> No
         assert b.run().status == "finished"
         assert (b.champion().number, b.champion().scores) == (a.champion().number,
                                                                a.champion().scores)
+        assert f"champion: individual {b.champion().number} (" in out
