@@ -120,7 +120,7 @@ def test_individual_references(store: Store) -> None:
     assert netref.find_individual(store, "1/best")[1].number == best
     assert netref.find_individual(store, "3")[1].number == 3
     assert netref.find_individual(store, "1/2")[1].number == 2
-    with pytest.raises(Ens3Error, match="use ID, RUN/ID, best or RUN/best"):
+    with pytest.raises(Ens3Error, match="use ID, RUN/ID, best, RUN/best, champion or RUN/champion"):
         netref.find_individual(store, "first")
 
 
