@@ -24,6 +24,7 @@ from ens3.common.live import LiveParams
 from ens3.common.network import load_genome
 from ens3.common.world import load_world, resolve_world_ref
 from ens3.coordinator.algorithms.registry import parse_experiment
+from ens3.coordinator.champion import prepare_champion
 from ens3.coordinator.runs import CODE_VERSION, Prepared, RunRef, run_key, stored_stage_worlds
 from ens3.coordinator.store.records import RunInfo, RunStore
 
@@ -73,7 +74,9 @@ def prepare_arm(path: Path, campaign: Campaign, arm: Arm, seed: int) -> Prepared
     if exp.module is not None:
         network = Path(_resolve(exp.module.network, base))
         module = _in(f"{where}: module", lambda: load_genome(network))
-    return Prepared(exp, worlds, module)
+    sealed = [path.parent / s for s in campaign.sealed]
+    return Prepared(exp, worlds, module,
+                    _in(where, lambda: prepare_champion(exp, base, worlds, sealed)))
 
 
 def _in(where: str, read: Callable[[], T]) -> T:
@@ -158,7 +161,8 @@ def _check_unchanged(path: Path, run: RunInfo, cell: Cell) -> None:
     if _as_read_now(stored["experiment"]) != cell.prepared.experiment.model_dump(mode="json"):
         raise Ens3Error(f"{path}: {label} differs from the run already in the DB (the campaign "
                         "or experiment file changed); use a new --db")
-    if stored_stage_worlds(stored) != cell.prepared.stage_worlds:
+    if stored_stage_worlds(stored) != cell.prepared.stage_worlds \
+            or (stored.get("champion_worlds") or []) != cell.prepared.champion_worlds:
         raise Ens3Error(f"{path}: {label}: a world file changed since the run started; "
                         "use a new --db")
     tag = stored["campaign"]

@@ -11,7 +11,7 @@ import contextlib
 import re
 import uuid
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +22,7 @@ from ens3.common.network import Genome, load_genome
 from ens3.common.version import __version__
 from ens3.common.world import load_world, resolve_world_ref
 from ens3.coordinator.algorithms.registry import load_experiment, parse_experiment
+from ens3.coordinator.champion import prepare_champion
 from ens3.coordinator.store.records import RunStore
 
 CODE_VERSION = __version__
@@ -37,6 +38,7 @@ class Prepared:
     experiment: Experiment
     stage_worlds: list[list[dict[str, Any]]]  # per stage, its worlds in episode order
     module: Genome | None
+    champion_worlds: list[dict[str, Any]] = field(default_factory=list)  # [champion]'s
 
     @property
     def worlds(self) -> list[dict[str, Any]]:
@@ -49,13 +51,15 @@ class Prepared:
                                "worlds": self.worlds, "module": module, "key": key}
         if any(len(ws) > 1 for ws in self.stage_worlds):  # else stored as before stages had several
             rec["stage_worlds"] = self.stage_worlds
+        if self.champion_worlds:
+            rec["champion_worlds"] = self.champion_worlds
         return rec
 
     @classmethod
     def from_record(cls, rec: dict[str, Any]) -> Prepared:
         module = Genome.model_validate(rec["module"]) if rec.get("module") else None
         return cls(parse_experiment(rec["experiment"], "stored experiment"),
-                   stored_stage_worlds(rec), module)
+                   stored_stage_worlds(rec), module, rec.get("champion_worlds") or [])
 
 
 def stored_stage_worlds(rec: dict[str, Any]) -> list[list[dict[str, Any]]]:
@@ -79,7 +83,7 @@ def prepare_experiment(exp: Experiment, base: Path, seed: int | None = None) -> 
     module = None
     if exp.module is not None:
         module = load_genome(_relative(exp.module.network, base))
-    return Prepared(exp, worlds, module)
+    return Prepared(exp, worlds, module, prepare_champion(exp, base, worlds))
 
 
 def _world(name: str, base: Path) -> Any:
