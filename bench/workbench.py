@@ -46,7 +46,8 @@ from ens3.common.world import load_world
 from ens3.workbench import episodes
 from ens3.workbench.access import Database
 from ens3.workbench.app import Workbench, create_app
-from ens3.workbench.guard import Access, new_token
+from ens3.workbench.guard import Access
+from ens3.workbench.login import new_token
 from ens3.workbench.work import Work
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -140,7 +141,10 @@ def browser_rows(url: str, big: int, small: int,
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
         page = browser.new_page(viewport={"width": 1400, "height": 1000})
-        page.goto(f"{url}/?token={TOKEN}")  # the login: the cookie for every later load
+        page.goto(f"{url}/login")  # the login, as a person does: the session for every load
+        page.fill("#token", TOKEN)
+        with page.expect_navigation(url=f"{url}/"):
+            page.press("#token", "Enter")
 
         def load(path: str) -> Callable[[], None]:
             def go() -> None:

@@ -28,7 +28,7 @@ def ui(
     save_dir: Annotated[Path, typer.Option(help="where edited networks are saved")]
     = Path("networks"),
     token: Annotated[str | None, typer.Option(
-        help="login token (default: $ENS3_UI_TOKEN, else a fresh random one per start)")]
+        help="login token, ≥ 128 bits (default: $ENS3_UI_TOKEN, else a fresh random one)")]
     = None,
     certfile: Annotated[Path | None, typer.Option(
         help="TLS certificate (PEM), e.g. DEPLOY/coordinator/coordinator.pem of `ens3 deploy`")]
@@ -44,14 +44,15 @@ def ui(
         min=1, max=256, help="episode requests run at once (default: the cores)")] = None,
 ) -> None:
     """Serve the workbench: runs, live curves and steering, the network editor, the robot
-    thinking. Databases are only read; edited networks are saved as new files. A login token
-    is printed in the URL; the first visit trades it for a cookie."""
+    thinking. Databases are only read; edited networks are saved as new files. The printed URL
+    logs in once, within a minute (a login code); then the login form takes the token."""
     import uvicorn
 
     from ens3.workbench.access import Database
     from ens3.workbench.app import Workbench, create_app
-    from ens3.workbench.guard import TOKEN_ENV, Access, check_token, host_names, new_token
+    from ens3.workbench.guard import Access, host_names
     from ens3.workbench.live import Live
+    from ens3.workbench.login import TOKEN_ENV, check_token, new_token
     from ens3.workbench.work import Work
 
     tls = _tls(host, certfile, keyfile, insecure)
@@ -71,11 +72,14 @@ def ui(
         app = create_app(Workbench(databases, save_dir, live, Work(jobs)), access)
         shown = f"[{host}]" if ":" in host else host
         scheme = "https" if tls else "http"
-        login = f"?token={secret}" if given is None else \
-            f"  (log in with the token of {'--token' if token is not None else TOKEN_ENV})"
-        print(f"workbench: {scheme}://{shown}:{bound}/{login} — {len(databases)} "
+        code = app.codes.issue()  # the URL logs in once, within a minute: History keeps it
+        print(f"workbench: {scheme}://{shown}:{bound}/login?code={code} — {len(databases)} "
               f"database(s){', live from ' + ', '.join(connect) if connect else ''}; "
               "Ctrl-C stops it", flush=True)
+        token_is = f"the token of {'--token' if token is not None else TOKEN_ENV}" \
+            if given else f"the token {secret}"
+        print(f"workbench: the link logs in once, within a minute; then log in with {token_is}"
+              " (scripts: Authorization: Bearer TOKEN)", flush=True)
         config = uvicorn.Config(app, log_level="warning", timeout_graceful_shutdown=2,
                                 ssl_certfile=tls[0] if tls else None,
                                 ssl_keyfile=tls[1] if tls else None)

@@ -12,6 +12,7 @@ are drawn by the same code. The fitness so far is the running sum of the same pe
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -33,12 +34,33 @@ MAX_SEED = 2**63 - 1
 MAX_STEPS = 20_000  # ten times a paper episode: a bound on what one request may cost
 KINDS = {8: "obstacle", 16: "phototaxis"}
 MAX_LESIONS = 100  # synapses a lesion study from a page may take apart (one episode set each)
-# What one request may cost, in synapse-steps (steps × (synapses + neurons) × episodes run):
-# about 5 s of one core for a traced episode (~230 ns each here), more for a lesion study,
-# whose episodes run in lockstep. A paper network's episode is ~2·10^5.
-MAX_EPISODE_WORK = 20_000_000
-MAX_LESION_WORK = 100_000_000
 MAX_TRACE_CELLS = 2_000_000  # steps × (inputs + neurons) of one trace: ~40 MB of JSON
+
+
+@dataclass(frozen=True)
+class CostModel:
+    """What one request costs in CPU seconds: ``robot_step_s`` a robot-step (the simulator,
+    the sensors, the trace) and ``synapse_step_s`` a synapse-step (the network), measured by
+    bench/episode_cost.py (docs/workbench.md, "What a request may cost"); a request whose
+    estimate is over ``budget_s`` is refused before anything runs."""
+
+    robot_step_s: float
+    synapse_step_s: float
+    budget_s: float
+
+    def seconds(self, robot_steps: int, synapse_steps: int) -> float:
+        return robot_steps * self.robot_step_s + synapse_steps * self.synapse_step_s
+
+    @property
+    def robot_step_weight(self) -> float:
+        """A robot-step in synapse-steps: the bound counts steps × (synapses + this)."""
+        return self.robot_step_s / self.synapse_step_s
+
+
+# Measured here (bench/episode_cost.py, CPU seconds, a loaded 2-core machine), rounded up: a
+# traced episode runs one robot alone, a lesion study's episodes run in lockstep batches.
+EPISODE_COST = CostModel(robot_step_s=100e-6, synapse_step_s=100e-9, budget_s=5.0)
+LESION_COST = CostModel(robot_step_s=10e-6, synapse_step_s=100e-9, budget_s=10.0)
 
 
 class EpisodeRequest(BaseModel):
@@ -69,40 +91,50 @@ def task_for(genome: Genome, steps: int | None) -> TaskConfig:
     return TaskConfig(kind=kind, steps=steps or TaskConfig().steps)
 
 
-def check_cost(genome: Genome, task: TaskConfig, runs: int, limit: int, traced: bool) -> None:
-    """Refuse (one line) a request that would cost more than ``limit`` synapse-steps over its
-    ``runs`` episodes, or a trace too big to send: before any work starts."""
-    per_step = len(genome.synapses) + len(genome.neurons)
-    work = task.steps * per_step * runs
-    if work > limit:
-        raise Ens3Error(f"too much work for one request: {task.steps} steps × "
-                        f"{per_step} synapses and neurons × {runs} episode(s) = {work:,} > "
-                        f"{limit:,}; use fewer steps (or the CLI: `ens3 evaluate`, `ens3 lesion`)")
+def check_cost(runs: int, steps: int, per_step: int, model: CostModel) -> None:
+    """Refuse (one line) a request of ``runs`` episodes of ``steps`` steps through a network of
+    ``per_step`` synapses and neurons whose estimated CPU time is over the model's budget."""
+    robot = runs * steps
+    synapse = robot * per_step
+    cost = model.seconds(robot, synapse)
+    if cost > model.budget_s:
+        raise Ens3Error(
+            f"too much work for one request: {runs:,} episode(s) × {steps:,} steps × "
+            f"({per_step:,} synapses and neurons + {model.robot_step_weight:,.0f} a robot-step) "
+            f"≈ {cost:,.1f} s of CPU > the {model.budget_s:g} s a request may take; use fewer "
+            "steps or episodes (or the CLI: `ens3 evaluate`, `ens3 lesion`)")
+
+
+def check_trace(genome: Genome, task: TaskConfig) -> None:
+    """Refuse (one line) a trace too big to send."""
     cells = task.steps * (genome.inputs + len(genome.neurons))
-    if traced and cells > MAX_TRACE_CELLS:
+    if cells > MAX_TRACE_CELLS:
         raise Ens3Error(f"trace too big: {task.steps} steps × {genome.inputs + len(genome.neurons)}"
                         f" values = {cells:,} > {MAX_TRACE_CELLS:,}; use fewer steps")
 
 
-def _raw_cost(req: EpisodeRequest, runs: int, limit: int) -> None:
-    """The cost bound on the document's own counts, before the network is parsed: a
-    70,000-synapse request is refused without validating 70,000 synapses first."""
+def _raw_cost(req: EpisodeRequest, model: CostModel) -> None:
+    """The cost bound of one episode on the document's own counts, before the network is
+    parsed: a 70,000-synapse request is refused without validating 70,000 synapses first."""
     synapses, neurons = req.genome.get("synapses"), req.genome.get("neurons")
     if isinstance(synapses, list) and isinstance(neurons, list):
-        per_step = len(synapses) + len(neurons)
-        steps = req.steps or TaskConfig().steps
-        if steps * per_step * runs > limit:
-            raise Ens3Error(f"too much work for one request: {steps} steps × {per_step} synapses "
-                            f"and neurons × {runs} episode(s) = {steps * per_step * runs:,} > "
-                            f"{limit:,}; use fewer steps (or the CLI: `ens3 evaluate`, "
-                            "`ens3 lesion`)")
+        check_cost(1, req.steps or TaskConfig().steps, len(synapses) + len(neurons), model)
+
+
+def lesion_runs(genome: Genome, episodes: int) -> int:
+    """The episodes a lesion study runs: the intact network's and each variant's (a synapse
+    removed; a self-loop also scaled twice), ``episodes`` each."""
+    variants = 1 + sum(1 if s.source != s.target else 3 for s in genome.synapses)
+    return variants * episodes
 
 
 def check_episode(req: EpisodeRequest) -> None:
     """An episode request within the bounds (before it goes to a child process)."""
-    _raw_cost(req, 1, MAX_EPISODE_WORK)
+    _raw_cost(req, EPISODE_COST)
     genome = checked_genome(req.genome)
-    check_cost(genome, task_for(genome, req.steps), 1, MAX_EPISODE_WORK, traced=True)
+    task = task_for(genome, req.steps)
+    check_cost(1, task.steps, len(genome.synapses) + len(genome.neurons), EPISODE_COST)
+    check_trace(genome, task)
 
 
 def check_lesion(req: EpisodeRequest) -> None:
@@ -113,9 +145,8 @@ def check_lesion(req: EpisodeRequest) -> None:
         raise Ens3Error(f"network has {count} synapses; a lesion study here takes "
                         f"at most {MAX_LESIONS} (`ens3 lesion` takes any)")
     genome = checked_genome(req.genome)
-    variants = 1 + sum(1 if s.source != s.target else 3 for s in genome.synapses)
-    check_cost(genome, task_for(genome, req.steps), variants * req.episodes, MAX_LESION_WORK,
-               traced=False)
+    check_cost(lesion_runs(genome, req.episodes), task_for(genome, req.steps).steps,
+               len(genome.synapses) + len(genome.neurons), LESION_COST)
 
 
 def think(req: EpisodeRequest, world: World) -> dict[str, Any]:

@@ -1,16 +1,19 @@
-"""Who may use the workbench, and from where: the login token, the names it answers to, same-origin
-state changes, no framing (docs/workbench.md, "Security").
+"""Who may use the workbench, and from where: the login, the names it answers to, same-origin
+state changes, no framing (docs/workbench.md, "Security model").
 
 One ASGI middleware in front of every route, checking in this order:
 
 1. **Host.** The Host header must be a name the server listens as (the rule of Starlette's
    ``TrustedHostMiddleware``): a page of ``http://rebind.example:PORT`` whose DNS name was
    rebound to 127.0.0.1 is refused before any route runs.
-2. **Login**, as Jupyter does it: ``ens3 ui`` makes a random token per start and prints the
-   URL with ``?token=…``; the first visit exchanges it for an HttpOnly, SameSite=Strict cookie
-   and is redirected to the same URL without the token (so it leaves the address bar and the
-   history). Scripts send ``Authorization: Bearer TOKEN``. Without either, ``/api`` answers
-   401 and a page shows a login form. ``/static`` (the app's own CSS and JS) is public.
+2. **Login** (``login``: what is traded for what). ``/login?code=…`` (the URL ``ens3 ui``
+   prints) logs in once, within a minute; ``POST /login`` takes the token typed into the form
+   (a form body, from this origin only). Either answers with the session: an HttpOnly,
+   SameSite=Strict cookie, and a page whose script keeps the tab secret in ``sessionStorage``
+   and goes on to the page asked for. ``/api`` takes the cookie *with* the tab secret in the
+   ``X-Ens3-Session`` header, or, from a script, ``Authorization: Bearer TOKEN``; anything
+   else is 401. A page shell (static HTML that holds no data) takes the cookie alone; without
+   it, the login form. ``/static`` (the app's own CSS and JS) is public.
 3. **Same origin** for anything that is not GET/HEAD: the body must be
    ``application/json`` (a cross-origin ``<form>`` or no-cors ``fetch`` cannot send that
    without a CORS preflight this server never grants), and the request must come from the
@@ -21,28 +24,26 @@ One ASGI middleware in front of every route, checking in this order:
    too: they could not read the answer, but they would cost the server the work.
 4. **Headers** on every answer, refusals included: ``X-Frame-Options: DENY`` and a CSP with
    ``frame-ancestors 'none'`` (no page of another origin can frame the steering form),
-   scripts, styles and connections from this origin only, no referrer.
+   scripts, styles and connections from this origin only, no referrer (a login code never
+   leaves in a Referer).
 
 Every refusal is one line on stderr (``workbench: refused …``) so an operator sees attempts.
 """
 
 from __future__ import annotations
 
-import hashlib
 import hmac
-import re
-import secrets
 import sys
 from collections.abc import Awaitable, Callable, MutableMapping
 from dataclasses import dataclass
-from html import escape
 from http.cookies import SimpleCookie
 from typing import Any
-from urllib.parse import parse_qsl, urlencode
+from urllib.parse import parse_qsl
 
-from starlette.responses import JSONResponse, PlainTextResponse, RedirectResponse, Response
+from starlette.responses import JSONResponse, PlainTextResponse, Response
 
-from ens3.common.errors import Ens3Error
+from ens3.workbench.login import SESSION_HEADER, LoginCodes, Sessions
+from ens3.workbench.loginpage import form_page, local_next, logged_in_page
 
 Scope = MutableMapping[str, Any]
 Message = MutableMapping[str, Any]
@@ -50,27 +51,16 @@ Receive = Callable[[], Awaitable[Message]]
 Send = Callable[[Message], Awaitable[None]]
 ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 
-TOKEN_ENV = "ENS3_UI_TOKEN"
-TOKEN_RE = re.compile(r"[A-Za-z0-9._~-]{16,256}")
 SAFE_METHODS = {"GET", "HEAD", "OPTIONS"}
+LOGIN_PATH = "/login"
+FORM_TYPE = "application/x-www-form-urlencoded"
+MAX_FORM = 4096  # bytes of a login form's body: a token and where to go next
 CSP = ("default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data: blob:; "
        "connect-src 'self'; form-action 'self'; base-uri 'none'; object-src 'none'; "
        "frame-ancestors 'none'")
 HEADERS = [(b"x-frame-options", b"DENY"), (b"content-security-policy", CSP.encode()),
            (b"x-content-type-options", b"nosniff"), (b"referrer-policy", b"no-referrer")]
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1")
-
-
-def new_token() -> str:
-    """A fresh login token: 32 random bytes, URL-safe (what Jupyter's is, in strength)."""
-    return secrets.token_urlsafe(32)
-
-
-def check_token(token: str, where: str) -> str:
-    """A token given by ``--token`` or the environment, bounded and URL-safe."""
-    if not TOKEN_RE.fullmatch(token):
-        raise Ens3Error(f"{where}: a token is 16 to 256 characters of A-Z a-z 0-9 . _ ~ -")
-    return token
 
 
 @dataclass(frozen=True)
@@ -84,13 +74,8 @@ class Access:
 
     @property
     def cookie_name(self) -> str:
-        # cookies are per host, not per port: two workbenches on one machine keep their own
+        # two workbenches on one machine keep their own (the browser sends both to each)
         return f"ens3-workbench-{self.port}"
-
-    @property
-    def cookie_value(self) -> str:
-        """Derived from the token, not the token itself: the cookie jar never holds it."""
-        return hmac.new(self.token.encode(), b"ens3 workbench session", hashlib.sha256).hexdigest()
 
 
 def host_names(host: str, extra: list[str], local: list[str]) -> frozenset[str]:
@@ -118,12 +103,15 @@ def _host_name(header: str) -> str:
 
 
 class Guard:
-    """The middleware (module docstring). ``log`` receives each refusal's one line."""
+    """The middleware (module docstring). ``log`` receives each refusal's one line; ``codes``
+    issues the login codes (``ens3 ui`` prints the first)."""
 
     def __init__(self, app: ASGIApp, access: Access,
                  log: Callable[[str], None] | None = None):
         self.app, self.access = app, access
         self.log = log or (lambda line: print(line, file=sys.stderr, flush=True))
+        self.codes = LoginCodes()
+        self.sessions = Sessions(access.token)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -139,29 +127,33 @@ class Guard:
             await send(message)
 
         answer = self.check(scope, headers)
+        if answer is None and scope["path"] == LOGIN_PATH:  # a form's POST, checked
+            answer = await self._form_login(scope, receive)
         if answer is None:
             await self.app(scope, receive, send_with_headers)
         else:
             await answer(scope, receive, send_with_headers)
 
     def check(self, scope: Scope, headers: dict[str, str]) -> Response | None:
-        """None to let the request through, else the refusal (or the login redirect)."""
+        """None to let the request through, else the refusal (or the login's answer)."""
         method, path = scope["method"], scope["path"]
         host = headers.get("host", "")
         if _host_name(host) not in self.access.hosts:
             return self._refuse(400, scope, f"Host {host[:100]!r} is not a name this "
                                 "workbench listens as (see --allow-host)")
-        query = dict(parse_qsl(scope.get("query_string", b"").decode("latin-1")))
-        if "token" in query and method == "GET" and not path.startswith("/api/"):
-            return self._login(scope, query)
+        if path == LOGIN_PATH:
+            return self._login(scope, headers)
         if path.startswith("/static/") and method in SAFE_METHODS:
             return None
         by_header = self._bearer(headers)
-        if not (by_header or self._cookie(headers)):
-            if path.startswith("/api/"):
-                return self._refuse(401, scope, "not logged in: open the URL `ens3 ui` printed "
-                                    "(with ?token=…), or send Authorization: Bearer TOKEN")
-            return _login_page(path, wrong=False)
+        cookie = self._cookie(headers)
+        if path.startswith("/api/"):
+            secret = headers.get(SESSION_HEADER, "")
+            if not (by_header or (cookie and self.sessions.pair_ok(cookie, secret))):
+                return self._refuse(401, scope, "not logged in: open the URL `ens3 ui` printed, "
+                                    "or log in at /login, or send Authorization: Bearer TOKEN")
+        elif not (by_header or (cookie and self.sessions.cookie_ok(cookie))):
+            return form_page(_target(scope), note=None, status=401)
         fetch_site = headers.get("sec-fetch-site")
         if path.startswith("/api/") and fetch_site in ("cross-site", "same-site"):
             return self._refuse(403, scope, f"a request from another site ({fetch_site}); "
@@ -170,12 +162,63 @@ class Guard:
             return self._state_change(scope, headers, by_header)
         return None
 
+    def _login(self, scope: Scope, headers: dict[str, str]) -> Response | None:
+        """``/login``: GET with a code (the printed URL) or without (the form); POST (the form
+        sent), whose checks are made here and whose body ``_form_login`` reads."""
+        query = dict(parse_qsl(scope.get("query_string", b"").decode("latin-1")))
+        after = local_next(query.get("next"))
+        if scope["method"] in ("GET", "HEAD"):
+            if "code" not in query:
+                return form_page(after, note=None, status=200)
+            if self.codes.redeem(query["code"]):
+                return self._session(after)
+            self.log(f"workbench: refused GET {LOGIN_PATH}: a login code used already or "
+                     "expired")
+            return form_page(after, status=401, note="this login link was used already or "
+                             "is over a minute old: log in with the token")
+        if scope["method"] != "POST":
+            return self._refuse(405, scope, f"{scope['method']} {LOGIN_PATH}: GET or POST only")
+        kind = headers.get("content-type", "").split(";", 1)[0].strip().lower()
+        if kind != FORM_TYPE:
+            return self._refuse(415, scope, f"Content-Type {kind[:60]!r}: the login takes the "
+                                "form's body only")
+        return self._same_origin(scope, headers, by_header=False)
+
+    async def _form_login(self, scope: Scope, receive: Receive) -> Response:
+        """The login form's body: the right token → the session; else the form again."""
+        body, more = b"", True
+        while more:
+            message = await receive()
+            body += message.get("body", b"")
+            more = message.get("more_body", False)
+            if len(body) > MAX_FORM:
+                return self._refuse(413, scope, f"a login form of over {MAX_FORM} bytes")
+        form = dict(parse_qsl(body.decode("utf-8", "replace")))
+        after = local_next(form.get("next"))
+        if not hmac.compare_digest(form.get("token", "").encode("utf-8", "replace"),
+                                   self.access.token.encode()):
+            self.log(f"workbench: refused POST {LOGIN_PATH}: wrong token")
+            return form_page(after, note="wrong token", status=401)
+        return self._session(after)
+
+    def _session(self, after: str) -> Response:
+        """A fresh session: the cookie, and the page handing the tab its secret."""
+        cookie, secret = self.sessions.new()
+        answer = logged_in_page(secret, after)
+        answer.set_cookie(self.access.cookie_name, cookie, httponly=True, samesite="strict",
+                          secure=self.access.tls, path="/")
+        return answer
+
     def _state_change(self, scope: Scope, headers: dict[str, str],
                       by_header: bool) -> Response | None:
         kind = headers.get("content-type", "").split(";", 1)[0].strip().lower()
         if kind != "application/json":
             return self._refuse(415, scope, f"Content-Type {kind[:60]!r}: changes take "
                                 "application/json only")
+        return self._same_origin(scope, headers, by_header)
+
+    def _same_origin(self, scope: Scope, headers: dict[str, str],
+                     by_header: bool) -> Response | None:
         origin, fetch_site = headers.get("origin"), headers.get("sec-fetch-site")
         own = f"{'https' if self.access.tls else 'http'}://{headers.get('host', '')}"
         if origin is not None:
@@ -194,29 +237,16 @@ class Guard:
     def _bearer(self, headers: dict[str, str]) -> bool:
         scheme, _, value = headers.get("authorization", "").partition(" ")
         return scheme.lower() in ("bearer", "token") and hmac.compare_digest(
-            value.strip().encode(), self.access.token.encode())
+            value.strip().encode("utf-8", "replace"), self.access.token.encode())
 
-    def _cookie(self, headers: dict[str, str]) -> bool:
+    def _cookie(self, headers: dict[str, str]) -> str | None:
         jar: SimpleCookie = SimpleCookie()
         try:
             jar.load(headers.get("cookie", ""))
         except Exception:  # a malformed Cookie header is simply no login
-            return False
+            return None
         got = jar.get(self.access.cookie_name)
-        return got is not None and hmac.compare_digest(got.value.encode(),
-                                                       self.access.cookie_value.encode())
-
-    def _login(self, scope: Scope, query: dict[str, str]) -> Response:
-        """``?token=…``: right → the cookie and a redirect to the URL without it."""
-        if not hmac.compare_digest(query["token"].encode(), self.access.token.encode()):
-            self.log(f"workbench: refused {scope['method']} {scope['path']}: wrong token")
-            return _login_page(scope["path"], wrong=True)
-        rest = urlencode([(k, v) for k, v in query.items() if k != "token"])
-        to = scope["path"] + (f"?{rest}" if rest else "")
-        answer = RedirectResponse(to, status_code=303, headers={"Cache-Control": "no-store"})
-        answer.set_cookie(self.access.cookie_name, self.access.cookie_value, httponly=True,
-                          samesite="strict", secure=self.access.tls, path="/")
-        return answer
+        return None if got is None else got.value
 
     def _refuse(self, status: int, scope: Scope, why: str) -> Response:
         self.log(f"workbench: refused {scope['method']} {scope['path'][:200]}: {why}")
@@ -225,17 +255,7 @@ class Guard:
         return PlainTextResponse(f"ens3: error: {why}\n", status)
 
 
-def _login_page(path: str, wrong: bool) -> Response:
-    """A page asked for without the cookie: a form that sends the token to the same page."""
-    note = ('<p class="error" role="alert">ens3: error: wrong token</p>' if wrong else "")
-    html = f"""<!doctype html>
-<html lang="en"><head><meta charset="utf-8"><title>ens3 workbench — log in</title>
-<link rel="icon" href="data:,"><link rel="stylesheet" href="/static/style.css"></head>
-<body><header><h1>ens3 workbench</h1></header><main><section><h2>Log in</h2>{note}
-<p>Open the URL <code>ens3 ui</code> printed (it ends in <code>?token=…</code>), or paste its
-token here.</p>
-<form method="get" action="{escape(path)}"><label for="token">token</label>
-<input id="token" name="token" type="password" autocomplete="off" required autofocus>
-<button type="submit">log in</button></form></section></main></body></html>
-"""
-    return Response(html, 401, media_type="text/html", headers={"Cache-Control": "no-store"})
+def _target(scope: Scope) -> str:
+    """The page asked for, to go on to once logged in: its path only (the pages take no
+    query, and an old ``?token=`` must not ride along into the next URL and the History)."""
+    return local_next(scope["path"])

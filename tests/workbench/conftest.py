@@ -8,7 +8,8 @@
   end of the session.
   It runs with a known login token (``TOKEN``, as ``--token``) and one episode slot
   (``--jobs 1``, so the tests can fill it); ``get_json``/``post_json`` log in as a script does
-  (``Authorization: Bearer``), the ``page`` fixture as a person does (the URL with the token).
+  (``Authorization: Bearer``), the ``page`` fixture as a person does (``log_in``: the token
+  typed into the login form, which POSTs it).
 * ``browser``: Debian's chromium driven by Playwright (never a downloaded browser), resolving
   ``rebind.example`` and ``evil.example`` to 127.0.0.1 (a DNS rebinding, and another site on
   this machine). Where there is none the browser tests skip and say why.
@@ -188,14 +189,23 @@ def browser() -> Iterator[Any]:
             b.close()
 
 
+def log_in(page: Any, url: str, token: str = TOKEN) -> None:
+    """Log ``page`` in as a person does: the login form, the token typed, Enter; back at the
+    runs list, its tab holding the session's secret."""
+    page.goto(f"{url}/login")
+    page.fill("#token", token)
+    page.press("#token", "Enter")
+    page.wait_for_url(f"{url}/", timeout=30_000)
+
+
 @pytest.fixture
 def page(browser: Any, live: Live) -> Iterator[Any]:
-    """A fresh page, logged in (the URL with the token, once), that records every console
-    error and uncaught exception in ``page.errors``."""
+    """A fresh page, logged in (``log_in``), that records every console error and uncaught
+    exception in ``page.errors``."""
     context = browser.new_context(viewport={"width": 1400, "height": 1000},
                                   accept_downloads=True)
     pg = context.new_page()
-    pg.goto(f"{live.url}/?token={TOKEN}")
+    log_in(pg, live.url)
     pg.errors = []
     pg.on("console", lambda m: pg.errors.append(m.text) if m.type == "error" else None)
     pg.on("pageerror", lambda e: pg.errors.append(str(e)))

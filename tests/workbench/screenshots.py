@@ -19,7 +19,7 @@ from playwright.sync_api import sync_playwright
 
 from ens3.coordinator.store.sqlite import Store
 from tests.integration.helpers import free_port, start, stop, wait_for
-from tests.workbench.conftest import CHROMIUM, CHROMIUM_ARGS, TOKEN, _answers
+from tests.workbench.conftest import CHROMIUM, CHROMIUM_ARGS, TOKEN, _answers, log_in
 
 
 def main() -> None:
@@ -41,7 +41,7 @@ def main() -> None:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
             page = browser.new_page(viewport={"width": 1400, "height": 1000})
-            page.goto(f"{url}/?token={TOKEN}")  # the login
+            log_in(page, url)
             page.goto(f"{url}/runs/0/1")
             page.wait_for_selector("body[data-ready]")
             page.locator("main").screenshot(path=args.out / "workbench-makerun.png")

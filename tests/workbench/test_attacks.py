@@ -164,25 +164,35 @@ def test_a_rebound_host_name_is_refused(live: Live, page: Any) -> None:
 
 def test_without_the_token_nothing_is_shown_and_the_login_form_works(live: Live,
                                                                       browser: Any) -> None:
-    """A browser that never had the token gets the login form for a page and 401 for /api; a
-    wrong token is refused; the right one typed into the form (keyboard only) logs in, and
-    the address bar no longer holds it."""
+    """A browser that never had the token gets the login form for a page and 401 for /api;
+    a ``?token=`` in a URL logs no one in (the token never travels in a URL); a wrong token
+    typed into the form is refused; the right one (keyboard only) logs in — the form POSTs
+    it — and lands on the page first asked for, whose address holds no secret; the cookie is
+    HttpOnly, SameSite=Strict and holds neither the token nor the tab's secret."""
     context = browser.new_context()
     page = context.new_page()
     try:
         answer = page.goto(live.url + "/runs/1/1")
         assert answer is not None and answer.status == 401
         assert page.evaluate("fetch('/api/runs').then(r => r.status)") == 401
-        page.goto(live.url + "/runs/1/1?token=not-the-token")
-        assert "wrong token" in page.inner_text("body")
+        answer = page.goto(live.url + f"/runs/1/1?token={TOKEN}")
+        assert answer is not None and answer.status == 401 and context.cookies() == []
+        assert page.get_attribute("form", "method") == "post"
         assert page.evaluate("document.activeElement.id") == "token"  # autofocus
-        page.keyboard.type(TOKEN)
+        page.keyboard.type("not-the-token")
         with page.expect_navigation():
             page.keyboard.press("Enter")
+        assert "wrong token" in page.inner_text("body") and context.cookies() == []
+        page.keyboard.type(TOKEN)
+        with page.expect_request(lambda r: r.url == live.url + "/login") as sent:
+            page.keyboard.press("Enter")
+        assert sent.value.method == "POST" and TOKEN in (sent.value.post_data or "")
+        page.wait_for_url(live.url + "/runs/1/1", timeout=30_000)
         page.wait_for_selector("body[data-ready]", timeout=30_000)
-        assert page.url == live.url + "/runs/1/1"
         cookie = next(c for c in context.cookies() if c["name"].startswith("ens3-workbench-"))
-        assert cookie["httpOnly"] and cookie["sameSite"] == "Strict" and TOKEN not in cookie["value"]
+        secret = page.evaluate("sessionStorage.getItem('ens3-session')")
+        assert cookie["httpOnly"] and cookie["sameSite"] == "Strict"
+        assert secret and TOKEN not in cookie["value"] and secret not in cookie["value"]
     finally:
         context.close()
 
@@ -201,7 +211,8 @@ def test_the_70000_synapse_episode_is_refused_at_once(live: Live, page: Any) -> 
         }
         const genome = {format: "ens3.network/1", inputs: 8, outputs: 2, neurons, synapses};
         const r = await fetch("/api/episode", {method: "POST",
-            headers: {"Content-Type": "application/json"},
+            headers: {"Content-Type": "application/json",
+                      "X-Ens3-Session": sessionStorage.getItem("ens3-session")},
             body: JSON.stringify({genome, world: "simple", steps: 20000})});
         return [r.status, (await r.json()).error];
     }""")

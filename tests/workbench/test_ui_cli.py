@@ -14,11 +14,13 @@ import ssl
 import subprocess
 import sys
 from pathlib import Path
+from urllib.parse import urlencode
 
 import pytest
 
 from ens3.cli.main import main
 from tests.integration.helpers import ENS3, ens3, free_port, stop, wait_for
+from tests.workbench.conftest import TOKEN
 
 
 def _ens3(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str]:
@@ -70,8 +72,9 @@ def test_an_empty_file_is_no_database(tmp_path: Path, capsys: pytest.CaptureFixt
 
 @pytest.mark.parametrize(("args", "words"), [
     (["--host", "0.0.0.0"], "--host 0.0.0.0: listening off loopback needs TLS"),
-    (["--token", "short"], "--token: a token is 16 to 256 characters"),
-    (["--token", "x" * 20 + "\"<script>"], "--token: a token is 16 to 256 characters"),
+    (["--token", "a" * 16], "--token: weak token: 16 characters of lower-case letters ≈ 75 "
+                            "bits of entropy < 128"),
+    (["--token", "x" * 30 + "\"<script>"], "--token: a token is up to 256 characters of"),
     (["--certfile", "cert.pem"], "--certfile and --keyfile go together"),
     (["--certfile", "nope.pem", "--keyfile", "nope.key"], "nope.pem: no such file"),
 ])
@@ -96,17 +99,19 @@ def _first_lines(proc: subprocess.Popen[str], count: int) -> list[str]:
 
 def test_insecure_off_loopback_says_so_loudly(tmp_path: Path) -> None:
     """``--host 0.0.0.0 --insecure`` serves, after a warning that the token goes in clear;
-    the URL it prints carries the fresh token."""
+    the URL it prints carries a login code, not the token (the next line names the token)."""
     proc = subprocess.Popen([*ENS3, "ui", "--host", "0.0.0.0", "--port", "0", "--insecure"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True)
     try:
-        warning, url = _first_lines(proc, 2)
+        warning, url, then = _first_lines(proc, 3)
     finally:
         _end(proc)
     assert warning.startswith("ens3: WARNING: --insecure: the workbench listens on 0.0.0.0 "
                               "without TLS")
-    assert re.match(r"workbench: http://0\.0\.0\.0:\d+/\?token=[A-Za-z0-9_-]{40,} ", url), url
+    assert re.match(r"workbench: http://0\.0\.0\.0:\d+/login\?code=[A-Za-z0-9_-]{32} ", url), url
+    token = re.search(r"log in with the token ([A-Za-z0-9_-]{43}) ", then)
+    assert token is not None and token[1] not in url, then
 
 
 def test_tls_with_a_deploy_certificate(tmp_path: Path) -> None:
@@ -116,14 +121,14 @@ def test_tls_with_a_deploy_certificate(tmp_path: Path) -> None:
     ens3("deploy", "init", str(tmp_path / "lab"), "--coordinator", "127.0.0.1")
     coord = tmp_path / "lab" / "coordinator"
     port = free_port()
-    proc = subprocess.Popen([*ENS3, "ui", "--port", str(port), "--token", "t" * 20,
+    proc = subprocess.Popen([*ENS3, "ui", "--port", str(port), "--token", TOKEN,
                              "--certfile", str(coord / "coordinator.pem"),
                              "--keyfile", str(coord / "coordinator.key")],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True)
     try:
         (line,) = _first_lines(proc, 1)
-        assert line.startswith(f"workbench: https://127.0.0.1:{port}/ ")
+        assert line.startswith(f"workbench: https://127.0.0.1:{port}/login?code=")
         tls = ssl.create_default_context(cafile=str(coord / "ca.pem"))
         wait_for(lambda: _login(port, tls) is not None, timeout=30, every=0.2)
         cookie = _login(port, tls)
@@ -133,10 +138,12 @@ def test_tls_with_a_deploy_certificate(tmp_path: Path) -> None:
 
 
 def _login(port: int, tls: ssl.SSLContext) -> str | None:
-    """The Set-Cookie of ``/?token=…`` over https, or None if the server is not up yet."""
+    """The Set-Cookie of the login form's POST over https, or None if the server is not up."""
     conn = http.client.HTTPSConnection("127.0.0.1", port, context=tls, timeout=10)
     try:
-        conn.request("GET", "/?token=" + "t" * 20)
+        conn.request("POST", "/login", body=urlencode({"token": TOKEN}),
+                     headers={"Content-Type": "application/x-www-form-urlencoded",
+                              "Origin": f"https://127.0.0.1:{port}"})
         return conn.getresponse().getheader("Set-Cookie")
     except OSError:
         return None

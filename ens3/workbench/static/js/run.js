@@ -1,7 +1,7 @@
 // The run page: fig. 3-style curves growing live (server-sent events), the population, the
 // history of stages and parameter changes, the coordinator's live status and the steering form.
 import {Chart} from "./chart.js";
-import {api, el, fmt, pathIds, showError, table} from "./util.js";
+import {api, el, events, fmt, pathIds, showError, table} from "./util.js";
 
 const {db, run} = pathIds();
 const base = `/api/runs/${db}/${run}`;
@@ -156,24 +156,32 @@ async function steer(event) {
 }
 
 function listen(after) {
-  const source = new EventSource(`${base}/events?after=${after}`);
-  source.addEventListener("update", (e) => {
-    const u = JSON.parse(e.data);
-    showRun(u.run);
-    if (u.curve.length) { charts.fitness.add(u.curve); charts.size.add(u.curve); }
-    showPopulation(u.population);
-    showHistory(u.stages, u.changes);
-    document.body.dataset.updates = String(Number(document.body.dataset.updates || 0) + 1);
-  });
-  source.addEventListener("status", (e) => showStatus(JSON.parse(e.data)));
-  source.addEventListener("end", () => {  // the run is not running: nothing more will come
-    source.close();
-    document.body.dataset.streamEnded = "1";
-  });
-  source.addEventListener("fault", (e) => {  // the database failed under the server
-    source.close();
-    showError($("summary"), new Error(JSON.parse(e.data).error));
-  });
+  let ended = false;
+  const source = events(`${base}/events?after=${after}`, {
+    update: (data) => {
+      const u = JSON.parse(data);
+      showRun(u.run);
+      if (u.curve.length) {
+        charts.fitness.add(u.curve);
+        charts.size.add(u.curve);
+        after = u.curve[u.curve.length - 1][0];
+      }
+      showPopulation(u.population);
+      showHistory(u.stages, u.changes);
+      document.body.dataset.updates = String(Number(document.body.dataset.updates || 0) + 1);
+    },
+    status: (data) => showStatus(JSON.parse(data)),
+    end: () => {  // the run is not running: nothing more will come
+      ended = true;
+      source.close();
+      document.body.dataset.streamEnded = "1";
+    },
+    fault: (data) => {  // the database failed under the server
+      ended = true;
+      source.close();
+      showError($("summary"), new Error(JSON.parse(data).error));
+    },
+  }, () => { if (!ended) setTimeout(() => listen(after), 2000); });  // as an EventSource would
 }
 
 try {

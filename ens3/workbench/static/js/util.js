@@ -21,15 +21,96 @@ export function svg(tag, attrs = {}) {
   return node;
 }
 
+// The tab secret (ens3/workbench/login.py): handed to the tab by the login, kept in this
+// origin's sessionStorage (another port is another origin: no other local server reads it) and
+// sent with every API call; the HttpOnly cookie alone is no login. A tab opened without it
+// asks the workbench's other open tabs (a BroadcastChannel is this origin's only), else logs in.
+export const SESSION_KEY = "ens3-session";
+export const CHANNEL = "ens3-workbench";
+const channel = new BroadcastChannel(CHANNEL);
+channel.addEventListener("message", (e) => {
+  const mine = sessionStorage.getItem(SESSION_KEY);
+  if (e.data?.ask && mine) channel.postMessage({secret: mine});
+  else if (e.data?.login) sessionStorage.setItem(SESSION_KEY, e.data.login);  // a newer login
+});
+
+function toLogin() {
+  location.replace(`/login?next=${encodeURIComponent(location.pathname)}`);
+  return new Promise(() => {});  // the page is going away: nothing after this runs
+}
+
+async function askOtherTabs(ms = 400) {
+  return new Promise((resolve) => {
+    const ask = new BroadcastChannel(CHANNEL);
+    const done = (secret) => { ask.close(); resolve(secret); };
+    ask.addEventListener("message", (e) => { if (e.data?.secret) done(e.data.secret); });
+    ask.postMessage({ask: true});
+    setTimeout(() => done(null), ms);
+  });
+}
+
+let asked = null;
+async function secret() {
+  const mine = sessionStorage.getItem(SESSION_KEY);
+  if (mine) return mine;
+  asked ??= askOtherTabs();
+  const theirs = await asked;
+  if (!theirs) return toLogin();
+  sessionStorage.setItem(SESSION_KEY, theirs);
+  return theirs;
+}
+
+/** A fetch of this workbench's API with the tab secret; a 401 goes to the login. */
+export async function authFetch(path, init = {}) {
+  const headers = {...(init.headers || {}), "X-Ens3-Session": await secret()};
+  const response = await fetch(path, {...init, headers});
+  if (response.status === 401) {
+    sessionStorage.removeItem(SESSION_KEY);
+    return toLogin();
+  }
+  return response;
+}
+
 /** GET or POST JSON; a server error throws an Error whose message is its one line. */
 export async function api(path, body = undefined) {
   const init = body === undefined ? {} : {
     method: "POST", headers: {"Content-Type": "application/json"}, body: JSON.stringify(body),
   };
-  const response = await fetch(path, init);
+  const response = await authFetch(path, init);
   const data = await response.json().catch(() => ({error: `ens3: error: HTTP ${response.status}`}));
   if (!response.ok || data.error) throw new Error(data.error || `HTTP ${response.status}`);
   return data;
+}
+
+/** Server-sent events read with fetch (an EventSource cannot send the tab secret):
+ * ``on[name](data)`` for each event; returns ``{close()}``. ``onEnd`` is called when the
+ * stream ends or fails without being closed. */
+export function events(path, on, onEnd = () => {}) {
+  const stop = new AbortController();
+  (async () => {
+    const response = await authFetch(path, {signal: stop.signal});
+    const reader = response.body.pipeThrough(new TextDecoderStream()).getReader();
+    let buffer = "";
+    for (;;) {
+      const {value, done} = await reader.read();
+      if (done) break;
+      buffer += value;
+      for (let cut = buffer.indexOf("\n\n"); cut >= 0; cut = buffer.indexOf("\n\n")) {
+        const block = buffer.slice(0, cut);
+        buffer = buffer.slice(cut + 2);
+        let name = "message";
+        const data = [];
+        for (const line of block.split("\n")) {
+          if (line.startsWith("event: ")) name = line.slice(7);
+          else if (line.startsWith("data: ")) data.push(line.slice(6));
+        }
+        if (data.length && on[name]) on[name](data.join("\n"));
+        if (stop.signal.aborted) return;
+      }
+    }
+    onEnd();
+  })().catch(() => { if (!stop.signal.aborted) onEnd(); });
+  return {close: () => stop.abort()};
 }
 
 export function fmt(x, digits = 2) {
