@@ -15,7 +15,7 @@ request). The networks hold the robot still (tiny weights), so no episode ends e
 every planned step is run, and that is the most a request can cost.
 
 For each kind, ``seconds = a · robot_steps + b · synapse_steps + c`` is fitted by least squares
-(numpy ``lstsq``) over a grid of network sizes, steps and episodes, where robot_steps = episodes
+of the relative errors (numpy ``lstsq``) over a grid of network sizes, steps and episodes, where robot_steps = episodes
 × steps and synapse_steps = robot_steps × (synapses + neurons). Printed: a, b, c, the fit's
 worst relative error on the grid, the coefficients the bound uses and their ratio to the fitted
 ones (≥ 1: the bound is on the safe side), and one request outside the grid — the issue-35
@@ -74,7 +74,7 @@ def counts(req: EpisodeRequest, lesion: bool) -> tuple[int, int]:
 def measure(points: list[EpisodeRequest], lesion: bool, world: World,
             repeat: int) -> list[tuple[int, int, float]]:
     """(robot_steps, synapse_steps, CPU seconds) of each request."""
-    run = episodes.lesion_table if lesion else episodes.think
+    run = episodes.run_lesions if lesion else episodes.run_episode
     rows = []
     for req in points:
         got = run(req, world)
@@ -86,10 +86,12 @@ def measure(points: list[EpisodeRequest], lesion: bool, world: World,
 
 
 def fit(rows: list[tuple[int, int, float]]) -> tuple[np.ndarray, float]:
-    """(a, b, c) of ``seconds = a·robot + b·synapse + c`` and the worst relative error."""
+    """(a, b, c) of ``seconds = a·robot + b·synapse + c`` and the worst relative error; the
+    squares summed are of relative errors (each row divided by its time), so the small
+    requests count as much as the big ones."""
     x = np.array([[r, s, 1.0] for r, s, _ in rows])
     y = np.array([t for _, _, t in rows])
-    coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+    coef, *_ = np.linalg.lstsq(x / y[:, None], np.ones_like(y), rcond=None)
     return coef, float(np.max(np.abs(x @ coef - y) / y))
 
 
@@ -105,7 +107,7 @@ def grids(smoke: bool) -> tuple[list[EpisodeRequest], list[EpisodeRequest]]:
               for h, n, loops in ([(4, 6, 6), (20, 100, 0)] if smoke else
                                   [(4, 6, 6), (10, 30, 4), (20, 100, 0), (30, 100, 10)])
               for e, s in ([(2, 500), (4, 1000)] if smoke else
-                           [(1, 2000), (4, 500), (4, 2000), (10, 1000)])]
+                           [(1, 2000), (4, 500), (10, 1000)])]
     return think, lesion
 
 
@@ -140,7 +142,7 @@ def main() -> None:
     steps = 200 if args.smoke else 2000
     attack = EpisodeRequest(genome=network(4, 6, 6), world="simple", steps=steps, episodes=20)
     robot, synapse = counts(attack, lesion=True)
-    took = cpu(lambda: episodes.lesion_table(attack, world), repeat)
+    took = cpu(functools.partial(episodes.run_lesions, attack, world), repeat)
     fitted = CostModel(figures["lesion"]["robot_step_s"], figures["lesion"]["synapse_step_s"], 0)
     print(f"  check: 6 self-loops × 20 episodes × {steps:,} steps ({robot:,} robot-steps, "
           f"{synapse:,} synapse-steps): {took:.2f} s measured, {fitted.seconds(robot, synapse):.2f}"

@@ -152,6 +152,11 @@ def check_lesion(req: EpisodeRequest) -> None:
 def think(req: EpisodeRequest, world: World) -> dict[str, Any]:
     """Run one episode with its trace; everything the page animates, as JSON."""
     check_episode(req)
+    return run_episode(req, world)
+
+
+def run_episode(req: EpisodeRequest, world: World) -> dict[str, Any]:
+    """:func:`think` without the bounds (bench/episode_cost.py times it past them)."""
     genome = checked_genome(req.genome)
     task = task_for(genome, req.steps)
     robot = RobotConfig()
@@ -189,6 +194,11 @@ def stored_episode(record: dict[str, Any]) -> dict[str, Any]:
 def lesion_table(req: EpisodeRequest, world: World) -> dict[str, Any]:
     """``ens3 lesion``: every synapse removed, every self-loop scaled, on the same seeds."""
     check_lesion(req)
+    return run_lesions(req, world)
+
+
+def run_lesions(req: EpisodeRequest, world: World) -> dict[str, Any]:
+    """:func:`lesion_table` without the bounds (bench/episode_cost.py times it past them)."""
     genome = checked_genome(req.genome)
     task = task_for(genome, req.steps)
     setting = Setting(world, RobotConfig(), task, episode_seeds(req.seed, req.episodes))

@@ -221,11 +221,11 @@ class Guard:
                      by_header: bool) -> Response | None:
         origin, fetch_site = headers.get("origin"), headers.get("sec-fetch-site")
         own = f"{'https' if self.access.tls else 'http'}://{headers.get('host', '')}"
-        if origin is not None:
+        if origin is not None and origin != "null":
             if origin.lower() != own.lower():
                 return self._refuse(403, scope, f"Origin {origin[:100]!r} is not this "
                                     f"workbench ({own})")
-        elif fetch_site is not None:
+        elif fetch_site is not None:  # a form's POST says Origin: null under no-referrer
             if fetch_site != "same-origin":
                 return self._refuse(403, scope, f"Sec-Fetch-Site {fetch_site[:30]!r}: only "
                                     "the workbench's own pages may change anything")

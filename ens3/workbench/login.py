@@ -36,7 +36,7 @@ TOKEN_RE = re.compile(r"[A-Za-z0-9._~-]{1,256}")
 MIN_BITS = 128  # estimated entropy a token must have
 CLASSES = (("lower-case letters", 26, str.islower), ("upper-case letters", 26, str.isupper),
            ("digits", 10, str.isdigit), ("symbols", 4, lambda c: c in "._~-"))
-RUN = 5  # this many characters in a row that are the same or step by one (aaaaa, abcde, 54321)
+RUN = 6  # this many characters in a row that are the same or step by one (aaaaaa, abcdef, 654321)
 PIECE = 6  # a piece of this many characters occurring twice (abcdefabcdef, passwordpassword)
 CODE_TTL_S = 60.0
 MAX_CODES = 64  # outstanding login codes kept (the oldest is dropped)
