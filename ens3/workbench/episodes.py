@@ -57,10 +57,12 @@ class CostModel:
         return self.robot_step_s / self.synapse_step_s
 
 
-# Measured here (bench/episode_cost.py, CPU seconds, a loaded 2-core machine), rounded up: a
-# traced episode runs one robot alone, a lesion study's episodes run in lockstep batches.
-EPISODE_COST = CostModel(robot_step_s=100e-6, synapse_step_s=100e-9, budget_s=5.0)
-LESION_COST = CostModel(robot_step_s=10e-6, synapse_step_s=100e-9, budget_s=10.0)
+# Measured here (bench/episode_cost.py: CPU seconds on a loaded 2-core machine; two runs), and
+# rounded up. A traced episode steps one robot alone and turns its trace into JSON: fitted
+# 61-82 µs a robot-step, 26-66 ns a synapse-step. A lesion study's episodes run in lockstep
+# batches: fitted 6.1 µs and 13 ns; issue 35's 6-self-loop study measured 9.5 µs a robot-step.
+EPISODE_COST = CostModel(robot_step_s=100e-6, synapse_step_s=70e-9, budget_s=5.0)
+LESION_COST = CostModel(robot_step_s=10e-6, synapse_step_s=30e-9, budget_s=10.0)
 
 
 class EpisodeRequest(BaseModel):
@@ -100,8 +102,9 @@ def check_cost(runs: int, steps: int, per_step: int, model: CostModel) -> None:
     if cost > model.budget_s:
         raise Ens3Error(
             f"too much work for one request: {runs:,} episode(s) × {steps:,} steps × "
-            f"({per_step:,} synapses and neurons + {model.robot_step_weight:,.0f} a robot-step) "
-            f"≈ {cost:,.1f} s of CPU > the {model.budget_s:g} s a request may take; use fewer "
+            f"({per_step:,} synapses and neurons + {model.robot_step_weight:,.0f} for the robot)"
+            f" synapse-steps ≈ {cost:,.1f} s of CPU > the {model.budget_s:g} s a request may take;"
+            " use fewer "
             "steps or episodes (or the CLI: `ens3 evaluate`, `ens3 lesion`)")
 
 

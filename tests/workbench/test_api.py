@@ -16,6 +16,7 @@ from ens3.common.task import TaskConfig
 from ens3.common.world import load_world
 from ens3.worker.evaluate import evaluate_episode
 from tests.integration.helpers import wait_for
+from tests.workbench.test_episodes import six_self_loops
 from tests.workbench.conftest import LOGIN, TOKEN, Live, digest, get_json, post_json, quiet_query
 
 
@@ -191,6 +192,21 @@ def test_the_cost_of_one_request_is_bounded(live: Live) -> None:
     status, data = post_json(live.url + "/api/lesion", {"genome": _heavy(20, 100),
                                                         "world": "simple", "episodes": 20})
     assert status == 400 and "too much work" in data["error"], data
+    assert get_json(live.url + "/api/work")[1] == before
+
+
+def test_the_six_self_loop_lesion_of_issue_35_is_refused_at_once(live: Live) -> None:
+    """6 self-loops × 20 episodes × 20,000 steps (admitted once: it counted synapse-steps only,
+    and computed 36 s of CPU): 400 with the one line of the bound, giving the estimate in
+    seconds of CPU; no episode process ran."""
+    _, before = get_json(live.url + "/api/work")
+    status, data = post_json(live.url + "/api/lesion", {"genome": six_self_loops(),
+                                                        "world": "simple", "episodes": 20,
+                                                        "steps": 20_000})
+    assert status == 400, data
+    assert data["error"].startswith("ens3: error: too much work for one request: 380 "
+                                    "episode(s) × 20,000 steps × (12 synapses and neurons"), data
+    assert "s of CPU > the " in data["error"]
     assert get_json(live.url + "/api/work")[1] == before
 
 

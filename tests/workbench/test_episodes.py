@@ -12,7 +12,13 @@ from ens3.common.seeding import cli_episode_seed
 from ens3.common.task import TaskConfig
 from ens3.common.world import load_world
 from ens3.workbench.access import resolve_world
-from ens3.workbench.episodes import EpisodeRequest, think
+from ens3.workbench.episodes import (
+    LESION_COST,
+    EpisodeRequest,
+    check_lesion,
+    lesion_runs,
+    think,
+)
 from ens3.worker.evaluate import evaluate_episode
 
 
@@ -68,3 +74,31 @@ def test_the_page_is_shown_the_lamp_its_episode_drew() -> None:
     assert data["world"]["lights"][0]["position"] == list(drawn.lights[0].position)
     assert data["world"]["lights"][0]["position"] != list(world.lights[0].position)
     assert "region" not in data["world"]["lights"][0] or data["world"]["lights"][0]["region"] is None
+
+
+def six_self_loops() -> dict[str, object]:
+    """Issue 35's lesion network: two motors and four hidden neurons, each with a self-loop."""
+    ids = list(range(8, 14))
+    return {"format": "ens3.network/1", "inputs": 8, "outputs": 2,
+            "neurons": [{"id": i, "bias": 0.0} for i in ids],
+            "synapses": [{"source": i, "target": i, "weight": 0.5} for i in ids]}
+
+
+def test_the_bound_counts_robot_steps_and_refuses_the_six_self_loop_lesion() -> None:
+    """6 self-loops × 20 episodes × 20,000 steps is 19 variants × 20 = 380 episodes, 7.6·10⁶
+    robot-steps but only 9.1·10⁷ synapse-steps: counted by synapse-steps alone it is within
+    the budget (it was admitted, and took 36 s); counted with its robot-steps it is refused,
+    in one line giving the estimate and the budget. A small study passes."""
+    req = EpisodeRequest(genome=six_self_loops(), world="simple", episodes=20, steps=20_000)
+    genome = Genome.model_validate(req.genome)
+    runs = lesion_runs(genome, 20)
+    assert runs == 380
+    assert LESION_COST.seconds(0, runs * 20_000 * 12) <= LESION_COST.budget_s
+    with pytest.raises(Ens3Error) as caught:
+        check_lesion(req)
+    line = str(caught.value)
+    assert line.startswith("too much work for one request: 380 episode(s) × 20,000 steps × "
+                           "(12 synapses and neurons + ") and "\n" not in line, line
+    assert f"s of CPU > the {LESION_COST.budget_s:g} s a request may take" in line
+    check_lesion(req.model_copy(update={"episodes": 2, "steps": 500}))
+

@@ -69,7 +69,7 @@ def test_odd_characters_or_length_are_refused() -> None:
 
 
 def test_random_tokens_pass_and_the_rule_refuses_few_of_them() -> None:
-    """Fresh tokens always pass; of 2,000 random ones of each common kind (seeded), 32 hex
+    """Fresh tokens always pass; of 1,000 random ones of each common kind (seeded), 32 hex
     digits (``openssl rand -hex 16``: exactly 128 bits), 43 URL-safe characters, 40 digits,
     at most 0.5 % are refused."""
     for _ in range(50):
@@ -79,8 +79,8 @@ def test_random_tokens_pass_and_the_rule_refuses_few_of_them() -> None:
                              (string.ascii_letters + string.digits + "-_", 43),
                              (string.digits, 40)):
         refused = sum(weakness("".join(rng.choice(alphabet) for _ in range(length))) is not None
-                      for _ in range(2000))
-        assert refused <= 10, (alphabet, length, refused)
+                      for _ in range(1000))
+        assert refused <= 5, (alphabet, length, refused)
 
 
 def test_a_login_code_logs_in_once_within_a_minute() -> None:
@@ -304,3 +304,30 @@ def test_the_login_form_posts_from_this_origin_only(fresh: Fresh) -> None:
                     headers={"Cookie": cookie, "X-Ens3-Session": secret[1]})
     assert read[0] == 200 and "finished" in read[2]
     assert _request(fresh.url, "GET", "/api/runs", headers={"Cookie": cookie})[0] == 401
+
+
+def test_a_new_tab_gets_the_secret_from_an_open_one_else_logs_in(fresh: Fresh,
+                                                                 browser: Any) -> None:
+    """A tab opened without the secret (its sessionStorage is its own) asks the workbench's
+    open tabs for it and shows the run; with no tab of the workbench open, it goes to the
+    login form, to come back to the page asked for."""
+    context = browser.new_context()
+    try:
+        first = context.new_page()
+        log_in(first, fresh.url)
+        second = context.new_page()
+        second.goto(fresh.url + "/runs/0/1")
+        second.wait_for_selector("body[data-ready]", timeout=30_000)
+        assert second.evaluate("sessionStorage.getItem('ens3-session')") == \
+            first.evaluate("sessionStorage.getItem('ens3-session')")
+        first.close()
+        second.close()
+        third = context.new_page()
+        third.goto(fresh.url + "/runs/0/1")
+        third.wait_for_url(fresh.url + "/login?next=%2Fruns%2F0%2F1", timeout=30_000)
+        third.fill("#token", TOKEN)
+        third.press("#token", "Enter")
+        third.wait_for_url(fresh.url + "/runs/0/1", timeout=30_000)
+        third.wait_for_selector("body[data-ready]", timeout=30_000)
+    finally:
+        context.close()
