@@ -57,11 +57,11 @@ class CostModel:
         return self.robot_step_s / self.synapse_step_s
 
 
-# Measured here (bench/episode_cost.py: CPU seconds on a loaded 2-core machine; two runs), and
+# Measured here (bench/episode_cost.py: CPU seconds on a loaded 2-core machine; three runs), and
 # rounded up. A traced episode steps one robot alone and turns its trace into JSON: fitted
-# 61-82 µs a robot-step, 26-66 ns a synapse-step. A lesion study's episodes run in lockstep
+# 61-96 µs a robot-step, 20-66 ns a synapse-step. A lesion study's episodes run in lockstep
 # batches: fitted 6.1 µs and 13 ns; issue 35's 6-self-loop study measured 9.5 µs a robot-step.
-EPISODE_COST = CostModel(robot_step_s=100e-6, synapse_step_s=70e-9, budget_s=5.0)
+EPISODE_COST = CostModel(robot_step_s=120e-6, synapse_step_s=70e-9, budget_s=5.0)
 LESION_COST = CostModel(robot_step_s=10e-6, synapse_step_s=30e-9, budget_s=10.0)
 
 

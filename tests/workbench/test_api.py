@@ -16,8 +16,8 @@ from ens3.common.task import TaskConfig
 from ens3.common.world import load_world
 from ens3.worker.evaluate import evaluate_episode
 from tests.integration.helpers import wait_for
-from tests.workbench.test_episodes import six_self_loops
 from tests.workbench.conftest import LOGIN, TOKEN, Live, digest, get_json, post_json, quiet_query
+from tests.workbench.test_episodes import six_self_loops
 
 
 def _stored(live: Live) -> dict[str, Any]:

@@ -280,7 +280,7 @@ def test_the_login_form_posts_from_this_origin_only(fresh: Fresh) -> None:
     status, headers, _ = _request(fresh.url, "GET", f"/login?token={TOKEN}")
     assert "set-cookie" not in headers
     body = urlencode({"token": TOKEN, "next": "//evil.example/x"}).encode()
-    port = urlsplit(fresh.url).port
+    port = urlsplit(fresh.url).port or 0
     for hdrs, code in (({"Content-Type": FORM, "Origin": f"http://127.0.0.1:{port + 1}"}, 403),
                        ({"Content-Type": FORM, "Origin": "http://evil.example"}, 403),
                        ({"Content-Type": FORM, "Sec-Fetch-Site": "same-site"}, 403),
