@@ -24,7 +24,9 @@ in the same order as an episode alone, so a batch never changes an episode's dra
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import pymunk
@@ -45,23 +47,59 @@ Start = tuple[float, float, float]  # x mm, y mm, theta rad
 Mover = tuple[pymunk.Body, Box | Cylinder]  # a movable obstacle's body and what it is
 
 
+def _normal(rng: np.random.Generator, sd: float, columns: int) -> np.ndarray:
+    return rng.normal(0.0, sd, (BLOCK, columns))
+
+
+def _uniform(rng: np.random.Generator, lo: float, hi: float, columns: int) -> np.ndarray:
+    return rng.uniform(lo, hi, (BLOCK, columns))
+
+
 class _Stream:
-    """One kind of noise for every row: blocks of ``BLOCK`` rows per episode's generator."""
+    """One kind of noise for every row: blocks of ``BLOCK`` rows per episode's generator.
+
+    While every row is at the same step (a batch started together) one position serves all;
+    once rows go their own ways (:meth:`restart`, or a read of some rows only) each keeps its
+    own. Either way a row draws from its own generator exactly when it alone would."""
 
     def __init__(self, rngs: list[np.random.Generator], draw: Callable[[np.random.Generator], np.ndarray]):
-        self._draw = draw
+        self._draw = draw  # a partial of a module function: the stream pickles
         self.block = np.stack([draw(rng) for rng in rngs])  # (K, BLOCK, columns)
         self._next = 0
+        self._each: np.ndarray | None = None  # each row's position, once they differ
 
-    def row(self, rngs: list[np.random.Generator]) -> np.ndarray:
-        if self._next == BLOCK:
-            self.block = np.stack([self._draw(rng) for rng in rngs])
-            self._next = 0
-        self._next += 1
-        return self.block[:, self._next - 1]
+    def row(self, rngs: list[np.random.Generator], rows: np.ndarray | None = None) -> np.ndarray:
+        if self._each is None and rows is None:
+            if self._next == BLOCK:
+                self.block = np.stack([self._draw(rng) for rng in rngs])
+                self._next = 0
+            self._next += 1
+            return self.block[:, self._next - 1]
+        each = self._split()
+        idx = np.arange(len(each)) if rows is None else rows
+        for r in idx[each[idx] == BLOCK].tolist():
+            self.block[r] = self._draw(rngs[r])
+            each[r] = 0
+        out = self.block[idx, each[idx]]
+        each[idx] += 1
+        return out
+
+    def restart(self, rows: Sequence[int], rngs: Sequence[np.random.Generator]) -> None:
+        """These rows begin new episodes with these generators: a fresh block each."""
+        each = self._split()
+        for r, rng in zip(rows, rngs, strict=True):
+            self.block[r] = self._draw(rng)
+            each[r] = 0
 
     def keep(self, rows: np.ndarray) -> None:
         self.block = self.block[rows]
+        if self._each is not None:
+            self._each = self._each[rows]
+
+    def _split(self) -> np.ndarray:
+        if self._each is None:
+            self._each = np.full(len(self.block), self._next, dtype=np.int64)
+        return self._each
 
 
 class SimBodies:
@@ -87,17 +125,25 @@ class SimBodies:
         self._ir, self._light = IRModel(robot), LightModel(robot)
         n, (lo, hi), sd, ln = layout.count, robot.wheel_noise, robot.ir_noise_sd, \
             robot.light_noise
-        self._ir_noise = _Stream(self.rngs, lambda g: g.normal(0.0, sd, (BLOCK, n)))
-        self._light_noise = _Stream(self.rngs, lambda g: g.uniform(1.0 - ln, 1.0 + ln, (BLOCK, n)))
-        self._wheel_noise = _Stream(self.rngs, lambda g: g.uniform(lo, hi, (BLOCK, 2)))
-        self._scenes = _Scenes(worlds)
+        self._ir_noise = _Stream(self.rngs, functools.partial(_normal, sd=sd, columns=n))
+        self._light_noise = _Stream(self.rngs, functools.partial(_uniform, lo=1.0 - ln,
+                                                                 hi=1.0 + ln, columns=n))
+        self._wheel_noise = _Stream(self.rngs, functools.partial(_uniform, lo=lo, hi=hi,
+                                                                 columns=2))
+        self._worlds = list(worlds)  # each row's world (what the physics is rebuilt from)
+        self._keys = [w.model_dump_json() for w in worlds]  # each row's scene key
+        self._scenes = _Scenes(worlds, self._keys)
+        self._shared: dict[str, pymunk.Space] = {}  # a static world's space, by scene key
+        self._fresh = 0  # scenes of their own handed out (moving lamps after a restart)
         self._drive: Drive
         self._moving: _Moving
         self.scene: np.ndarray
         self._nearest: np.ndarray | None = None  # at the current poses, once computed
         self._build_physics(worlds, poses)
         self._left, self._right = np.zeros(k), np.zeros(k)
-        self._step = 0  # control steps run; every row of a batch starts together (lockstep)
+        # control steps each row has run: equal in a batch started together (lockstep);
+        # rows restarted in place (:meth:`restart`) count from 0 again
+        self._steps = np.zeros(k, dtype=np.int64)
         self._contact = robot.radius + CONTACT_TOLERANCE
         self._pull_poses()
 
@@ -106,41 +152,54 @@ class SimBodies:
 
     # --- Bodies interface ---------------------------------------------------------------
 
-    def read_proximity(self) -> np.ndarray:
-        """(K, 8) raw IR readings, 0..1023."""
-        noise = self._ir_noise.row(self.rngs)
-        sc, k = self._scenes, len(self)
-        out, nearest = np.empty((k, self._layout.count)), np.empty(k)
-        kernels.cast_ir(self.x, self.y, self.angle, self.scene, sc.seg, sc.lo, sc.hi,
-                        self._moving.caps, self._sensors, self._ends, self._layout.reach,
-                        self._ir.params, noise, out, nearest)
-        self._nearest = nearest
+    def read_proximity(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """(K, 8) raw IR readings, 0..1023 — or of these rows only (their noise alone drawn)."""
+        noise = self._ir_noise.row(self.rngs, rows)
+        sc = self._scenes
+        x, y, angle, scene, caps = self._rows(rows)
+        out, nearest = np.empty((len(x), self._layout.count)), np.empty(len(x))
+        kernels.cast_ir(x, y, angle, scene, sc.seg, sc.lo, sc.hi, caps, self._sensors,
+                        self._ends, self._layout.reach, self._ir.params, noise, out, nearest)
+        self._nearest = nearest if rows is None else None
         return out
 
-    def read_light(self) -> np.ndarray:
-        """(K, 8) raw ambient-light readings (500 dark, lower is brighter)."""
-        noise = self._light_noise.row(self.rngs)
+    def read_light(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """(K, 8) raw ambient-light readings (500 dark, lower is brighter) — or of these rows."""
+        noise = self._light_noise.row(self.rngs, rows)
         sc = self._scenes
-        sc.move_lamps(self._step * self.config.dt)
-        total = np.empty((len(self), self._layout.count))
-        kernels.lamp_drops(self.x, self.y, self.angle, self.scene, sc.seg, sc.lo, sc.hi,
-                           self._moving.caps, sc.lamps, sc.count, sc.lamp_seg, self._sensors,
-                           self._headings, self._layout.radius, self._light.params, total)
+        sc.move_lamps(self._steps, self.scene, self.config.dt)
+        x, y, angle, scene, caps = self._rows(rows)
+        total = np.empty((len(x), self._layout.count))
+        kernels.lamp_drops(x, y, angle, scene, sc.seg, sc.lo, sc.hi, caps, sc.lamps, sc.count,
+                           sc.lamp_seg, self._sensors, self._headings, self._layout.radius,
+                           self._light.params, total)
         return self._light.reading(total, noise)
 
     def set_wheel_speeds(self, left: np.ndarray, right: np.ndarray) -> None:
         """Commands (K,) in (−1, 1), clipped at the next ``advance``, which applies them."""
         self._left, self._right = left, right
 
-    def advance(self) -> None:
-        """One control step: wheel noise, exact unicycle velocity, one physics step."""
-        noise = self._wheel_noise.row(self.rngs)
-        v = np.empty((len(self), 3))
+    def advance(self, moving: np.ndarray | None = None) -> None:
+        """One control step: wheel noise, exact unicycle velocity, one physics step. With
+        ``moving`` (K bools) only those rows drive (and draw noise, and count the step); the
+        others stand still — rows whose episodes are over, waiting to restart."""
         c = self.config
-        kernels.wheel_velocities(self._left, self._right, noise, self.angle, c.speed_mm, c.dt,
-                                 c.wheel_base, v)
+        rows = None if moving is None else np.flatnonzero(moving)
+        noise = self._wheel_noise.row(self.rngs, rows)
+        v = np.empty((len(self), 3))
+        if rows is None:
+            kernels.wheel_velocities(self._left, self._right, noise, self.angle, c.speed_mm,
+                                     c.dt, c.wheel_base, v)
+            self._steps += 1
+        else:
+            part = np.empty((len(rows), 3))
+            kernels.wheel_velocities(np.asarray(self._left)[rows], np.asarray(self._right)[rows],
+                                     noise, self.angle[rows], c.speed_mm, c.dt, c.wheel_base,
+                                     part)
+            v[:] = 0.0
+            v[rows] = part
+            self._steps[rows] += 1
         self._drive.step(v[:, 0], v[:, 1], v[:, 2], c.dt)
-        self._step += 1
         self._pull_poses()
 
     def touching(self) -> np.ndarray:
@@ -160,12 +219,44 @@ class SimBodies:
     def keep(self, rows: np.ndarray) -> None:
         """Keep only these rows; the others' robots leave their spaces."""
         rows = np.asarray(rows, dtype=int)
-        self.rngs = [self.rngs[i] for i in rows.tolist()]
+        picked = rows.tolist()
+        self.rngs = [self.rngs[i] for i in picked]
+        self._worlds, self._keys = [self._worlds[i] for i in picked], \
+            [self._keys[i] for i in picked]
         for stream in (self._ir_noise, self._light_noise, self._wheel_noise):
             stream.keep(rows)
-        self._drive.keep(rows.tolist())
+        self._drive.keep(picked)
         self.scene, self._left, self._right = self.scene[rows], self._left[rows], self._right[rows]
+        self._steps = self._steps[rows]
         self._moving = self._moving.keep(rows)
+        self._pull_poses()
+
+    def restart(self, rows: Sequence[int], worlds: Sequence[World],
+                rngs: Sequence[np.random.Generator], starts: Sequence[Start]) -> None:
+        """New episodes in these rows, in place (the vector env's autoreset): each row gets
+        its world, generator and start, a robot of its own at step 0, fresh noise blocks —
+        what a batch built for it alone would hold; the other rows go on untouched."""
+        rows = list(rows)
+        for r, rng in zip(rows, rngs, strict=True):
+            self.rngs[r] = rng
+        for stream in (self._ir_noise, self._light_noise, self._wheel_noise):
+            stream.restart(rows, rngs)  # per generator: IR, light, wheel, as at construction
+        self._steps[rows] = 0
+        self._left, self._right = np.array(self._left, dtype=float), \
+            np.array(self._right, dtype=float)
+        self._left[rows], self._right[rows] = 0.0, 0.0
+        movers = list(self._moving.movers)
+        for r, world, start in zip(rows, worlds, starts, strict=True):
+            key = world.model_dump_json()
+            if world.moving_lamps:  # its lamps move on its own clock: a scene of its own
+                self._fresh += 1
+                key = f"{key}#{self._fresh}"
+            self._worlds[r], self._keys[r] = world, key
+            movers[r] = self._replace_robot(r, world, key, start)
+        if any(key not in self._scenes.index for key in self._keys):
+            self._scenes = _Scenes(self._worlds, self._keys)
+        self.scene = np.array([self._scenes.index[key] for key in self._keys], dtype=np.int64)
+        self._moving = _Moving(movers)
         self._pull_poses()
 
     def stop(self) -> None:
@@ -176,35 +267,88 @@ class SimBodies:
         """The batch is over: its physics is taken apart now, not by pymunk's finalizers."""
         self._drive.close()
 
+    # --- pickling: the physics as plain numbers -------------------------------------------
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Everything but pymunk's objects, which hold cffi handles: each row's robot and
+        movable obstacles as (x, y, angle, vx, vy, angular velocity), rebuilt on load."""
+        state = {k: v for k, v in self.__dict__.items() if k not in ("_drive", "_moving",
+                                                                      "_shared")}
+        state["_robot_states"] = [_body_state(b) for b in self._drive.bodies]
+        state["_mover_states"] = [[_body_state(b) for b, _ in items]
+                                  for items in self._moving.movers]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        robots, movers = state.pop("_robot_states"), state.pop("_mover_states")
+        nearest = state["_nearest"]
+        self.__dict__.update(state)
+        self._shared = {}
+        self._build_physics(self._worlds, [(s[0], s[1], s[2]) for s in robots])
+        for body, s in zip(self._drive.bodies, robots, strict=True):
+            _set_body_state(body, s)
+        for items, states in zip(self._moving.movers, movers, strict=True):
+            for (body, _), s in zip(items, states, strict=True):
+                _set_body_state(body, s)
+        self._pull_poses()
+        self._nearest = nearest
+
     # --- extras for drawing and tests -----------------------------------------------------
 
     def movable_positions(self, row: int) -> list[tuple[float, float]]:
         """Centres of row's movable obstacles, in world order (boxes, then cylinders)."""
         return [(float(b.position.x), float(b.position.y)) for b, _ in self._moving.movers[row]]
 
+    def world(self, row: int) -> World:
+        """The world row's episode runs in (its lamps drawn for the episode)."""
+        return self._worlds[row]
+
+    def lamp_positions(self, row: int) -> np.ndarray:
+        """(lamps, 2): where row's lamps are at its current step."""
+        return self._worlds[row].lamp_positions(float(self._steps[row]) * self.config.dt)
+
     # --- internals ------------------------------------------------------------------------
 
+    def _rows(self, rows: np.ndarray | None) -> tuple[np.ndarray, ...]:
+        """x, y, angle, scene and movable capsules of every row, or of these rows."""
+        if rows is None:
+            return self.x, self.y, self.angle, self.scene, self._moving.caps
+        return (self.x[rows], self.y[rows], self.angle[rows], self.scene[rows],
+                np.ascontiguousarray(self._moving.caps[rows]))
+
+    def _space_for(self, world: World, key: str) -> tuple[pymunk.Space, list[Mover]]:
+        """A space of its own for a world with movable obstacles, else the one its scene
+        shares."""
+        things: list[Box | Cylinder] = [*world.boxes, *world.cylinders]
+        items = [i for i in things if i.movable]
+        if items:
+            space, movable = build_space(world)
+            return space, list(zip(movable, items, strict=True))
+        if key not in self._shared:
+            self._shared[key] = build_space(world)[0]
+        return self._shared[key], []
+
     def _build_physics(self, worlds: Sequence[World], poses: list[Start]) -> None:
-        shared: dict[int, pymunk.Space] = {}
         bodies: list[pymunk.Body] = []
         spaces: list[pymunk.Space] = []
         movers: list[list[Mover]] = []
-        for world, scene, pose in zip(worlds, self._scenes.of, poses, strict=True):
-            things: list[Box | Cylinder] = [*world.boxes, *world.cylinders]
-            items = [i for i in things if i.movable]
-            if items:
-                space, movable = build_space(world)
-                movers.append(list(zip(movable, items, strict=True)))
-            else:
-                if scene not in shared:
-                    shared[scene] = build_space(world)[0]
-                space = shared[scene]
-                movers.append([])
+        for world, key, pose in zip(worlds, self._keys, poses, strict=True):
+            space, mine = self._space_for(world, key)
+            movers.append(mine)
             bodies.append(add_robot(space, self.config, pose))
             spaces.append(space)
         self._drive = Drive(bodies, spaces)
-        self.scene = np.array(self._scenes.of, dtype=np.int64)
+        self.scene = np.array([self._scenes.index[key] for key in self._keys], dtype=np.int64)
         self._moving = _Moving(movers)
+
+    def _replace_robot(self, row: int, world: World, key: str, start: Start) -> list[Mover]:
+        """Row's robot leaves its space (a space of its own is emptied); a new one starts."""
+        old = self._drive.spaces[row]
+        space, mine = self._space_for(world, key)
+        self._drive.replace(row, add_robot(space, self.config, start), space)
+        if all(old is not s for s in self._shared.values()):
+            self._drive.discard(old)
+        return mine
 
     def _pull_poses(self) -> None:
         self.x, self.y, self.angle = self._drive.poses()
@@ -212,14 +356,32 @@ class SimBodies:
         self._nearest = None
 
 
+def _body_state(body: pymunk.Body) -> tuple[float, ...]:
+    p, v = body.position, body.velocity
+    return float(p.x), float(p.y), float(body.angle), float(v.x), float(v.y), \
+        float(body.angular_velocity)
+
+
+def _set_body_state(body: pymunk.Body, s: Sequence[float]) -> None:
+    body.position = (s[0], s[1])
+    body.angle = s[2]
+    body.velocity = (s[3], s[4])
+    body.angular_velocity = s[5]
+
+
 class _Scenes:
     """The distinct worlds of a batch: their static capsules side by side (world s owns rows
-    ``lo[s]:hi[s]``), and their lamps."""
+    ``lo[s]:hi[s]``), and their lamps. ``keys`` name each row's scene (``index``: key → s);
+    rows of one scene are at the same step, so its moving lamps stand in one place."""
 
-    def __init__(self, worlds: Sequence[World]):
-        keys: dict[str, int] = {}
-        self.of = [keys.setdefault(w.model_dump_json(), len(keys)) for w in worlds]
-        self.worlds = [worlds[self.of.index(i)] for i in range(len(keys))]
+    def __init__(self, worlds: Sequence[World], keys: Sequence[str]):
+        self.index: dict[str, int] = {}
+        firsts: list[int] = []
+        for row, key in enumerate(keys):
+            if key not in self.index:
+                self.index[key] = len(firsts)
+                firsts.append(row)
+        self.worlds = [worlds[row] for row in firsts]
         parts = [world_primitives(w, include_movable=False) for w in self.worlds]
         self.seg = np.ascontiguousarray(np.concatenate(parts))
         ends = np.cumsum([len(p) for p in parts])
@@ -236,19 +398,23 @@ class _Scenes:
         kernels.distances_to(flat[:, 0].copy(), flat[:, 1].copy(), self.seg, dist)
         self.lamp_seg = dist.reshape(len(parts), most, len(self.seg))
         self.moving = [i for i, w in enumerate(self.worlds) if w.moving_lamps]
-        self._moved_at: float | None = None
+        self._moved_at: dict[int, float] = {}
 
-    def move_lamps(self, t: float) -> None:
-        """Put the moving lamps of every world where they are ``t`` s into the episode (every
-        row of a batch is at the same step), with their distances to the capsules."""
-        if not self.moving or t == self._moved_at:
-            return
+    def move_lamps(self, steps: np.ndarray, scene: np.ndarray, dt: float) -> None:
+        """Put the moving lamps of every world where they are at its rows' step (all rows of
+        a scene are at the same one), with their distances to the capsules."""
         for i in self.moving:
+            rows = np.flatnonzero(scene == i)
+            if not rows.size:
+                continue
+            t = float(steps[rows[0]]) * dt
+            if self._moved_at.get(i) == t:
+                continue
             at = self.worlds[i].lamp_positions(t)
             self.lamps[i, : len(at)] = at
             kernels.distances_to(at[:, 0].copy(), at[:, 1].copy(), self.seg,
                                  self.lamp_seg[i, : len(at)])
-        self._moved_at = t
+            self._moved_at[i] = t
 
 
 class _Moving:

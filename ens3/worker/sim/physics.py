@@ -161,6 +161,22 @@ class Drive:
             body.velocity = (0.0, 0.0)
             body.angular_velocity = 0.0
 
+    def replace(self, row: int, body: pymunk.Body, space: pymunk.Space) -> None:
+        """Row's body leaves its space; ``body`` (already in ``space``) takes the row."""
+        old = self.bodies[row]
+        self.spaces[row].remove(old, *old.shapes)
+        self.bodies[row], self.spaces[row] = body, space
+        if all(space is not s for s in self._every):
+            self._every = [*self._every, space]
+        self._index()
+
+    def discard(self, space: pymunk.Space) -> None:
+        """A space no row uses any more: emptied now (see :meth:`close`) and forgotten."""
+        if any(space is s for s in self.spaces):
+            return
+        space.remove(*space.shapes, *space.bodies)
+        self._every = [s for s in self._every if s is not space]
+
     def keep(self, rows: list[int]) -> None:
         """Keep these rows; the bodies of the others leave their spaces."""
         kept = set(rows)
@@ -169,6 +185,9 @@ class Drive:
                 space.remove(body, *body.shapes)
         self.bodies = [self.bodies[i] for i in rows]
         self.spaces = [self.spaces[i] for i in rows]
+        self._index()
+
+    def _index(self) -> None:
         self._unique = _unique(self.spaces)
         self._handles = [b._body for b in self.bodies]
         self._cp_spaces = [sp._space for sp in self._unique]
