@@ -5,8 +5,9 @@ evaluate`` and every worker run — so an episode here is an ens3 episode to the
 
 * **observation** — the network inputs exactly as ens3's networks get them (8 proximity
   ``2·raw/max − 1`` in [−1, 1], then for phototaxis 8 light ``(raw − dark)/gain`` in [−1, 0]);
-* **action** — the two wheel commands (left, right) in [−1, 1] (clipped; a network's outputs
-  are ``tanh``, always inside);
+* **action** — the two wheel commands (left, right) in [−1, 1]; a command outside is clipped
+  to the range (it drives and scores as ±1), a non-finite one is a ValueError (a network's
+  outputs are ``tanh``, always inside);
 * **reward** — the step's term of the task's fitness: eq. (2) from the action, eq. (3) from the
   light of the observation the action answered. Summed in step order from 0.0 the rewards are
   ens3's episode fitness, bit for bit. Network cost terms (``cost_neuron``, ``cost_synapse``)
@@ -21,23 +22,31 @@ Seeds: ``reset(seed=S)`` plays episode 0 of ``ens3 evaluate --seed S`` and each 
 ``S + i`` — so it equals a ``SyncVectorEnv`` of ``KheperaEnv`` step for step, with the
 next-step autoreset.
 
-The vector env runs its robots in cohorts: the sub-envs reset together share one lockstep
-batch (one compiled call per step for all of them); a sub-env that autoresets starts a new
-cohort with the others that reset on the same step. When every episode runs its full length,
-the whole batch stays one cohort.
+The vector env runs all its robots in one lockstep batch whatever the bumps: an ended
+sub-env is restarted in place (``ens3/gym/slots.py``), one compiled call per kernel and step
+for all of them. Autoreset: next-step (Gymnasium's default) or same-step
+(``autoreset_mode=AutoresetMode.SAME_STEP``: the final observation in ``info["final_obs"]``).
+
+Options: ``render_mode="rgb_array"`` (``render()`` is an (H, W, 3) uint8 picture: arena,
+robot, IR rays, lamps, path so far; ``ens3/gym/render.py``) or ``"human"`` (the same in a
+matplotlib window); ``dtype=np.float32`` for float32 spaces and observations (the
+simulation itself stays float64, an action is widened exactly, so only the observations are
+rounded); ``spec.max_episode_steps`` is the episode length T. Environments pickle and
+deep-copy at any step, and a copy goes on exactly as the original would.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from gymnasium.error import ResetNeeded
+from gymnasium.envs.registration import EnvSpec
+from gymnasium.error import ClosedEnvironmentError, ResetNeeded
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
@@ -46,13 +55,13 @@ from ens3.common.robot import RobotConfig
 from ens3.common.seeding import cli_episode_seed
 from ens3.common.task import TaskConfig
 from ens3.common.world import World, load_world
-from ens3.worker.episode import Lockstep
-from ens3.worker.evaluate import MAX_BATCH, StartDegrees, start_pose
-from ens3.worker.sim.khepera import SimBodies
+from ens3.gym.slots import Slots
+from ens3.worker.evaluate import MAX_BATCH, StartDegrees
 
 WorldArg = str | Path | World
 TaskArg = str | TaskConfig
 MAX_ENVS = 4 * MAX_BATCH  # sub-envs of one vector env at most (memory: about 60 kB each)
+RENDER_MODES = ["human", "rgb_array"]
 
 
 def make_task(task: TaskArg, steps: int | None) -> TaskConfig:
@@ -67,79 +76,31 @@ def make_task(task: TaskArg, steps: int | None) -> TaskConfig:
     return task
 
 
-def observation_space(task: TaskConfig, robot: RobotConfig) -> spaces.Box:
+def _dtype(dtype: Any) -> type[np.floating[Any]]:
+    kind = np.dtype(dtype).type if dtype in (np.float32, np.float64, "float32", "float64") \
+        else None
+    if kind is None:
+        raise ValueError(f"dtype: expected np.float32 or np.float64, got {dtype!r}")
+    return kind  # type: ignore[return-value]
+
+
+def observation_space(task: TaskConfig, robot: RobotConfig,
+                      dtype: Any = np.float64) -> spaces.Box:
     """Where the inputs lie: the bounds are the preprocessing of the extreme raw readings."""
     top = robot.ir_max * (2.0 / robot.ir_max) - 1.0  # the input of a reading at ir_max
     low, high = [-1.0] * 8, [top] * 8
     if task.kind == "phototaxis":
         low, high = [*low, *[-1.0] * 8], [*high, *[0.0] * 8]
-    return spaces.Box(np.array(low), np.array(high), dtype=np.float64)
+    kind = _dtype(dtype)
+    return spaces.Box(np.array(low, dtype=kind), np.array(high, dtype=kind), dtype=kind)
 
 
-ACTION_SPACE = spaces.Box(-1.0, 1.0, (2,), dtype=np.float64)
+def action_space(dtype: Any = np.float64) -> spaces.Box:
+    """Two wheel commands in [−1, 1] (outside: clipped)."""
+    return spaces.Box(-1.0, 1.0, (2,), dtype=_dtype(dtype))
 
 
-@dataclass
-class _Cohort:
-    """Sub-envs reset together: one lockstep batch; ``slots[e]`` is episode e's sub-env."""
-
-    lock: Lockstep
-    slots: np.ndarray
-    bodies: SimBodies  # the lock's, taken apart when the cohort ends (SimBodies.close)
-
-
-class _Robots:
-    """The robots of ``n`` sub-envs, in cohorts: what both environments step."""
-
-    def __init__(self, worlds: Sequence[World], robot: RobotConfig, task: TaskConfig):
-        self.worlds, self.robot, self.task = list(worlds), robot, task
-        self.cohorts: list[_Cohort] = []
-        self.running = np.zeros(len(worlds), dtype=bool)
-
-    def start(self, slots: np.ndarray, seeds: Sequence[int],
-              starts: Sequence[StartDegrees | None]) -> np.ndarray:
-        """New episodes in these sub-envs (none of them running): their first observations."""
-        rngs = [np.random.default_rng(seed) for seed in seeds]
-        worlds = [self.worlds[i].for_episode(seed) for i, seed in zip(slots.tolist(), seeds,
-                                                                        strict=True)]
-        poses = [start_pose(w, s, g) for w, s, g in zip(worlds, starts, rngs, strict=True)]
-        bodies = SimBodies(worlds, self.robot, rngs, poses)
-        lock = Lockstep(bodies, self.task)
-        self.cohorts.append(_Cohort(lock, slots.copy(), bodies))
-        self.running[slots] = True
-        return lock.sense().copy()
-
-    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """One step of every running sub-env (``actions`` (n, 2), one row per sub-env; rows of
-        the others are ignored): observations, rewards, terminated, truncated, zeros for the
-        sub-envs not running. An episode that ends leaves its cohort after its last
-        observation is read."""
-        n = len(self.worlds)
-        obs = np.zeros((n, self.task.inputs))
-        rewards = np.zeros(n)
-        terminated, truncated = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
-        for cohort in self.cohorts:
-            lock = cohort.lock
-            slots = cohort.slots[lock.live]
-            terms, bumped, ended = lock.act(actions[slots])
-            obs[slots] = lock.sense()
-            rewards[slots], terminated[slots] = terms, bumped
-            truncated[slots] = ended & ~bumped
-            if ended.any():
-                lock.drop(np.flatnonzero(ended))
-                self.running[slots[ended]] = False
-        for cohort in self.cohorts:
-            if not cohort.lock.live.size:
-                cohort.bodies.close()
-        self.cohorts = [c for c in self.cohorts if c.lock.live.size]
-        return obs, rewards, terminated, truncated
-
-    def close(self) -> None:
-        for cohort in self.cohorts:
-            cohort.bodies.stop()
-            cohort.bodies.close()
-        self.cohorts = []
-        self.running[:] = False
+ACTION_SPACE = action_space()
 
 
 def _actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -196,6 +157,12 @@ def _worlds(world: WorldArg | Sequence[WorldArg], n: int) -> list[World]:
     return [_world(w) for w in items]
 
 
+def _with_length(spec: EnvSpec | None, steps: int) -> EnvSpec | None:
+    """``gym.make`` sets a spec without ``max_episode_steps`` (no TimeLimit wrapper: the env
+    ends its episodes itself); the spec tells the length all the same."""
+    return None if spec is None else dataclasses.replace(spec, max_episode_steps=steps)
+
+
 class KheperaEnv(gym.Env[np.ndarray, np.ndarray]):
     """One simulated Khepera in an ens3 world (module docstring: spaces, reward, seeds).
 
@@ -203,36 +170,122 @@ class KheperaEnv(gym.Env[np.ndarray, np.ndarray]):
     --start``) instead of a pose drawn from the world.
     """
 
-    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 (gymnasium's attribute)
+    metadata: dict[str, Any] = {"render_modes": RENDER_MODES, "render_fps": 10}  # noqa: RUF012
 
     def __init__(self, world: WorldArg = "challenging", task: TaskArg = "obstacle",
-                 steps: int | None = None, robot: RobotConfig | None = None):
+                 steps: int | None = None, robot: RobotConfig | None = None,
+                 render_mode: str | None = None, dtype: Any = np.float64,
+                 render_width: int = 480):
+        """``world``: a built-in name, a world TOML file or a ``World``; ``task``:
+        ``"obstacle"`` (eq. 2), ``"phototaxis"`` (eq. 3; the world needs lamps) or a
+        ``TaskConfig``; ``steps``: the episode length T (default the task's, 2000);
+        ``robot``: a ``RobotConfig`` (default the Khepera of docs/robot.md);
+        ``render_mode``: None, ``"rgb_array"`` or ``"human"``; ``dtype``: ``np.float64``
+        (ens3's inputs bit for bit) or ``np.float32`` for the spaces and observations;
+        ``render_width``: pixels across a frame."""
         self.task = make_task(task, steps)
         self.robot = robot or RobotConfig()
         self.world = _worlds(world, 1)[0]
-        self.observation_space = observation_space(self.task, self.robot)
-        self.action_space = ACTION_SPACE
-        self._robots = _Robots([self.world], self.robot, self.task)
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode: expected one of {RENDER_MODES} or None, "
+                             f"got {render_mode!r}")
+        self.render_mode = render_mode
+        self.dtype = _dtype(dtype)
+        self.observation_space = observation_space(self.task, self.robot, self.dtype)
+        self.action_space = action_space(self.dtype)
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.robot.dt)}
+        self._robots = Slots([self.world], self.robot, self.task)
         self._seeds = _Seeds(1)
+        self._render_width = render_width
+        self._canvas: Any = None  # ens3.gym.render.Canvas, made on the first render
+        self._path: list[tuple[float, float]] = []
+        self._window: Any = None  # the "human" mode's matplotlib figure
+
+    @property
+    def spec(self) -> EnvSpec | None:  # type: ignore[override]
+        """Gymnasium's spec, with ``max_episode_steps`` = the episode length T."""
+        return self.__dict__.get("_spec")
+
+    @spec.setter
+    def spec(self, value: EnvSpec | None) -> None:
+        self._spec = _with_length(value, self.task.steps)
 
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode: with ``seed`` S, episode 0 of ``ens3 evaluate --seed S``;
+        without, the next episode of the last seed (a random seed the first time).
+        ``options={"start": (x_mm, y_mm, theta_deg)}`` fixes the start pose. Returns the
+        first observation and ``{"seed": S, "episode": k}``."""
         super().reset(seed=seed)
         start = _start(options)
-        self._robots.close()
         episode_seed = self._seeds.reset(0, seed, self.np_random)
         obs = self._robots.start(np.array([0]), [episode_seed], [start])
-        return obs[0], self._seeds.info(0)
+        self._path = [self._position()]
+        if self._canvas is not None:
+            self._canvas.clear_path()
+        if self.render_mode == "human":
+            self.render()
+        return obs[0].astype(self.dtype), self._seeds.info(0)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Drive the wheels with ``action`` (left, right in [−1, 1]; clipped) for one control
+        step: the next observation, the step's fitness term as reward, terminated (a bump),
+        truncated (T steps done without one), ``{}``."""
         if not self._robots.running[0]:
             raise ResetNeeded("the episode is over (or never began): call reset()")
-        obs, rewards, terminated, truncated = self._robots.step(_actions(action, (2,))[None])
-        return obs[0], float(rewards[0]), bool(terminated[0]), bool(truncated[0]), {}
+        a = _actions(action, (2,))[None]
+        rewards, terminated, truncated = self._robots.act(a, np.ones(1, dtype=bool))
+        obs = self._robots.sense()
+        self._path.append(self._position())
+        if self.render_mode == "human":
+            self.render()
+        return obs[0].astype(self.dtype), float(rewards[0]), bool(terminated[0]), \
+            bool(truncated[0]), {}
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        """``"rgb_array"``: the episode now as an (H, W, 3) uint8 picture (arena, robot, IR
+        rays, lamps, path so far); ``"human"``: the same in a window; None without a mode."""
+        if self.render_mode is None:
+            gym.logger.warn("render() without a render_mode: make the env with "
+                            "render_mode='rgb_array'")
+            return None
+        frame = self._frame()
+        if self.render_mode == "human":
+            from ens3.gym.window import show
+
+            self._window = show(self._window, frame, self.metadata["render_fps"])
+            return None
+        return frame
 
     def close(self) -> None:
+        """Free the simulation (and close the window of ``"human"`` mode); step() is then
+        refused, reset() starts afresh."""
         self._robots.close()
+        if self._window is not None:
+            from ens3.gym.window import close
+
+            close(self._window)
+            self._window = None
         super().close()
+
+    def _position(self) -> tuple[float, float]:
+        bodies = self._robots.bodies
+        assert bodies is not None
+        x, y, _ = bodies.poses()[0].tolist()
+        return x, y
+
+    def _frame(self) -> np.ndarray:
+        from ens3.gym.render import Canvas
+
+        if self._canvas is None:
+            self._canvas = Canvas(self.world, self.robot, self._render_width)
+        bodies = self._robots.bodies
+        if bodies is None:  # never reset: the world alone
+            return self._canvas.frame(self.world, (-1e9, -1e9, 0.0), [], None,
+                                      self.world.lamp_positions(0.0), [])
+        return self._canvas.frame(bodies.world(0), bodies.poses()[0].tolist(), self._path,
+                                  self._robots.prox[0], bodies.lamp_positions(0),
+                                  bodies.movable_poses(0))
 
 
 def _start(options: dict[str, Any] | None) -> StartDegrees | None:
@@ -251,42 +304,67 @@ def _start(options: dict[str, Any] | None) -> StartDegrees | None:
 
 
 class KheperaVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
-    """``num_envs`` simulated Kheperas stepped in lockstep, with the next-step autoreset: the
-    step after an episode ends starts that sub-env's next episode (its action is ignored,
-    reward 0, not terminated, not truncated). ``world`` is one world for all, or one per
-    sub-env."""
+    """``num_envs`` simulated Kheperas stepped in one lockstep batch. ``world`` is one world
+    for all, or one per sub-env.
+
+    Autoreset (``autoreset_mode``): ``AutoresetMode.NEXT_STEP`` (the default) — the step
+    after an episode ends starts that sub-env's next episode (its action is ignored, reward
+    0, not terminated, not truncated); ``AutoresetMode.SAME_STEP`` — the step that ends an
+    episode returns the next episode's first observation, the last one of the ended episode
+    in ``info["final_obs"]``. Either way ``info["seed"]``/``info["episode"]`` name a
+    restarted sub-env's new episode."""
 
     metadata: dict[str, Any] = {  # noqa: RUF012 (gymnasium's attribute)
         "render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 1, world: WorldArg | Sequence[WorldArg] = "challenging",
                  task: TaskArg = "obstacle", steps: int | None = None,
-                 robot: RobotConfig | None = None):
+                 robot: RobotConfig | None = None,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 dtype: Any = np.float64):
+        """As :class:`KheperaEnv`'s arguments, with ``num_envs`` (1 … 1024) sub-envs and
+        ``autoreset_mode`` (next-step or same-step, see the class)."""
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) \
                 or not 1 <= num_envs <= MAX_ENVS:
             raise ValueError(f"num_envs: expected 1..{MAX_ENVS}, got {num_envs!r}")
+        mode = AutoresetMode(autoreset_mode) if isinstance(autoreset_mode, str) \
+            else autoreset_mode
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(f"autoreset_mode: next_step or same_step, got {autoreset_mode!r}")
         self.num_envs = num_envs
+        self.autoreset_mode = mode
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.task = make_task(task, steps)
         self.robot = robot or RobotConfig()
         self.worlds = _worlds(world, num_envs)
-        self.single_observation_space = observation_space(self.task, self.robot)
-        self.single_action_space = ACTION_SPACE
+        self.dtype = _dtype(dtype)
+        self.single_observation_space = observation_space(self.task, self.robot, self.dtype)
+        self.single_action_space = action_space(self.dtype)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self._robots = _Robots(self.worlds, self.robot, self.task)
+        self._robots = Slots(self.worlds, self.robot, self.task)
         self._seeds = _Seeds(num_envs)
         self._autoreset = np.zeros(num_envs, dtype=bool)
         self._started = False
+
+    @property
+    def spec(self) -> EnvSpec | None:  # type: ignore[override]
+        """Gymnasium's spec, with ``max_episode_steps`` = the episode length T."""
+        return self.__dict__.get("_spec")
+
+    @spec.setter
+    def spec(self, value: EnvSpec | None) -> None:
+        self._spec = _with_length(value, self.task.steps)
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Every sub-env starts a new episode; ``seed`` S gives sub-env i the seed S + i, a
         list one seed (or None) each. ``options`` takes no keys."""
+        self._check_open()
         seeds = self._sub_seeds(seed)
         super().reset(seed=seed if isinstance(seed, int) else None)
         if options:
             raise ValueError(f"options: unknown key(s) {', '.join(map(repr, options))}")
-        self._robots.close()
         slots = np.arange(self.num_envs)
         obs = self._start(slots, seeds)
         infos: dict[str, Any] = {}
@@ -294,36 +372,50 @@ class KheperaVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             infos = self._add_info(infos, self._seeds.info(i), i)
         self._autoreset[:] = False
         self._started = True
-        return obs, infos
+        return obs.astype(self.dtype), infos
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                                  dict[str, Any]]:
+        """One control step of every sub-env (``actions`` (num_envs, 2), clipped to [−1, 1]);
+        the autoreset as the class says."""
+        self._check_open()
         if not self._started:
             raise ResetNeeded("call reset() before step()")
         a = _actions(actions, (self.num_envs, 2))
-        obs, rewards, terminated, truncated = self._robots.step(a)
-        infos: dict[str, Any] = {}
         restart = np.flatnonzero(self._autoreset)
-        if restart.size:
-            obs[restart] = self._start(restart, [None] * restart.size)
-            for i in restart.tolist():
-                infos = self._add_info(infos, self._seeds.info(i), i)
-        self._autoreset = terminated | truncated
-        return obs, rewards, terminated, truncated, infos
-
-    @property
-    def batches(self) -> int:
-        """How many lockstep batches (cohorts) a step runs now: 1 after ``reset``, more after
-        autoresets on different steps."""
-        return len(self._robots.cohorts)
+        rewards, terminated, truncated = self._robots.act(a, ~self._autoreset)
+        infos: dict[str, Any] = {}
+        if restart.size:  # next-step mode: these ended last step, start now (unstepped)
+            self._start(restart, [None] * restart.size, read=False)
+        obs = self._robots.sense()
+        for i in restart.tolist():
+            infos = self._add_info(infos, self._seeds.info(i), i)
+        ended = terminated | truncated
+        if self.autoreset_mode == AutoresetMode.SAME_STEP:
+            done = np.flatnonzero(ended)
+            if done.size:
+                final = obs[done].astype(self.dtype)
+                obs[done] = self._start(done, [None] * done.size)
+                for j, i in enumerate(done.tolist()):
+                    infos = self._add_info(infos, {"final_obs": final[j], "final_info": {}}, i)
+                    infos = self._add_info(infos, self._seeds.info(i), i)
+        else:
+            self._autoreset = ended
+        return obs.astype(self.dtype), rewards, terminated, truncated, infos
 
     def close_extras(self, **kwargs: Any) -> None:
-        self._robots.close()
+        self._robots.close(for_good=True)
 
-    def _start(self, slots: np.ndarray, seeds: Sequence[int | None]) -> np.ndarray:
+    def _check_open(self) -> None:
+        if self._robots.closed:
+            raise ClosedEnvironmentError("the vector env is closed: make a new one "
+                                         "(step() and reset() after close() are refused)")
+
+    def _start(self, slots: np.ndarray, seeds: Sequence[int | None],
+               read: bool = True) -> np.ndarray:
         episode_seeds = [self._seeds.reset(i, s, self.np_random)
                          for i, s in zip(slots.tolist(), seeds, strict=True)]
-        return self._robots.start(slots, episode_seeds, [None] * len(slots))
+        return self._robots.start(slots, episode_seeds, [None] * len(slots), read)
 
     def _sub_seeds(self, seed: int | Sequence[int | None] | None) -> list[int | None]:
         if seed is None:

@@ -67,6 +67,13 @@ class SearchTerm:
         self.owed = np.zeros(episodes)  # at_lamp: cells entered, not paid yet
         self.entered: set[tuple[int, int, int]] = set()
 
+    def forget(self, episodes: np.ndarray) -> None:
+        """These rows begin new episodes (a vector env restarts them in place): nothing found,
+        owed or entered."""
+        self.found[episodes], self.owed[episodes] = False, 0.0
+        gone = set(np.asarray(episodes).tolist())
+        self.entered = {key for key in self.entered if key[0] not in gone}
+
     def __call__(self, episodes: np.ndarray, poses: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         """The step's term of each row: ``episodes`` (K,) their episode indices, ``poses``
         (K, 3) where the robots are now, ``inputs`` (K, 16) what they sensed this step."""

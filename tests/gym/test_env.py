@@ -250,18 +250,23 @@ def test_bad_input_is_a_clear_error() -> None:
         NetworkPolicy(BRAITENBERG)(np.zeros(16))
 
 
-def test_an_ended_episode_and_a_closed_env_leave_no_physics_behind() -> None:
-    """When an episode ends, and when the env closes, its batch's pymunk spaces are emptied
-    (SimBodies.close), not left to pymunk's finalizers."""
-    env = KheperaVectorEnv(num_envs=2, world="challenging", steps=20)
+def test_restarted_and_closed_envs_leave_no_physics_behind() -> None:
+    """A sub-env restarted in place gives its robot's space (its own, among movable
+    obstacles) back at once, emptied (SimBodies.close's rule, not pymunk's finalizers): the
+    batch never holds more spaces than sub-envs, and closing empties them all."""
+    env = KheperaVectorEnv(num_envs=3, world="simple", steps=15)  # a pushable cylinder
     env.reset(seed=1)
-    first = [space for c in env._robots.cohorts for space in c.bodies._drive._every]
-    assert first and all(space.bodies for space in first)
-    for _ in range(20):  # both episodes end at step 20 at the latest
-        env.step(np.zeros((2, 2)))
-    assert all(not space.bodies and not space.shapes for space in first)
-    env.step(np.zeros((2, 2)))  # the autoreset (next-step mode): new episodes, new spaces
-    live = [space for c in env._robots.cohorts for space in c.bodies._drive._every]
-    assert live and all(space.bodies for space in live)
+    seen: dict[int, Any] = {}
+    rng = np.random.default_rng(0)
+    restarts = 0
+    for _ in range(60):
+        _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, (3, 2)))
+        restarts += int((terminated | truncated).sum())
+        bodies = env._robots.bodies
+        assert bodies is not None and len(bodies._drive._every) <= 3
+        seen.update({id(s): s for s in bodies._drive._every})
+    assert restarts >= 4 and len(seen) > 3
+    live = {id(s) for s in env._robots.bodies._drive._every}  # type: ignore[union-attr]
+    assert all(not s.bodies and not s.shapes for k, s in seen.items() if k not in live)
     env.close()
-    assert all(not space.bodies and not space.shapes for space in live)
+    assert all(not s.bodies and not s.shapes for s in seen.values())
