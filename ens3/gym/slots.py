@@ -22,7 +22,7 @@ from ens3.common.errors import Ens3Error
 from ens3.common.robot import RobotConfig
 from ens3.common.task import TaskConfig
 from ens3.common.world import World
-from ens3.worker.episode import preprocess
+from ens3.worker.episode import _inputs  # the preprocessing Lockstep.sense runs
 from ens3.worker.evaluate import StartDegrees, start_pose
 from ens3.worker.fitness import SearchTerm, add_step_terms, task_terms
 from ens3.worker.sim.khepera import SimBodies
@@ -48,6 +48,8 @@ class Slots:
         self.prox = np.zeros((n, 8))
         self.search: SearchTerm | None = None
         self.closed = False
+        self._no_light = np.empty((n, 0))
+        self._constants = (robot.ir_max, robot.light_dark, robot.light_gain)
 
     def start(self, rows: np.ndarray, seeds: Sequence[int],
               starts: Sequence[StartDegrees | None], read: bool = True) -> np.ndarray:
@@ -79,7 +81,9 @@ class Slots:
         assert self.bodies is not None
         prox = self.bodies.read_proximity(rows)
         light = self.bodies.read_light(rows) if self.with_light else None
-        inputs = np.atleast_2d(preprocess(prox, light, self.robot))
+        inputs = np.empty((len(prox), self.task.inputs))
+        _inputs(prox, self._no_light[: len(prox)] if light is None else light,
+                *self._constants, inputs)
         where = slice(None) if rows is None else rows
         self.prox[where], self.inputs[where] = prox, inputs
         return inputs

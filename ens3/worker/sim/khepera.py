@@ -58,48 +58,61 @@ def _uniform(rng: np.random.Generator, lo: float, hi: float, columns: int) -> np
 class _Stream:
     """One kind of noise for every row: blocks of ``BLOCK`` rows per episode's generator.
 
-    While every row is at the same step (a batch started together) one position serves all;
-    once rows go their own ways (:meth:`restart`, or a read of some rows only) each keeps its
-    own. Either way a row draws from its own generator exactly when it alone would."""
+    A batch started together reads column ``_next`` of every row's block. Rows restarted in
+    place (:meth:`restart`) keep reading one shared column all the same: a row's block is
+    stored rotated so that its element j lies where the shared column will be at its j-th
+    read, and it is drawn anew when the column comes round to where it began (``_begin``).
+    A read of some rows only (:meth:`row` with ``rows``) rotates those rows back by one.
+    Either way a row draws from its own generator exactly when it alone would."""
 
     def __init__(self, rngs: list[np.random.Generator], draw: Callable[[np.random.Generator], np.ndarray]):
         self._draw = draw  # a partial of a module function: the stream pickles
         self.block = np.stack([draw(rng) for rng in rngs])  # (K, BLOCK, columns)
         self._next = 0
-        self._each: np.ndarray | None = None  # each row's position, once they differ
+        self._begin: np.ndarray | None = None  # each row's first column, once rows restart
+        self._fresh = np.ones(len(rngs), dtype=bool)  # block drawn, not read yet
 
     def row(self, rngs: list[np.random.Generator], rows: np.ndarray | None = None) -> np.ndarray:
-        if self._each is None and rows is None:
+        if self._begin is None:  # every row in step: the plain lockstep reading
             if self._next == BLOCK:
                 self.block = np.stack([self._draw(rng) for rng in rngs])
                 self._next = 0
             self._next += 1
             return self.block[:, self._next - 1]
-        each = self._split()
-        idx = np.arange(len(each)) if rows is None else rows
-        for r in idx[each[idx] == BLOCK].tolist():
-            self.block[r] = self._draw(rngs[r])
-            each[r] = 0
-        out = self.block[idx, each[idx]]
-        each[idx] += 1
+        col = self._next % BLOCK
+        if rows is None:
+            for r in np.flatnonzero((self._begin == col) & ~self._fresh).tolist():
+                self.block[r] = np.roll(self._draw(rngs[r]), col, axis=0)
+            self._fresh[:] = False
+            self._next = col + 1
+            return self.block[:, col]
+        out = np.empty((len(rows), self.block.shape[2]))
+        for j, r in enumerate(rows.tolist()):  # these rows alone move on: rotate them back
+            if self._begin[r] == col and not self._fresh[r]:
+                self.block[r] = np.roll(self._draw(rngs[r]), col, axis=0)
+            out[j] = self.block[r, col]
+            self.block[r] = np.roll(self.block[r], -1, axis=0)
+            self._begin[r] = (self._begin[r] - 1) % BLOCK
+            self._fresh[r] = False
         return out
 
     def restart(self, rows: Sequence[int], rngs: Sequence[np.random.Generator]) -> None:
-        """These rows begin new episodes with these generators: a fresh block each."""
-        each = self._split()
+        """These rows begin new episodes with these generators: a fresh block each, its
+        first element at the column the next read takes."""
+        if self._begin is None:  # from here on, rows may differ
+            self._begin = np.zeros(len(self.block), dtype=np.int64)
+            self._fresh[:] = self._next == 0  # read from yet?
+            if self._next == BLOCK:  # all used up: drawn anew at the next read
+                self._next = 0
+        col = self._next % BLOCK
         for r, rng in zip(rows, rngs, strict=True):
-            self.block[r] = self._draw(rng)
-            each[r] = 0
+            self.block[r] = np.roll(self._draw(rng), col, axis=0)
+            self._begin[r], self._fresh[r] = col, True
 
     def keep(self, rows: np.ndarray) -> None:
-        self.block = self.block[rows]
-        if self._each is not None:
-            self._each = self._each[rows]
-
-    def _split(self) -> np.ndarray:
-        if self._each is None:
-            self._each = np.full(len(self.block), self._next, dtype=np.int64)
-        return self._each
+        self.block, self._fresh = self.block[rows], self._fresh[rows]
+        if self._begin is not None:
+            self._begin = self._begin[rows]
 
 
 class SimBodies:
@@ -185,7 +198,9 @@ class SimBodies:
         others stand still — rows whose episodes are over, waiting to restart."""
         c = self.config
         rows = None if moving is None else np.flatnonzero(moving)
-        noise = self._wheel_noise.row(self.rngs, rows)
+        # every row reads its column: a row standing still is restarted before it moves
+        # again (it draws from a new generator), so what it skips here is never used
+        noise = self._wheel_noise.row(self.rngs)
         v = np.empty((len(self), 3))
         if rows is None:
             kernels.wheel_velocities(self._left, self._right, noise, self.angle, c.speed_mm,
@@ -194,8 +209,8 @@ class SimBodies:
         else:
             part = np.empty((len(rows), 3))
             kernels.wheel_velocities(np.asarray(self._left)[rows], np.asarray(self._right)[rows],
-                                     noise, self.angle[rows], c.speed_mm, c.dt, c.wheel_base,
-                                     part)
+                                     noise[rows], self.angle[rows], c.speed_mm, c.dt,
+                                     c.wheel_base, part)
             v[:] = 0.0
             v[rows] = part
             self._steps[rows] += 1
@@ -298,6 +313,17 @@ class SimBodies:
     def movable_positions(self, row: int) -> list[tuple[float, float]]:
         """Centres of row's movable obstacles, in world order (boxes, then cylinders)."""
         return [(float(b.position.x), float(b.position.y)) for b, _ in self._moving.movers[row]]
+
+    def movable_poses(self, row: int) -> list[tuple[str, tuple[float, ...], tuple[float, float, float]]]:
+        """Row's movable obstacles for drawing: kind (box, cylinder), size, pose now."""
+        out: list[tuple[str, tuple[float, ...], tuple[float, float, float]]] = []
+        for body, item in self._moving.movers[row]:
+            pose = (float(body.position.x), float(body.position.y), float(body.angle))
+            if isinstance(item, Box):
+                out.append(("box", tuple(item.size), pose))
+            else:
+                out.append(("cylinder", (item.radius,), pose))
+        return out
 
     def world(self, row: int) -> World:
         """The world row's episode runs in (its lamps drawn for the episode)."""
