@@ -49,6 +49,8 @@ class Canvas:
         self.layout = SensorLayout(robot)
         self._world_key = ""
         self._background = np.zeros((*self.shape, 3), dtype=np.uint8)
+        self._lamps_key: bytes | None = None
+        self._lit_background = self._background
         self.trail = np.zeros(self.shape, dtype=bool)
         self._drawn = 0  # path points already in the trail
 
@@ -71,10 +73,8 @@ class Canvas:
         size, pose)."""
         self._static(world)
         self._extend_trail(path)
-        img = self._background.copy()
+        img = self._lit(np.asarray(lamps, dtype=float).reshape(-1, 2)).copy()
         img[self.trail] = PATH
-        for lx, ly in np.asarray(lamps, dtype=float).reshape(-1, 2):
-            self._disc(img, lx, ly, self.robot.light_range, LAMP, HALO_ALPHA)
         for kind, size, (mx, my, angle) in movers:
             if kind == "cylinder":
                 self._disc(img, mx, my, size[0], MOVABLE)
@@ -87,6 +87,18 @@ class Canvas:
         return img
 
     # --- the static part ------------------------------------------------------------------
+
+    def _lit(self, lamps: np.ndarray) -> np.ndarray:
+        """The background with the lamps' pale reach on the floor (drawn again only when
+        the lamps have moved)."""
+        key = lamps.tobytes()
+        if key != self._lamps_key:
+            img = self._background.copy()
+            floor = (img == FLOOR).all(axis=2)
+            for lx, ly in lamps:
+                self._disc(img, lx, ly, self.robot.light_range, LAMP, HALO_ALPHA, floor)
+            self._lit_background, self._lamps_key = img, key
+        return self._lit_background
 
     def _static(self, world: World) -> None:
         key = world.model_dump_json(exclude={"lights"})
@@ -112,6 +124,7 @@ class Canvas:
             self._segment(img, w.start, w.end, max(world.wall_thickness / 2, 1.0 / self.scale),
                           WALL)
         self._background = img
+        self._lamps_key = None
 
     # --- primitives: each touches only the pixels of its bounding box ----------------------
 
@@ -139,11 +152,15 @@ class Canvas:
             part[mask] = (part[mask] * (1 - alpha) + np.array(color) * alpha).astype(np.uint8)
 
     def _disc(self, img: np.ndarray, x: float, y: float, r: float,
-              color: tuple[int, int, int], alpha: float = 1.0) -> None:
+              color: tuple[int, int, int], alpha: float = 1.0,
+              where: np.ndarray | None = None) -> None:
         win = self._window(x - r, y - r, x + r, y + r)
         if win is not None:
             rows, cols, xs, ys = win
-            self._paint(img, rows, cols, (xs - x) ** 2 + (ys - y) ** 2 <= r * r, color, alpha)
+            mask = (xs - x) ** 2 + (ys - y) ** 2 <= r * r
+            if where is not None:
+                mask &= where[rows, cols]
+            self._paint(img, rows, cols, mask, color, alpha)
 
     def _segment(self, img: np.ndarray, p: Sequence[float], q: Sequence[float], half: float,
                  color: tuple[int, int, int]) -> None:
