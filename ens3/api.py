@@ -37,7 +37,8 @@ if TYPE_CHECKING:
     from ens3.worker.episode import EpisodeResult
 
 __all__ = [
-    "Evaluation", "RunDB", "RunResult", "evaluate", "load_experiment", "load_network",
+    "Evaluation", "RunDB", "RunResult", "evaluate", "evaluate_many", "load_experiment",
+    "load_network",
     "load_world", "open_db", "replay", "resume_run", "run_experiment", "save_network", "worlds",
 ]
 
@@ -46,6 +47,7 @@ WorldArg = World | str | Path
 TaskArg = TaskConfig | str | None
 Start = tuple[float, float, float]  # x mm, y mm, theta degrees
 MAX_EPISODES = 100_000  # of one evaluate call, as ``ens3 evaluate --episodes``
+MAX_NETWORKS = 100_000  # of one evaluate_many call
 
 
 # ---- networks and worlds ------------------------------------------------------------------------
@@ -156,6 +158,42 @@ def evaluate(
     results = evaluate_episodes([genome] * n, [w] * n, robot or RobotConfig(), cfg, seeds,
                                 [pose] * n, trace=trace)
     return Evaluation(genome, w, cfg, seeds, results)
+
+
+def evaluate_many(
+    networks: Sequence[NetworkArg], world: WorldArg, *, episodes: int = 1, seed: int = 0,
+    task: TaskArg = None, steps: int | None = None, robot: RobotConfig | None = None,
+) -> list[Evaluation]:
+    """Evaluate a population: ``result[i]`` is exactly ``evaluate(networks[i], world,
+    episodes=episodes, seed=seed, task=task, steps=steps, robot=robot)``, bit for bit, but
+    all the networks' episodes run together in lockstep batches of up to 256 (one compiled
+    call per step for the lot, as a worker runs a generation) — many times faster than a
+    loop of :func:`evaluate` calls.
+
+    Every network meets the same episodes (seeds ``cli_episode_seed(seed, k)``, k <
+    ``episodes``), as the coordinator scores a generation; all must fit one task (the same
+    number of inputs when ``task`` is None). ``Evaluation.fitness`` is each network's score
+    with its cost, ``mean_fitness`` without.
+    """
+    from ens3.worker.evaluate import evaluate_episodes
+
+    _count("networks", len(networks), MAX_NETWORKS)
+    genomes = [_network(n) for n in networks]
+    w = load_world(world)
+    n = _count("episodes", episodes, MAX_EPISODES)
+    if len(genomes) * n > MAX_EPISODES:
+        raise Ens3Error(f"networks × episodes: {len(genomes)} × {n} is more than "
+                        f"{MAX_EPISODES:,} episodes in one call")
+    cfg = _task(task, genomes[0], steps)
+    for i, genome in enumerate(genomes):
+        if genome.inputs != genomes[0].inputs:
+            raise Ens3Error(f"networks[{i}]: {genome.inputs} inputs where networks[0] has "
+                            f"{genomes[0].inputs}: one call evaluates one task")
+    seeds = [cli_episode_seed(_count("seed", seed, L.MAX_ID, 0), k) for k in range(n)]
+    results = evaluate_episodes([g for g in genomes for _ in range(n)], [w] * (n * len(genomes)),
+                                robot or RobotConfig(), cfg, seeds * len(genomes))
+    return [Evaluation(g, w, cfg, seeds, results[i * n:(i + 1) * n])
+            for i, g in enumerate(genomes)]
 
 
 def replay(
