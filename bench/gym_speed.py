@@ -1,26 +1,25 @@
-"""KheperaVectorEnv vs the lockstep loop of ``ens3 evaluate``: robot-steps per second, same run.
+"""KheperaVectorEnv vs the lockstep loop of ``ens3.evaluate``: robot-steps per second, same run.
 
-For each task, K robots driven by the same network for T control steps — the Braitenberg
-avoider in ``challenging`` (it hardly ever bumps), a network that drives straight ahead in
-``challenging`` (every robot bumps, each at its own step), the phototaxis champion in
-``light_open``:
+At each K, in the world of each task:
 
-* **lockstep loop** — ``ens3.worker.evaluate.evaluate_episodes`` on K episodes of T steps (what
-  ``ens3 evaluate --episodes K`` runs, the process start-up not counted);
-* **vector env** — ``ens3.gym.KheperaVectorEnv(K)`` with ``NetworkPolicy(K)``: T calls of
-  ``step``, the policy in the loop, next-step autoreset after bumps (so a step can hold more
-  than one cohort);
-* **sync vector env** — for K ≤ 32, Gymnasium's ``SyncVectorEnv`` of K ``KheperaEnv``s, the
-  usual way to vectorise an env (K separate simulators).
+* **lockstep loop** — ``ens3.evaluate``'s loop (``evaluate_episodes``) on K episodes of T
+  steps, a network driving (the Braitenberg avoider, or the phototaxis champion); its
+  robot-steps end at a bump — the baseline every ratio divides by;
+* **vector env, random** — ``KheperaVectorEnv(K)``, T calls of ``step`` with uniformly random
+  wheel commands in [−1, 1] (drawn in the loop, as an RL client would), next-step autoreset
+  after every bump: the batch is never split, ended sub-envs restart in place;
+* **vector env, network** — the same with the network as a ``NetworkPolicy(K)``;
+* **sync vector env, random** — for K ≤ 16, Gymnasium's ``SyncVectorEnv`` of K
+  ``KheperaEnv``s (K separate simulators), random actions.
 
-Robot-steps are the steps of the lockstep episodes (they end at a bump) and K·T for the
-environments (every sub-env steps each call). Times are CPU time of this process, each
-variant the best of R rounds, the variants interleaved in each round, so a shared machine's
-load falls on all of them alike; ``ratio`` is a variant's robot-steps/s over the lockstep
-loop's at the same K; ``batches`` is the most lockstep batches one vector-env step ran (a
-sub-env that autoresets after a bump starts a new one).
+Robot-steps are the lockstep episodes' steps and K·T for the environments. Times are CPU
+time of this process, each variant the best of R rounds, the variants interleaved in each
+round so a shared machine's load falls on all alike; ``ratio`` is a variant's robot-steps/s
+over the lockstep loop's at the same K; ``ends`` counts the episodes that ended (bumps and
+truncations). Last, ``render fps``: frames/s of ``render()`` in ``rgb_array`` mode (480 px)
+against the steps/s of the same env without it.
 
-    .venv/bin/python bench/gym_speed.py [--steps T] [--repeat R] [--smoke]
+    .venv/bin/python bench/gym_speed.py [--steps T] [--repeat R] [--sizes 16 64] [--smoke]
 """
 
 from __future__ import annotations
@@ -43,92 +42,120 @@ from ens3.worker.evaluate import evaluate_episodes
 
 ROOT = Path(__file__).resolve().parents[1]
 SEED = 1
-# no synapses, both wheels at tanh(1.5): into the next wall, each robot at its own step
-STRAIGHT = Genome.model_validate({"inputs": 8, "outputs": 2,
-                                  "neurons": [{"id": 8, "bias": 1.5}, {"id": 9, "bias": 1.5}]})
-Variant = Callable[[Genome, World, TaskConfig, int], tuple[int, float]]
+Variant = Callable[[Genome, World, TaskConfig, int], tuple[int, float, int]]
 
 
-def lockstep(genome: Genome, world: World, task: TaskConfig, k: int) -> tuple[int, float]:
-    # sub-env i of the vector env plays episode 0 of seed SEED + i: the same episodes
-    seeds = [cli_episode_seed(SEED + i, 0) for i in range(k)]
+def lockstep(genome: Genome, world: World, task: TaskConfig, k: int) -> tuple[int, float, int]:
+    seeds = [cli_episode_seed(SEED + i, 0) for i in range(k)]  # the vector env's episodes
     t0 = time.process_time()
     out = evaluate_episodes([genome] * k, [world] * k, RobotConfig(), task, seeds)
-    return sum(r.steps for r in out), time.process_time() - t0
+    return sum(r.steps for r in out), time.process_time() - t0, k
 
 
-BATCHES: dict[int, int] = {}  # K -> the most lockstep batches a vector env step ran
-
-
-def drive(envs: KheperaVectorEnv | SyncVectorEnv, genome: Genome, k: int,
-          steps: int) -> tuple[int, float]:
-    policy = NetworkPolicy(genome, num_envs=k)
+def _drive(envs: KheperaVectorEnv | SyncVectorEnv, k: int, steps: int,
+           act: Callable[[np.ndarray], np.ndarray], restarted: Callable[[np.ndarray], None]
+           ) -> tuple[int, float, int]:
     t0 = time.process_time()
     obs, _ = envs.reset(seed=SEED)
-    restarted = np.zeros(k, dtype=bool)
-    most = 1
+    ends = 0
     for _ in range(steps):
-        obs, _, terminated, truncated, _ = envs.step(policy(obs))
-        policy.reset(restarted)
-        restarted = terminated | truncated
-        if isinstance(envs, KheperaVectorEnv):
-            most = max(most, envs.batches)
+        obs, _, terminated, truncated, _ = envs.step(act(obs))
+        done = terminated | truncated
+        restarted(done)
+        ends += int(done.sum())
     seconds = time.process_time() - t0
     envs.close()
-    if isinstance(envs, KheperaVectorEnv):
-        BATCHES[k] = most
-    return k * steps, seconds
+    return k * steps, seconds, ends
 
 
-def vector_env(genome: Genome, world: World, task: TaskConfig, k: int) -> tuple[int, float]:
-    return drive(KheperaVectorEnv(k, world, task), genome, k, task.steps)
+def random_actions(k: int) -> Callable[[np.ndarray], np.ndarray]:
+    rng = np.random.default_rng(0)
+    return lambda _obs: rng.uniform(-1.0, 1.0, (k, 2))
 
 
-def sync_vector_env(genome: Genome, world: World, task: TaskConfig, k: int) -> tuple[int, float]:
+def vector_random(genome: Genome, world: World, task: TaskConfig, k: int) -> tuple[int, float, int]:
+    return _drive(KheperaVectorEnv(k, world, task), k, task.steps, random_actions(k),
+                  lambda _done: None)
+
+
+def vector_network(genome: Genome, world: World, task: TaskConfig,
+                   k: int) -> tuple[int, float, int]:
+    policy = NetworkPolicy(genome, num_envs=k)
+    pending = np.zeros(k, dtype=bool)
+
+    def restarted(done: np.ndarray) -> None:  # next-step autoreset: zero them a step later
+        policy.reset(pending)
+        pending[:] = done
+
+    return _drive(KheperaVectorEnv(k, world, task), k, task.steps, policy, restarted)
+
+
+def sync_random(genome: Genome, world: World, task: TaskConfig, k: int) -> tuple[int, float, int]:
     envs = SyncVectorEnv([lambda: KheperaEnv(world, task) for _ in range(k)])
-    return drive(envs, genome, k, task.steps)
+    return _drive(envs, k, task.steps, random_actions(k), lambda _done: None)
 
 
 def measure(title: str, genome: Genome, world: World, task: TaskConfig, sizes: list[int],
             repeat: int) -> None:
     lockstep(genome, world, task.model_copy(update={"steps": 3}), 1)  # load the kernels first
     print(f"\n{title}: T = {task.steps} steps, best of {repeat}")
-    print(f"{'K':>4} {'variant':16} {'robot-steps':>12} {'steps/s':>10} {'ratio':>6} "
-          f"{'batches':>8}")
+    print(f"{'K':>4} {'variant':24} {'robot-steps':>12} {'steps/s':>10} {'ratio':>6} {'ends':>6}")
     for k in sizes:
-        variants: dict[str, Variant] = {"lockstep loop": lockstep, "vector env": vector_env}
-        if k <= 32:
-            variants["sync vector env"] = sync_vector_env
+        variants: dict[str, Variant] = {"lockstep loop": lockstep,
+                                        "vector env, random": vector_random,
+                                        "vector env, network": vector_network}
+        if k <= 16:
+            variants["sync vector env, random"] = sync_random
         best = {name: float("inf") for name in variants}
-        counted: dict[str, int] = {}
+        counted: dict[str, tuple[int, int]] = {}
         for _ in range(repeat):
             for name, run in variants.items():
-                n, seconds = run(genome, world, task, k)
-                best[name], counted[name] = min(best[name], seconds), n
-        base = counted["lockstep loop"] / best["lockstep loop"]
+                n, seconds, ends = run(genome, world, task, k)
+                best[name], counted[name] = min(best[name], seconds), (n, ends)
+        base = counted["lockstep loop"][0] / best["lockstep loop"]
         for name in variants:
-            rate = counted[name] / best[name]
-            batches = str(BATCHES[k]) if name == "vector env" else ""
-            print(f"{k:>4} {name:16} {counted[name]:12,} {rate:10,.0f} {rate / base:6.2f} "
-                  f"{batches:>8}")
+            n, ends = counted[name]
+            rate = n / best[name]
+            print(f"{k:>4} {name:24} {n:12,} {rate:10,.0f} {rate / base:6.2f} {ends:>6}")
+
+
+def render_speed(steps: int) -> None:
+    """Steps/s with and without a frame per step, one env (phototaxis, lamps drawn)."""
+    def run(render: bool) -> float:
+        env = KheperaEnv("light_obstacles", "phototaxis", steps=steps,
+                         render_mode="rgb_array" if render else None)
+        env.reset(seed=SEED)
+        t0 = time.process_time()
+        for _ in range(steps):
+            _, _, terminated, truncated, _ = env.step(np.array([0.3, 0.25]))
+            if render:
+                env.render()
+            if terminated or truncated:
+                env.reset()
+        return steps / (time.process_time() - t0)
+
+    plain, drawn = run(False), run(True)
+    frame_s = 1.0 / drawn - 1.0 / plain
+    print(f"\nrender (rgb_array, 480 px): {plain:,.0f} steps/s without, {drawn:,.0f} with a "
+          f"frame per step: {1.0 / max(frame_s, 1e-9):,.0f} frames/s")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=500, help="T, control steps")
     parser.add_argument("--repeat", type=int, default=2, help="best of R rounds")
+    parser.add_argument("--sizes", type=int, nargs="+", default=[1, 16, 64], help="K values")
     parser.add_argument("--smoke", action="store_true", help="tiny: K = 1, 4, T = 20, R = 1")
     args = parser.parse_args()
-    sizes, steps, repeat = ([1, 4], 20, 1) if args.smoke else ([1, 8, 32, 128], args.steps,
+    sizes, steps, repeat = ([1, 4], 20, 1) if args.smoke else (args.sizes, args.steps,
                                                                args.repeat)
-    measure("obstacle avoidance in challenging",
+    measure("obstacle avoidance in challenging (the Braitenberg avoider as the baseline)",
             load_genome(ROOT / "experiments" / "braitenberg.json"), load_world("challenging"),
             TaskConfig(steps=steps), sizes, repeat)
-    measure("straight ahead in challenging (every robot bumps: autoresets scatter the batch)",
-            STRAIGHT, load_world("challenging"), TaskConfig(steps=steps), sizes, repeat)
-    measure("phototaxis in light_open",
+    measure("phototaxis in light_open (the phototaxis champion as the baseline)",
             load_genome(ROOT / "experiments" / "phototaxis_champion.json"),
             load_world("light_open"), TaskConfig(kind="phototaxis", steps=steps), sizes, repeat)
+    render_speed(steps)
 
 
 if __name__ == "__main__":

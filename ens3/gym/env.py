@@ -239,7 +239,7 @@ class KheperaEnv(gym.Env[np.ndarray, np.ndarray]):
         self._path.append(self._position())
         if self.render_mode == "human":
             self.render()
-        return obs[0].astype(self.dtype), float(rewards[0]), bool(terminated[0]), \
+        return obs[0].astype(self.dtype, copy=False), float(rewards[0]), bool(terminated[0]), \
             bool(truncated[0]), {}
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]
@@ -401,7 +401,7 @@ class KheperaVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
                     infos = self._add_info(infos, self._seeds.info(i), i)
         else:
             self._autoreset = ended
-        return obs.astype(self.dtype), rewards, terminated, truncated, infos
+        return obs.astype(self.dtype, copy=False), rewards, terminated, truncated, infos
 
     def close_extras(self, **kwargs: Any) -> None:
         self._robots.close(for_good=True)

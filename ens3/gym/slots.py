@@ -96,23 +96,24 @@ class Slots:
         assert self.bodies is not None
         n = len(self.worlds)
         moving = moving & self.running
-        rows = np.flatnonzero(moving)
-        everyone = len(rows) == n
+        everyone = bool(moving.all())
+        rows: np.ndarray | slice = slice(None) if everyone else np.flatnonzero(moving)
         self.bodies.set_wheel_speeds(actions[:, 0], actions[:, 1])
         self.bodies.advance(None if everyone else moving)
         out, inputs = actions[rows], self.inputs[rows]
-        terms = np.zeros(len(rows))
+        terms = np.zeros(len(out))
         add_step_terms(*self.terms, out, inputs, terms)
         if self.search is not None:
-            terms += self.search(rows, self.bodies.poses()[rows], inputs)
+            episodes = np.arange(n)[rows]
+            terms += self.search(episodes, self.bodies.poses()[rows], inputs)
         bumped = np.array(self.bodies.touching(), dtype=bool)[rows]
         bumped |= self.prox[rows].max(axis=1) >= self.robot.bump_ir
         self.done[rows] += 1
         ended = bumped | (self.done[rows] >= self.task.steps)
-        self.running[rows[ended]] = False
         rewards, terminated, truncated = np.zeros(n), np.zeros(n, dtype=bool), \
             np.zeros(n, dtype=bool)
         rewards[rows], terminated[rows], truncated[rows] = terms, bumped, ended & ~bumped
+        self.running[terminated | truncated] = False
         return rewards, terminated, truncated
 
     def close(self, for_good: bool = False) -> None:

@@ -61,16 +61,18 @@ class _Stream:
     A batch started together reads column ``_next`` of every row's block. Rows restarted in
     place (:meth:`restart`) keep reading one shared column all the same: a row's block is
     stored rotated so that its element j lies where the shared column will be at its j-th
-    read, and it is drawn anew when the column comes round to where it began (``_begin``).
-    A read of some rows only (:meth:`row` with ``rows``) rotates those rows back by one.
-    Either way a row draws from its own generator exactly when it alone would."""
+    read, and it is drawn anew when the column comes round to where it began (``_due``:
+    column → rows to draw there). A read of some rows only (:meth:`row` with ``rows``)
+    rotates those rows back by one. Either way a row draws from its own generator exactly
+    when it alone would."""
 
     def __init__(self, rngs: list[np.random.Generator], draw: Callable[[np.random.Generator], np.ndarray]):
         self._draw = draw  # a partial of a module function: the stream pickles
         self.block = np.stack([draw(rng) for rng in rngs])  # (K, BLOCK, columns)
         self._next = 0
         self._begin: np.ndarray | None = None  # each row's first column, once rows restart
-        self._fresh = np.ones(len(rngs), dtype=bool)  # block drawn, not read yet
+        self._due: dict[int, set[int]] = {}  # column → rows whose block is used up there
+        self._fresh: set[int] = set()  # rows whose new block has not been read yet
 
     def row(self, rngs: list[np.random.Generator], rows: np.ndarray | None = None) -> np.ndarray:
         if self._begin is None:  # every row in step: the plain lockstep reading
@@ -81,19 +83,26 @@ class _Stream:
             return self.block[:, self._next - 1]
         col = self._next % BLOCK
         if rows is None:
-            for r in np.flatnonzero((self._begin == col) & ~self._fresh).tolist():
+            for r in self._due.get(col, ()):
                 self.block[r] = np.roll(self._draw(rngs[r]), col, axis=0)
-            self._fresh[:] = False
+            for r in self._fresh:  # read now: due when the column comes round
+                self._due.setdefault(col, set()).add(r)
+            self._fresh = set()
             self._next = col + 1
             return self.block[:, col]
         out = np.empty((len(rows), self.block.shape[2]))
+        begin = self._begin
         for j, r in enumerate(rows.tolist()):  # these rows alone move on: rotate them back
-            if self._begin[r] == col and not self._fresh[r]:
-                self.block[r] = np.roll(self._draw(rngs[r]), col, axis=0)
+            if r in self._fresh:
+                self._fresh.discard(r)
+            else:
+                self._due[int(begin[r])].discard(r)
+                if begin[r] == col:
+                    self.block[r] = np.roll(self._draw(rngs[r]), col, axis=0)
             out[j] = self.block[r, col]
             self.block[r] = np.roll(self.block[r], -1, axis=0)
-            self._begin[r] = (self._begin[r] - 1) % BLOCK
-            self._fresh[r] = False
+            begin[r] = (begin[r] - 1) % BLOCK
+            self._due.setdefault(int(begin[r]), set()).add(r)
         return out
 
     def restart(self, rows: Sequence[int], rngs: Sequence[np.random.Generator]) -> None:
@@ -101,18 +110,26 @@ class _Stream:
         first element at the column the next read takes."""
         if self._begin is None:  # from here on, rows may differ
             self._begin = np.zeros(len(self.block), dtype=np.int64)
-            self._fresh[:] = self._next == 0  # read from yet?
+            if self._next == 0:
+                self._fresh = set(range(len(self.block)))
+            else:
+                self._due = {0: set(range(len(self.block)))}
             if self._next == BLOCK:  # all used up: drawn anew at the next read
                 self._next = 0
         col = self._next % BLOCK
         for r, rng in zip(rows, rngs, strict=True):
+            self._due.get(int(self._begin[r]), set()).discard(r)
             self.block[r] = np.roll(self._draw(rng), col, axis=0)
-            self._begin[r], self._fresh[r] = col, True
+            self._begin[r] = col
+            self._fresh.add(r)
 
     def keep(self, rows: np.ndarray) -> None:
-        self.block, self._fresh = self.block[rows], self._fresh[rows]
+        self.block = self.block[rows]
         if self._begin is not None:
+            new = {int(r): i for i, r in enumerate(np.asarray(rows).tolist())}
             self._begin = self._begin[rows]
+            self._due = {c: {new[r] for r in rs if r in new} for c, rs in self._due.items()}
+            self._fresh = {new[r] for r in self._fresh if r in new}
 
 
 class SimBodies:
