@@ -41,11 +41,11 @@ if typing.TYPE_CHECKING:
         worlds,
     )
     from ens3.common.errors import Ens3Error
-    from ens3.common.experiment import Experiment
-    from ens3.common.network import Genome
-    from ens3.common.robot import RobotConfig
-    from ens3.common.task import TaskConfig
-    from ens3.common.world import World
+    from ens3.common.experiment import Experiment as Experiment
+    from ens3.common.network import Genome as Genome
+    from ens3.common.robot import RobotConfig as RobotConfig
+    from ens3.common.task import TaskConfig as TaskConfig
+    from ens3.common.world import World as World
     from ens3.worker.episode import EpisodeResult
     from ens3.worker.trace import Trace
 

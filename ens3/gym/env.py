@@ -81,7 +81,7 @@ def _dtype(dtype: Any) -> type[np.floating[Any]]:
         else None
     if kind is None:
         raise ValueError(f"dtype: expected np.float32 or np.float64, got {dtype!r}")
-    return kind  # type: ignore[return-value]
+    return kind
 
 
 def observation_space(task: TaskConfig, robot: RobotConfig,
@@ -202,7 +202,7 @@ class KheperaEnv(gym.Env[np.ndarray, np.ndarray]):
         self._window: Any = None  # the "human" mode's matplotlib figure
 
     @property
-    def spec(self) -> EnvSpec | None:  # type: ignore[override]
+    def spec(self) -> EnvSpec | None:
         """Gymnasium's spec, with ``max_episode_steps`` = the episode length T."""
         return self.__dict__.get("_spec")
 
@@ -242,7 +242,7 @@ class KheperaEnv(gym.Env[np.ndarray, np.ndarray]):
         return obs[0].astype(self.dtype, copy=False), float(rewards[0]), bool(terminated[0]), \
             bool(truncated[0]), {}
 
-    def render(self) -> np.ndarray | None:  # type: ignore[override]
+    def render(self) -> np.ndarray | None:
         """``"rgb_array"``: the episode now as an (H, W, 3) uint8 picture (arena, robot, IR
         rays, lamps, path so far); ``"human"``: the same in a window; None without a mode."""
         if self.render_mode is None:
@@ -348,7 +348,7 @@ class KheperaVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self._started = False
 
     @property
-    def spec(self) -> EnvSpec | None:  # type: ignore[override]
+    def spec(self) -> EnvSpec | None:
         """Gymnasium's spec, with ``max_episode_steps`` = the episode length T."""
         return self.__dict__.get("_spec")
 

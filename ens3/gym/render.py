@@ -45,7 +45,7 @@ class Canvas:
         a = world.arena
         self.robot = robot
         self.scale = width / (a.width + 2 * MARGIN)  # px per mm
-        self.shape = (int(round((a.height + 2 * MARGIN) * self.scale)), width)
+        self.shape = (round((a.height + 2 * MARGIN) * self.scale), width)
         self.layout = SensorLayout(robot)
         self._world_key = ""
         self._background = np.zeros((*self.shape, 3), dtype=np.uint8)

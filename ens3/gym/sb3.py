@@ -35,7 +35,7 @@ from ens3.common.robot import RobotConfig
 from ens3.gym.env import KheperaVectorEnv, TaskArg, WorldArg
 
 
-class KheperaVecEnv(VecEnv):  # type: ignore[misc]
+class KheperaVecEnv(VecEnv):
     """``num_envs`` simulated Kheperas in one lockstep batch, as an SB3 ``VecEnv``; the
     arguments are :class:`KheperaVectorEnv`'s."""
 

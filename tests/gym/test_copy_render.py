@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import ens3.gym  # noqa: F401 (registers the ids)
+import ens3.gym
 from ens3.common.errors import Ens3Error
 from ens3.gym import KheperaEnv, KheperaVectorEnv
 from ens3.gym.render import LAMP, PATH, ROBOT
