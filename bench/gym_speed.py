@@ -8,6 +8,8 @@ At each K, in the world of each task:
 * **vector env, random** — ``KheperaVectorEnv(K)``, T calls of ``step`` with uniformly random
   wheel commands in [−1, 1] (drawn in the loop, as an RL client would), next-step autoreset
   after every bump: the batch is never split, ended sub-envs restart in place;
+* **vector env, ahead** — random commands in [0, 1] instead: the robots drive into walls,
+  so sub-envs end and restart in place all the time (a reset's own cost included);
 * **vector env, network** — the same with the network as a ``NetworkPolicy(K)``;
 * **sync vector env, random** — for K ≤ 16, Gymnasium's ``SyncVectorEnv`` of K
   ``KheperaEnv``s (K separate simulators), random actions.
@@ -68,13 +70,18 @@ def _drive(envs: KheperaVectorEnv | SyncVectorEnv, k: int, steps: int,
     return k * steps, seconds, ends
 
 
-def random_actions(k: int) -> Callable[[np.ndarray], np.ndarray]:
+def random_actions(k: int, low: float = -1.0) -> Callable[[np.ndarray], np.ndarray]:
     rng = np.random.default_rng(0)
-    return lambda _obs: rng.uniform(-1.0, 1.0, (k, 2))
+    return lambda _obs: rng.uniform(low, 1.0, (k, 2))
 
 
 def vector_random(genome: Genome, world: World, task: TaskConfig, k: int) -> tuple[int, float, int]:
     return _drive(KheperaVectorEnv(k, world, task), k, task.steps, random_actions(k),
+                  lambda _done: None)
+
+
+def vector_ahead(genome: Genome, world: World, task: TaskConfig, k: int) -> tuple[int, float, int]:
+    return _drive(KheperaVectorEnv(k, world, task), k, task.steps, random_actions(k, 0.0),
                   lambda _done: None)
 
 
@@ -103,6 +110,7 @@ def measure(title: str, genome: Genome, world: World, task: TaskConfig, sizes: l
     for k in sizes:
         variants: dict[str, Variant] = {"lockstep loop": lockstep,
                                         "vector env, random": vector_random,
+                                        "vector env, ahead": vector_ahead,
                                         "vector env, network": vector_network}
         if k <= 16:
             variants["sync vector env, random"] = sync_random

@@ -2,9 +2,11 @@
 
 Importing this module registers ``ens3/Khepera-v0`` (obstacle avoidance, eq. 2, world
 ``challenging``) and ``ens3/KheperaPhototaxis-v0`` (phototaxis, eq. 3, world ``light_open``);
-both take ``world=``, ``steps=``, ``task=`` and ``robot=`` and make vector envs with
-``gymnasium.make_vec(id, num_envs=K)`` (the lockstep batch, ``vectorization_mode`` left as is).
-docs/python.md shows them at work.
+both take ``world=``, ``steps=``, ``task=``, ``robot=``, ``render_mode=`` ("rgb_array",
+"human") and ``dtype=`` (np.float32 for float32 spaces), and make vector envs with
+``gymnasium.make_vec(id, num_envs=K)`` (one lockstep batch; ``autoreset_mode=`` next-step or
+same-step). ``ens3.gym.sb3.KheperaVecEnv`` is the vector env for Stable-Baselines3
+(``pip install 'ens3[sb3]'``). docs/python.md shows them at work.
 """
 
 from __future__ import annotations

@@ -268,6 +268,10 @@ class KheperaEnv(gym.Env[np.ndarray, np.ndarray]):
             self._window = None
         super().close()
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Everything but the ``"human"`` window (a copy opens its own when it renders)."""
+        return {**self.__dict__, "_window": None}
+
     def _position(self) -> tuple[float, float]:
         bodies = self._robots.bodies
         assert bodies is not None

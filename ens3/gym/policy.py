@@ -26,6 +26,9 @@ class NetworkPolicy:
     """
 
     def __init__(self, network: Genome | str | Path, num_envs: int = 1):
+        """``network``: a ``Genome``, an ``ens3.network/1`` file or ``DB:REF`` of a run
+        database (as ``ens3.load_network`` reads them); ``num_envs``: how many copies (one
+        per sub-env of a vector env), each with activities of its own."""
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs: expected an integer ≥ 1, got {num_envs!r}")
         if not isinstance(network, Genome):
@@ -46,6 +49,8 @@ class NetworkPolicy:
         return task.network_cost(len(self.genome.hidden_ids), len(self.genome.synapses))
 
     def reset(self, mask: Any = None) -> None:
+        """Zero the activities of the copies where ``mask`` (num_envs booleans) is true, or
+        of all: do it when their episodes start anew (a network's state is its activities)."""
         if mask is None:
             self._nets.activity[:] = 0.0
             return
@@ -55,6 +60,7 @@ class NetworkPolicy:
         self._nets.activity[rows] = 0.0
 
     def __call__(self, observation: Any) -> np.ndarray:
+        """One update of eq. (1) per copy: the wheel commands (tanh of outputs 0 and 1)."""
         obs = np.asarray(observation, dtype=np.float64)
         single = obs.ndim == 1
         if single and self.num_envs == 1:

@@ -125,3 +125,25 @@ def test_phototaxis_without_lamps_is_refused() -> None:
         KheperaEnv("challenging", task="phototaxis")
     with pytest.raises(Ens3Error, match="no lamps"):
         gym.make_vec("ens3/KheperaPhototaxis-v0", num_envs=2, world="open_arena")
+
+
+def test_human_mode_shows_every_frame(monkeypatch: pytest.MonkeyPatch) -> None:
+    """render_mode="human" draws the rgb_array frame of each reset and step in its window
+    (the window itself — matplotlib's — replaced here by a recorder) and closes it."""
+    import ens3.gym.window as window
+
+    shown: list[np.ndarray] = []
+    closed: list[object] = []
+    monkeypatch.setattr(window, "show", lambda w, frame, fps: shown.append(frame) or "win")
+    monkeypatch.setattr(window, "close", closed.append)
+    env = KheperaEnv("simple", steps=5, render_mode="human")
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(np.array([0.2, 0.2]))
+    assert len(shown) == 4 and all(f.shape == shown[0].shape and f.dtype == np.uint8
+                                   for f in shown)
+    assert env.render() is None and len(shown) == 5
+    twin = pickle.loads(pickle.dumps(env))  # the window is not copied
+    assert twin._window is None
+    env.close()
+    assert closed == ["win"]

@@ -84,7 +84,7 @@ class _Stream:
         col = self._next % BLOCK
         if rows is None:
             for r in self._due.get(col, ()):
-                self.block[r] = np.roll(self._draw(rngs[r]), col, axis=0)
+                self._put(r, self._draw(rngs[r]), col)
             for r in self._fresh:  # read now: due when the column comes round
                 self._due.setdefault(col, set()).add(r)
             self._fresh = set()
@@ -98,7 +98,7 @@ class _Stream:
             else:
                 self._due[int(begin[r])].discard(r)
                 if begin[r] == col:
-                    self.block[r] = np.roll(self._draw(rngs[r]), col, axis=0)
+                    self._put(r, self._draw(rngs[r]), col)
             out[j] = self.block[r, col]
             self.block[r] = np.roll(self.block[r], -1, axis=0)
             begin[r] = (begin[r] - 1) % BLOCK
@@ -119,9 +119,14 @@ class _Stream:
         col = self._next % BLOCK
         for r, rng in zip(rows, rngs, strict=True):
             self._due.get(int(self._begin[r]), set()).discard(r)
-            self.block[r] = np.roll(self._draw(rng), col, axis=0)
+            self._put(r, self._draw(rng), col)
             self._begin[r] = col
             self._fresh.add(r)
+
+    def _put(self, r: int, block: np.ndarray, col: int) -> None:
+        """Row r's new block, its element 0 at column ``col`` (np.roll, without the copy)."""
+        self.block[r, col:] = block[: BLOCK - col]
+        self.block[r, :col] = block[BLOCK - col:]
 
     def keep(self, rows: np.ndarray) -> None:
         self.block = self.block[rows]
@@ -279,7 +284,7 @@ class SimBodies:
         self._left[rows], self._right[rows] = 0.0, 0.0
         movers = list(self._moving.movers)
         for r, world, start in zip(rows, worlds, starts, strict=True):
-            key = world.model_dump_json()
+            key = self._key(world)
             if world.moving_lamps:  # its lamps move on its own clock: a scene of its own
                 self._fresh += 1
                 key = f"{key}#{self._fresh}"
@@ -351,6 +356,16 @@ class SimBodies:
         return self._worlds[row].lamp_positions(float(self._steps[row]) * self.config.dt)
 
     # --- internals ------------------------------------------------------------------------
+
+    def _key(self, world: World) -> str:
+        """The scene key of a world (its JSON), remembered for the world objects seen last."""
+        seen = self.__dict__.setdefault("_known", {})
+        hit = seen.get(id(world))
+        if hit is None or hit[0] is not world:
+            if len(seen) > 64:
+                seen.clear()
+            hit = seen[id(world)] = (world, world.model_dump_json())
+        return str(hit[1])
 
     def _rows(self, rows: np.ndarray | None) -> tuple[np.ndarray, ...]:
         """x, y, angle, scene and movable capsules of every row, or of these rows."""
