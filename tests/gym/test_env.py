@@ -146,7 +146,7 @@ def _sync(worlds: list[str], task: str, steps: int) -> SyncVectorEnv:
     ("phototaxis", ["light_obstacles", "light_open", "light_obstacles"]),
 ])
 def test_vector_env_is_a_sync_vector_env_of_single_envs(task: str, worlds: list[str]) -> None:
-    """KheperaVectorEnv (one lockstep batch, cohorts after autoresets) and a SyncVectorEnv of
+    """KheperaVectorEnv (one lockstep batch, sub-envs restarted in place) and a SyncVectorEnv of
     KheperaEnvs give the same observations, rewards, flags and infos, bit for bit, under
     the same random actions — through bumps, truncations and next-step autoresets. (Gymnasium
     ships no checker for vector envs; its reference vectorisation is the yardstick here.)"""

@@ -98,3 +98,20 @@ def test_a_closed_vector_env_refuses_to_step() -> None:
         envs.step(np.zeros((2, 2)))
     with pytest.raises(ClosedEnvironmentError, match="closed"):
         envs.reset(seed=0)
+
+
+def test_make_vec_passes_the_autoreset_mode() -> None:
+    """gym.make_vec(..., autoreset_mode=SAME_STEP) builds the lockstep env in that mode and
+    says so in its metadata (Gymnasium's vector wrappers read it there)."""
+    import gymnasium as gym
+
+    envs = gym.make_vec("ens3/Khepera-v0", num_envs=2, steps=3,
+                        autoreset_mode=AutoresetMode.SAME_STEP)
+    assert envs.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    envs.reset(seed=0)
+    for _ in range(2):
+        envs.step(np.zeros((2, 2)))
+    obs, _, _, truncated, infos = envs.step(np.zeros((2, 2)))
+    assert truncated.all() and infos["_final_obs"].all()
+    assert infos["episode"].tolist() == [1, 1]  # the next episodes have begun
+    envs.close()
