@@ -170,6 +170,7 @@ class SimBodies:
         self._scenes = _Scenes(worlds, self._keys)
         self._shared: dict[str, pymunk.Space] = {}  # a static world's space, by scene key
         self._fresh = 0  # scenes of their own handed out (moving lamps after a restart)
+        self._known: dict[int, tuple[World, str]] = {}  # id → (world, scene key), recent
         self._drive: Drive
         self._moving: _Moving
         self.scene: np.ndarray
@@ -359,7 +360,7 @@ class SimBodies:
 
     def _key(self, world: World) -> str:
         """The scene key of a world (its JSON), remembered for the world objects seen last."""
-        seen = self.__dict__.setdefault("_known", {})
+        seen = self._known
         hit = seen.get(id(world))
         if hit is None or hit[0] is not world:
             if len(seen) > 64:
