@@ -111,7 +111,7 @@ def test_make_vec_passes_the_autoreset_mode() -> None:
     envs.reset(seed=0)
     for _ in range(2):
         envs.step(np.zeros((2, 2)))
-    obs, _, _, truncated, infos = envs.step(np.zeros((2, 2)))
+    _, _, _, truncated, infos = envs.step(np.zeros((2, 2)))
     assert truncated.all() and infos["_final_obs"].all()
     assert infos["episode"].tolist() == [1, 1]  # the next episodes have begun
     envs.close()
