@@ -10,6 +10,7 @@ to step or reset.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -19,9 +20,13 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from ens3.gym import KheperaEnv, KheperaVectorEnv
 
+WORLDS = Path(__file__).resolve().parents[2] / "experiments" / "worlds"
 CASES = [
     ("obstacle", ["open_arena", "simple", "open_arena", "challenging"]),
     ("phototaxis", ["light_open", "light_obstacles", "light_open"]),
+    # lamps that move (each restarted row on its own clock) and a lamp drawn per episode
+    ("phototaxis", [str(WORLDS / "light_heldout_moving.toml"), str(WORLDS / "light_anywhere.toml"),
+                    str(WORLDS / "light_heldout_moving.toml")]),
 ]
 
 
