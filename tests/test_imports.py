@@ -107,7 +107,10 @@ ALLOWED: dict[str, set[str]] = {
     "ens3.workbench": {"ens3.common", "ens3.coordinator", "ens3.worker", "ens3.analysis",
                        "starlette", *DATA},
     "ens3.api": {"ens3.common", "ens3.coordinator", "ens3.worker", *DATA},
-    "ens3.gym": {"ens3.api", "ens3.common", "ens3.worker", "gymnasium", *DATA},
+    # the environments; sb3.py adapts them to Stable-Baselines3 and window.py shows "human"
+    # frames (both imported lazily: neither library is a dependency of ens3)
+    "ens3.gym": {"ens3.api", "ens3.common", "ens3.worker", "gymnasium", "stable_baselines3",
+                 "matplotlib", *DATA},
     "ens3.cli": {"ens3", "typer", "rich", "uvicorn", *DATA},
     "ens3.migrations": {"ens3.coordinator.store", "alembic", "sqlalchemy"},
 }

@@ -14,9 +14,9 @@ import pytest
 import ens3
 from ens3.common.errors import Ens3Error
 from ens3.common.experiment import ChampionSelection
-from ens3.coordinator.algorithms.registry import parse_experiment
 from ens3.common.live import LiveParams
 from ens3.common.messages import JobSpec
+from ens3.coordinator.algorithms.registry import parse_experiment
 from ens3.coordinator.champion import CHAMPION_EPISODE, candidates
 from ens3.coordinator.dispatch.inline import InlineDispatcher
 from ens3.coordinator.evolution import Evolution
