@@ -23,7 +23,7 @@ import typer
 from ens3.common.errors import Ens3Error, fail
 
 MODULES = tuple(f"{group}_commands" for group in (
-    "service", "campaign", "sim", "analysis", "transfer", "robot", "ui", "deploy"))
+    "service", "campaign", "sim", "analysis", "transfer", "robot", "ui", "deploy", "trust"))
 
 # typer's usage errors are click's ClickException (vendored by typer ≥ 0.20, plain click before):
 # found through a public subclass so either layout works.

@@ -71,7 +71,10 @@ class LeaseRequest(Message):
     """``worker_id`` must be the identity of the key the request came on; ``kind`` and
     ``capabilities`` are kept for old workers and ignored: the identity's role decides
     (``keys.target_of``). ``sim_version``: a coordinator leases sim jobs only to workers of
-    its own simulator (``limits.sim_version``), whose episodes give the same lineage."""
+    its own simulator (``limits.sim_version``), whose episodes give the same lineage.
+    ``request``: the worker's name for this request; ``abandoned``: its earlier requests whose
+    reply it stopped waiting for — the coordinator gives back what it leased on them (a reply
+    nobody collects must not hold a generation until its leases lapse)."""
 
     worker_id: Identity
     host: str = Field("", max_length=200, pattern=r"^[ -~]*$")
@@ -79,6 +82,9 @@ class LeaseRequest(Message):
     capabilities: list[Target] = Field(["sim"], max_length=2)
     max_jobs: int = Field(DEFAULT_BATCH, ge=1, le=1024)
     sim_version: str = Field("", max_length=200, pattern=r"^[ -~]*$")
+    request: str = Field("", max_length=32, pattern=r"^[0-9a-f]*$")
+    abandoned: list[Annotated[str, Field(max_length=32, pattern=r"^[0-9a-f]+$")]] = Field(
+        [], max_length=16)
 
 
 class LeasedJob(BaseModel):

@@ -28,7 +28,7 @@ import zenoh
 from ens3.common.errors import Ens3Error
 from ens3.common.experiment import Experiment, load_experiment, parse_experiment
 from ens3.common.live import LiveParams
-from ens3.common.messages import DEFAULT_BATCH, ControlReply, ControlRequest
+from ens3.common.messages import DEFAULT_BATCH, ControlReply, ControlRequest, JobSpec, Result
 from ens3.common.network import Genome, load_genome
 from ens3.common.version import __version__
 from ens3.common.world import load_world
@@ -311,7 +311,14 @@ class ZenohLink:
                    tick: Callable[[], None] | None) -> Dispatcher:
         return ZenohDispatcher(self.session, coord.store, coord.run_id, coord.key, settings,
                                status=coord.status, control=coord.control, on_tick=tick,
-                               held=self.held)
+                               held=self.held, evaluate=_recompute)
+
+
+def _recompute(jobs: Sequence[tuple[int, JobSpec]]) -> list[Result]:
+    """Verification's evaluator: the workers' own code (loaded only where it is used)."""
+    from ens3.worker.job import run_jobs
+
+    return run_jobs(jobs)
 
 
 Link = InlineLink | ZenohLink

@@ -5,6 +5,11 @@ A sim worker leases up to ``--batch`` jobs and runs them as one lockstep batch
 (zenoh reconnects; a lost submit is retried), and on SIGINT/SIGTERM finishes the batch at hand,
 submits what it has, and closes its session — its liveliness token goes, so the coordinator
 releases the rest of its leases at once.
+
+Before its first lease a sim worker runs two tiny episodes (``warm_kernels``): compiling or
+loading the simulator's kernels inside a lease once took longer than the lease. A lease
+request whose reply it stopped waiting for is named in its next request (``abandoned``), and
+the coordinator gives back what that reply leased.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import signal
 import socket
 import time
 import uuid
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from threading import Event
@@ -81,6 +87,25 @@ def evaluate_in_sim(jobs: list[LeasedJob]) -> list[Result]:
         return [Result(job_id=jobs[0].job_id, error=f"worker failed: {type(exc).__name__}: {exc}")]
 
 
+def warm_kernels() -> None:
+    """Compile (or load from numba's cache) the simulator's kernels with two 2-step episodes,
+    an obstacle and a phototaxis one, so no lease pays for it."""
+    from ens3.common.messages import JobSpec
+    from ens3.common.network import Genome
+    from ens3.common.robot import RobotConfig
+    from ens3.common.task import TaskConfig
+    from ens3.common.world import load_world
+    from ens3.worker.job import run_jobs
+
+    for kind, inputs, world in (("obstacle", 8, "open_arena"), ("phototaxis", 16, "light_open")):
+        spec = JobSpec.model_validate({
+            "genome": Genome.empty(inputs, 2).model_dump(), "world": load_world(world).model_dump(),
+            "robot": RobotConfig().model_dump(mode="json"),
+            "task": TaskConfig(kind=kind).model_dump(), "seed": 1, "steps": 2})
+        with contextlib.suppress(Exception):  # a warm-up failing costs only its time
+            run_jobs([(0, spec)])
+
+
 def one_at_a_time(evaluate: Callable[[LeasedJob], Result], stop: Event) -> Evaluate:
     """A one-job evaluator (a real robot) as an :data:`Evaluate`; stops between jobs."""
     def run(jobs: list[LeasedJob]) -> list[Result]:
@@ -109,6 +134,7 @@ class Worker:
             raise Ens3Error(f"worker id {settings.worker_id!r}: letters, digits, '.', '-' "
                             "and '_' only, at most 128")
         self.sim_version = limits.sim_version() if settings.kind == "sim" else ""
+        self._abandoned: deque[str] = deque(maxlen=16)  # lease requests never answered
         self._token = session.liveliness().declare_token(
             keys.worker_token(settings.worker_id, f"{os.getpid()}-{uuid.uuid4().hex[:6]}"))
 
@@ -164,12 +190,17 @@ class Worker:
 
     def _lease(self, run: str) -> list[LeasedJob]:
         s = self.settings
+        request = uuid.uuid4().hex[:16]
         req = LeaseRequest(worker_id=s.worker_id, host=_printable(socket.gethostname()),
                            kind=s.kind, capabilities=s.capabilities, max_jobs=s.batch,
-                           sim_version=self.sim_version)
+                           sim_version=self.sim_version, request=request,
+                           abandoned=list(self._abandoned))
         reply = self._query(keys.lease(run, s.worker_id), encode(req))
         if reply is None:
+            # The coordinator may have leased us jobs on a reply we never got: say so next time
+            self._abandoned.append(request)
             return []
+        self._abandoned.clear()  # heard: the coordinator has given those back
         try:
             return decode(LeaseReply, reply).jobs
         except Ens3Error:
@@ -239,6 +270,8 @@ def worker_main(endpoints: list[str], zenoh_config: str | None, settings: Worker
     install_stop_handlers(stop)
     config = make_config(connect=endpoints, config_file=zenoh_config)
     certified = config_identity(config)
+    if settings.kind == "sim" and evaluate is evaluate_in_sim:
+        warm_kernels()  # before the session: no lease is held, no token counted meanwhile
     session = open_session(config)
     try:
         worker = Worker(session, settings.named(certified), evaluate, stop)

@@ -42,15 +42,16 @@ def test_the_identity_is_the_keys_and_its_prefix_its_role() -> None:
 
 
 def test_tokens_are_bound_to_the_identity_that_leased() -> None:
-    """Another identity's token is refused; a resend of an accepted result by its own
-    identity is still recognised (the store answers 'duplicate')."""
+    """Another identity's token is refused; once the job's result is accepted its token is
+    retired: a resend is refused as such, for its own identity too."""
     book = LeaseBook()
     token = book.issue(1, "worker.a", PAYLOAD)
     assert book.refuse(1, token, 1.0, 10, None, "worker.b") == "the token of another identity's lease"
     assert book.holds_token(1, token, "worker.a") and not book.holds_token(1, token, "worker.b")
     assert book.refuse(1, token, 1.0, 10, None, "worker.a") is None
     book.accepted(1, "worker.a")
-    assert book.holds_token(1, token, "worker.a") and not book.holds_token(1, token, "worker.b")
+    assert not book.holds_token(1, token, "worker.a") and not book.holds_token(1, token, "worker.b")
+    assert "retired" in (book.refuse(1, token, 1.0, 10, None, "worker.a") or "")
 
 
 def test_a_hoarder_is_benched_then_held_to_one_job() -> None:
@@ -110,7 +111,7 @@ def test_verification_checks_newcomers_the_top_and_a_random_share() -> None:
     best individuals, and about 5 % of the rest; nothing already confirmed for the same
     worker is re-computed again."""
     done = [_done(n, e, float(n)) for n in range(100) for e in range(2)]
-    v = Verifier(rng=random.Random(1))
+    v = Verifier(lambda jobs: [], rng=random.Random(1))
     assert v.choose(done) == done  # worker.a is new: everything
     v.held["worker.a"] = v.probation
     chosen = v.choose(done)
@@ -119,8 +120,10 @@ def test_verification_checks_newcomers_the_top_and_a_random_share() -> None:
     assert 0 < len(chosen) - len(top) < 25  # ~5 % of 194
     v.checked.update({d.id: d.worker_id for d in done})
     assert v.choose(done) == []
-    assert agrees(100.0, 10, 100.0 + 1e-5, 10) and not agrees(100.0, 10, 100.1, 10)
-    assert not agrees(100.0, 10, 100.0, 9)
+    assert agrees((100.0, 10, False), (100.0 + 1e-5, 10, False))
+    assert not agrees((100.0, 10, False), (100.1, 10, False))
+    assert not agrees((100.0, 10, False), (100.0, 9, False))
+    assert not agrees((100.0, 10, True), (100.0, 10, False))  # a flipped `bumped` is a lie
 
 
 def test_a_liars_results_are_discarded_and_run_again(store: RunStore, run: int) -> None:  # noqa: F811

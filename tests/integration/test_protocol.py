@@ -88,7 +88,7 @@ def abuse(session: zenoh.Session, db: Path, endpoint: str) -> None:
     assert not ask(session, keys.submit(run, "t1"), nan.encode(), header)[0]
 
     assert submit(session, run, "t1", a, ta) == "accepted"
-    assert submit(session, run, "t1", a, ta) == "duplicate"
+    assert "retired" in submit(session, run, "t1", a, ta)  # a replay of an accepted result
     assert "token" in submit(session, run, "t2", a, ta)  # another identity's lease
     assert "token" in submit(session, run, "t1", 10**9, ta)  # no lease of that job
     assert "token" in submit(session, run, "t2", b, tb)  # the token is t1's only
@@ -105,7 +105,8 @@ def abuse(session: zenoh.Session, db: Path, endpoint: str) -> None:
     status = json.loads(ens3("status", "--connect", endpoint, "--json").stdout)
     counters = status["counters"]
     assert counters["malformed"] == 6
-    assert (counters["duplicate"], counters["rejected_token"]) == (1, 3)
+    assert (counters["rejected_retired"], counters["rejected_token"]) == (1, 3)
+    assert counters["duplicate"] == 0  # a replay is refused from its header, never looked up
     assert counters["control_rejected"] == 2 and counters["control_ok"] == 1
     assert status["params"]["selection"]["gamma"] == 2
     status_names_the_run(endpoint, run)

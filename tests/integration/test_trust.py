@@ -143,7 +143,8 @@ def crash(s: zenoh.Session, run: str) -> None:
         + "[" * 100_000 + "]" * 100_000 + "}]}",
     ):
         ok, err = ask(s, keys.submit(run, "evil"), body.encode(), header)
-        assert not ok and b"SubmitRequest" in err
+        # refused by the parser, or unparsed: more bytes than one lease's result may take
+        assert not ok and (b"SubmitRequest" in err or b"current leases" in err)
     assert send(s, run, "evil", Result(job_id=job.job_id, error="boom",
                                        token=job.token)) == ["pending"]
     started = time.monotonic()

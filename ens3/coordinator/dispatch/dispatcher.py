@@ -22,15 +22,17 @@ fault (full disk, read-only file), which stops the run with one line and leaves 
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import queue
 import sys
 import time
-from collections import Counter
+from collections import Counter, OrderedDict
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import zenoh
 
@@ -51,7 +53,7 @@ from ens3.common.messages import (
 )
 from ens3.coordinator.dispatch.admission import Door
 from ens3.coordinator.dispatch.leases import LeaseBook
-from ens3.coordinator.dispatch.verify import Verifier
+from ens3.coordinator.dispatch.verify import Evaluator, Lie, Verifier
 from ens3.coordinator.store.database import StorageFault
 from ens3.coordinator.store.records import (
     EvaluationResult,
@@ -61,11 +63,28 @@ from ens3.coordinator.store.records import (
 )
 
 BURST = 256  # requests answered in one store transaction at most
+# What one result may take of a submit's body (an error string of limits.MAX_TEXT, escaped):
+# a body is bounded by the leases its header holds, not by the largest submit allowed.
+RESULT_BYTES = 2 * limits.MAX_TEXT + 1024
+REQUESTS_KEPT = 100_000  # lease requests remembered (identity, request) → jobs, to give back
+_T = TypeVar("_T")
+
+
+class Refusal(Ens3Error):
+    """A request refused for what it is (a replay, a repeat), not for being malformed: counted
+    under its own name only."""
 
 
 @dataclass(frozen=True)
 class DispatchSettings:
-    lease_s: float = 30.0  # a leased job not submitted by then goes back to pending
+    # A sim lease lasts what its jobs should take (``LeaseBook.period``), within these bounds;
+    # an identity nobody has timed yet gets ``lease_s``. Not submitted by then: back to pending.
+    lease_s: float = 30.0
+    min_lease_s: float = 3.0
+    # Backup leases at a generation's tail (``LeaseBook.backups``): an idle identity asking
+    # when nothing is pending gets the oldest outstanding job again, once out this long.
+    backups: bool = True
+    backup_after_s: float = 0.5
     # A robot episode runs in real time (2000 steps = 200 s) after an operator's prompt; a
     # robot-worker that dies is noticed at once by its liveliness token, not by this deadline.
     robot_lease_s: float = 1800.0
@@ -95,6 +114,7 @@ class ZenohDispatcher:
         control: Callable[[ControlRequest], ControlReply] | None = None,
         on_tick: Callable[[], None] | None = None,
         held: Counter[str] | None = None,
+        evaluate: Evaluator | None = None,
     ):
         self.session, self.store, self.run_id, self.key = session, store, run_id, run_key
         self.settings, self.status, self.control, self.on_tick = settings, status, control, on_tick
@@ -108,9 +128,16 @@ class ZenohDispatcher:
         self.sim_version = limits.sim_version()
         # ``held``: confirmed results per identity, shared with the process's other dispatchers
         # (``runner.ZenohLink``), so an identity serves its probation once, not once a run.
-        self.verifier = (Verifier(held=Counter() if held is None else held)
-                         if settings.verify else None)
+        # ``evaluate``: what re-computes episodes (the runner passes the workers' code in).
+        if settings.verify and evaluate is None:
+            raise ValueError("verification needs an evaluator (evaluate=...)")
+        self.verifier = (Verifier(evaluate, held=Counter() if held is None else held)
+                         if settings.verify and evaluate is not None else None)
+        self._verifying: ThreadPoolExecutor | None = None  # started at the first verification
         self._quarantined: dict[str, str] = {}  # identity → why, when not for its errors
+        self._requests: OrderedDict[tuple[str, str], list[int]] = OrderedDict()
+        self._job_steps = 0  # steps of the last job leased (a stage's jobs share them)
+        self._load_trust()
         self._refused_once: set[str] = set()  # identities told of once (_say_refused)
         self._inbox: queue.SimpleQueue[tuple[str, str, int, Any]] = queue.SimpleQueue()
         self._next_reap = self._next_announce = 0.0
@@ -131,7 +158,20 @@ class ZenohDispatcher:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def _load_trust(self) -> None:
+        """What earlier coordinators learnt (``Store.trust``): identities they quarantined
+        stay refused, probations already served count."""
+        for identity, t in self.store.trust().items():
+            if self.verifier is not None:
+                self.verifier.held[identity] = max(self.verifier.held[identity], t.held)
+            if t.quarantined is not None:
+                self.book.quarantined.add(identity)
+                self._quarantined[identity] = t.quarantined + " (ens3 trust clear lifts it)"
+
     def close(self) -> None:
+        if self._verifying is not None:
+            self._verifying.shutdown(wait=False, cancel_futures=True)
+            self._verifying = None
         for entity in self._entities:
             entity.undeclare()
         self._drop_waiting()
@@ -190,15 +230,44 @@ class ZenohDispatcher:
                     done = self.store.generation_done(run_id, generation)
                     recheck = time.monotonic() + 1.0
             if self.verifier is None or not self._liars(run_id, generation):
+                self.book.new_generation()
                 return
 
     def _liars(self, run_id: int, generation: int) -> set[str]:
-        """Verify the generation's results; quarantine each identity caught lying and send
-        all its results of the generation back to pending. The liars."""
+        """Verify the generation's results — re-computed on a thread of their own while this
+        one keeps serving —; quarantine each identity caught lying (in the store too: a
+        restart keeps it) and send all its results of the generation back to pending. The
+        liars."""
         assert self.verifier is not None
-        before = self.verifier.evaluations
-        lies = self.verifier.check(self.store.done_jobs(run_id, generation))
-        self.counters["verified"] += self.verifier.evaluations - before
+        chosen = self.verifier.choose(self.store.done_jobs(run_id, generation))
+        if not chosen:
+            return set()
+        lies = self.verifier.judge(chosen, self._off_thread(self.verifier.recompute, chosen))
+        self.counters["verified"] += len(chosen)
+        self._keep_ledger({d.worker_id for d in chosen})
+        return self._quarantine_liars(run_id, generation, lies)
+
+    def _off_thread(self, work: Callable[[Any], _T], arg: Any) -> _T:
+        """``work(arg)`` on the verification thread; requests are served meanwhile."""
+        if self._verifying is None:
+            self._verifying = ThreadPoolExecutor(1, thread_name_prefix="ens3-verify")
+        future = self._verifying.submit(work, arg)
+        while not future.done():
+            self._serve(0.05)
+        return future.result()
+
+    def _keep_ledger(self, workers: set[str]) -> None:
+        """Store the probation counts of these identities while they serve it (after it, a
+        count changes nothing and is not written)."""
+        assert self.verifier is not None
+        held = self.verifier.held
+        due = sorted(w for w in workers if 0 < held[w] <= self.verifier.probation)
+        if due:
+            with self.store.batch():
+                for w in due:
+                    self.store.record_trust(w, held=held[w])
+
+    def _quarantine_liars(self, run_id: int, generation: int, lies: list[Lie]) -> set[str]:
         liars = {lie.worker for lie in lies}
         for worker in sorted(liars):
             lie = next(x for x in lies if x.worker == worker)
@@ -207,8 +276,10 @@ class ZenohDispatcher:
             self.counters["workers_quarantined"] += 1
             self.counters["lies"] += sum(x.worker == worker for x in lies)
             why = (f"result of {worker} discarded: job {lie.job_id} claimed fitness "
-                   f"{lie.claimed[0]:.6g} in {lie.claimed[1]} steps, re-computed "
-                   f"{lie.found[0]:.6g} in {lie.found[1]}")
+                   f"{lie.claimed[0]:.6g} in {lie.claimed[1]} steps (bumped "
+                   f"{lie.claimed[2]}), re-computed {lie.found[0]:.6g} in {lie.found[1]} "
+                   f"(bumped {lie.found[2]})")
+            self.store.record_trust(worker, quarantined=why)
             self.counters["discarded"] += self.store.discard(run_id, generation, worker, why)
             self.store.release_worker(worker)
             print(f"coordinator: worker {worker} quarantined: {why}", file=sys.stderr,
@@ -278,6 +349,8 @@ class ZenohDispatcher:
             return True, self._control(_payload(item))
         except StorageFault:
             raise  # the run stops with one line; nothing half-written, resumable
+        except Refusal as exc:  # counted where it was refused, under its own name
+            return False, str(exc).encode()
         except Ens3Error as exc:
             self.counters["malformed"] += 1
             return False, str(exc).encode()
@@ -323,20 +396,68 @@ class ZenohDispatcher:
             raise Ens3Error(f"simulator version {req.sim_version or '(none)'!r} is not the "
                             f"coordinator's ({self.sim_version}): its episodes would not give "
                             "the same lineage")
-        now = time.time()
+        now, mono = time.time(), time.monotonic()
         self.store.touch_worker(identity, target, req.host, now)  # at most every few s
-        # The lease length follows the job's target (an identity runs one target only).
-        lease_s = self.settings.robot_lease_s if target == "robot" else self.settings.lease_s
-        n = self.book.room(identity, time.monotonic(), self._share(req.max_jobs, identity,
-                                                                   target))
-        jobs = (self.store.lease(identity, {target}, n, lease_s, now, self.run_id)
-                if n > 0 else [])
+        if req.abandoned:
+            self._abandon(identity, req.abandoned)
+        n = self.book.room(identity, mono, self._share(req.max_jobs, identity, target))
+        # The lease length follows the job's target (an identity runs one target only), and
+        # for sim jobs what the batch should take this identity (``LeaseBook.period``).
+        lease_s = (self.settings.robot_lease_s if target == "robot" else
+                   self._period(identity, n * self._job_steps))
+        jobs: list[LeasedJobInfo] = []
+        if n > 0:
+            alive = {w for w, t in self.workers.items() if t == target}
+            jobs = self.store.lease(identity, {target}, n, lease_s, now, self.run_id,
+                                    exclude=self.book.given_back(identity, alive))
         self.counters["leased"] += len(jobs)
-        deadline = time.monotonic() + lease_s
+        batch_steps = sum(j.steps for j in jobs)
+        self._job_steps = jobs[-1].steps if jobs else self._job_steps
         tokens = [self.book.issue(j.id, identity, {"steps": j.steps, "trace": j.trace},
-                                  j.target, deadline, _per_step(j.task_json))
+                                  j.target, mono + lease_s, _per_step(j.task_json), now=mono,
+                                  batch_steps=batch_steps, info=j)
                   for j in jobs]
+        if not jobs and n > 0 and self.settings.backups and not self.book.held.get(identity):
+            jobs, tokens = self._backups(identity, target, now, mono)
+        if req.request and jobs:
+            self._requests[(identity, req.request)] = [j.id for j in jobs]
+            while len(self._requests) > REQUESTS_KEPT:
+                self._requests.popitem(last=False)
         return lease_reply(self.key, jobs, tokens)
+
+    def _period(self, identity: str, steps: int) -> float:
+        s = self.settings
+        return self.book.period(identity, steps, s.min_lease_s, s.lease_s) if steps else s.lease_s
+
+    def _backups(self, identity: str, target: str, now: float,
+                 mono: float) -> tuple[list[LeasedJobInfo], list[str]]:
+        """An idle identity at the generation's tail (nothing pending) gets the oldest
+        outstanding job again (MapReduce's backup tasks): the first valid result wins, the
+        other holder's submit is refused as retired. Nothing changes in the store: the job
+        stays leased to its first holder until one of them submits."""
+        if target != "sim" or self.store.pending(self.run_id):
+            return [], []
+        found = self.book.backups(identity, target, 1, mono, self.settings.backup_after_s,
+                                  self.book.rate() or 0.0)
+        jobs, tokens = [], []
+        for job_id, info in found:
+            period = self._period(identity, info.steps)
+            tokens.append(self.book.issue(job_id, identity, {"steps": info.steps,
+                                                             "trace": info.trace},
+                                          target, mono + period, _per_step(info.task_json),
+                                          now=mono, backup=True, info=info))
+            jobs.append(dataclasses.replace(info, deadline=now + period))
+        self.counters["backup_leased"] += len(jobs)
+        return jobs, tokens
+
+    def _abandon(self, identity: str, requests: list[str]) -> None:
+        """The identity stopped waiting for the replies of these lease requests: what they
+        leased goes back at once (not at the lease's deadline), no bench."""
+        ids = [j for r in requests for j in self._requests.pop((identity, r), [])]
+        back = self.book.abandon(identity, ids) if ids else []
+        if back:
+            self.counters["abandoned"] += self.store.release_jobs(identity, back)
+            self._next_announce = 0.0
 
     def _share(self, asked: int, identity: str, target: str) -> int:
         """At most a fair share, so no worker sits on the generation's tail while the others
@@ -361,18 +482,31 @@ class ZenohDispatcher:
             self.counters["rejected_quarantined"] += 1
             raise Ens3Error(f"worker {identity} is quarantined: no result of it is taken")
         header = read_header(attachment)
-        # The tokens first: a body is parsed only if it carries one lease of this identity.
-        if not any(self.book.holds_token(j, t, identity) for j, t in header.items()):
-            self.counters["rejected_token"] += 1
+        if attachment is not None and len(header) != attachment.count(b",") + 1:
+            self.counters["rejected_repeated"] += 1
+            raise Refusal("a job id appears twice in this submit's header: none is taken")
+        # The tokens first: a body is parsed only if it carries a lease of this identity, and
+        # is bounded by how many it carries (a replay of retired tokens costs a lookup each).
+        valid = sum(self.book.holds_token(j, t, identity) for j, t in header.items())
+        if not valid:
+            retired = any(self.book.is_done(j) for j in header)
+            self.counters["rejected_retired" if retired else "rejected_token"] += 1
+            if retired:
+                raise Refusal("every job of this submit has its result in already (its token "
+                              "is retired)")
             raise Ens3Error(f"no result in this submit carries the token of a lease of "
                             f"{identity}")
-        if len(payload) > limits.MAX_SUBMIT_BYTES and not any(
-                self.book.wants_trace(j) for j in header):
+        bound = (limits.MAX_SUBMIT_BYTES if any(self.book.wants_trace(j) for j in header)
+                 else min(limits.MAX_SUBMIT_BYTES, valid * RESULT_BYTES))
+        if len(payload) > bound:
             self.counters["oversized"] += 1
-            raise Ens3Error(f"submit of {len(payload)} bytes for jobs that asked no trace "
-                            f"(at most {limits.MAX_SUBMIT_BYTES})")
+            raise Ens3Error(f"submit of {len(payload)} bytes for {valid} current leases "
+                            f"(at most {bound})")
         req = decode(SubmitRequest, payload)
         _same_identity(req.worker_id, identity, self.counters)
+        if len({r.job_id for r in req.results}) != len(req.results):
+            self.counters["rejected_repeated"] += 1
+            raise Refusal("a job id appears twice in this submit: none is taken")
         now = time.time()
         outcomes = ["rejected"] * len(req.results)
         good: list[tuple[int, Result]] = []
@@ -381,7 +515,9 @@ class ZenohDispatcher:
                    self.book.refuse(r.job_id, r.token, r.fitness, r.steps, r.error, identity))
             if why is not None:
                 self.counters["rejected"] += 1
-                if "token" in why:
+                if "retired" in why:
+                    self.counters["rejected_retired"] += 1
+                elif "token" in why:
                     self.counters["rejected_token"] += 1
                 else:
                     self.counters["rejected_result"] += 1
@@ -398,9 +534,12 @@ class ZenohDispatcher:
             outcomes[i] = outcome.value
             self.counters[outcome.value] += 1
             if outcome is SubmitOutcome.ACCEPTED:
-                for w in self.book.accepted(r.job_id, identity):
+                for w in self.book.accepted(r.job_id, identity, time.monotonic()):
                     self.counters["workers_quarantined"] += 1
                     self.store.release_worker(w)
+                    self.store.record_trust(w, quarantined=(
+                        f"it reported errors for {self.settings.max_strikes} jobs that "
+                        "other workers evaluated"))
                     print(f"coordinator: worker {w} quarantined: it reported errors for "
                           f"{self.settings.max_strikes} jobs other workers then evaluated",
                           file=sys.stderr, flush=True)
@@ -453,7 +592,7 @@ class ZenohDispatcher:
             del self._tokens[identity]
             self.workers.pop(identity, None)
             # A vanished lease is no failure of its job: back to pending, no attempt used.
-            self.book.vanished(identity)
+            self.book.vanished(identity, time.monotonic(), self.settings.lease_s)
             released = self.store.release_worker(identity, None)
             self.counters["released"] += released
             if released:

@@ -1,7 +1,8 @@
 """Results are checked, not believed (docs/deploy.md, "Trust model"; docs/limits.md).
 
 An episode is deterministic in (genome, world, seed): the coordinator can re-compute any
-result in a lockstep batch of its own (``ens3.worker.job.run_jobs``, the workers' very code).
+result in a lockstep batch of its own (the evaluator it is given: ``ens3.worker.job.run_jobs``,
+the workers' very code, passed in by the runner — dispatch imports no worker code).
 When every selection job of a generation is in, and before selection makes anyone a parent,
 an elite or the champion, ``Verifier.check`` re-computes
 
@@ -13,11 +14,16 @@ an elite or the champion, ``Verifier.check`` re-computes
   matter, and so lands here), and
 * a random ``spot_rate`` share of the other episodes (liars that never reach the top).
 
-A result differing from the re-computation by more than ``TOLERANCE`` (relative, or in its
-steps) names a liar: the dispatcher quarantines that identity, discards all its results of the
+A result differing from the re-computation — its fitness by more than ``TOLERANCE`` (relative),
+its steps, or whether it ``bumped`` — names a liar: the dispatcher quarantines that identity, discards all its results of the
 generation and re-dispatches them (``Store.discard``). Choosing the spot checks at random
 changes nothing in an honest run's lineage: re-computed results equal the workers'. Robot
 episodes cannot be re-computed and are not checked (robot-workers are their own role).
+
+The work is split so the costly part runs off the dispatcher's serving thread: ``choose``
+(what to re-compute) and ``judge`` (what held; the ledger) on it, ``recompute`` (the
+evaluator) on a thread of its own, while the dispatcher keeps answering leases, submits and
+status (``ZenohDispatcher.wait``).
 """
 
 from __future__ import annotations
@@ -25,10 +31,10 @@ from __future__ import annotations
 import random
 import secrets
 from collections import Counter, defaultdict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-from ens3.common.messages import JobSpec
+from ens3.common.messages import JobSpec, Result
 from ens3.coordinator.store.records import DoneJobInfo
 
 TOP = 3  # individuals per generation whose episodes are all re-computed
@@ -37,17 +43,21 @@ PROBATION = 32  # every result of an identity is re-computed until this many hel
 # Same code, same inputs: bit-identical in practice; the margin covers a different CPU's libm.
 TOLERANCE = 1e-6
 
+# What re-computes episodes: (job id, spec) pairs in, one result each, in order.
+Evaluator = Callable[[Sequence[tuple[int, JobSpec]]], list[Result]]
+
 
 @dataclass(frozen=True)
 class Lie:
     job_id: int
     worker: str
-    claimed: tuple[float, int]
-    found: tuple[float, int]
+    claimed: tuple[float, int, bool]  # fitness, steps, bumped
+    found: tuple[float, int, bool]
 
 
 @dataclass
 class Verifier:
+    evaluate: Evaluator
     top: int = TOP
     spot_rate: float = SPOT_RATE
     rng: random.Random = field(default_factory=lambda: random.Random(secrets.randbits(64)))
@@ -70,27 +80,36 @@ class Verifier:
                   or self.rng.random() < self.spot_rate]
         return [d for d in chosen if self.checked.get(d.id) != d.worker_id]
 
-    def check(self, done: Sequence[DoneJobInfo]) -> list[Lie]:
-        """Re-compute the chosen results; the ones that do not hold."""
-        from ens3.worker.job import run_jobs  # the simulator loads only where it is used
+    def recompute(self, chosen: Sequence[DoneJobInfo]) -> list[Result]:
+        """The evaluator's results for the chosen jobs (the costly part: any thread)."""
+        return self.evaluate([(d.id, JobSpec.model_validate(d.payload)) for d in chosen])
 
-        chosen = self.choose(done)
-        if not chosen:
-            return []
-        found = run_jobs([(d.id, JobSpec.model_validate(d.payload)) for d in chosen])
+    def judge(self, chosen: Sequence[DoneJobInfo], found: Sequence[Result]) -> list[Lie]:
+        """Compare the claims with the re-computation; the ones that do not hold. The
+        identities whose results held are credited (``held``)."""
         self.evaluations += len(chosen)
         lies = []
         for d, r in zip(chosen, found, strict=True):
-            if r.error is None and agrees(d.fitness, d.steps, r.fitness, r.steps):
+            claimed = (d.fitness, d.steps, d.bumped)
+            if r.error is None and agrees(claimed, (r.fitness, r.steps, r.bumped)):
                 self.checked[d.id] = d.worker_id
                 self.held[d.worker_id] += 1
             else:
-                lies.append(Lie(d.id, d.worker_id, (d.fitness, d.steps), (r.fitness, r.steps)))
+                lies.append(Lie(d.id, d.worker_id, claimed, (r.fitness, r.steps, r.bumped)))
         if len(self.checked) > 1_000_000:  # old generations' jobs are never asked again
             self.checked.clear()
         return lies
 
+    def check(self, done: Sequence[DoneJobInfo]) -> list[Lie]:
+        """Choose, re-compute and judge in the calling thread; the results that do not hold."""
+        chosen = self.choose(done)
+        return self.judge(chosen, self.recompute(chosen)) if chosen else []
 
-def agrees(fitness: float, steps: int, found_fitness: float, found_steps: int) -> bool:
-    return steps == found_steps and abs(fitness - found_fitness) <= TOLERANCE * max(
-        1.0, abs(found_fitness))
+
+def agrees(claimed: tuple[float, int, bool], found: tuple[float, int, bool]) -> bool:
+    """Whether a claimed (fitness, steps, bumped) is the re-computed one: the whole result,
+    so a worker flipping ``bumped`` (which selection and the lineage read) is caught."""
+    fitness, steps, bumped = claimed
+    found_fitness, found_steps, found_bumped = found
+    return (steps == found_steps and bool(bumped) == bool(found_bumped)
+            and abs(fitness - found_fitness) <= TOLERANCE * max(1.0, abs(found_fitness)))

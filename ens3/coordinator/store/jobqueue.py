@@ -84,11 +84,14 @@ def insert_jobs(s: Session, jobs: Sequence[NewJob], now: float) -> None:
 
 def lease(
     s: Session, worker_id: str, capabilities: Iterable[str], max_jobs: int, deadline: float,
-    run_id: int | None,
+    run_id: int | None, exclude: Sequence[int] = (),
 ) -> list[LeasedJobInfo]:
-    """Lease up to ``max_jobs`` of the oldest pending jobs this worker can run."""
+    """Lease up to ``max_jobs`` of the oldest pending jobs this worker can run, none of
+    ``exclude`` (jobs it gave back: ``LeaseBook.given_back``)."""
     db = driver(s)
-    ids = _oldest_pending(db, capabilities, max_jobs, run_id)
+    skip = set(exclude)
+    ids = _oldest_pending(db, capabilities, max_jobs + len(skip), run_id)
+    ids = [i for i in ids if i not in skip][:max_jobs]
     jobs = []
     for chunk in _chunks(ids):
         rows = db.execute(_LEASE.format(marks=_marks(chunk)), (worker_id, deadline, *chunk))
@@ -289,6 +292,16 @@ def release_worker(s: Session, worker_id: str, max_attempts: int | None) -> int:
     return _requeue(s, JobRow.lease_owner == worker_id, error, max_attempts)
 
 
+def release_jobs(s: Session, worker_id: str, job_ids: Sequence[int]) -> int:
+    """The worker gave these leases back (it never got the reply that leased them): pending
+    again, the attempt refunded; how many."""
+    n = 0
+    for chunk in _chunks(sorted(set(job_ids))):
+        n += _requeue(s, (JobRow.lease_owner == worker_id) & JobRow.id.in_(chunk),
+                      f"worker {worker_id} gave the lease back", None, refund=True)
+    return n
+
+
 def release_run(s: Session, run_id: int) -> int:
     """A restarted coordinator gives back every lease of its run; how many. Those leases do
     not use up an attempt: a coordinator killed ten times must not quarantine the jobs that
@@ -399,7 +412,7 @@ def done_jobs(s: Session, run_id: int, generation: int) -> list[DoneJobInfo]:
     """The generation's done selection jobs with their accepted results, by job id."""
     e, j = EVALUATIONS.c, JOBS.c
     stmt = (select(j.id, j.number, j.episode, j.payload, e.worker_id, e.fitness, e.steps,
-                   e.target)
+                   e.target, e.bumped)
             .join(EVALUATIONS, e.job_id == j.id)
             .where(j.run_id == run_id, j.generation == generation, j.purpose == "selection",
                    j.state == "done")

@@ -34,6 +34,7 @@ from ens3.coordinator.store.records import (
     RunStore,
     Submission,
     SubmitOutcome,
+    TrustInfo,
     WorkerInfo,
 )
 
@@ -68,6 +69,7 @@ class MemoryStore:
         self._jobs: dict[int, _Job] = {}
         self._evals: dict[int, tuple[str, EvaluationResult]] = {}
         self._workers: dict[str, WorkerInfo] = {}
+        self._trust: dict[str, TrustInfo] = {}
 
     # ---- runs -----------------------------------------------------------------------------------
 
@@ -183,13 +185,15 @@ class MemoryStore:
         return ids
 
     def lease(self, worker_id: str, capabilities: set[str], max_jobs: int, lease_s: float = 60.0,
-              now: float | None = None, run_id: int | None = None) -> list[LeasedJobInfo]:
+              now: float | None = None, run_id: int | None = None,
+              exclude: Sequence[int] = ()) -> list[LeasedJobInfo]:
         deadline = (time.time() if now is None else now) + lease_s
         out: list[LeasedJobInfo] = []
+        skip = set(exclude)
         for job in self._jobs.values():  # ids ascending: oldest first
             if len(out) >= max_jobs:
                 break
-            mine = run_id is None or job.spec.run_id == run_id
+            mine = (run_id is None or job.spec.run_id == run_id) and job.id not in skip
             if mine and job.state == "pending" and job.spec.target in capabilities:
                 job.state, job.owner, job.deadline = "leased", worker_id, deadline
                 job.attempts += 1
@@ -247,6 +251,28 @@ class MemoryStore:
                                    f"worker {worker_id} left while holding the lease",
                                    max_attempts)
 
+    def release_jobs(self, worker_id: str, job_ids: Sequence[int]) -> int:
+        ids = set(job_ids)
+        hit = [j for j in self._jobs.values()
+               if j.state == "leased" and j.owner == worker_id and j.id in ids]
+        for job in hit:  # given back: the attempt is refunded (as jobqueue.release_jobs)
+            job.attempts = max(0, job.attempts - 1)
+        return self._requeue_where(lambda j: j.owner == worker_id and j.id in ids,
+                                   f"worker {worker_id} gave the lease back", None)
+
+    def trust(self) -> dict[str, TrustInfo]:
+        return dict(sorted(self._trust.items()))
+
+    def record_trust(self, identity: str, held: int | None = None,
+                     quarantined: str | None = None) -> None:
+        old = self._trust.get(identity, TrustInfo(identity, 0, None, 0.0))
+        self._trust[identity] = TrustInfo(identity, old.held if held is None else held,
+                                          old.quarantined if quarantined is None else quarantined,
+                                          time.time())
+
+    def clear_trust(self, identity: str) -> bool:
+        return self._trust.pop(identity, None) is not None
+
     def release_run(self, run_id: int) -> int:
         hit = [j for j in self._jobs.values() if j.state == "leased" and j.spec.run_id == run_id]
         for job in hit:  # a restart's lease does not use up an attempt (as jobqueue.release_run)
@@ -265,7 +291,7 @@ class MemoryStore:
             if (j.state == "done" and j.spec.run_id == run_id and j.spec.purpose == "selection"
                     and j.spec.generation == generation):
                 out.append(DoneJobInfo(job_id, j.spec.number, j.spec.episode, j.spec.payload,
-                                       worker, r.fitness, r.steps, r.target))
+                                       worker, r.fitness, r.steps, r.target, r.bumped))
         return out
 
     def discard(self, run_id: int, generation: int, worker_id: str, why: str) -> int:

@@ -235,3 +235,17 @@ class TraceRow(Base):
     number: Mapped[int] = mapped_column(Integer)
     format: Mapped[str] = mapped_column(String)
     data: Mapped[dict[str, Any]]
+
+
+class TrustRow(Base):
+    """What the coordinator learnt of an identity's results (docs/deploy.md, "Trust model"):
+    how many of them held up to re-computation (its probation's ledger), and, once caught
+    lying or erring, why it is quarantined — kept across restarts until an operator clears it
+    (``ens3 trust clear``)."""
+
+    __tablename__ = "trust"
+
+    identity: Mapped[str] = mapped_column(String, primary_key=True)
+    held: Mapped[int] = mapped_column(Integer)
+    quarantined: Mapped[str | None] = mapped_column(String, nullable=True)
+    updated_at: Mapped[float] = mapped_column(Float)

@@ -203,6 +203,7 @@ class DoneJobInfo:
     fitness: float
     steps: int
     target: str
+    bumped: bool = False
 
 
 @dataclass(frozen=True)
@@ -215,6 +216,17 @@ class WorkerInfo:
     first_seen: float
     last_seen: float
     jobs_done: int
+
+
+@dataclass(frozen=True)
+class TrustInfo:
+    """A row of ``trust``: results of the identity that held up to re-computation, and why
+    it is quarantined (None: it is not)."""
+
+    identity: str
+    held: int
+    quarantined: str | None
+    updated_at: float
 
 
 class SubmitOutcome(enum.Enum):
@@ -265,7 +277,8 @@ class RunStore(Protocol):
     # the job queue
     def create_jobs(self, jobs: Sequence[NewJob]) -> list[int]: ...
     def lease(self, worker_id: str, capabilities: set[str], max_jobs: int, lease_s: float = 60.0,
-              now: float | None = None, run_id: int | None = None) -> list[LeasedJobInfo]: ...
+              now: float | None = None, run_id: int | None = None,
+              exclude: Sequence[int] = ()) -> list[LeasedJobInfo]: ...
     def submit_many(self, items: Sequence[Submission],
                     now: float | None = None) -> list[SubmitOutcome]: ...
     def fail(self, job_id: int, worker_id: str, error: str, now: float,
@@ -285,3 +298,9 @@ class RunStore(Protocol):
     def touch_worker(self, worker_id: str, kind: str, host: str, now: float) -> None: ...
     def batch(self) -> AbstractContextManager[None]: ...
     def workers(self) -> list[WorkerInfo]: ...
+    def release_jobs(self, worker_id: str, job_ids: Sequence[int]) -> int: ...
+    # trust (verification's probation and quarantine, kept across restarts)
+    def trust(self) -> dict[str, TrustInfo]: ...
+    def record_trust(self, identity: str, held: int | None = None,
+                     quarantined: str | None = None) -> None: ...
+    def clear_trust(self, identity: str) -> bool: ...

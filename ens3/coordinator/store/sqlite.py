@@ -40,7 +40,7 @@ from sqlalchemy import Engine, func, insert, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from ens3.common.errors import Ens3Error
-from ens3.coordinator.store import generations, jobqueue, lineage, queries
+from ens3.coordinator.store import generations, jobqueue, lineage, queries, trust
 from ens3.coordinator.store.database import (
     StorageFault,
     fault_of,
@@ -71,6 +71,7 @@ from ens3.coordinator.store.records import (
     RunInfo,
     Submission,
     SubmitOutcome,
+    TrustInfo,
     WorkerInfo,
 )
 
@@ -409,14 +410,16 @@ class Store:
 
     def lease(
         self, worker_id: str, capabilities: set[str], max_jobs: int, lease_s: float = 60.0,
-        now: float | None = None, run_id: int | None = None,
+        now: float | None = None, run_id: int | None = None, exclude: Sequence[int] = (),
     ) -> list[LeasedJobInfo]:
-        """Lease up to ``max_jobs`` oldest pending jobs whose target is in ``capabilities``."""
+        """Lease up to ``max_jobs`` oldest pending jobs whose target is in ``capabilities``,
+        none of ``exclude``."""
         deadline = (time.time() if now is None else now) + lease_s
         if max_jobs < 1 or not capabilities:
             return []
         with self._write() as s:
-            jobs = jobqueue.lease(s, worker_id, capabilities, max_jobs, deadline, run_id)
+            jobs = jobqueue.lease(s, worker_id, capabilities, max_jobs, deadline, run_id,
+                                  exclude)
             for job in jobs:
                 self._pending.take(job.run_id, 1)
             return jobs
@@ -467,6 +470,25 @@ class Store:
         ``max_attempts``, jobs out of attempts are quarantined instead); how many."""
         with self._write() as s:
             return self._put_back(jobqueue.release_worker(s, worker_id, max_attempts))
+
+    def release_jobs(self, worker_id: str, job_ids: Sequence[int]) -> int:
+        """The worker's leases of these jobs go back to pending (it gave them back)."""
+        with self._write() as s:
+            return self._put_back(jobqueue.release_jobs(s, worker_id, job_ids))
+
+    def trust(self) -> dict[str, TrustInfo]:
+        """What verification learnt of each identity (``ens3.coordinator.store.trust``)."""
+        with self._read() as s:
+            return trust.trust(s)
+
+    def record_trust(self, identity: str, held: int | None = None,
+                     quarantined: str | None = None) -> None:
+        with self._write() as s:
+            trust.record(s, identity, time.time(), held, quarantined)
+
+    def clear_trust(self, identity: str) -> bool:
+        with self._write() as s:
+            return trust.clear(s, identity)
 
     def release_run(self, run_id: int) -> int:
         """Every leased job of the run → pending (a coordinator restarting cannot tell which
