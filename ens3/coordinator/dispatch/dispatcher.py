@@ -489,7 +489,7 @@ class ZenohDispatcher:
         # is bounded by how many it carries (a replay of retired tokens costs a lookup each).
         valid = sum(self.book.holds_token(j, t, identity) for j, t in header.items())
         if not valid:
-            retired = any(self.book.is_done(j) for j in header)
+            retired = any(self.book.retired_for(j, identity) for j in header)
             self.counters["rejected_retired" if retired else "rejected_token"] += 1
             if retired:
                 raise Refusal("every job of this submit has its result in already (its token "

@@ -74,7 +74,8 @@ class LeaseBook:
     max_strikes: int = 3
     _leases: dict[int, dict[str, _Lease]] = field(default_factory=dict)  # job → worker → lease
     _failures: dict[int, list[str]] = field(default_factory=dict)  # job → workers that failed it
-    _done: OrderedDict[int, str] = field(default_factory=OrderedDict)  # job → whose result won
+    # job whose result is in → the identities that held a lease of it then (their tokens retired)
+    _done: OrderedDict[int, frozenset[str]] = field(default_factory=OrderedDict)
     strikes: Counter[str] = field(default_factory=Counter)
     quarantined: set[str] = field(default_factory=set)
     seen: dict[str, set[str]] = field(default_factory=dict)  # target → workers that leased
@@ -136,7 +137,7 @@ class LeaseBook:
         lease = leases.get(worker) if worker is not None else next(
             (x for x in leases.values() if secrets.compare_digest(x.token, token)), None)
         if lease is None or not secrets.compare_digest(lease.token, token):
-            if job_id in self._done:
+            if self.retired_for(job_id, worker):
                 self.retired += 1
                 return "a retired token: the job's result is in"
             if any(secrets.compare_digest(x.token, token) for x in leases.values()):
@@ -158,7 +159,7 @@ class LeaseBook:
             self._all_rates.append(rate)
         for lease in leases.values():
             self._uncount(lease)
-        self._done[job_id] = worker
+        self._done[job_id] = frozenset(leases) | {worker}
         while len(self._done) > DONE_KEPT:
             self._done.popitem(last=False)
         self._gave_back.pop(job_id, None)
@@ -177,8 +178,10 @@ class LeaseBook:
                 newly.append(w)
         return newly
 
-    def is_done(self, job_id: int) -> bool:
-        return job_id in self._done
+    def retired_for(self, job_id: int, worker: str | None) -> bool:
+        """Whether the job's result is in and ``worker`` held a lease of it (None: anyone)."""
+        holders = self._done.get(job_id)
+        return holders is not None and (worker is None or worker in holders)
 
     def failed(self, job_id: int, worker: str, able: int, target: str = "sim") -> bool:
         """``worker`` reported an error for the job; True if the job should be quarantined:

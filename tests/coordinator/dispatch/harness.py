@@ -84,6 +84,13 @@ class Peer:
         assert ok, body
         return decode(LeaseReply, body).jobs
 
+    def lease_refusal(self) -> str:
+        """The coordinator's error reply to a lease request (the test expects a refusal)."""
+        req = LeaseRequest(worker_id=self.identity, sim_version=_sim_version())
+        ok, body = ask(self.session, keys.lease(RUN_KEY, self.identity), encode(req))
+        assert not ok, body
+        return body.decode()
+
     def submit(self, results: list[Result], header: bytes | None = None,
                body: bytes | None = None) -> str | list[str]:
         """The outcomes, or 'refused: …' when the whole submit is refused."""

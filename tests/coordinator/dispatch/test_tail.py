@@ -10,7 +10,7 @@ from pathlib import Path
 from ens3.common.messages import LeasedJob, SubmitRequest, encode, submit_header
 from ens3.coordinator.dispatch.dispatcher import DispatchSettings
 from ens3.coordinator.dispatch.leases import LeaseBook
-from tests.coordinator.dispatch.harness import Peer, result, served, wait_for
+from tests.coordinator.dispatch.harness import Peer, Served, result, served, wait_for
 
 NO_VERIFY = DispatchSettings(verify=False, backup_after_s=0.0)
 
@@ -56,23 +56,26 @@ def test_a_vanisher_never_gets_its_job_back_and_is_benched_the_second_time(
     """An identity that drops its liveliness token while holding a job is not given that job
     again in the generation while another identity could run it; vanishing with a job a second
     time within the window benches it (no job at all) like a lapse."""
-    with served(fresh_db, size=2, settings=NO_VERIFY) as s:
+    with served(fresh_db, size=3, settings=NO_VERIFY) as s:
         staller = s.peer("worker.staller")
         first = staller.lease(max_jobs=1)
-        honest = s.peer("worker.honest")
         assert len(first) == 1
-        staller.vanish()
-        wait_for(lambda: "worker.staller" not in s.dispatcher.workers)
-        staller.appear()
-        wait_for(lambda: "worker.staller" in s.dispatcher.workers)
-        again = staller.lease()
-        assert [j.job_id for j in again] != [first[0].job_id] and len(again) == 1
-        assert [j.job_id for j in honest.lease()] == [first[0].job_id]
-        staller.vanish()
-        wait_for(lambda: "worker.staller" not in s.dispatcher.workers)
-        staller.appear()
-        wait_for(lambda: "worker.staller" in s.dispatcher.workers)
-        assert staller.lease() == []  # benched: not even a backup
+        honest = s.peer("worker.honest")
+        _flicker(s, staller)
+        again = staller.lease()  # held to one job after vanishing, and not the one it dropped
+        assert len(again) == 1 and again[0].job_id != first[0].job_id
+        assert [j.job_id for j in honest.lease(max_jobs=1)] == [first[0].job_id]
+        _flicker(s, staller)
+        assert staller.lease() == []  # benched: the third job is pending, yet none for it
+        assert len(honest.lease() + honest.lease()) == 2  # both left, for the honest one
+
+
+def _flicker(s: Served, peer: Peer) -> None:
+    """The peer drops its liveliness token and declares a new one at once."""
+    peer.vanish()
+    wait_for(lambda: peer.identity not in s.dispatcher.workers)
+    peer.appear()
+    wait_for(lambda: peer.identity in s.dispatcher.workers)
 
 
 def test_a_reply_nobody_collected_is_given_back(fresh_db: Path) -> None:
@@ -103,6 +106,7 @@ def test_replays_and_repeats_are_refused_before_any_work(fresh_db: Path) -> None
         assert isinstance(replay, str) and "retired" in replay
         twice = [result(jobs[1]), result(jobs[1])]
         assert "twice" in str(w.submit(twice))
+        assert "twice" in str(w.submit([result(jobs[1])], header=submit_header(twice)))
         header = submit_header([result(jobs[1])])
         body = encode(SubmitRequest(worker_id="worker.w", results=twice))
         assert "twice" in str(w.submit([], header=header, body=body))
@@ -110,7 +114,7 @@ def test_replays_and_repeats_are_refused_before_any_work(fresh_db: Path) -> None
         big = encode(SubmitRequest(worker_id="worker.w", results=copies))
         assert "at most" in str(w.submit([], header=header, body=big))
         c = s.dispatcher.counters
-        assert c["rejected_retired"] == 1 and c["rejected_repeated"] == 2 and c["oversized"] == 1
+        assert c["rejected_retired"] == 1 and c["rejected_repeated"] == 3 and c["oversized"] == 1
         assert c["duplicate"] == 0 and c["accepted"] == 1
         assert w.submit([result(j) for j in jobs[1:]]) == ["accepted"] * 2
         wait_for(s.closed.is_set)
