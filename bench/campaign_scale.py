@@ -91,6 +91,7 @@ class Measured:
     steady_per_s: float = 0.0  # evaluations/s from then to the end
     steady_gap_s: float = 0.0  # the longest wait of any run between two of its generations
     verified: tuple[int, int] = (0, 0)  # results the coordinator re-computed, of those accepted
+    backups: tuple[int, int] = (0, 0)  # backup leases at generations' tails, and those that won
 
     @property
     def evals_per_s(self) -> float:
@@ -117,7 +118,15 @@ def campaign(runs: int, workers: int, generations: int) -> Measured:
         with closing(sqlite3.connect(db)) as con:
             m = _read(con, workers, runs, wall, generations)
         m.verified = _verified(done.stderr)
+        m.backups = _backups(done.stderr)
         return m
+
+
+def _backups(stderr: str) -> tuple[int, int]:
+    """Backup leases and backups whose result came first, summed over the runs' lines
+    "coordinator: backups leased X, won Y" (each backup leased is one extra evaluation)."""
+    found = re.findall(r"backups leased (\d+), won (\d+)", stderr)
+    return sum(int(x) for x, _ in found), sum(int(y) for _, y in found)
 
 
 def _verified(stderr: str) -> tuple[int, int]:
@@ -173,6 +182,9 @@ def _show(m: Measured) -> None:
           f"{m.workers_per_run[1]}; Jain's index over the {m.workers} workers {m.jain:.3f}; "
           f"the coordinator re-computed {m.verified[0]} of {m.verified[1]} accepted results "
           "(every identity's first 32 on probation, the top 3 a generation, 5 % at random)")
+    print(f"   backup leases at generations' tails: {m.backups[0]} (extra evaluations, "
+          f"{100 * m.backups[0] / max(1, m.evaluations):.1f} % of the selection evaluations), "
+          f"{m.backups[1]} of them first in")
 
 
 def main() -> None:
@@ -211,6 +223,8 @@ def main() -> None:
             "first_done_s_max": round(main_run.first_done_s[1], 1),
             "workers_per_run_min": main_run.workers_per_run[0], "jain": round(main_run.jain, 4),
             "verified": main_run.verified[0], "accepted": main_run.verified[1],
+            "backups": main_run.backups[0], "backups_won": main_run.backups[1],
+            "worst_gap_s_2_workers": round(two.worst_gap_s, 1),
             "loadavg": [round(x, 2) for x in (load[0], os.getloadavg()[0])]}))
 
 

@@ -106,7 +106,7 @@ def abuse(session: zenoh.Session, db: Path, endpoint: str) -> None:
     counters = status["counters"]
     assert counters["malformed"] == 6
     assert (counters["rejected_retired"], counters["rejected_token"]) == (1, 3)
-    assert counters["duplicate"] == 0  # a replay is refused from its header, never looked up
+    assert "duplicate" not in counters  # a replay is refused from its header, never looked up
     assert counters["control_rejected"] == 2 and counters["control_ok"] == 1
     assert status["params"]["selection"]["gamma"] == 2
     status_names_the_run(endpoint, run)

@@ -181,6 +181,11 @@ class ZenohDispatcher:
             print(f"coordinator: verification re-computed {c['verified']} of "
                   f"{c['accepted']} accepted results ({share:.1f} %), caught {c['lies']} lies",
                   file=sys.stderr, flush=True)
+        if self._entities and self.counters["backup_leased"]:
+            c = self.counters
+            print(f"coordinator: backups leased {c['backup_leased']}, won {c['backup_won']}; "
+                  f"results refused as retired {c['rejected_retired']}", file=sys.stderr,
+                  flush=True)
         self._entities.clear()
 
     def _drop_waiting(self) -> None:
@@ -530,10 +535,12 @@ class ZenohDispatcher:
                     r = r.model_copy(update={"trace": None})
                 good.append((i, r))
         items = [(r.job_id, identity, _evaluation(r)) for _, r in good]
+        backups = {r.job_id for _, r in good if self.book.is_backup(r.job_id, identity)}
         for (i, r), outcome in zip(good, self.store.submit_many(items, now), strict=True):
             outcomes[i] = outcome.value
             self.counters[outcome.value] += 1
             if outcome is SubmitOutcome.ACCEPTED:
+                self.counters["backup_won"] += r.job_id in backups
                 for w in self.book.accepted(r.job_id, identity, time.monotonic()):
                     self.counters["workers_quarantined"] += 1
                     self.store.release_worker(w)

@@ -178,6 +178,10 @@ class LeaseBook:
                 newly.append(w)
         return newly
 
+    def is_backup(self, job_id: int, worker: str) -> bool:
+        lease = self._leases.get(job_id, {}).get(worker)
+        return lease is not None and lease.backup
+
     def retired_for(self, job_id: int, worker: str | None) -> bool:
         """Whether the job's result is in and ``worker`` held a lease of it (None: anyone)."""
         holders = self._done.get(job_id)
