@@ -20,8 +20,23 @@ It prints the lineage hash of both runs, evaluations lost and duplicated, how th
 messages were answered, the re-computations verification cost, and the coordinator's peak
 memory (VmHWM, the largest of its lives).
 
+Then the attacks on time (issue 35), each in a run of its own with two honest workers and no
+kills (``--timed-generations`` generations), beside an honest run of the same size:
+
+* a *stalling vanisher*: leases one job, drops its liveliness token just before the lease's
+  deadline, declares a new one and leases again at once, for ever;
+* a *slowloris*: leases one job and sends its true result 0.9 × the lease period late;
+* a *replayer*: evaluates a job honestly, then sends 1,024 copies of that accepted result per
+  submit, 100 submits a second;
+* a *bumper*: true fitness and steps, ``bumped`` flipped (a new identity once caught).
+
+For each: how long the run's longest generation stayed open and the run's serving time against
+the honest run's (a ratio), the attacker's lease period, what its messages met, and whether the
+lineage equals ``ens3 run --inline``'s.
+
     python bench/chaos.py [--generations 240] [--worker-kills 20] [--coordinator-kills 10]
-                          [--hostile 10000]
+                          [--hostile 10000] [--timed-generations 12]
+                          [--attacks vanisher,slowloris,replayer,bumper]
     python bench/chaos.py --smoke     # a tiny size, for the suite: seconds
 """
 
@@ -30,6 +45,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import hashlib
+import itertools
 import json
 import os
 import random
@@ -271,6 +287,169 @@ class Hostile(threading.Thread):
             self.answers["flood: 7 MB submits sent"] += self.flood
 
 
+class Attacker(threading.Thread):
+    """One attack on time (see the module doc), by a peer with working credentials."""
+
+    def __init__(self, kind: str, endpoint: str, db: Path, stop: threading.Event):
+        super().__init__(daemon=True)
+        self.kind, self.endpoint, self.db, self.stop = kind, endpoint, db, stop
+        self.answers: Counter[str] = Counter()
+        self.periods: list[float] = []  # lease periods it was given, s
+        self.same_job = self.leases = 0  # leases of the very job it had just given back
+        self.identity = f"worker.{kind}"
+        self.caught = 0
+
+    def run(self) -> None:
+        s = open_session(make_config(connect=[self.endpoint]))
+        self.token = s.liveliness().declare_token(keys.worker_token(self.identity, "0"))
+        last: int | None = None
+        try:
+            while not self.stop.is_set():
+                run = run_key(self.db)
+                jobs = self.lease(s, run, 1) if run else []
+                if not jobs:
+                    self.stop.wait(0.05)
+                    continue
+                job = jobs[0]
+                self.leases += 1
+                self.same_job += job.job_id == last
+                last = job.job_id
+                self.periods.append(job.deadline - time.time())
+                assert run is not None
+                getattr(self, self.kind)(s, run, job)
+        finally:
+            s.close()
+
+    def lease(self, s: zenoh.Session, run: str, n: int) -> list[LeasedJob]:
+        req = LeaseRequest(worker_id=self.identity, max_jobs=n, sim_version=limits.sim_version())
+        try:
+            for reply in s.get(keys.lease(run, self.identity), timeout=2.0, payload=encode(req)):
+                if reply.ok is not None:
+                    return decode(LeaseReply, bytes(reply.ok.payload.to_bytes())).jobs
+                why = bytes(reply.err.payload.to_bytes()).decode()
+                self.answers["lease refused: " + why[:60]] += 1
+                if "quarantined" in why and self.kind == "bumper":  # caught: a new certificate
+                    self.caught += 1
+                    self.identity = f"worker.bumper{self.caught}"
+        except zenoh.ZError:
+            pass
+        return []
+
+    def send(self, s: zenoh.Session, run: str, results: list[Result],
+             header: bytes | None = None) -> str:
+        body = encode(SubmitRequest(worker_id=self.identity, results=results))
+        try:
+            for reply in s.get(keys.submit(run, self.identity), payload=body, timeout=2.0,
+                               attachment=header or submit_header(results)):
+                if reply.ok is None:
+                    return "refused: " + bytes(reply.err.payload.to_bytes()).decode()[:50]
+                return ",".join(sorted(set(decode(SubmitReply, bytes(
+                    reply.ok.payload.to_bytes())).outcomes)))
+        except zenoh.ZError:
+            pass
+        return "no reply"
+
+    def vanisher(self, s: zenoh.Session, run: str, job: LeasedJob) -> None:
+        self.stop.wait(max(0.0, job.deadline - time.time() - 0.3))
+        self.token.undeclare()  # just before the deadline: gone, and back at once
+        self.token = s.liveliness().declare_token(
+            keys.worker_token(self.identity, str(self.leases)))
+
+    def slowloris(self, s: zenoh.Session, run: str, job: LeasedJob) -> None:
+        from ens3.worker.job import run_jobs
+
+        late = time.time() + 0.9 * (job.deadline - time.time())
+        result = run_jobs([(job.job_id, job.spec)])[0].model_copy(update={"token": job.token})
+        self.stop.wait(max(0.0, late - time.time()))
+        self.answers["true result 0.9 x late: " + self.send(s, run, [result])] += 1
+
+    def replayer(self, s: zenoh.Session, run: str, job: LeasedJob) -> None:
+        from ens3.worker.job import run_jobs
+
+        result = run_jobs([(job.job_id, job.spec)])[0].model_copy(update={"token": job.token})
+        self.answers["honest: " + self.send(s, run, [result])] += 1
+        copies = [result] * 1024
+        header = b",".join([f"{job.job_id}:{job.token}".encode()] * 1024)
+        until = time.monotonic() + 2.0
+        while time.monotonic() < until and not self.stop.is_set():
+            self.answers["1,024 copies: " + self.send(s, run, copies, header)] += 1
+            self.answers["1,024 copies, one header pair: "
+                          + self.send(s, run, copies, submit_header([result]))] += 1
+            self.stop.wait(0.02)  # with two sends a round: ~100 submits a second
+
+    def bumper(self, s: zenoh.Session, run: str, job: LeasedJob) -> None:
+        from ens3.worker.job import run_jobs
+
+        r = run_jobs([(job.job_id, job.spec)])[0]
+        lie = r.model_copy(update={"token": job.token, "bumped": not r.bumped})
+        self.answers["bumped flipped: " + self.send(s, run, [lie])] += 1
+
+
+def timed_run(t: Path, generations: int, attacks: list[str]) -> dict[str, Any]:
+    """One run of TINY with two honest workers and the ``attacks``: its figures."""
+    name = "-".join(attacks) or "honest"
+    db, log = t / f"{name}.sqlite", t / f"{name}.log"
+    endpoint = loopback_endpoint()
+    coord = spawn(["coordinator", str(TINY), "--db", str(db), "--generations",
+                   str(generations), "--listen", endpoint], log)
+    workers = [spawn(["worker", "--connect", endpoint], log) for _ in range(2)]
+    stop = threading.Event()
+    attackers = [Attacker(kind, endpoint, db, stop) for kind in attacks]
+    for a in attackers:
+        a.start()
+    try:
+        coord.wait(900)
+    finally:
+        stop.set()
+        for p in (*workers, coord):
+            kill(p)
+        for a in attackers:
+            a.join(30)
+    if not finished(db):
+        raise SystemExit(f"the {name} run did not finish; its log:\n{log.read_text()[-3000:]}")
+    t0 = query(db, "SELECT MIN(created_at) FROM evaluations")[0][0]
+    times = [t0] + [c for (c,) in query(db, "SELECT completed_at FROM generations "
+                                            "ORDER BY generation")]
+    return {"name": name, "db": db, "serving_s": times[-1] - t0,
+            "open_s": max(b - a for a, b in itertools.pairwise(times)),
+            "attackers": attackers,
+            "from_attackers": query(db, "SELECT count(*) FROM evaluations WHERE worker_id IN "
+                                        "('worker.vanisher', 'worker.slowloris', "
+                                        "'worker.replayer') OR worker_id LIKE 'worker.bumper%'"
+                                    )[0][0],
+            "log": log.read_text(errors="replace")}
+
+
+def timing(ref: Path, t: Path, generations: int, attacks: list[list[str]]) -> None:
+    """The attacks on time, each against the honest run: printed."""
+    honest = timed_run(t, generations, [])
+    print(f"\nattacks on time: {generations} generations of tiny.toml, two honest workers; "
+          f"honest run: {honest['serving_s']:.1f} s serving, longest generation open "
+          f"{honest['open_s']:.1f} s, lineage "
+          f"{'IDENTICAL to' if lineage_hash(honest['db']) == lineage_hash(ref) else 'DIFFERENT from'}"
+          " --inline")
+    for kinds in attacks:
+        m = timed_run(t, generations, kinds)
+        same = lineage_hash(m["db"]) == lineage_hash(ref)
+        print(f"{m['name']:>20}: serving {m['serving_s']:.1f} s = "
+              f"{m['serving_s'] / honest['serving_s']:.2f}x the honest run; longest generation "
+              f"open {m['open_s']:.1f} s ({m['open_s'] / honest['open_s']:.2f}x); lineage "
+              f"{'IDENTICAL to' if same else 'DIFFERENT from'} --inline; "
+              f"{m['from_attackers']} results of the attackers in the lineage")
+        for a in m["attackers"]:
+            periods = sorted(a.periods)
+            period = periods[len(periods) // 2] if periods else 0.0
+            print(f"{'':>22}{a.kind}: {a.leases} leases (median period {period:.1f} s, first "
+                  f"{a.periods[0] if a.periods else 0:.1f} s), {a.same_job} of them the job it "
+                  "had just given back")
+            for what, n in a.answers.most_common(6):
+                print(f"{'':>24}{n:>6}  {what}")
+        backups = re.findall(r"backups leased (\d+), won (\d+)", m["log"])
+        if backups:
+            print(f"{'':>22}backup leases {sum(int(x) for x, _ in backups)}, first in "
+                  f"{sum(int(y) for _, y in backups)}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--generations", type=int, default=240)
@@ -278,13 +457,19 @@ def main() -> None:
     ap.add_argument("--coordinator-kills", type=int, default=10)
     ap.add_argument("--hostile", type=int, default=10_000)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--timed-generations", type=int, default=12,
+                    help="generations of each attack-on-time run")
+    ap.add_argument("--attacks", default="vanisher,slowloris,replayer,bumper",
+                    help="attacks on time, comma-separated, each in a run of its own ('' none)")
     ap.add_argument("--smoke", action="store_true",
                     help="a tiny size for the suite: 6 generations, 2 worker kills, 1 "
                          "coordinator kill, 400 hostile messages, short hoards and floods")
     args = ap.parse_args()
+    attacks = [[a] for a in args.attacks.split(",") if a]
     if args.smoke:
         args.generations, args.worker_kills, args.coordinator_kills = 6, 2, 1
-        args.hostile = 400
+        args.hostile, args.timed_generations = 400, 2
+        attacks = [["vanisher", "slowloris"]]  # one run with both: the code runs, in seconds
     WANTED.update(worker=args.worker_kills, coordinator=args.coordinator_kills)
     rng = random.Random(args.seed)
     gens = str(args.generations)
@@ -349,6 +534,12 @@ def main() -> None:
         if not finished(db):
             raise SystemExit(f"the chaos run did not finish; its log:\n{log.read_text()[-3000:]}")
         report(ref, db, kills, hostile, peak, undisturbed_s, chaos_s, verified)
+        if attacks:
+            short = t / "short.sqlite"  # the reference at the attack runs' length
+            subprocess.run([*ENS3, "run", str(TINY), "--inline", "--db", str(short),
+                            "--generations", str(args.timed_generations)], env=env(),
+                           check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            timing(short, t, args.timed_generations, attacks)
 
 
 def verifications(log: Path) -> tuple[int, int, int]:
