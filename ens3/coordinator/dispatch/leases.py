@@ -206,14 +206,17 @@ class LeaseBook:
 
     def lapsed(self, now: float, bench_s: float) -> list[tuple[int, str]]:
         """Leases past their deadline: (job, worker) each; each such worker is benched for
-        ``bench_s`` and may then hold one job (``room``), and is not given the job again
+        ``bench_s`` (or its lease's period, if shorter) and may then hold one job (``room``), and is not given the job again
         (``given_back``). The token keeps working until the job's first lease goes to
         another identity: a late result is still the first valid one."""
         gone = [(j, w) for j, leases in self._leases.items() for w, lease in leases.items()
                 if lease.held and lease.deadline < now]
         for job_id, worker in gone:
+            lease = self._leases[job_id][worker]
             self._release(job_id, worker)
-            self._benched[worker] = now + bench_s
+            # benched for the lease's own period at most: an honest worker slowed down by a
+            # busy host sits out a short lease, not the longest
+            self._benched[worker] = now + min(bench_s, lease.deadline - lease.issued)
             self._cap[worker] = 1
         return gone
 
