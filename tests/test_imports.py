@@ -116,10 +116,8 @@ ALLOWED: dict[str, set[str]] = {
 }
 # Imports the table refuses that are left for now, each with its owner (the lead tightens):
 TOLERATED = {
-    # the verifier re-computes results with the worker's evaluator; branch `tail` makes it an
-    # argument, as the inline dispatcher's is
-    ("ens3.coordinator.dispatch.verify", "ens3.worker.job"),
-    # StorageFault belongs in store.records; branch `tail` owns dispatcher.py
+    # the dispatcher tells a storage fault (disk full, lock not had) from a bad message by the
+    # store's own exception type; it belongs in store.records, beside the protocol
     ("ens3.coordinator.dispatch.dispatcher", "ens3.coordinator.store.database"),
 }
 # Rooms that are parts of one floor, for the circle test only: the worker drives its simulator

@@ -23,7 +23,8 @@ import typer
 from ens3.common.errors import Ens3Error, fail
 
 MODULES = tuple(f"{group}_commands" for group in (
-    "service", "campaign", "sim", "analysis", "transfer", "robot", "ui", "deploy", "suite"))
+    "service", "campaign", "sim", "analysis", "transfer", "robot", "ui", "deploy", "suite",
+    "trust"))
 
 # typer's usage errors are click's ClickException (vendored by typer ≥ 0.20, plain click before):
 # found through a public subclass so either layout works.

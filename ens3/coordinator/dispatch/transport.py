@@ -86,6 +86,7 @@ class ZenohLink:
 
     session: zenoh.Session
     where: str
+    evaluate: Evaluator  # what verification re-computes episodes with (the workers' code)
     held: Counter[str] = field(default_factory=Counter)
     # the revocation list beside the zenoh config (``ens3 deploy revoke``), shared by every
     # run's dispatcher; None without a config of one's own
@@ -95,7 +96,7 @@ class ZenohLink:
                    tick: Callable[[], None] | None) -> Dispatcher:
         return ZenohDispatcher(self.session, run.store, run.run_id, run.key, settings,
                                status=run.status, control=run.control, on_tick=tick,
-                               held=self.held, revoked=self.revoked)
+                               held=self.held, revoked=self.revoked, evaluate=self.evaluate)
 
 
 Link = InlineLink | ZenohLink
@@ -128,4 +129,5 @@ def open_transport(stack: ExitStack, t: Transport, local: LocalWork) -> Link:
                                        config_file=config_file))
     stack.callback(session.close)
     revoked = Revocations(beside(t.config_file)) if t.config_file is not None else None
-    return ZenohLink(session, ", ".join(t.listen) or "zenoh config", revoked=revoked)
+    return ZenohLink(session, ", ".join(t.listen) or "zenoh config", local.evaluate,
+                     revoked=revoked)
