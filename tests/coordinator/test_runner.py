@@ -104,3 +104,35 @@ def test_a_stage_of_several_worlds_is_stored_with_its_run_and_run_in_turn(
     assert {g for g, _e, _w in rows} == {0, 1, 2, 3}
     for g, e, name in rows:
         assert name == ("simple" if g >= 2 else ("open_arena", "simple")[e % 2]), (g, e, name)
+
+
+class Recorder(Quiet):
+    """A watch that writes down which hooks it saw, in order."""
+
+    def __init__(self) -> None:
+        self.seen: list[str] = []
+
+    def run_started(self, run: Any, where: str | None) -> None:
+        self.seen.append(f"start {run.run_id} {where}")
+
+    def generation(self, coord: Any, report: Any) -> None:
+        self.seen.append(f"gen {report.generation}")
+
+    def run_done(self, coord: Any) -> None:
+        self.seen.append(f"done {coord.run_id}")
+
+    def close(self) -> None:
+        self.seen.append("close")
+
+
+def test_every_watch_of_a_list_sees_every_hook_in_order(fresh_db: Path) -> None:
+    """Watches side by side (neat-python's ReporterSet): each of them sees the run start (inline:
+    no endpoint), each generation, its end and the close, in that order."""
+    watches = [Recorder(), Recorder()]
+    with Store.open(fresh_db) as store:
+        run_id = create_run(store, prepare(TINY, 5))
+        coordinate(store, run_id, INLINE, watch=watches)
+        generations = int(store.run(run_id).params["generations"])
+    expected = [f"start {run_id} None", *(f"gen {g}" for g in range(generations)),
+                f"done {run_id}", "close"]
+    assert [w.seen for w in watches] == [expected, expected]
