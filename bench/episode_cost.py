@@ -1,7 +1,7 @@
 """What one episode request of the workbench costs: CPU seconds per robot-step and per
 synapse-step, fitted, beside the figures the workbench's bound uses (``workbench.episodes``).
 
-    .venv/bin/python bench/episode_cost.py            # the full grid (about a minute of CPU)
+    .venv/bin/python bench/episode_cost.py            # the full grid (~4 min of CPU)
     .venv/bin/python bench/episode_cost.py --smoke    # a tiny grid, short episodes
     .venv/bin/python bench/episode_cost.py --json     # the figures as one JSON line as well
 
@@ -18,7 +18,8 @@ For each kind, ``seconds = a · robot_steps + b · synapse_steps + c`` is fitted
 of the relative errors (numpy ``lstsq``) over a grid of network sizes, steps and episodes, where robot_steps = episodes
 × steps and synapse_steps = robot_steps × (synapses + neurons). Printed: a, b, c, the fit's
 worst relative error on the grid, the coefficients the bound uses and their ratio to the fitted
-ones (≥ 1: the bound is on the safe side), and one request outside the grid — the issue-35
+ones (≥ 1: the bound is on the safe side), the most any request of the grid cost beside the
+bound's estimate of it (≤ 1: the bound never underestimated), and one request outside the grid — the issue-35
 lesion cut to a tenth of its steps (6 self-loops, 20 episodes, 2,000 steps) — measured beside
 what both models predict (a ratio).
 """
@@ -136,9 +137,12 @@ def main() -> None:
         print(f"  {kind:8s} a = {a * 1e6:7.2f} µs/robot-step   b = {b * 1e9:7.1f} ns/synapse-step"
               f"   c = {c * 1e3:6.1f} ms   ({len(rows)} requests, worst fit error "
               f"{worst:.0%}); one robot-step costs {a / b:,.0f} synapse-steps")
+        over = max(t / used.seconds(r, s) for r, s, t in rows)
+        figures[kind]["worst_measured_over_bound"] = over
         print(f"  {'':8s} the bound uses a = {used.robot_step_s * 1e6:.2f} µs "
               f"(ratio {used.robot_step_s / a:.2f}), b = {used.synapse_step_s * 1e9:.1f} ns "
-              f"(ratio {used.synapse_step_s / b:.2f}); budget {used.budget_s:g} s of CPU")
+              f"(ratio {used.synapse_step_s / b:.2f}); budget {used.budget_s:g} s of CPU; "
+              f"measured / the bound's estimate ≤ {over:.2f} over the grid")
     steps = 200 if args.smoke else 2000
     attack = EpisodeRequest(genome=network(4, 6, 6), world="simple", steps=steps, episodes=20)
     robot, synapse = counts(attack, lesion=True)
