@@ -21,7 +21,7 @@ from ens3.common.errors import Ens3Error
 
 if TYPE_CHECKING:
     from ens3.common.campaign import Campaign
-    from ens3.coordinator.campaign import Cell, Slot
+    from ens3.coordinator.campaign import Cell, PreRegistration, Slot
     from ens3.coordinator.evolution import GenerationReport
     from ens3.coordinator.runner import Coordinator, Transport
 
@@ -57,25 +57,27 @@ def _campaign(campaign_file: Path, workers: int, db: Path | None, resume: bool,
               listen: list[str] | None, concurrent: int | None, zenoh_config: Path | None,
               insecure: bool) -> None:
     from ens3.common.campaign import load_campaign
-    from ens3.coordinator.campaign import read_cells
+    from ens3.coordinator.campaign import pre_registration, read_cells
     from ens3.coordinator.store.database import exclusive_use
 
     spec = load_campaign(campaign_file)
     if concurrent is not None:
         spec = spec.model_copy(update={"concurrent": concurrent})
     cells = read_cells(campaign_file, spec)
+    registration = pre_registration(campaign_file, spec)
     path = db or Path("runs") / f"{spec.name}.sqlite"
     with ExitStack() as held:  # the DB is ours until the end: no second campaign drives it
         existed = path.is_file()
         if existed:
             held.enter_context(exclusive_use(path, "campaign"))
-        todo, run_ids = _plan(path, campaign_file, cells, resume)
+        todo, run_ids = _plan(path, campaign_file, cells, resume, registration)
         if not todo:
             print(f"campaign {spec.name}: all {len(cells)} runs already finished; db {path}")
             return
         lock = None if existed else partial(held.enter_context, exclusive_use(path, "campaign"))
         transport = _transport(workers, listen, zenoh_config, insecure)
-        _drive(_Todo(campaign_file, spec, cells, path, todo, run_ids), lock, transport)
+        _drive(_Todo(campaign_file, spec, cells, path, todo, run_ids, registration), lock,
+               transport)
 
 
 @dataclass(frozen=True)
@@ -88,6 +90,7 @@ class _Todo:
     path: Path
     todo: list[Cell]
     run_ids: dict[Slot, int]
+    registration: PreRegistration
 
 
 def _transport(workers: int, listen: list[str] | None, zenoh_config: Path | None,
@@ -120,6 +123,7 @@ def _drive(t: _Todo, lock: Callable[[], None] | None, transport: Transport) -> N
             store = stack.enter_context(open_store(t.path))
             if lock is not None:  # a new DB: ours from its creation
                 lock()
+            _pre_register(store, t.registration)
             progress = CampaignProgress(len(t.cells), len(t.cells) - len(t.todo))
             where = ", ".join(endpoints) or f"the endpoints of {transport.config_file}"
             print(f"campaign {spec.name}: {len(spec.arms)} arms × {len(spec.seed_list)} seeds, "
@@ -142,11 +146,20 @@ def _drive(t: _Todo, lock: Callable[[], None] | None, transport: Transport) -> N
     print(f"campaign {spec.name}: all {len(t.cells)} runs finished; db {t.path}")
 
 
-def _plan(path: Path, campaign_file: Path, cells: list[Any], resume: bool
-          ) -> tuple[list[Any], dict[Any, int]]:
+def _pre_register(store: Any, reg: PreRegistration) -> None:
+    """The campaign's file hash, text and seeds into the DB before its first run (a resumed
+    campaign has them already, checked by ``_plan``)."""
+    if store.registration(reg.name) is None:
+        store.register_campaign(reg.name, reg.sha256, reg.text, reg.seeds, reg.arms)
+        print(f"campaign {reg.name}: pre-registered (sha256 {reg.sha256}, seeds "
+              f"{' '.join(map(str, reg.seeds))})", flush=True)
+
+
+def _plan(path: Path, campaign_file: Path, cells: list[Any], resume: bool,
+          registration: PreRegistration) -> tuple[list[Any], dict[Any, int]]:
     """What is left to run, decided on the DB opened read-only (nothing written, no file made
     if it is refused)."""
-    from ens3.coordinator.campaign import plan
+    from ens3.coordinator.campaign import check_registered, plan
     from ens3.coordinator.store.database import current_revision
 
     if path.exists() and not path.is_file():
@@ -156,6 +169,8 @@ def _plan(path: Path, campaign_file: Path, cells: list[Any], resume: bool
             raise Ens3Error(f"{path}: no such database to resume")
         return cells, {}
     with open_store(path, readonly=True) as store:
+        if resume:  # the pre-registration first: it is what a changed file breaks first
+            check_registered(store.registration(registration.name), registration, path)
         return plan(store, campaign_file, cells, resume)
 
 

@@ -12,6 +12,7 @@ order (seed-major) and get their ids in that order (:func:`runs_to_drive`).
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
@@ -25,7 +26,7 @@ from ens3.common.live import LiveParams
 from ens3.common.network import load_genome
 from ens3.common.world import load_world
 from ens3.coordinator.runner import CODE_VERSION, Prepared, RunRef, run_key, stored_stage_worlds
-from ens3.coordinator.store.records import RunInfo, RunStore
+from ens3.coordinator.store.records import Registration, RunInfo, RunStore
 
 T = TypeVar("T")
 
@@ -181,3 +182,45 @@ def runs_to_drive(store: RunStore, todo: list[Cell], run_ids: dict[Slot, int]) -
     run, or its creation (when its turn comes, so run ids follow the grid order)."""
     return [run_ids[c.slot] if c.slot in run_ids else partial(campaign_run, store, c)
             for c in todo]
+
+
+# -- pre-registration ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PreRegistration:
+    """What ``ens3 campaign`` stores before the first run: the campaign file's bytes and their
+    SHA-256, its seeds and arms (docs/campaigns.md, "Pre-registration")."""
+
+    name: str
+    sha256: str
+    text: str
+    seeds: list[int]
+    arms: list[str]
+
+
+def pre_registration(path: Path, campaign: Campaign) -> PreRegistration:
+    """The pre-registration of the campaign read from ``path`` (the file as it is now)."""
+    data = _in("campaign file", lambda: read_text(path)).encode()
+    return PreRegistration(campaign.name, hashlib.sha256(data).hexdigest(), data.decode(),
+                           campaign.seed_list, [a.name for a in campaign.arms])
+
+
+def check_registered(stored: Registration | None, now: PreRegistration, db: Path) -> None:
+    """A resumed campaign must be the one pre-registered in the DB: same file (by hash), same
+    seeds. Nothing stored (a DB made before pre-registration existed) passes."""
+    if stored is None:
+        return
+    if stored.seeds != now.seeds:
+        raise Ens3Error(f"{db}: campaign {now.name!r} was pre-registered with seeds "
+                        f"{_seeds(stored.seeds)}, the file now gives {_seeds(now.seeds)}: "
+                        "refused (use a new --db)")
+    if stored.file_sha256 != now.sha256:
+        raise Ens3Error(f"{db}: the campaign file changed since campaign {now.name!r} was "
+                        f"pre-registered (sha256 {stored.file_sha256[:12]}…, now "
+                        f"{now.sha256[:12]}…): refused (use a new --db)")
+
+
+def _seeds(seeds: list[int]) -> str:
+    shown = ", ".join(map(str, seeds[:6]))
+    return f"[{shown}{', …' if len(seeds) > 6 else ''}] ({len(seeds)})"

@@ -119,6 +119,28 @@ def test_resume_with_a_file_the_db_disagrees_with_changes_nothing(
     assert not (tmp_path / "no.sqlite").exists()
 
 
+def test_a_resumed_campaign_must_match_its_pre_registration(tmp_path: Path, cli: Any) -> None:
+    """A campaign pre-registered in its DB (file hash and seeds) resumes with the same file;
+    changed seeds, or any other change to the file (a comment), is refused in one line naming
+    the pre-registration, the DB byte for byte as it was."""
+    db = build_campaign_db(tmp_path / "c.sqlite", register=True)
+    before = db.read_bytes()
+    shutil.copy(CAMPAIGN.with_name("tiny.toml"), tmp_path / "tiny.toml")
+    text = CAMPAIGN.read_text()
+    same = tmp_path / "same.toml"
+    same.write_text(text)
+    done = cli("campaign", str(same), "--db", str(db), "--resume", "-n", "1")
+    assert done.returncode == 0 and "all 3 runs already finished" in done.stdout, done.stderr
+    edited = tmp_path / "edited.toml"
+    edited.write_text(text.replace("seeds = [3]", "seeds = [3, 4]"))
+    one_line_error(cli("campaign", str(edited), "--db", str(db), "--resume", "-n", "1"),
+                   "pre-registered with seeds [3] (1), the file now gives [3, 4] (2)")
+    edited.write_text(text + "# one more comment\n")
+    one_line_error(cli("campaign", str(edited), "--db", str(db), "--resume", "-n", "1"),
+                   "the campaign file changed since campaign 'tiny-peers' was pre-registered")
+    assert db.read_bytes() == before
+
+
 def test_a_campaign_stored_before_a_field_was_added_still_resumes(
         tmp_path: Path, cli: Any, campaign_db: Path) -> None:
     """A run stored by a version without a field added since (``task.k7``, whose default

@@ -25,7 +25,7 @@ from ens3.coordinator.store.models import Base
 from ens3.coordinator.store.sqlite import Store, upgrade_db
 
 TABLES = {"runs", "generations", "individuals", "members", "evaluations", "jobs", "workers",
-          "param_changes", "traces"}
+          "param_changes", "traces", "campaigns"}
 
 
 def _schema(path: Path) -> list[tuple[str, str]]:

@@ -235,3 +235,17 @@ class TraceRow(Base):
     number: Mapped[int] = mapped_column(Integer)
     format: Mapped[str] = mapped_column(String)
     data: Mapped[dict[str, Any]]
+
+
+class CampaignRow(Base):
+    """A campaign's pre-registration (revision stats_campaigns): the campaign file's bytes, its
+    hash and its seeds, written before the campaign's first run starts."""
+
+    __tablename__ = "campaigns"
+
+    name: Mapped[str] = mapped_column(String, primary_key=True)
+    file_sha256: Mapped[str] = mapped_column(String)
+    file_text: Mapped[str] = mapped_column(String)
+    seeds: Mapped[list[int]] = mapped_column(JSON)
+    arms: Mapped[list[str]]
+    registered_at: Mapped[float] = mapped_column(Float)

@@ -111,6 +111,19 @@ class RunInfo:
 
 
 @dataclass(frozen=True)
+class Registration:
+    """A row of ``campaigns``: a campaign's pre-registration (its file's hash and text, seeds,
+    arms), stored before its first run started."""
+
+    name: str
+    file_sha256: str
+    file_text: str
+    seeds: list[int]
+    arms: list[str]
+    registered_at: float
+
+
+@dataclass(frozen=True)
 class ParamChangeInfo:
     """A row of ``param_changes``: ``key`` went from ``old`` to ``new`` as of ``generation``."""
 

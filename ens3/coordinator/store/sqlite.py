@@ -21,7 +21,8 @@ reads the loop needs). Its **public read API** — safe on a file opened with
   ``lineage(run_id, n, forward)`` (steps with fitness, for ``ens3 lineage``);
 * evaluations and jobs: ``evaluations(run_id, g, purpose)``, ``job_counts``, ``pending``,
   ``trace(job_id)``, ``traces(run_id, n)``, ``transfer_counts(run_id)``;
-* workers: ``workers()``.
+* workers: ``workers()``;
+* campaigns: ``registration(name)`` (a campaign's pre-registration).
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ from sqlalchemy import Engine, func, insert, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from ens3.common.errors import Ens3Error
-from ens3.coordinator.store import generations, jobqueue, lineage, queries
+from ens3.coordinator.store import generations, jobqueue, lineage, queries, registrations
 from ens3.coordinator.store.database import (
     StorageFault,
     fault_of,
@@ -57,6 +58,7 @@ from ens3.coordinator.store.records import (
     RUN_STATUSES,
     TOUCH_EVERY_S,
     DoneJobInfo,
+    Registration,
     EvaluationInfo,
     EvaluationResult,
     FinishedGeneration,
@@ -278,6 +280,17 @@ class Store:
         """Every run, oldest first, with its generations created/completed and best fitness."""
         with self._read() as s:
             return queries.run_summaries(s)
+
+    def register_campaign(self, name: str, file_sha256: str, file_text: str,
+                          seeds: list[int], arms: list[str]) -> Registration:
+        """Pre-register campaign ``name`` (before its first run; once)."""
+        with self._write() as s:
+            return registrations.register(s, name, file_sha256, file_text, seeds, arms)
+
+    def registration(self, name: str) -> Registration | None:
+        """Campaign ``name``'s pre-registration, None if it has none."""
+        with self._read() as s:
+            return registrations.registration(s, name)
 
     def set_run_status(self, run_id: int, status: str) -> None:
         """Set the status; 'finished' also stamps ``finished_at``."""

@@ -1,0 +1,41 @@
+"""campaigns: a campaign's pre-registration (its file's hash, text and seeds)
+
+Revision ID: stats_campaigns
+Revises: 0003
+Create Date: 2026-12-25
+
+``ens3 campaign`` writes one row per campaign before the campaign's first run starts: the
+campaign file's SHA-256 and text, its seeds and arms. A resumed campaign is checked against
+it (docs/campaigns.md, "Pre-registration"). Self-contained, like 0001.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import sqlalchemy as sa
+from alembic import op
+
+revision: str = "stats_campaigns"
+down_revision: str | Sequence[str] | None = "0003"
+branch_labels: str | Sequence[str] | None = None
+depends_on: str | Sequence[str] | None = None
+
+
+def upgrade() -> None:
+    """Create ``campaigns``."""
+    op.create_table(
+        "campaigns",
+        sa.Column("name", sa.String(), nullable=False),
+        sa.Column("file_sha256", sa.String(), nullable=False),
+        sa.Column("file_text", sa.String(), nullable=False),
+        sa.Column("seeds", sa.JSON(), nullable=False),
+        sa.Column("arms", sa.JSON(), nullable=False),
+        sa.Column("registered_at", sa.Float(), nullable=False),
+        sa.PrimaryKeyConstraint("name", name=op.f("pk_campaigns")),
+    )
+
+
+def downgrade() -> None:
+    """Drop it again."""
+    op.drop_table("campaigns")
