@@ -15,6 +15,12 @@ name = "neat"
 experiment = "obstacle.toml"
 overrides = { algorithm = "neat", neat = { pop_size = 30 } }   # merged into the experiment
 
+suites = ["../suites/obstacle_sealed.toml"]   # behaviour suites ens3 compare judges champions on
+
+[reevaluate]                    # "reached the threshold": each generation's best re-evaluated
+episodes = 5                    # on these fixed episodes, not its one training episode
+seed = 5101
+
 [held_out]                      # where ens3 compare re-tests each run's final champion
 worlds = ["held_out_a.toml"]    # never used in evolution
 episodes = 20
@@ -36,6 +42,7 @@ from ens3.common.errors import parse_toml, read_text, validated
 MAX_SEEDS = 1000
 MAX_ARMS = 100
 MAX_HELD_OUT_WORLDS, MAX_HELD_OUT_EPISODES, MAX_HELD_OUT_STEPS = 20, 1000, 100_000
+MAX_SUITES, MAX_REEVALUATE_EPISODES = 20, 100
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 
 
@@ -68,6 +75,17 @@ class HeldOut(BaseModel):
                               description="default: the task's steps")
 
 
+class Reevaluate(BaseModel):
+    """How ``ens3 compare`` decides that a generation's best reached the threshold: its mean
+    total fitness on ``episodes`` fixed episodes (the same seeds for every generation, run and
+    arm, from ``seed``) in the generation's own stage world."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    episodes: int = Field(5, ge=1, le=MAX_REEVALUATE_EPISODES)
+    seed: int = Field(0, ge=0, lt=2**62)
+
+
 class Campaign(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
@@ -77,6 +95,9 @@ class Campaign(BaseModel):
     threshold: float | None = Field(None, description="best fitness that counts as solved")
     arms: list[Arm] = Field(min_length=1, max_length=MAX_ARMS)
     held_out: HeldOut = HeldOut()
+    suites: list[str] = Field(default_factory=list, max_length=MAX_SUITES,
+                              description="suite files (relative to this file) for ens3 compare")
+    reevaluate: Reevaluate = Reevaluate()
 
     @field_validator("name")
     @classmethod

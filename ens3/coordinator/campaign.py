@@ -23,6 +23,7 @@ from ens3.common.campaign import Arm, Campaign, merged
 from ens3.common.errors import Ens3Error, parse_toml, read_text
 from ens3.common.experiment import parse_experiment
 from ens3.common.live import LiveParams
+from ens3.common.suite import load_suite, suite_hash
 from ens3.common.network import load_genome
 from ens3.common.world import load_world
 from ens3.coordinator.runner import CODE_VERSION, Prepared, RunRef, run_key, stored_stage_worlds
@@ -86,13 +87,22 @@ def _in(where: str, read: Callable[[], T]) -> T:
 
 
 def comparison(path: Path, campaign: Campaign) -> dict[str, Any]:
-    """What every run of the campaign is tagged with, whatever its cell (held-out worlds read)."""
+    """What every run of the campaign is tagged with, whatever its cell (held-out worlds read;
+    each suite by its resolved path and its hash, so that the report can tell the suite it
+    judges on is the one that was there before the runs)."""
     held = campaign.held_out
     worlds = [_in("held_out", partial(load_world, _resolve(w, path.parent)))
               .model_dump(mode="json") for w in held.worlds]
     return {"name": campaign.name, "arms": [a.name for a in campaign.arms],
             "threshold": campaign.threshold,
-            "held_out": {"worlds": worlds, "episodes": held.episodes, "steps": held.steps}}
+            "held_out": {"worlds": worlds, "episodes": held.episodes, "steps": held.steps},
+            "suites": [_suite_ref(path.parent / s) for s in campaign.suites],
+            "reevaluate": campaign.reevaluate.model_dump(mode="json")}
+
+
+def _suite_ref(path: Path) -> dict[str, str]:
+    suite = _in("suites", partial(load_suite, path))
+    return {"path": str(path.resolve()), "name": suite.name, "hash": suite_hash(suite)}
 
 
 def read_cells(path: Path, campaign: Campaign) -> list[Cell]:
