@@ -30,6 +30,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.stats import mannwhitneyu
 
+from ens3.analysis import stats
+from ens3.analysis.passrates import Judged, family, suite_summary
 from ens3.common.campaign import MAX_HELD_OUT_EPISODES, MAX_HELD_OUT_STEPS, MAX_HELD_OUT_WORLDS
 from ens3.common.errors import Ens3Error, validated
 from ens3.common.network import Genome
@@ -61,12 +63,17 @@ class RunData:
     synapses: int | None
     held_out: list[float] = field(default_factory=list)  # per re-test episode: total fitness
     behaviour: list[dict[str, Any]] = field(default_factory=list)
+    stages: list[int] = field(default_factory=list)  # per completed generation
+    best_numbers: list[int | None] = field(default_factory=list)  # its best individual
+    reevaluated: list[float] = field(default_factory=list)  # its best, on the fixed episodes
 
     def to_reach(self, threshold: float | None) -> int | None:
-        """Evaluations spent when a generation's best first reached ``threshold``."""
+        """Evaluations spent when a generation's best first reached ``threshold``: on the fixed
+        re-evaluation (``analysis.reevaluate``) when there is one, else its training score."""
         if threshold is None:
             return None
-        return next((e for b, e in zip(self.best, self.evaluations, strict=True)
+        scores = self.reevaluated or self.best
+        return next((e for b, e in zip(scores, self.evaluations, strict=True)
                      if b >= threshold), None)
 
 
@@ -102,7 +109,8 @@ def _run(store: Store, run_id: int, status: str, tag: dict[str, Any]) -> RunData
     last = stats[-1] if stats else {}
     return RunData(run_id, tag["arm"], int(tag["seed"]), status, [float(s["best"]) for s in stats],
                    [int(e) for e in spent], last.get("best_individual"), last.get("best_hidden"),
-                   last.get("best_synapses"))
+                   last.get("best_synapses"), stages=[p.stage for p in points],
+                   best_numbers=[s.get("best_individual") for s in stats])
 
 
 class StoredHeldOut(BaseModel):
@@ -147,6 +155,34 @@ def retest(db: Path, runs: list[RunData], records: dict[int, dict[str, Any]],
                 r.behaviour += episode_behaviours(eps, [world] * episodes, seeds, robot, steps)
 
 
+def reevaluate(db: Path, runs: list[RunData], records: dict[int, dict[str, Any]],
+               tag: dict[str, Any]) -> None:
+    """Each generation's best on the campaign's fixed episodes (fills ``reevaluated``;
+    ``analysis.reevaluate``), for runs whose every generation names its best."""
+    from ens3.analysis.reevaluate import reevaluated_best
+    from ens3.common.campaign import Reevaluate
+
+    how = validated(Reevaluate, tag.get("reevaluate") or {}, f"{db}: campaign reevaluate")
+    for r in runs:
+        if not r.best or any(n is None for n in r.best_numbers):
+            continue
+        best = [(s, int(n)) for s, n in zip(r.stages, r.best_numbers, strict=True)
+                if n is not None]
+        genomes = _genomes(db, r.run_id, {n for _, n in best})
+        r.reevaluated = reevaluated_best(records[r.run_id], best, genomes, how)
+
+
+def _genomes(db: Path, run_id: int, numbers: set[int]) -> dict[int, Genome]:
+    with Store.open(db, readonly=True) as store:
+        out = {}
+        for n in sorted(numbers):
+            found = store.individual(run_id, n)
+            if found is None:
+                raise Ens3Error(f"{db}: run {run_id} has no individual {n} (a generation's best)")
+            out[n] = validated(Genome, found.genome, f"{db}: run {run_id} individual {n}")
+        return out
+
+
 def _champions(db: Path, runs: list[RunData]) -> dict[int, Genome]:
     """Each run's final champion's genome, read before any episode runs (the file is not held
     open while the re-test computes)."""
@@ -161,6 +197,47 @@ def _champions(db: Path, runs: list[RunData]) -> dict[int, Genome]:
                                 "(its champion)")
             out[r.run_id] = validated(Genome, found.genome,
                                       f"{db}: run {r.run_id} individual {r.champion}")
+    return out
+
+
+def judge_suites(db: Path, runs: list[RunData], records: dict[int, dict[str, Any]],
+                 tag: dict[str, Any], extra: list[Path],
+                 consulted: dict[str, int] | None = None) -> dict[str, dict[str, Any]]:
+    """Every run's champion judged on each suite the campaign names (checked unchanged by its
+    hash since the runs were tagged) and on the ``extra`` suite files; summaries by suite name.
+    ``consulted``: how many times each sealed suite had been used before (by name)."""
+    from ens3.analysis.retest import successes
+    from ens3.common.suite import load_suite, suite_hash
+
+    suites = []
+    for ref in tag.get("suites") or []:
+        if not isinstance(ref, dict) or not isinstance(ref.get("path"), str):
+            raise Ens3Error(f"{db}: campaign suites: not a list of suite references")
+        suite = load_suite(ref["path"])
+        if suite_hash(suite) != ref.get("hash"):
+            raise Ens3Error(f"{ref['path']}: suite {suite.name!r} changed since the campaign's "
+                            "runs were tagged with it (its hash differs): refused")
+        suites.append(suite)
+    suites += [load_suite(p) for p in extra]
+    names = [s.name for s in suites]
+    if len(set(names)) != len(names):
+        raise Ens3Error(f"suite {sorted(n for n in names if names.count(n) > 1)[0]!r} named twice")
+    champions = _champions(db, runs)
+    arms = list(dict.fromkeys([*tag.get("arms", []), *(r.arm for r in runs)]))
+    out = {}
+    for suite in suites:
+        judged = []
+        for r in runs:
+            if r.run_id not in champions:
+                continue
+            robot = RobotConfig.model_validate(records[r.run_id]["experiment"]["robot"])
+            got = successes(champions[r.run_id], suite, robot=robot)
+            ok = all(k >= suite.bar * suite.episodes - 1e-9 for k in got)
+            judged.append(Judged(r.arm, r.run_id, ok, tuple(got), suite.episodes))
+        out[suite.name] = suite_summary(
+            suite.name, suite.sealed, list(suite.worlds), judged,
+            [a for a in arms if any(r.arm == a for r in runs)],
+            (consulted or {}).get(suite.name) if suite.sealed else None)
     return out
 
 
@@ -189,12 +266,9 @@ def mann_whitney(a: list[float], b: list[float]) -> dict[str, Any] | None:
 
 
 def holm(tests: list[dict[str, Any]]) -> None:
-    """Holm–Bonferroni over the family ``tests``: the i-th smallest p (from 0) is multiplied
-    by ``m − i``, then made non-decreasing in that order, capped at 1 (sets ``p_adjusted``)."""
-    m, running = len(tests), 0.0
-    for i, t in enumerate(sorted(tests, key=lambda t: t["p"])):
-        running = max(running, min(1.0, (m - i) * t["p"]))
-        t["p_adjusted"] = running
+    """Holm–Bonferroni over the family ``tests`` (``stats.holm``; sets ``p_adjusted``)."""
+    for t, adjusted in zip(tests, stats.holm([t["p"] for t in tests]), strict=True):
+        t["p_adjusted"] = adjusted
 
 
 def fixed_topology_arms(runs: list[RunData], records: dict[int, dict[str, Any]]) -> set[str]:
@@ -227,9 +301,11 @@ def per_run_measures(r: RunData, threshold: float | None, budget: int) -> dict[s
 
 
 def summarise(runs: list[RunData], tag: dict[str, Any],
-              records: dict[int, dict[str, Any]] | None = None) -> dict[str, Any]:
+              records: dict[int, dict[str, Any]] | None = None,
+              suites: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
     """Everything the report says, as plain JSON-ready data. ``records`` (each run's stored
-    record) tell which arms have a fixed topology: no size test involves them."""
+    record) tell which arms have a fixed topology: no size test involves them. ``suites``
+    (``passrates.suite_summary`` by suite name): their pass-rate tests join the Holm family."""
     threshold = tag.get("threshold")
     arms = [a for a in tag.get("arms", []) if any(r.arm == a for r in runs)]
     arms += sorted({r.arm for r in runs} - set(arms))
@@ -243,11 +319,15 @@ def summarise(runs: list[RunData], tag: dict[str, Any],
     for a in arms:
         mine = [r for r in runs if r.arm == a]
         reached = [r.to_reach(threshold) for r in mine]
+        hits = sum(x is not None for x in reached)
         out_arms[a] = {
             "runs": len(mine), "finished": sum(r.status == "finished" for r in mine),
             "evaluations": quartiles([float(r.evaluations[-1]) for r in mine if r.evaluations]),
-            "success_rate": None if threshold is None else
-            sum(x is not None for x in reached) / len(mine),
+            "success_rate": None if threshold is None else hits / len(mine),
+            "success_runs": None if threshold is None else hits,
+            "success_clopper_pearson95": None if threshold is None else
+            list(stats.clopper_pearson(hits, len(mine))),
+            "reevaluated": sum(bool(r.reevaluated) for r in mine),
             "evaluations_to_threshold_successful": quartiles(
                 [float(x) for x in reached if x is not None]),
             **{m: quartiles(values[a][m]) for m in MEASURES},
@@ -257,10 +337,12 @@ def summarise(runs: list[RunData], tag: dict[str, Any],
     tests = {m: {f"{a} vs {b}": mann_whitney(values[a][m], values[b][m])
                  for a, b in itertools.combinations(arms, 2)
                  if m not in SIZE_MEASURES or not {a, b} & fixed} for m in MEASURES}
-    family = [t for by_pair in tests.values() for t in by_pair.values() if t is not None]
-    holm(family)
+    suites = suites or {}
+    tested = [t for by_pair in tests.values() for t in by_pair.values() if t is not None]
+    tested += family(suites)
+    holm(tested)
     return {"campaign": tag.get("name"), "threshold": threshold, "budget": budget,
-            "arms": out_arms, "tests": tests, "family": len(family),
+            "arms": out_arms, "tests": tests, "family": len(tested), "suites": suites,
             "fixed_topology": sorted(fixed),
             "measures": {m: d for m, (d, _) in MEASURES.items()},
             "runs": [{"run_id": r.run_id, "arm": r.arm, "seed": r.seed, "status": r.status,

@@ -3,7 +3,9 @@
 Words follow fixed rules, so the report never claims more than the numbers: a difference is
 "strong evidence" when the Holm–Bonferroni-adjusted p (over every test of the report) < 0.01,
 "evidence" when < 0.05, otherwise "no clear difference"; the effect size |r| (rank-biserial) is negligible < 0.12 ≤ small < 0.28 ≤
-medium < 0.42 ≤ large (Vargha–Delaney's A = 0.56 / 0.64 / 0.71, as r = 2A − 1).
+medium < 0.42 ≤ large (Vargha–Delaney's A = 0.56 / 0.64 / 0.71, as r = 2A − 1). Rates are
+never shown without their interval: the share of runs with k of n and a Clopper–Pearson 95 %
+interval, a world's episodes with a Wilson 95 % interval (``analysis.passrates``).
 """
 
 from __future__ import annotations
@@ -197,11 +199,13 @@ def report_markdown(summary: dict[str, Any], figures: list[str], command: str) -
              "champion synapses |",
              "|---|---|---|---|---|---|---|---|---|"]
     for arm, a in summary["arms"].items():
-        rate = "—" if a["success_rate"] is None else f"{100 * a['success_rate']:.0f} %"
+        rate = ("—" if a["success_rate"] is None else
+                _rate(a["success_runs"], a["runs"], a["success_clopper_pearson95"]))
         lines.append(f"| {arm} | {a['runs']} ({a['finished']}) | {_q(a['evaluations'])} | "
                      f"{_q(a['final_best'])} | {_q(a['held_out'])} | {rate} | "
                      f"{_q(a['evaluations_to_threshold_successful'])} | "
                      f"{_q(a['champion_hidden'])} | {_q(a['champion_synapses'])} |")
+    lines += ["", _reached_note(summary), *suite_sections(summary)]
     lines += ["", *[f"![{f}]({f})" for f in figures], "", "## Which arm wins on what", ""]
     lines += [f"* {v}" for v in verdicts(summary)] or ["* (fewer than two runs per arm: no tests)"]
     lines += ["", _rules(summary)]
@@ -217,6 +221,66 @@ def report_markdown(summary: dict[str, Any], figures: list[str], command: str) -
     return "\n".join(lines) + "\n"
 
 
+def _rate(k: int, n: int, ci: list[float]) -> str:
+    """k of n as a share with its 95 % interval, e.g. '4/6 = 67 % [22, 96]'."""
+    if not n:
+        return "—"
+    return f"{k}/{n} = {100 * k / n:.0f} % [{100 * ci[0]:.0f}, {100 * ci[1]:.0f}]"
+
+
+def _reached_note(summary: dict[str, Any]) -> str:
+    arms = summary["arms"].values()
+    if summary["threshold"] is None:
+        return "No threshold: no run is said to have reached one."
+    fixed = sum(a.get("reevaluated", 0) for a in arms)
+    total = sum(a["runs"] for a in arms)
+    how = ("each generation's best re-evaluated on the campaign's fixed episodes "
+           "(`[reevaluate]`: the same seeds for every generation, run and arm)" if fixed == total
+           else f"{fixed} of {total} runs on a fixed re-evaluation of each generation's best, "
+           "the others (none re-evaluated: --no-retest, or a generation without its best) on "
+           "the best of one training evaluation")
+    return (f"\"Success\": the runs that reached the threshold, judged on {how}; k/n runs, "
+            "% [Clopper–Pearson 95 % interval].")
+
+
+def suite_sections(summary: dict[str, Any]) -> list[str]:
+    """Per suite: the arms' pass rates with their intervals, per-world success, Fisher tests
+    (Holm over the report's family) and the seeds that would tell the rates apart."""
+    out: list[str] = []
+    for name, s in (summary.get("suites") or {}).items():
+        seen = s["consulted_before"]
+        sealed = ("sealed; consulted " + (f"{seen} times" if seen is not None else
+                                          "an unrecorded number of times") + " before this report"
+                  if s["sealed"] else "not sealed")
+        out += ["", f"## Suite {name} ({sealed})", "",
+                "Share of each arm's runs whose champion passes the suite, k/n = % "
+                "[Clopper–Pearson 95 %]; per world, the arm's successful episodes pooled over "
+                "its champions, % [Wilson 95 %].", "",
+                "| arm | champions passing | " + " | ".join(s["worlds"]) + " |",
+                "|---|---|" + "---|" * len(s["worlds"])]
+        for arm, a in s["arms"].items():
+            worlds = [w for w in a["worlds"].values()]
+            cells = [f"{w['successes']}/{w['episodes']} = {100 * (w['rate'] or 0):.0f} % "
+                     f"[{100 * w['wilson95'][0]:.0f}, {100 * w['wilson95'][1]:.0f}]"
+                     for w in worlds]
+            out.append(f"| {arm} | {_rate(a['passed'], a['runs'], a['clopper_pearson95'])} | "
+                       + " | ".join(cells) + " |")
+        out += [""]
+        out += [f"* {pair}: {_fisher_clause(t)}" for pair, t in s["tests"].items()
+                if t is not None] or ["* (an arm has no judged champion: no test)"]
+    return out
+
+
+def _fisher_clause(t: dict[str, Any]) -> str:
+    need = t["seeds_needed"]
+    n80, n95 = need["power80"]["corrected"], need["power95"]["corrected"]
+    seeds = ("the observed rates are equal: no number of seeds tells them apart" if n80 is None
+             else f"to tell the observed rates apart at 95 % confidence: {n80} seeds per arm "
+             f"with 80 % power, {n95} with 95 % (n = {t['n'][0]}, {t['n'][1]} here)")
+    return (f"Fisher's exact p = {t['p']:.3g}, Holm p = {t['p_adjusted']:.3g} — "
+            f"{certainty(t['p_adjusted'])}; {seeds}")
+
+
 def _rules(summary: dict[str, Any]) -> str:
     fixed = summary.get("fixed_topology") or []
     sizes = (f" Champion sizes are not compared with {', '.join(fixed)}: its topology is fixed, "
@@ -225,6 +289,9 @@ def _rules(summary: dict[str, Any]) -> str:
             "is exact when there are no ties and each arm has at most 30 runs, else the normal "
             "approximation with the tie correction (each test names its method); effect size "
             "the rank-biserial r = 2U/(n₁n₂) − 1 (r > 0: the first arm's values tend to be "
-            f"larger). Holm–Bonferroni over the family of all {summary.get('family', 0)} tests "
+            "larger). Pass rates: Fisher's exact test, two-sided (scipy), per suite and pair "
+            "of arms; seeds needed by the two-proportion normal formula with the Fleiss–Tytun–Ury "
+            "continuity correction (ens3/analysis/stats.py). "
+            f"Holm–Bonferroni over the family of all {summary.get('family', 0)} tests "
             "of this report; 'strong evidence' at adjusted p < 0.01, 'evidence' at < 0.05; "
             "|r| < 0.12 negligible, < 0.28 small, < 0.42 medium, else large." + sizes)

@@ -42,20 +42,24 @@ def campaign(
     = None,
     zenoh_config: ZenohConfig = None,
     insecure: Insecure = False,
+    preregister: Annotated[bool, typer.Option(
+        help="only store the pre-registration (file hash and seeds) in the DB; the "
+             "same command without it runs the campaign")] = False,
 ) -> None:
     """Run every arm × seed of a campaign into one DB: one coordinator, several runs at once."""
     # Everything is checked before anything is stored: the campaign file, every arm's
     # experiment, world and module files, and (read-only) that the DB agrees with the file;
     # any problem is one line and leaves the DB as it was.
     try:
-        _campaign(campaign_file, workers, db, resume, listen, concurrent, zenoh_config, insecure)
+        _campaign(campaign_file, workers, db, resume, listen, concurrent, zenoh_config, insecure,
+                  preregister)
     except Ens3Error as exc:
         raise Ens3Error(f"campaign: {exc}") from None
 
 
 def _campaign(campaign_file: Path, workers: int, db: Path | None, resume: bool,
               listen: list[str] | None, concurrent: int | None, zenoh_config: Path | None,
-              insecure: bool) -> None:
+              insecure: bool, preregister: bool = False) -> None:
     from ens3.common.campaign import load_campaign
     from ens3.coordinator.campaign import pre_registration, read_cells
     from ens3.coordinator.store.database import exclusive_use
@@ -71,6 +75,14 @@ def _campaign(campaign_file: Path, workers: int, db: Path | None, resume: bool,
         if existed:
             held.enter_context(exclusive_use(path, "campaign"))
         todo, run_ids = _plan(path, campaign_file, cells, resume, registration)
+        if preregister:
+            if not existed:
+                path.parent.mkdir(parents=True, exist_ok=True)
+            with open_store(path) as store:
+                if not existed:
+                    held.enter_context(exclusive_use(path, "campaign"))
+                _pre_register(store, registration, already=True)
+            return
         if not todo:
             print(f"campaign {spec.name}: all {len(cells)} runs already finished; db {path}")
             return
@@ -146,13 +158,16 @@ def _drive(t: _Todo, lock: Callable[[], None] | None, transport: Transport) -> N
     print(f"campaign {spec.name}: all {len(t.cells)} runs finished; db {t.path}")
 
 
-def _pre_register(store: Any, reg: PreRegistration) -> None:
+def _pre_register(store: Any, reg: PreRegistration, already: bool = False) -> None:
     """The campaign's file hash, text and seeds into the DB before its first run (a resumed
-    campaign has them already, checked by ``_plan``)."""
+    campaign has them already, checked by ``_plan``; ``already``: say so)."""
     if store.registration(reg.name) is None:
         store.register_campaign(reg.name, reg.sha256, reg.text, reg.seeds, reg.arms)
         print(f"campaign {reg.name}: pre-registered (sha256 {reg.sha256}, seeds "
-              f"{' '.join(map(str, reg.seeds))})", flush=True)
+              f"{' '.join(map(str, reg.seeds))}); db {store.path}", flush=True)
+    elif already:
+        print(f"campaign {reg.name}: already pre-registered in {store.path} (sha256 "
+              f"{reg.sha256})", flush=True)
 
 
 def _plan(path: Path, campaign_file: Path, cells: list[Any], resume: bool,
@@ -169,8 +184,8 @@ def _plan(path: Path, campaign_file: Path, cells: list[Any], resume: bool,
             raise Ens3Error(f"{path}: no such database to resume")
         return cells, {}
     with open_store(path, readonly=True) as store:
-        if resume:  # the pre-registration first: it is what a changed file breaks first
-            check_registered(store.registration(registration.name), registration, path)
+        # the pre-registration first: it is what a changed file breaks first
+        check_registered(store.registration(registration.name), registration, path)
         return plan(store, campaign_file, cells, resume)
 
 
@@ -214,20 +229,23 @@ def compare(
         help="best fitness that counts as solved (default: the campaign file's)")] = None,
     campaign_name: Annotated[str | None, typer.Option(
         "--campaign", help="which campaign, if the DB holds several")] = None,
+    suite: Annotated[list[Path] | None, typer.Option(
+        "--suite", help="also judge every champion on this suite file (repeatable)")] = None,
 ) -> None:
-    """Compare a campaign's arms: curves, budget to threshold, held-out re-tests, U tests."""
+    """Compare a campaign's arms: pass rates on suites with intervals, curves, budget to
+    threshold on a fixed re-evaluation, held-out re-tests, Fisher and U tests (Holm)."""
     try:
-        _compare(db, out, as_json, retest, threshold, campaign_name)
+        _compare(db, out, as_json, retest, threshold, campaign_name, suite or [])
     except Ens3Error as exc:
         raise Ens3Error(f"compare: {exc}") from None
 
 
 def _compare(db: Path, out: Path, as_json: bool, retest: bool, threshold: float | None,
-             campaign_name: str | None) -> None:
+             campaign_name: str | None, suites: list[Path]) -> None:
     import json
     import math
 
-    from ens3.analysis.compare import load_runs, summarise
+    from ens3.analysis.compare import judge_suites, load_runs, reevaluate, summarise
     from ens3.analysis.compare import retest as run_retest
     from ens3.analysis.comparereport import champions_figure, curves_figure, report_markdown
 
@@ -239,9 +257,14 @@ def _compare(db: Path, out: Path, as_json: bool, retest: bool, threshold: float 
     if threshold is not None:
         tag = {**tag, "threshold": threshold}
     out.mkdir(parents=True, exist_ok=True)
-    if retest:
+    judged = {}
+    if retest:  # every re-run on this machine's simulator: held-out, fixed best, suites
         run_retest(db, runs, records, tag)
-    summary = summarise(runs, tag, records)
+        reevaluate(db, runs, records, tag)
+        judged = judge_suites(db, runs, records, tag, suites)
+    elif suites:
+        raise Ens3Error("--suite: judging champions on a suite re-runs them; drop --no-retest")
+    summary = summarise(runs, tag, records, judged)
     figures = ["curves.png", "champions.png"]
     curves_figure(runs, summary, out / figures[0])
     champions_figure(runs, summary, out / figures[1])

@@ -23,8 +23,8 @@ from ens3.common.campaign import Arm, Campaign, merged
 from ens3.common.errors import Ens3Error, parse_toml, read_text
 from ens3.common.experiment import parse_experiment
 from ens3.common.live import LiveParams
-from ens3.common.suite import load_suite, suite_hash
 from ens3.common.network import load_genome
+from ens3.common.suite import load_suite, suite_hash
 from ens3.common.world import load_world
 from ens3.coordinator.runner import CODE_VERSION, Prepared, RunRef, run_key, stored_stage_worlds
 from ens3.coordinator.store.records import Registration, RunInfo, RunStore
