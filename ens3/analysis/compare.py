@@ -21,7 +21,7 @@ simulator, with the run's own robot and task.
 from __future__ import annotations
 
 import itertools
-from collections import defaultdict
+from collections import Counter, defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -37,6 +37,7 @@ from ens3.common.errors import Ens3Error, validated
 from ens3.common.network import Genome
 from ens3.common.robot import RobotConfig
 from ens3.common.seeding import episode_seed
+from ens3.common.suite import Suite, load_suite, suite_hash
 from ens3.common.task import TaskConfig
 from ens3.common.world import World
 from ens3.coordinator.store.queries import selection_counts
@@ -126,7 +127,8 @@ class StoredHeldOut(BaseModel):
 
 def retest(db: Path, runs: list[RunData], records: dict[int, dict[str, Any]],
            tag: dict[str, Any]) -> None:
-    """Re-test every run's final champion in the held-out worlds (fills ``held_out``)."""
+    """Re-test every run's champion (:func:`champion_numbers`) in the held-out worlds (fills
+    ``held_out``)."""
     from ens3.worker.behaviour import episode_behaviours
 
     held = validated(StoredHeldOut, tag.get("held_out") or {}, f"{db}: campaign held_out")
@@ -135,7 +137,7 @@ def retest(db: Path, runs: list[RunData], records: dict[int, dict[str, Any]],
         return
     champions = _champions(db, runs)
     for r in runs:
-        if r.champion is None:
+        if r.run_id not in champions:
             continue
         exp = records[r.run_id]["experiment"]
         task = TaskConfig.model_validate(exp["task"])
@@ -183,32 +185,75 @@ def _genomes(db: Path, run_id: int, numbers: set[int]) -> dict[int, Genome]:
         return out
 
 
-def _champions(db: Path, runs: list[RunData]) -> dict[int, Genome]:
-    """Each run's final champion's genome, read before any episode runs (the file is not held
-    open while the re-test computes)."""
+def champion_numbers(db: Path, runs: list[RunData]) -> dict[int, tuple[int, str]]:
+    """Each run's champion: the one the run chose on its validation worlds (``[champion]``,
+    ``Store.champion``), else the best of its last generation; by run, (number, how chosen)."""
     out = {}
     with Store.open(db, readonly=True) as store:
         for r in runs:
-            if r.champion is None:
+            chosen = store.champion(r.run_id)
+            if chosen is not None:
+                out[r.run_id] = (chosen.number, "chosen in the run")
+            elif r.champion is not None:
+                out[r.run_id] = (r.champion, "best of the last generation")
+    return out
+
+
+def _champions(db: Path, runs: list[RunData]) -> dict[int, Genome]:
+    """Each run's champion's genome (:func:`champion_numbers`), read before any episode runs
+    (the file is not held open while the re-test computes)."""
+    out = {}
+    numbers = champion_numbers(db, runs)
+    with Store.open(db, readonly=True) as store:
+        for r in runs:
+            if r.run_id not in numbers:
                 continue
-            found = store.individual(r.run_id, r.champion)
+            number = numbers[r.run_id][0]
+            found = store.individual(r.run_id, number)
             if found is None:
-                raise Ens3Error(f"{db}: run {r.run_id} has no individual {r.champion} "
+                raise Ens3Error(f"{db}: run {r.run_id} has no individual {number} "
                                 "(its champion)")
             out[r.run_id] = validated(Genome, found.genome,
-                                      f"{db}: run {r.run_id} individual {r.champion}")
+                                      f"{db}: run {r.run_id} individual {number}")
     return out
 
 
 def judge_suites(db: Path, runs: list[RunData], records: dict[int, dict[str, Any]],
-                 tag: dict[str, Any], extra: list[Path],
-                 consulted: dict[str, int] | None = None) -> dict[str, dict[str, Any]]:
+                 tag: dict[str, Any], extra: list[Path]) -> dict[str, dict[str, Any]]:
     """Every run's champion judged on each suite the campaign names (checked unchanged by its
     hash since the runs were tagged) and on the ``extra`` suite files; summaries by suite name.
-    ``consulted``: how many times each sealed suite had been used before (by name)."""
-    from ens3.analysis.retest import successes
-    from ens3.common.suite import load_suite, suite_hash
+    A sealed suite's earlier uses recorded in the DB are counted first, then each champion's
+    use is recorded (``suite_uses``) as soon as it is judged, before any report shows it."""
+    from ens3.analysis.retest import successes, suite_report, suite_use
 
+    suites = _suites(db, tag, extra)
+    champions = _champions(db, runs)
+    rules = Counter(how for _, how in champion_numbers(db, runs).values())
+    arms = list(dict.fromkeys([*tag.get("arms", []), *(r.arm for r in runs)]))
+    out = {}
+    for suite in suites:
+        judged = []
+        with Store.open(db) as store:
+            before = len(store.suite_uses(suite_hash(suite))) if suite.sealed else None
+            for r in runs:
+                if r.run_id not in champions:
+                    continue
+                robot = RobotConfig.model_validate(records[r.run_id]["experiment"]["robot"])
+                report = suite_report(suite, successes(champions[r.run_id], suite, robot=robot))
+                if suite.sealed:
+                    store.record_suite_use(suite_use(suite, report, champions[r.run_id],
+                                                     f"{db}: run {r.run_id} champion",
+                                                     "compare"))
+                judged.append(Judged(r.arm, r.run_id, report.passed,
+                                     tuple(w.successes for w in report.worlds), suite.episodes))
+        out[suite.name] = {**suite_summary(suite.name, suite.sealed, list(suite.worlds), judged,
+                                           [a for a in arms if any(r.arm == a for r in runs)],
+                                           before), "champions": dict(rules)}
+    return out
+
+
+def _suites(db: Path, tag: dict[str, Any], extra: list[Path]) -> list[Suite]:
+    """The campaign's suites (each as it was when the runs were tagged) and ``extra``."""
     suites = []
     for ref in tag.get("suites") or []:
         if not isinstance(ref, dict) or not isinstance(ref.get("path"), str):
@@ -222,23 +267,7 @@ def judge_suites(db: Path, runs: list[RunData], records: dict[int, dict[str, Any
     names = [s.name for s in suites]
     if len(set(names)) != len(names):
         raise Ens3Error(f"suite {sorted(n for n in names if names.count(n) > 1)[0]!r} named twice")
-    champions = _champions(db, runs)
-    arms = list(dict.fromkeys([*tag.get("arms", []), *(r.arm for r in runs)]))
-    out = {}
-    for suite in suites:
-        judged = []
-        for r in runs:
-            if r.run_id not in champions:
-                continue
-            robot = RobotConfig.model_validate(records[r.run_id]["experiment"]["robot"])
-            got = successes(champions[r.run_id], suite, robot=robot)
-            ok = all(k >= suite.bar * suite.episodes - 1e-9 for k in got)
-            judged.append(Judged(r.arm, r.run_id, ok, tuple(got), suite.episodes))
-        out[suite.name] = suite_summary(
-            suite.name, suite.sealed, list(suite.worlds), judged,
-            [a for a in arms if any(r.arm == a for r in runs)],
-            (consulted or {}).get(suite.name) if suite.sealed else None)
-    return out
+    return suites
 
 
 # -- statistics ---------------------------------------------------------------------------------

@@ -255,7 +255,9 @@ def suite_sections(summary: dict[str, Any]) -> list[str]:
         out += ["", f"## Suite {name} ({sealed})", "",
                 "Share of each arm's runs whose champion passes the suite, k/n = % "
                 "[Clopper–Pearson 95 %]; per world, the arm's successful episodes pooled over "
-                "its champions, % [Wilson 95 %].", "",
+                "its champions, % [Wilson 95 %]. Champions: " + (", ".join(
+                    f"{n} {how}" for how, n in sorted(s.get("champions", {}).items())) or "none")
+                + ".", "",
                 "| arm | champions passing | " + " | ".join(s["worlds"]) + " |",
                 "|---|---|" + "---|" * len(s["worlds"])]
         for arm, a in s["arms"].items():

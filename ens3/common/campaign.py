@@ -98,6 +98,9 @@ class Campaign(BaseModel):
     suites: list[str] = Field(default_factory=list, max_length=MAX_SUITES,
                               description="suite files (relative to this file) for ens3 compare")
     reevaluate: Reevaluate = Reevaluate()
+    sealed: list[str] = Field(default_factory=list, max_length=1000,
+                              description="sealed suite files (relative to this file) no arm may "
+                              "train or validate on (docs/suites.md)")
 
     @field_validator("name")
     @classmethod

@@ -4,6 +4,7 @@ intervals, Fisher in the Holm family, the fixed re-evaluation behind "reached th
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -19,6 +20,7 @@ from ens3.common.network import Genome
 from ens3.common.seeding import episode_seed
 from ens3.common.suite import load_suite, suite_hash
 from ens3.common.world import load_world
+from ens3.coordinator.store.sqlite import Store
 from ens3.worker.evaluate import evaluate_episode
 from ens3.worker.fitness import cost
 from tests.campaigndb import build_campaign_db
@@ -133,17 +135,20 @@ def test_reevaluation_is_the_best_on_fixed_episodes(campaign_db: Path) -> None:
         assert r.reevaluated[g] == pytest.approx(sum(fit) / len(fit) - cost(genome, task))
 
 
-def test_champions_are_judged_on_the_campaigns_and_extra_suites(tmp_path: Path,
+def test_champions_are_judged_on_the_campaigns_and_extra_suites_and_uses_recorded(tmp_path: Path,
                                                               campaign_db: Path) -> None:
     """judge_suites re-runs each run's champion on each suite (the counts ``successes``
-    gives), and refuses a campaign suite whose file changed since the runs were tagged."""
-    db = campaign_db
+    gives); a sealed suite's earlier uses are counted and each champion's use recorded; a
+    campaign suite whose file changed since the runs were tagged is refused."""
+    db = tmp_path / "c.sqlite"
+    shutil.copy(campaign_db, db)
     runs, tag, records = load_runs(db)
     path = tmp_path / "tiny_survive.toml"
     path.write_text(SUITE)
-    got = judge_suites(db, runs, records, tag, [path], consulted={"tiny_survive": 5})
+    got = judge_suites(db, runs, records, tag, [path])
     s = got["tiny_survive"]
-    assert s["consulted_before"] == 5 and list(s["arms"]) == ["ens3", "neat", "cmaes"]
+    assert s["consulted_before"] == 0 and list(s["arms"]) == ["ens3", "neat", "cmaes"]
+    assert s["champions"] == {"best of the last generation": 3}
     suite = load_suite(path)
     champions = compare._champions(db, runs)
     for r in runs:
@@ -153,7 +158,11 @@ def test_champions_are_judged_on_the_campaigns_and_extra_suites(tmp_path: Path,
         assert (r.run_id in arm["passed_runs"]) == all(k >= 0.5 * 3 for k in counts)
     tagged = {**tag, "suites": [{"path": str(path), "name": "tiny_survive",
                                  "hash": suite_hash(suite)}]}
-    assert "tiny_survive" in judge_suites(db, runs, records, tagged, [])
+    again = judge_suites(db, runs, records, tagged, [])["tiny_survive"]
+    assert again["consulted_before"] == 3  # the first judging's three champions, recorded
+    with Store.open(db, readonly=True) as store:
+        uses = store.suite_uses(suite_hash(suite))
+    assert len(uses) == 6 and {u.command for u in uses} == {"compare"}
     path.write_text(SUITE.replace("episodes = 3", "episodes = 4"))
     with pytest.raises(Exception, match="changed since the campaign's runs were tagged"):
         judge_suites(db, runs, records, tagged, [])

@@ -1,7 +1,7 @@
 """campaigns: a campaign's pre-registration (its file's hash, text and seeds)
 
 Revision ID: stats_campaigns
-Revises: 0003
+Revises: suites_tables (rechained on merging branch suites; the lead rechains at merge)
 Create Date: 2026-12-25
 
 ``ens3 campaign`` writes one row per campaign before the campaign's first run starts: the
@@ -17,7 +17,7 @@ import sqlalchemy as sa
 from alembic import op
 
 revision: str = "stats_campaigns"
-down_revision: str | Sequence[str] | None = "0003"
+down_revision: str | Sequence[str] | None = "suites_tables"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
