@@ -76,7 +76,11 @@ def prepare_arm(path: Path, campaign: Campaign, arm: Arm, seed: int) -> Prepared
     if exp.module is not None:
         network = Path(_resolve(exp.module.network, base))
         module = _in(f"{where}: module", lambda: load_genome(network))
-    sealed = [path.parent / s for s in campaign.sealed]
+    # a sealed suite the report judges on seals its worlds like one the campaign lists
+    # (absolute: prepare_champion reads a relative path against the experiment's folder)
+    judged = [(path.parent / s).resolve() for s in campaign.suites]
+    sealed = [(path.parent / s).resolve() for s in campaign.sealed]
+    sealed += [p for p in judged if _in("suites", partial(load_suite, p)).sealed]
     return Prepared(exp, worlds, module,
                     _in(where, lambda: prepare_champion(exp, base, worlds, sealed)))
 

@@ -221,3 +221,29 @@ def test_compare_checks_the_stored_retest_bounds(tmp_path: Path, cli: Any,
     assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
     assert "campaign held_out: episodes: Input should be less than or equal to 1000" in out.stderr
     assert not (tmp_path / "r").exists()
+
+
+def test_a_campaign_may_not_train_on_a_sealed_suite_it_is_judged_on(tmp_path: Path,
+                                                                     cli: Any) -> None:
+    """A sealed suite named in a campaign's ``suites`` (the report's test) seals its worlds
+    as one listed in ``sealed`` would: an arm whose stage is one of them — the same geometry
+    under another name — is refused in one line, and no DB is made."""
+    shutil.copy(CAMPAIGN.with_name("tiny.toml"), tmp_path / "tiny.toml")
+    simple = Path(__file__).resolve().parents[2] / "ens3/worker/sim/worlds/simple.toml"
+    (tmp_path / "room.toml").write_text(simple.read_text().replace('name = "simple"',
+                                                                  'name = "room"'))
+    (tmp_path / "test.toml").write_text(
+        'name = "test"\nsealed = true\nworlds = ["room.toml"]\nepisodes = 2\nsteps = 10\n'
+        'seed = 1\nbar = 0.5\n[criterion]\nkind = "survive"\n')
+    (tmp_path / "c.toml").write_text(f'name = "b"\nseeds = [1]\nsuites = ["test.toml"]\n{ARM}')
+    one_line_error(cli("campaign", str(tmp_path / "c.toml"), "--db",
+                       str(tmp_path / "c.sqlite"), "-n", "1"), "arm a", "sealed world")
+    assert list(tmp_path.glob("c.sqlite*")) == []
+    (tmp_path / "test.toml").write_text((tmp_path / "test.toml").read_text()
+                                        .replace("sealed = true", "sealed = false"))
+    out = cli("campaign", str(tmp_path / "c.toml"), "--db", str(tmp_path / "c.sqlite"),
+              "--preregister")
+    assert out.returncode == 0 and "pre-registered (sha256" in out.stdout, out.stderr
+    with Store.open(tmp_path / "c.sqlite", readonly=True) as store:
+        reg = store.registration("b")
+        assert reg is not None and reg.seeds == [1] and store.runs() == []
