@@ -218,6 +218,20 @@ def _champions(db: Path, runs: list[RunData]) -> dict[int, Genome]:
     return out
 
 
+def preregistration(db: Path, name: str) -> dict[str, Any] | None:
+    """The campaign's pre-registration (hash, seeds, when) and whether it came before every
+    run of the campaign; None if the DB holds none."""
+    with Store.open(db, readonly=True) as store:
+        reg = store.registration(name)
+        if reg is None:
+            return None
+        first = min((r.created_at for r in store.runs()
+                     if (r.experiment.get("campaign") or {}).get("name") == name), default=None)
+    return {"sha256": reg.file_sha256, "seeds": reg.seeds, "arms": reg.arms,
+            "registered_at": reg.registered_at,
+            "before_first_run": first is None or reg.registered_at <= first}
+
+
 def judge_suites(db: Path, runs: list[RunData], records: dict[int, dict[str, Any]],
                  tag: dict[str, Any], extra: list[Path]) -> dict[str, dict[str, Any]]:
     """Every run's champion judged on each suite the campaign names (checked unchanged by its

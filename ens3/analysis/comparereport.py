@@ -10,6 +10,7 @@ interval, a world's episodes with a Wilson 95 % interval (``analysis.passrates``
 
 from __future__ import annotations
 
+import time
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -193,6 +194,7 @@ def report_markdown(summary: dict[str, Any], figures: list[str], command: str) -
              f"Made by `{command}`. Medians with interquartile range [Q1, Q3] over each arm's "
              f"runs; threshold {_num(th)}; the largest budget spent by a run: "
              f"{summary['budget']} selection evaluations.", "",
+             _registered(summary.get("preregistration")), "",
              *unfinished_note(summary),
              "| arm | runs (finished) | evaluations | final best | held-out fitness | "
              "success | evaluations to threshold (successful runs) | champion hidden | "
@@ -219,6 +221,17 @@ def report_markdown(summary: dict[str, Any], figures: list[str], command: str) -
                          f"{100 * b['reached']:.0f} % | {_q(b['fraction_near'])} | "
                          f"{_q(b['final_distance_mm'])} | {100 * b['bumped']:.0f} % |")
     return "\n".join(lines) + "\n"
+
+
+def _registered(reg: dict[str, Any] | None) -> str:
+    if reg is None:
+        return "**Not pre-registered**: the DB holds no record of the campaign file before its runs."
+    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime(reg["registered_at"]))
+    order = "before its first run" if reg["before_first_run"] else "AFTER its first run"
+    seeds = reg["seeds"]
+    shown = ", ".join(map(str, seeds[:12])) + (", …" if len(seeds) > 12 else "")
+    return (f"Pre-registered {when}, {order}: campaign file sha256 `{reg['sha256']}`, "
+            f"{len(seeds)} seeds ({shown}).")
 
 
 def _rate(k: int, n: int, ci: list[float]) -> str:

@@ -245,7 +245,13 @@ def _compare(db: Path, out: Path, as_json: bool, retest: bool, threshold: float 
     import json
     import math
 
-    from ens3.analysis.compare import judge_suites, load_runs, reevaluate, summarise
+    from ens3.analysis.compare import (
+        judge_suites,
+        load_runs,
+        preregistration,
+        reevaluate,
+        summarise,
+    )
     from ens3.analysis.compare import retest as run_retest
     from ens3.analysis.comparereport import champions_figure, curves_figure, report_markdown
 
@@ -264,7 +270,8 @@ def _compare(db: Path, out: Path, as_json: bool, retest: bool, threshold: float 
         judged = judge_suites(db, runs, records, tag, suites)
     elif suites:
         raise Ens3Error("--suite: judging champions on a suite re-runs them; drop --no-retest")
-    summary = summarise(runs, tag, records, judged)
+    summary = {**summarise(runs, tag, records, judged),
+               "preregistration": preregistration(db, tag["name"])}
     figures = ["curves.png", "champions.png"]
     curves_figure(runs, summary, out / figures[0])
     champions_figure(runs, summary, out / figures[1])

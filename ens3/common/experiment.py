@@ -91,10 +91,11 @@ class RobotTests(BaseModel):
 
 
 class NeatParams(BaseModel):
-    """``algorithm = "neat"``: neat-python with ens3's network semantics (docs/peers.md).
+    """``algorithm = "neat"``: neat-python with ens3's network semantics (docs/campaigns.md).
 
-    The rest of neat-python's configuration is fixed in ``ens3/coordinator/algorithms/neat_strategy.py`` and
-    printed in full by docs/peers.md; these are the knobs a comparison varies.
+    The rest of neat-python's configuration is fixed in
+    ``ens3/coordinator/algorithms/neat_strategy.py`` and summarised in docs/campaigns.md
+    ("Algorithms as strategies"); these are the knobs a comparison varies.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)

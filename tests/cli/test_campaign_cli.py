@@ -4,6 +4,9 @@ existing DB byte for byte as it was. In process (nothing here gets as far as sta
 
 from __future__ import annotations
 
+import hashlib
+import json
+import re
 import shutil
 import sqlite3
 from contextlib import closing
@@ -247,3 +250,30 @@ def test_a_campaign_may_not_train_on_a_sealed_suite_it_is_judged_on(tmp_path: Pa
     with Store.open(tmp_path / "c.sqlite", readonly=True) as store:
         reg = store.registration("b")
         assert reg is not None and reg.seeds == [1] and store.runs() == []
+
+
+def test_compare_reports_rates_with_intervals_and_the_pre_registration(
+        tmp_path: Path, cli: Any) -> None:
+    """ens3 compare on a pre-registered campaign with --suite FILE: the report states the
+    pre-registration (hash, seeds, before the first run), each arm's champions passing the
+    suite as k/n = % [Clopper–Pearson], the sealed suite's earlier uses (0, then the first
+    report's 3 on a second report), and the threshold read off the fixed re-evaluation."""
+    db = build_campaign_db(tmp_path / "c.sqlite", register=True)
+    simple = Path(__file__).resolve().parents[2] / "ens3/worker/sim/worlds/simple.toml"
+    suite = tmp_path / "s.toml"
+    suite.write_text(f'name = "s"\nsealed = true\ntask = "obstacle"\nworlds = ["{simple}"]\n'
+                     'episodes = 2\nsteps = 20\nseed = 9\nbar = 0.5\n[criterion]\n'
+                     'kind = "survive"\n')
+    out = tmp_path / "r"
+    for seen in (0, 3):
+        done = cli("compare", str(db), "-o", str(out), "--suite", str(suite), "--json")
+        assert done.returncode == 0, done.stderr
+        summary = json.loads(done.stdout)
+        assert summary["suites"]["s"]["consulted_before"] == seen
+        text = (out / "report.md").read_text()
+        assert f"## Suite s (sealed; consulted {seen} times before this report)" in text
+    sha = hashlib.sha256(CAMPAIGN.read_text().encode()).hexdigest()
+    assert f"before its first run: campaign file sha256 `{sha}`, 1 seeds (3)." in text
+    assert re.search(r"\| ens3 \| [01]/1 = (0|100) % \[(0|2|3), (98|97|100)\] \|", text), text
+    assert "judged on each generation's best re-evaluated on the campaign's fixed" in text
+    assert all(a["reevaluated"] == 1 for a in summary["arms"].values())

@@ -22,7 +22,8 @@ Determinism: neat-python draws from Python's global ``random`` module. Every cal
 inside :func:`_seeded` — the global state saved, seeded from the generation's ``breeding_rng``,
 restored afterwards — so a generation is a function of (run seed, generation, told fitness)
 and the rest of the process never sees the global state move. The configuration text is
-:data:`CONFIG` (printed in docs/peers.md), with the ``[neat]`` fields of the experiment.
+:data:`CONFIG` (summarised in docs/campaigns.md, "Algorithms as strategies"), with the
+``[neat]`` fields of the experiment.
 """
 
 from __future__ import annotations
