@@ -190,8 +190,10 @@ def champion_numbers(db: Path, runs: list[RunData]) -> dict[int, tuple[int, str]
     ``Store.champion``), else the best of its last generation; by run, (number, how chosen)."""
     out = {}
     with Store.open(db, readonly=True) as store:
+        # a DB of an older ens3, opened read-only (not upgraded), has no champions table
+        chosen_any = store.has_table("champions")
         for r in runs:
-            chosen = store.champion(r.run_id)
+            chosen = store.champion(r.run_id) if chosen_any else None
             if chosen is not None:
                 out[r.run_id] = (chosen.number, "chosen in the run")
             elif r.champion is not None:

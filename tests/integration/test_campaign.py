@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import signal
 import subprocess
@@ -63,6 +64,12 @@ def test_killed_campaign_resumed_gives_the_uninterrupted_lineages(tmp_path: Path
         stop(proc, signal.SIGKILL)
     unfinished = query(killed, "SELECT count(*) FROM runs WHERE status != 'finished'")[0][0]
     assert unfinished > 0, "the kill came too late to test anything"
+    # pre-registered by the campaign process before its first run: the file's hash and seeds
+    (sha, seeds, registered), = query(killed, "SELECT file_sha256, seeds, registered_at FROM "
+                                              "campaigns WHERE name = 'tiny-peers'")
+    assert sha == hashlib.sha256(CAMPAIGN.read_text().encode()).hexdigest()
+    assert json.loads(seeds) == [3]
+    assert registered <= query(killed, "SELECT min(created_at) FROM runs")[0][0]
     refused = ens3("campaign", str(CAMPAIGN), "--db", str(killed), check=False)
     assert refused.returncode == 2 and "--resume" in refused.stderr
     out = ens3("campaign", str(CAMPAIGN), "--db", str(killed), "--workers", "2", "--resume",

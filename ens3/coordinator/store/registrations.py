@@ -31,3 +31,8 @@ def registration(s: Session, name: str) -> Registration | None:
     row = s.execute(select(CampaignRow.__table__).where(CampaignRow.name == name)
                     ).mappings().first()
     return None if row is None else Registration(**row)
+
+
+def has_table(s: Session, name: str) -> bool:
+    """Whether the file has table ``name`` (a file opened read-only is not upgraded)."""
+    return bool(inspect(s.connection()).has_table(name))

@@ -22,7 +22,7 @@ reads the loop needs). Its **public read API** — safe on a file opened with
 * evaluations and jobs: ``evaluations(run_id, g, purpose)``, ``job_counts``, ``pending``,
   ``trace(job_id)``, ``traces(run_id, n)``, ``transfer_counts(run_id)``;
 * workers: ``workers()``;
-* campaigns: ``registration(name)`` (a campaign's pre-registration);
+* campaigns: ``registration(name)`` (a campaign's pre-registration); ``has_table(name)``;
 * champions and sealed suites: ``champion(run_id)``, ``suite_uses(suite_hash=None)``.
 """
 
@@ -296,6 +296,12 @@ class Store:
         """Pre-register campaign ``name`` (before its first run; once)."""
         with self._write() as s:
             return registrations.register(s, name, file_sha256, file_text, seeds, arms)
+
+    def has_table(self, name: str) -> bool:
+        """Whether the file has table ``name`` (one opened read-only is never upgraded: a file
+        of an older ens3 lacks the newer tables)."""
+        with self._read() as s:
+            return registrations.has_table(s, name)
 
     def registration(self, name: str) -> Registration | None:
         """Campaign ``name``'s pre-registration, None if it has none."""

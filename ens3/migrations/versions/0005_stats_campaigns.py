@@ -23,7 +23,11 @@ depends_on: str | Sequence[str] | None = None
 
 
 def upgrade() -> None:
-    """Create ``campaigns``."""
+    """Create ``campaigns`` — unless it is there: a DB made by branch stats before this
+    revision was chained after suites_tables already has it (stamped back to 0003 and
+    upgraded, it gets suites_tables' tables and keeps its pre-registrations)."""
+    if sa.inspect(op.get_bind()).has_table("campaigns"):
+        return
     op.create_table(
         "campaigns",
         sa.Column("name", sa.String(), nullable=False),
