@@ -231,17 +231,21 @@ def compare(
         "--campaign", help="which campaign, if the DB holds several")] = None,
     suite: Annotated[list[Path] | None, typer.Option(
         "--suite", help="also judge every champion on this suite file (repeatable)")] = None,
+    interim: Annotated[bool, typer.Option(
+        help="an interim look at a campaign not finished: only its finished runs, and no "
+             "sealed suite of the campaign consulted (they stay for the final report)")]
+    = False,
 ) -> None:
     """Compare a campaign's arms: pass rates on suites with intervals, curves, budget to
     threshold on a fixed re-evaluation, held-out re-tests, Fisher and U tests (Holm)."""
     try:
-        _compare(db, out, as_json, retest, threshold, campaign_name, suite or [])
+        _compare(db, out, as_json, retest, threshold, campaign_name, suite or [], interim)
     except Ens3Error as exc:
         raise Ens3Error(f"compare: {exc}") from None
 
 
 def _compare(db: Path, out: Path, as_json: bool, retest: bool, threshold: float | None,
-             campaign_name: str | None, suites: list[Path]) -> None:
+             campaign_name: str | None, suites: list[Path], interim: bool = False) -> None:
     import json
     import math
 
@@ -262,6 +266,8 @@ def _compare(db: Path, out: Path, as_json: bool, retest: bool, threshold: float 
     runs, tag, records = load_runs(db, campaign_name)
     if threshold is not None:
         tag = {**tag, "threshold": threshold}
+    if interim:
+        runs, tag = _interim(runs, tag)
     out.mkdir(parents=True, exist_ok=True)
     judged = {}
     if retest:  # every re-run on this machine's simulator: held-out, fixed best, suites
@@ -275,7 +281,9 @@ def _compare(db: Path, out: Path, as_json: bool, retest: bool, threshold: float 
     figures = ["curves.png", "champions.png"]
     curves_figure(runs, summary, out / figures[0])
     champions_figure(runs, summary, out / figures[1])
-    command = f"ens3 compare {db} -o {out}"
+    if interim:
+        summary["interim"] = True
+    command = f"ens3 compare {db} -o {out}" + (" --interim" if interim else "")
     (out / "report.md").write_text(report_markdown(summary, figures, command))
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     unfinished = sum(r.status != "finished" for r in runs)
@@ -286,6 +294,20 @@ def _compare(db: Path, out: Path, as_json: bool, retest: bool, threshold: float 
     if unfinished:
         print(f"ens3: compare: {unfinished} of {len(runs)} runs not finished (still running or "
               "interrupted): counted with their last completed generation", file=sys.stderr)
+
+
+def _interim(runs: list[Any], tag: dict[str, Any]) -> tuple[list[Any], dict[str, Any]]:
+    """An interim look: the finished runs only, and the campaign's sealed suites left out (a
+    peek would spend them before the final report)."""
+    from ens3.common.suite import load_suite
+
+    done = [r for r in runs if r.status == "finished"]
+    if not done:
+        raise Ens3Error("--interim: no run of the campaign has finished yet")
+    kept = [ref for ref in tag.get("suites") or []
+            if isinstance(ref, dict) and isinstance(ref.get("path"), str)
+            and not load_suite(ref["path"]).sealed]
+    return done, {**tag, "suites": kept}
 
 
 def register(app: typer.Typer) -> None:

@@ -277,3 +277,26 @@ def test_compare_reports_rates_with_intervals_and_the_pre_registration(
     assert re.search(r"\| ens3 \| [01]/1 = (0|100) % \[(0|2|3), (98|97|100)\] \|", text), text
     assert "judged on each generation's best re-evaluated on the campaign's fixed" in text
     assert all(a["reevaluated"] == 1 for a in summary["arms"].values())
+
+
+def test_an_interim_look_keeps_the_sealed_suites_sealed(tmp_path: Path, cli: Any) -> None:
+    """compare --interim on a campaign not finished: only its finished runs count, the
+    campaign's sealed suite is not judged and no use of it is recorded; the report says so."""
+    from ens3.common.suite import load_suite, suite_hash
+
+    db = build_campaign_db(tmp_path / "c.sqlite", register=True)
+    simple = Path(__file__).resolve().parents[2] / "ens3/worker/sim/worlds/simple.toml"
+    suite = tmp_path / "s.toml"
+    suite.write_text(f'name = "s"\nsealed = true\ntask = "obstacle"\nworlds = ["{simple}"]\n'
+                     'episodes = 2\nsteps = 20\nseed = 9\nbar = 0.5\n[criterion]\n'
+                     'kind = "survive"\n')
+    ref = json.dumps([{"path": str(suite), "name": "s", "hash": suite_hash(load_suite(suite))}])
+    edit(db, f"UPDATE runs SET experiment = json_set(experiment, '$.campaign.suites', "
+             f"json('{ref}'))", "UPDATE runs SET status = 'interrupted' WHERE id = 2")
+    done = cli("compare", str(db), "-o", str(tmp_path / "r"), "--interim", "--json")
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["suites"] == {} and [r["run_id"] for r in summary["runs"]] == [1, 3]
+    assert "**Interim look**" in (tmp_path / "r" / "report.md").read_text()
+    with Store.open(db, readonly=True) as store:
+        assert store.suite_uses() == []
