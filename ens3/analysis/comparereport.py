@@ -195,8 +195,8 @@ def report_markdown(summary: dict[str, Any], figures: list[str], command: str) -
              f"runs; threshold {_num(th)}; the largest budget spent by a run: "
              f"{summary['budget']} selection evaluations.", "",
              _registered(summary.get("preregistration")), "",
-             *(["**Interim look**: only the finished runs; the campaign's sealed suites were "
-                "not consulted (they are the final report's).", ""]
+             *(["**Interim look**: only the seeds every arm has finished; the campaign's sealed "
+                "suites were not consulted (they are the final report's).", ""]
                if summary.get("interim") else []),
              *unfinished_note(summary),
              "| arm | runs (finished) | evaluations | final best | held-out fitness | "

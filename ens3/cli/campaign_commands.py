@@ -297,13 +297,17 @@ def _compare(db: Path, out: Path, as_json: bool, retest: bool, threshold: float 
 
 
 def _interim(runs: list[Any], tag: dict[str, Any]) -> tuple[list[Any], dict[str, Any]]:
-    """An interim look: the finished runs only, and the campaign's sealed suites left out (a
-    peek would spend them before the final report)."""
+    """An interim look: the seeds every arm has finished (so the arms stay on the same seeds),
+    and the campaign's sealed suites left out (a peek would spend them before the final
+    report)."""
     from ens3.common.suite import load_suite
 
-    done = [r for r in runs if r.status == "finished"]
+    arms = {r.arm for r in runs}
+    finished = {(r.arm, r.seed) for r in runs if r.status == "finished"}
+    seeds = {s for _, s in finished if all((a, s) in finished for a in arms)}
+    done = [r for r in runs if r.seed in seeds]
     if not done:
-        raise Ens3Error("--interim: no run of the campaign has finished yet")
+        raise Ens3Error("--interim: no seed has finished in every arm yet")
     kept = [ref for ref in tag.get("suites") or []
             if isinstance(ref, dict) and isinstance(ref.get("path"), str)
             and not load_suite(ref["path"]).sealed]

@@ -280,8 +280,9 @@ def test_compare_reports_rates_with_intervals_and_the_pre_registration(
 
 
 def test_an_interim_look_keeps_the_sealed_suites_sealed(tmp_path: Path, cli: Any) -> None:
-    """compare --interim on a campaign not finished: only its finished runs count, the
-    campaign's sealed suite is not judged and no use of it is recorded; the report says so."""
+    """compare --interim on a campaign not finished: only the seeds every arm finished count
+    (none here but a second seed's complete runs), the campaign's sealed suite is not judged
+    and no use of it is recorded; the report says so."""
     from ens3.common.suite import load_suite, suite_hash
 
     db = build_campaign_db(tmp_path / "c.sqlite", register=True)
@@ -293,10 +294,16 @@ def test_an_interim_look_keeps_the_sealed_suites_sealed(tmp_path: Path, cli: Any
     ref = json.dumps([{"path": str(suite), "name": "s", "hash": suite_hash(load_suite(suite))}])
     edit(db, f"UPDATE runs SET experiment = json_set(experiment, '$.campaign.suites', "
              f"json('{ref}'))", "UPDATE runs SET status = 'interrupted' WHERE id = 2")
+    refused = cli("compare", str(db), "-o", str(tmp_path / "r"), "--interim")
+    assert refused.returncode == 2 and "no seed has finished in every arm" in refused.stderr
+    edit(db, "UPDATE runs SET status = 'finished' WHERE id = 2",  # seed 3 complete, and a
+         "INSERT INTO runs (name, experiment, seed, status, code_version, created_at, params) "
+         "SELECT name, json_set(experiment, '$.campaign.seed', 4), 4, 'interrupted', "
+         "code_version, created_at, params FROM runs WHERE id = 1")  # seed 4 begun
     done = cli("compare", str(db), "-o", str(tmp_path / "r"), "--interim", "--json")
     assert done.returncode == 0, done.stderr
     summary = json.loads(done.stdout)
-    assert summary["suites"] == {} and [r["run_id"] for r in summary["runs"]] == [1, 3]
+    assert summary["suites"] == {} and [r["run_id"] for r in summary["runs"]] == [1, 2, 3]
     assert "**Interim look**" in (tmp_path / "r" / "report.md").read_text()
     with Store.open(db, readonly=True) as store:
         assert store.suite_uses() == []
