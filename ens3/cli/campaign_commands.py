@@ -22,7 +22,7 @@ from ens3.coordinator.watch import Watch
 
 if TYPE_CHECKING:
     from ens3.common.campaign import Campaign
-    from ens3.coordinator.campaign import Cell, Slot
+    from ens3.coordinator.campaign import Cell, PreRegistration, Slot
     from ens3.coordinator.dispatch.transport import Transport
     from ens3.coordinator.evolution import GenerationReport
     from ens3.coordinator.watch import RunView
@@ -44,40 +44,54 @@ def campaign(
     = None,
     zenoh_config: ZenohConfig = None,
     insecure: Insecure = False,
+    preregister: Annotated[bool, typer.Option(
+        help="only store the pre-registration (file hash and seeds) in the DB; the "
+             "same command without it runs the campaign")] = False,
 ) -> None:
     """Run every arm × seed of a campaign into one DB: one coordinator, several runs at once."""
     # Everything is checked before anything is stored: the campaign file, every arm's
     # experiment, world and module files, and (read-only) that the DB agrees with the file;
     # any problem is one line and leaves the DB as it was.
     try:
-        _campaign(campaign_file, workers, db, resume, listen, concurrent, zenoh_config, insecure)
+        _campaign(campaign_file, workers, db, resume, listen, concurrent, zenoh_config, insecure,
+                  preregister)
     except Ens3Error as exc:
         raise Ens3Error(f"campaign: {exc}") from None
 
 
 def _campaign(campaign_file: Path, workers: int, db: Path | None, resume: bool,
               listen: list[str] | None, concurrent: int | None, zenoh_config: Path | None,
-              insecure: bool) -> None:
+              insecure: bool, preregister: bool = False) -> None:
     from ens3.common.campaign import load_campaign
-    from ens3.coordinator.campaign import read_cells
+    from ens3.coordinator.campaign import pre_registration, read_cells
     from ens3.coordinator.store.database import exclusive_use
 
     spec = load_campaign(campaign_file)
     if concurrent is not None:
         spec = spec.model_copy(update={"concurrent": concurrent})
     cells = read_cells(campaign_file, spec)
+    registration = pre_registration(campaign_file, spec)
     path = db or Path("runs") / f"{spec.name}.sqlite"
     with ExitStack() as held:  # the DB is ours until the end: no second campaign drives it
         existed = path.is_file()
         if existed:
             held.enter_context(exclusive_use(path, "campaign"))
-        todo, run_ids = _plan(path, campaign_file, cells, resume)
+        todo, run_ids = _plan(path, campaign_file, cells, resume, registration)
+        if preregister:
+            if not existed:
+                path.parent.mkdir(parents=True, exist_ok=True)
+            with open_store(path) as store:
+                if not existed:
+                    held.enter_context(exclusive_use(path, "campaign"))
+                _pre_register(store, registration, already=True)
+            return
         if not todo:
             print(f"campaign {spec.name}: all {len(cells)} runs already finished; db {path}")
             return
         lock = None if existed else partial(held.enter_context, exclusive_use(path, "campaign"))
         transport = _transport(workers, listen, zenoh_config, insecure)
-        _drive(_Todo(campaign_file, spec, cells, path, todo, run_ids), lock, transport)
+        _drive(_Todo(campaign_file, spec, cells, path, todo, run_ids, registration), lock,
+               transport)
 
 
 @dataclass(frozen=True)
@@ -90,6 +104,7 @@ class _Todo:
     path: Path
     todo: list[Cell]
     run_ids: dict[Slot, int]
+    registration: PreRegistration
 
 
 def _transport(workers: int, listen: list[str] | None, zenoh_config: Path | None,
@@ -124,6 +139,7 @@ def _drive(t: _Todo, lock: Callable[[], None] | None, transport: Transport) -> N
             store = stack.enter_context(open_store(t.path))
             if lock is not None:  # a new DB: ours from its creation
                 lock()
+            _pre_register(store, t.registration)
             progress = CampaignProgress(len(t.cells), len(t.cells) - len(t.todo))
             where = ", ".join(endpoints) or f"the endpoints of {transport.config_file}"
             print(f"campaign {spec.name}: {len(spec.arms)} arms × {len(spec.seed_list)} seeds, "
@@ -146,11 +162,23 @@ def _drive(t: _Todo, lock: Callable[[], None] | None, transport: Transport) -> N
     print(f"campaign {spec.name}: all {len(t.cells)} runs finished; db {t.path}")
 
 
-def _plan(path: Path, campaign_file: Path, cells: list[Any], resume: bool
-          ) -> tuple[list[Any], dict[Any, int]]:
+def _pre_register(store: Any, reg: PreRegistration, already: bool = False) -> None:
+    """The campaign's file hash, text and seeds into the DB before its first run (a resumed
+    campaign has them already, checked by ``_plan``; ``already``: say so)."""
+    if store.registration(reg.name) is None:
+        store.register_campaign(reg.name, reg.sha256, reg.text, reg.seeds, reg.arms)
+        print(f"campaign {reg.name}: pre-registered (sha256 {reg.sha256}, seeds "
+              f"{' '.join(map(str, reg.seeds))}); db {store.path}", flush=True)
+    elif already:
+        print(f"campaign {reg.name}: already pre-registered in {store.path} (sha256 "
+              f"{reg.sha256})", flush=True)
+
+
+def _plan(path: Path, campaign_file: Path, cells: list[Any], resume: bool,
+          registration: PreRegistration) -> tuple[list[Any], dict[Any, int]]:
     """What is left to run, decided on the DB opened read-only (nothing written, no file made
     if it is refused)."""
-    from ens3.coordinator.campaign import plan
+    from ens3.coordinator.campaign import check_registered, plan
     from ens3.coordinator.store.database import current_revision
 
     if path.exists() and not path.is_file():
@@ -160,6 +188,8 @@ def _plan(path: Path, campaign_file: Path, cells: list[Any], resume: bool
             raise Ens3Error(f"{path}: no such database to resume")
         return cells, {}
     with open_store(path, readonly=True) as store:
+        # the pre-registration first: it is what a changed file breaks first
+        check_registered(store.registration(registration.name), registration, path)
         return plan(store, campaign_file, cells, resume)
 
 
@@ -197,20 +227,33 @@ def compare(
         help="best fitness that counts as solved (default: the campaign file's)")] = None,
     campaign_name: Annotated[str | None, typer.Option(
         "--campaign", help="which campaign, if the DB holds several")] = None,
+    suite: Annotated[list[Path] | None, typer.Option(
+        "--suite", help="also judge every champion on this suite file (repeatable)")] = None,
+    interim: Annotated[bool, typer.Option(
+        help="an interim look at a campaign not finished: only its finished runs, and no "
+             "sealed suite of the campaign consulted (they stay for the final report)")]
+    = False,
 ) -> None:
-    """Compare a campaign's arms: curves, budget to threshold, held-out re-tests, U tests."""
+    """Compare a campaign's arms: pass rates on suites with intervals, curves, budget to
+    threshold on a fixed re-evaluation, held-out re-tests, Fisher and U tests (Holm)."""
     try:
-        _compare(db, out, as_json, retest, threshold, campaign_name)
+        _compare(db, out, as_json, retest, threshold, campaign_name, suite or [], interim)
     except Ens3Error as exc:
         raise Ens3Error(f"compare: {exc}") from None
 
 
 def _compare(db: Path, out: Path, as_json: bool, retest: bool, threshold: float | None,
-             campaign_name: str | None) -> None:
+             campaign_name: str | None, suites: list[Path], interim: bool = False) -> None:
     import json
     import math
 
-    from ens3.analysis.compare import load_runs, summarise
+    from ens3.analysis.compare import (
+        judge_suites,
+        load_runs,
+        preregistration,
+        reevaluate,
+        summarise,
+    )
     from ens3.analysis.compare import retest as run_retest
     from ens3.analysis.comparereport import champions_figure, curves_figure, report_markdown
 
@@ -221,14 +264,24 @@ def _compare(db: Path, out: Path, as_json: bool, retest: bool, threshold: float 
     runs, tag, records = load_runs(db, campaign_name)
     if threshold is not None:
         tag = {**tag, "threshold": threshold}
+    if interim:
+        runs, tag = _interim(runs, tag)
     out.mkdir(parents=True, exist_ok=True)
-    if retest:
+    judged = {}
+    if retest:  # every re-run on this machine's simulator: held-out, fixed best, suites
         run_retest(db, runs, records, tag)
-    summary = summarise(runs, tag, records)
+        reevaluate(db, runs, records, tag)
+        judged = judge_suites(db, runs, records, tag, suites)
+    elif suites:
+        raise Ens3Error("--suite: judging champions on a suite re-runs them; drop --no-retest")
+    summary = {**summarise(runs, tag, records, judged),
+               "preregistration": preregistration(db, tag["name"])}
     figures = ["curves.png", "champions.png"]
     curves_figure(runs, summary, out / figures[0])
     champions_figure(runs, summary, out / figures[1])
-    command = f"ens3 compare {db} -o {out}"
+    if interim:
+        summary["interim"] = True
+    command = f"ens3 compare {db} -o {out}" + (" --interim" if interim else "")
     (out / "report.md").write_text(report_markdown(summary, figures, command))
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     unfinished = sum(r.status != "finished" for r in runs)
@@ -239,6 +292,24 @@ def _compare(db: Path, out: Path, as_json: bool, retest: bool, threshold: float 
     if unfinished:
         print(f"ens3: compare: {unfinished} of {len(runs)} runs not finished (still running or "
               "interrupted): counted with their last completed generation", file=sys.stderr)
+
+
+def _interim(runs: list[Any], tag: dict[str, Any]) -> tuple[list[Any], dict[str, Any]]:
+    """An interim look: the seeds every arm has finished (so the arms stay on the same seeds),
+    and the campaign's sealed suites left out (a peek would spend them before the final
+    report)."""
+    from ens3.common.suite import load_suite
+
+    arms = {r.arm for r in runs}
+    finished = {(r.arm, r.seed) for r in runs if r.status == "finished"}
+    seeds = {s for _, s in finished if all((a, s) in finished for a in arms)}
+    done = [r for r in runs if r.seed in seeds]
+    if not done:
+        raise Ens3Error("--interim: no seed has finished in every arm yet")
+    kept = [ref for ref in tag.get("suites") or []
+            if isinstance(ref, dict) and isinstance(ref.get("path"), str)
+            and not load_suite(ref["path"]).sealed]
+    return done, {**tag, "suites": kept}
 
 
 def register(app: typer.Typer) -> None:

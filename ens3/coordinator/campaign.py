@@ -12,6 +12,7 @@ order (seed-major) and get their ids in that order (:func:`runs_to_drive`).
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
@@ -22,11 +23,12 @@ from ens3.common.campaign import Arm, Campaign, merged
 from ens3.common.errors import Ens3Error, parse_toml, read_text
 from ens3.common.live import LiveParams
 from ens3.common.network import load_genome
+from ens3.common.suite import load_suite, suite_hash
 from ens3.common.world import load_world, resolve_world_ref
 from ens3.coordinator.algorithms.registry import parse_experiment
 from ens3.coordinator.champion import prepare_champion
 from ens3.coordinator.runs import CODE_VERSION, Prepared, RunRef, run_key, stored_stage_worlds
-from ens3.coordinator.store.records import RunInfo, RunStore
+from ens3.coordinator.store.records import Registration, RunInfo, RunStore
 
 T = TypeVar("T")
 
@@ -74,7 +76,11 @@ def prepare_arm(path: Path, campaign: Campaign, arm: Arm, seed: int) -> Prepared
     if exp.module is not None:
         network = Path(_resolve(exp.module.network, base))
         module = _in(f"{where}: module", lambda: load_genome(network))
-    sealed = [path.parent / s for s in campaign.sealed]
+    # a sealed suite the report judges on seals its worlds like one the campaign lists
+    # (absolute: prepare_champion reads a relative path against the experiment's folder)
+    judged = [(path.parent / s).resolve() for s in campaign.suites]
+    sealed = [(path.parent / s).resolve() for s in campaign.sealed]
+    sealed += [p for p in judged if _in("suites", partial(load_suite, p)).sealed]
     return Prepared(exp, worlds, module,
                     _in(where, lambda: prepare_champion(exp, base, worlds, sealed)))
 
@@ -88,13 +94,22 @@ def _in(where: str, read: Callable[[], T]) -> T:
 
 
 def comparison(path: Path, campaign: Campaign) -> dict[str, Any]:
-    """What every run of the campaign is tagged with, whatever its cell (held-out worlds read)."""
+    """What every run of the campaign is tagged with, whatever its cell (held-out worlds read;
+    each suite by its resolved path and its hash, so that the report can tell the suite it
+    judges on is the one that was there before the runs)."""
     held = campaign.held_out
     worlds = [_in("held_out", partial(load_world, resolve_world_ref(w, path.parent)))
               .model_dump(mode="json") for w in held.worlds]
     return {"name": campaign.name, "arms": [a.name for a in campaign.arms],
             "threshold": campaign.threshold,
-            "held_out": {"worlds": worlds, "episodes": held.episodes, "steps": held.steps}}
+            "held_out": {"worlds": worlds, "episodes": held.episodes, "steps": held.steps},
+            "suites": [_suite_ref(path.parent / s) for s in campaign.suites],
+            "reevaluate": campaign.reevaluate.model_dump(mode="json")}
+
+
+def _suite_ref(path: Path) -> dict[str, str]:
+    suite = _in("suites", partial(load_suite, path))
+    return {"path": str(path.resolve()), "name": suite.name, "hash": suite_hash(suite)}
 
 
 def read_cells(path: Path, campaign: Campaign) -> list[Cell]:
@@ -185,3 +200,45 @@ def runs_to_drive(store: RunStore, todo: list[Cell], run_ids: dict[Slot, int]) -
     run, or its creation (when its turn comes, so run ids follow the grid order)."""
     return [run_ids[c.slot] if c.slot in run_ids else partial(campaign_run, store, c)
             for c in todo]
+
+
+# -- pre-registration ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PreRegistration:
+    """What ``ens3 campaign`` stores before the first run: the campaign file's bytes and their
+    SHA-256, its seeds and arms (docs/campaigns.md, "Pre-registration")."""
+
+    name: str
+    sha256: str
+    text: str
+    seeds: list[int]
+    arms: list[str]
+
+
+def pre_registration(path: Path, campaign: Campaign) -> PreRegistration:
+    """The pre-registration of the campaign read from ``path`` (the file as it is now)."""
+    data = _in("campaign file", lambda: read_text(path)).encode()
+    return PreRegistration(campaign.name, hashlib.sha256(data).hexdigest(), data.decode(),
+                           campaign.seed_list, [a.name for a in campaign.arms])
+
+
+def check_registered(stored: Registration | None, now: PreRegistration, db: Path) -> None:
+    """A resumed campaign must be the one pre-registered in the DB: same file (by hash), same
+    seeds. Nothing stored (a DB made before pre-registration existed) passes."""
+    if stored is None:
+        return
+    if stored.seeds != now.seeds:
+        raise Ens3Error(f"{db}: campaign {now.name!r} was pre-registered with seeds "
+                        f"{_seeds(stored.seeds)}, the file now gives {_seeds(now.seeds)}: "
+                        "refused (use a new --db)")
+    if stored.file_sha256 != now.sha256:
+        raise Ens3Error(f"{db}: the campaign file changed since campaign {now.name!r} was "
+                        f"pre-registered (sha256 {stored.file_sha256[:12]}…, now "
+                        f"{now.sha256[:12]}…): refused (use a new --db)")
+
+
+def _seeds(seeds: list[int]) -> str:
+    shown = ", ".join(map(str, seeds[:6]))
+    return f"[{shown}{', …' if len(seeds) > 6 else ''}] ({len(seeds)})"

@@ -4,6 +4,9 @@ existing DB byte for byte as it was. In process (nothing here gets as far as sta
 
 from __future__ import annotations
 
+import hashlib
+import json
+import re
 import shutil
 import sqlite3
 from contextlib import closing
@@ -119,6 +122,28 @@ def test_resume_with_a_file_the_db_disagrees_with_changes_nothing(
     assert not (tmp_path / "no.sqlite").exists()
 
 
+def test_a_resumed_campaign_must_match_its_pre_registration(tmp_path: Path, cli: Any) -> None:
+    """A campaign pre-registered in its DB (file hash and seeds) resumes with the same file;
+    changed seeds, or any other change to the file (a comment), is refused in one line naming
+    the pre-registration, the DB byte for byte as it was."""
+    db = build_campaign_db(tmp_path / "c.sqlite", register=True)
+    before = db.read_bytes()
+    shutil.copy(CAMPAIGN.with_name("tiny.toml"), tmp_path / "tiny.toml")
+    text = CAMPAIGN.read_text()
+    same = tmp_path / "same.toml"
+    same.write_text(text)
+    done = cli("campaign", str(same), "--db", str(db), "--resume", "-n", "1")
+    assert done.returncode == 0 and "all 3 runs already finished" in done.stdout, done.stderr
+    edited = tmp_path / "edited.toml"
+    edited.write_text(text.replace("seeds = [3]", "seeds = [3, 4]"))
+    one_line_error(cli("campaign", str(edited), "--db", str(db), "--resume", "-n", "1"),
+                   "pre-registered with seeds [3] (1), the file now gives [3, 4] (2)")
+    edited.write_text(text + "# one more comment\n")
+    one_line_error(cli("campaign", str(edited), "--db", str(db), "--resume", "-n", "1"),
+                   "the campaign file changed since campaign 'tiny-peers' was pre-registered")
+    assert db.read_bytes() == before
+
+
 def test_a_campaign_stored_before_a_field_was_added_still_resumes(
         tmp_path: Path, cli: Any, campaign_db: Path) -> None:
     """A run stored by a version without a field added since (``task.k7``, whose default
@@ -199,3 +224,86 @@ def test_compare_checks_the_stored_retest_bounds(tmp_path: Path, cli: Any,
     assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
     assert "campaign held_out: episodes: Input should be less than or equal to 1000" in out.stderr
     assert not (tmp_path / "r").exists()
+
+
+def test_a_campaign_may_not_train_on_a_sealed_suite_it_is_judged_on(tmp_path: Path,
+                                                                     cli: Any) -> None:
+    """A sealed suite named in a campaign's ``suites`` (the report's test) seals its worlds
+    as one listed in ``sealed`` would: an arm whose stage is one of them — the same geometry
+    under another name — is refused in one line, and no DB is made."""
+    shutil.copy(CAMPAIGN.with_name("tiny.toml"), tmp_path / "tiny.toml")
+    simple = Path(__file__).resolve().parents[2] / "ens3/worker/sim/worlds/simple.toml"
+    (tmp_path / "room.toml").write_text(simple.read_text().replace('name = "simple"',
+                                                                  'name = "room"'))
+    (tmp_path / "test.toml").write_text(
+        'name = "test"\nsealed = true\nworlds = ["room.toml"]\nepisodes = 2\nsteps = 10\n'
+        'seed = 1\nbar = 0.5\n[criterion]\nkind = "survive"\n')
+    (tmp_path / "c.toml").write_text(f'name = "b"\nseeds = [1]\nsuites = ["test.toml"]\n{ARM}')
+    one_line_error(cli("campaign", str(tmp_path / "c.toml"), "--db",
+                       str(tmp_path / "c.sqlite"), "-n", "1"), "arm a", "sealed world")
+    assert list(tmp_path.glob("c.sqlite*")) == []
+    (tmp_path / "test.toml").write_text((tmp_path / "test.toml").read_text()
+                                        .replace("sealed = true", "sealed = false"))
+    out = cli("campaign", str(tmp_path / "c.toml"), "--db", str(tmp_path / "c.sqlite"),
+              "--preregister")
+    assert out.returncode == 0 and "pre-registered (sha256" in out.stdout, out.stderr
+    with Store.open(tmp_path / "c.sqlite", readonly=True) as store:
+        reg = store.registration("b")
+        assert reg is not None and reg.seeds == [1] and store.runs() == []
+
+
+def test_compare_reports_rates_with_intervals_and_the_pre_registration(
+        tmp_path: Path, cli: Any) -> None:
+    """ens3 compare on a pre-registered campaign with --suite FILE: the report states the
+    pre-registration (hash, seeds, before the first run), each arm's champions passing the
+    suite as k/n = % [Clopper–Pearson], the sealed suite's earlier uses (0, then the first
+    report's 3 on a second report), and the threshold read off the fixed re-evaluation."""
+    db = build_campaign_db(tmp_path / "c.sqlite", register=True)
+    simple = Path(__file__).resolve().parents[2] / "ens3/worker/sim/worlds/simple.toml"
+    suite = tmp_path / "s.toml"
+    suite.write_text(f'name = "s"\nsealed = true\ntask = "obstacle"\nworlds = ["{simple}"]\n'
+                     'episodes = 2\nsteps = 20\nseed = 9\nbar = 0.5\n[criterion]\n'
+                     'kind = "survive"\n')
+    out = tmp_path / "r"
+    for seen in (0, 3):
+        done = cli("compare", str(db), "-o", str(out), "--suite", str(suite), "--json")
+        assert done.returncode == 0, done.stderr
+        summary = json.loads(done.stdout)
+        assert summary["suites"]["s"]["consulted_before"] == seen
+        text = (out / "report.md").read_text()
+        assert f"## Suite s (sealed; consulted {seen} times before this report)" in text
+    sha = hashlib.sha256(CAMPAIGN.read_text().encode()).hexdigest()
+    assert f"before its first run: campaign file sha256 `{sha}`, 1 seeds (3)." in text
+    assert re.search(r"\| ens3 \| [01]/1 = (0|100) % \[(0|2|3), (98|97|100)\] \|", text), text
+    assert "judged on each generation's best re-evaluated on the campaign's fixed" in text
+    assert all(a["reevaluated"] == 1 for a in summary["arms"].values())
+
+
+def test_an_interim_look_keeps_the_sealed_suites_sealed(tmp_path: Path, cli: Any) -> None:
+    """compare --interim on a campaign not finished: only the seeds every arm finished count
+    (none here but a second seed's complete runs), the campaign's sealed suite is not judged
+    and no use of it is recorded; the report says so."""
+    from ens3.common.suite import load_suite, suite_hash
+
+    db = build_campaign_db(tmp_path / "c.sqlite", register=True)
+    simple = Path(__file__).resolve().parents[2] / "ens3/worker/sim/worlds/simple.toml"
+    suite = tmp_path / "s.toml"
+    suite.write_text(f'name = "s"\nsealed = true\ntask = "obstacle"\nworlds = ["{simple}"]\n'
+                     'episodes = 2\nsteps = 20\nseed = 9\nbar = 0.5\n[criterion]\n'
+                     'kind = "survive"\n')
+    ref = json.dumps([{"path": str(suite), "name": "s", "hash": suite_hash(load_suite(suite))}])
+    edit(db, f"UPDATE runs SET experiment = json_set(experiment, '$.campaign.suites', "
+             f"json('{ref}'))", "UPDATE runs SET status = 'interrupted' WHERE id = 2")
+    refused = cli("compare", str(db), "-o", str(tmp_path / "r"), "--interim")
+    assert refused.returncode == 2 and "no seed has finished in every arm" in refused.stderr
+    edit(db, "UPDATE runs SET status = 'finished' WHERE id = 2",  # seed 3 complete, and a
+         "INSERT INTO runs (name, experiment, seed, status, code_version, created_at, params) "
+         "SELECT name, json_set(experiment, '$.campaign.seed', 4), 4, 'interrupted', "
+         "code_version, created_at, params FROM runs WHERE id = 1")  # seed 4 begun
+    done = cli("compare", str(db), "-o", str(tmp_path / "r"), "--interim", "--json")
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["suites"] == {} and [r["run_id"] for r in summary["runs"]] == [1, 2, 3]
+    assert "**Interim look**" in (tmp_path / "r" / "report.md").read_text()
+    with Store.open(db, readonly=True) as store:
+        assert store.suite_uses() == []

@@ -9,10 +9,10 @@ from ens3.coordinator.algorithms.strategy import StrategyConfig
 
 
 class NeatParams(StrategyConfig):
-    """``algorithm = "neat"``: neat-python with ens3's network semantics (docs/peers.md).
+    """``algorithm = "neat"``: neat-python with ens3's network semantics (docs/campaigns.md).
 
     The rest of neat-python's configuration is fixed in ``ens3/coordinator/algorithms/neat_strategy.py`` and
-    printed in full by docs/peers.md; these are the knobs a comparison varies.
+    summarised in docs/campaigns.md ("Algorithms as strategies"); these are the knobs a comparison varies.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)

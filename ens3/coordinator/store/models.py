@@ -237,6 +237,20 @@ class TraceRow(Base):
     data: Mapped[dict[str, Any]]
 
 
+class CampaignRow(Base):
+    """A campaign's pre-registration (revision stats_campaigns): the campaign file's bytes, its
+    hash and its seeds, written before the campaign's first run starts."""
+
+    __tablename__ = "campaigns"
+
+    name: Mapped[str] = mapped_column(String, primary_key=True)
+    file_sha256: Mapped[str] = mapped_column(String)
+    file_text: Mapped[str] = mapped_column(String)
+    seeds: Mapped[list[int]] = mapped_column(JSON)
+    arms: Mapped[list[str]]
+    registered_at: Mapped[float] = mapped_column(Float)
+
+
 class ChampionRow(Base):
     """The champion a run chose on its validation worlds when it ended (rev. suites_tables)."""
 

@@ -22,6 +22,7 @@ reads the loop needs). Its **public read API** — safe on a file opened with
 * evaluations and jobs: ``evaluations(run_id, g, purpose)``, ``job_counts``, ``pending``,
   ``trace(job_id)``, ``traces(run_id, n)``, ``transfer_counts(run_id)``;
 * workers: ``workers()``;
+* campaigns: ``registration(name)`` (a campaign's pre-registration); ``has_table(name)``;
 * champions and sealed suites: ``champion(run_id)``, ``suite_uses(suite_hash=None)``.
 """
 
@@ -41,7 +42,15 @@ from sqlalchemy import Engine, func, insert, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from ens3.common.errors import Ens3Error
-from ens3.coordinator.store import champions, generations, jobqueue, lineage, queries, trust
+from ens3.coordinator.store import (
+    champions,
+    generations,
+    jobqueue,
+    lineage,
+    queries,
+    registrations,
+    trust,
+)
 from ens3.coordinator.store.database import (
     StorageFault,
     fault_of,
@@ -70,6 +79,7 @@ from ens3.coordinator.store.records import (
     NewJob,
     NewMember,
     ParamChangeInfo,
+    Registration,
     RunInfo,
     Submission,
     SubmitOutcome,
@@ -282,6 +292,23 @@ class Store:
         """Every run, oldest first, with its generations created/completed and best fitness."""
         with self._read() as s:
             return queries.run_summaries(s)
+
+    def register_campaign(self, name: str, file_sha256: str, file_text: str,
+                          seeds: list[int], arms: list[str]) -> Registration:
+        """Pre-register campaign ``name`` (before its first run; once)."""
+        with self._write() as s:
+            return registrations.register(s, name, file_sha256, file_text, seeds, arms)
+
+    def has_table(self, name: str) -> bool:
+        """Whether the file has table ``name`` (one opened read-only is never upgraded: a file
+        of an older ens3 lacks the newer tables)."""
+        with self._read() as s:
+            return registrations.has_table(s, name)
+
+    def registration(self, name: str) -> Registration | None:
+        """Campaign ``name``'s pre-registration, None if it has none."""
+        with self._read() as s:
+            return registrations.registration(s, name)
 
     def set_run_status(self, run_id: int, status: str) -> None:
         """Set the status; 'finished' also stamps ``finished_at``."""

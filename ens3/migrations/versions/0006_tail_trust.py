@@ -18,7 +18,7 @@ import sqlalchemy as sa
 from alembic import op
 
 revision: str = "tail_trust"
-down_revision: str | Sequence[str] | None = "suites_tables"
+down_revision: str | Sequence[str] | None = "stats_campaigns"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
