@@ -35,6 +35,7 @@ def check_exposure(listen: list[str], config_file: str | Path | None, insecure: 
     """Refuse (one line) to listen off loopback without TLS and mutual authentication, or to
     dial a non-loopback address in clear (``--connect tcp/ROUTER``: whoever runs that router
     would read and steer the run); ``insecure`` allows both, loudly."""
+    make_config(listen=list(listen), connect=list(connect))  # a malformed endpoint says so first
     config = make_config(config_file=config_file)
     _check_dialing(list(connect) or _from_config(config, "connect"), insecure)
     endpoints = listen or _from_config(config, "listen")  # given endpoints replace the config's

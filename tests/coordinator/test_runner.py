@@ -62,12 +62,13 @@ def test_the_runs_of_one_zenoh_link_share_one_probation_ledger(fresh_db: Path) -
     from types import SimpleNamespace
 
     from ens3.coordinator.dispatch.transport import ZenohLink
+    from ens3.coordinator.local import run_jobs
     from ens3.deployment.zenoh_config import make_config, open_session
     from ens3.worker.pool import loopback_endpoint
 
     session = open_session(make_config(listen=[loopback_endpoint()]))
     with Store.open(fresh_db) as store:
-        link = ZenohLink(session, "here")
+        link = ZenohLink(session, "here", run_jobs)
         coords = [SimpleNamespace(store=store, run_id=store.create_run(f"r{k}", {}, k, "v", {}),
                                   key=f"run{k}", status=dict, control=None) for k in range(2)]
         a, b = (link.dispatcher(c, DispatchSettings(), None) for c in coords)  # type: ignore[arg-type]

@@ -50,7 +50,7 @@ def lab() -> Iterator[Lab]:
 
 
 COORD = "198.18.0.1"
-LEASE_S = 30.0  # DispatchSettings.lease_s: the hoarder waits this out
+LEASE_S = 30.0  # DispatchSettings.lease_s, the longest lease: the hoarder waits this out
 
 
 def deployment(tmp: Path) -> Path:
@@ -154,8 +154,9 @@ def test_a_run_across_a_router_survives_stolen_worker_certificates(lab: Lab,
 
         def cut_w2() -> set[int]:
             """Cut w2's link while it holds a fresh lease; the held jobs it gives back."""
+            # (a lease lasts what the batch should take w2, 3–30 s: "fresh" is over a second left)
             wait_for(lambda: polled(db, fresh.replace("SELECT id", "SELECT count(*)"), w2,
-                                    time.time() + LEASE_S - 0.5) > 0, timeout=60, every=0.01)
+                                    time.time() + 1.0) > 0, timeout=60, every=0.01)
             lab.link("w2", up=False)  # zenoh's lease ends: its token goes, its leases go back
             held = [j for (j,) in query(db, leased, w2)]
             # every job w2 held is given back (its last error names w2) — unless w2's submit of it
