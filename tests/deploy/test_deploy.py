@@ -237,8 +237,11 @@ def test_a_run_across_a_router_survives_stolen_worker_certificates(lab: Lab,
     assert all("pending" in e for e in hoard["errors"])  # an error quarantines no job
     assert all("not the identity" in e or "token of a lease of worker.trudy" in e
                for e in hoard["errors_under_made_up_ids"])
-    assert hoard["hoarded"] >= 1 and hoard["targets"] == ["sim"]  # asked as a robot-worker
-    assert hoard["lease_s"] <= LEASE_S + 5  # the sim job's lease, not a robot's 30 min
+    # it vanished with leases three times: from the second it is benched like a lapse (issue
+    # 35), so what it leases at once is nothing, or (the bench over) sim jobs only, though it
+    # asked as a robot-worker, on a sim job's lease, not a robot's 30 min
+    assert hoard["targets"] in ([], ["sim"])
+    assert hoard["lease_s"] <= LEASE_S + 5
     assert hoard["after_expiry"] == 0  # benched for a lease period after letting one lapse
 
     ref = tmp_path / "ref.sqlite"  # as many generations as the run had when the `set` came
