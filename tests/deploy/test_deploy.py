@@ -242,7 +242,10 @@ def test_a_run_across_a_router_survives_stolen_worker_certificates(lab: Lab,
     # asked as a robot-worker, on a sim job's lease, not a robot's 30 min
     assert hoard["targets"] in ([], ["sim"])
     assert hoard["lease_s"] <= LEASE_S + 5
-    assert hoard["after_expiry"] == 0  # benched for a lease period after letting one lapse
+    if hoard["targets"]:  # it hoarded and let the lease lapse: benched for a lease period
+        assert hoard["after_expiry"] == 0
+    else:  # benched for vanishing, the bench over by now: one job at a time, no more
+        assert hoard["after_expiry"] <= 1
 
     ref = tmp_path / "ref.sqlite"  # as many generations as the run had when the `set` came
     ens3("run", str(RUN), "--inline", "--db", str(ref), "--generations",
