@@ -31,7 +31,7 @@ import sys
 import tempfile
 import time
 from contextlib import closing
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -92,6 +92,8 @@ class Measured:
     steady_gap_s: float = 0.0  # the longest wait of any run between two of its generations
     verified: tuple[int, int] = (0, 0)  # results the coordinator re-computed, of those accepted
     backups: tuple[int, int] = (0, 0)  # backup leases at generations' tails, and those that won
+    # The worst wait taken apart: what held that run's generation (``_anatomy``).
+    worst: dict[str, object] = field(default_factory=dict)
 
     @property
     def evals_per_s(self) -> float:
@@ -117,6 +119,7 @@ def campaign(runs: int, workers: int, generations: int) -> Measured:
             sys.exit(f"campaign_scale.py: ens3 campaign failed: {done.stderr.strip()[-500:]}")
         with closing(sqlite3.connect(db)) as con:
             m = _read(con, workers, runs, wall, generations)
+            m.worst = _anatomy(con)
         m.verified = _verified(done.stderr)
         m.backups = _backups(done.stderr)
         return m
@@ -168,6 +171,36 @@ def _read(con: sqlite3.Connection, workers: int, runs: int, wall: float,
                     jain(shares), *steady)
 
 
+def _anatomy(con: sqlite3.Connection) -> dict[str, object]:
+    """The longest wait of any run between two generations (or from the first result to its
+    first), taken apart: the loop breeding the generation (previous completed → its jobs
+    written), serving it (jobs written → its last result in), and closing it (last result →
+    completed: verification, the generation's record); and the job whose result came last —
+    how often it was leased, why it last went back, who finally did it."""
+    t0 = con.execute("SELECT MIN(created_at) FROM evaluations").fetchone()[0]
+    worst: dict[str, object] = {}
+    for run_id, g, created, completed in con.execute(
+            "SELECT run_id, generation, created_at, completed_at FROM generations "
+            "WHERE completed_at IS NOT NULL ORDER BY run_id, generation").fetchall():
+        prev = con.execute("SELECT completed_at FROM generations WHERE run_id = ? AND "
+                           "generation = ?", (run_id, g - 1)).fetchone()
+        start = prev[0] if prev else max(t0, created)
+        if completed - start <= float(str(worst.get("wait_s", -1.0))):
+            continue
+        last = con.execute(
+            "SELECT j.id, j.attempts, j.last_error, j.lease_owner, j.done_at, e.duration_s "
+            "FROM jobs j LEFT JOIN evaluations e ON e.job_id = j.id WHERE j.run_id = ? AND "
+            "j.generation = ? AND j.purpose = 'selection' ORDER BY j.done_at DESC LIMIT 1",
+            (run_id, g)).fetchone()
+        worst = {"run": run_id, "generation": g, "wait_s": round(completed - start, 1),
+                 "breeding_s": round(max(0.0, created - start), 1),
+                 "serving_s": round((last[4] or created) - max(start, created), 1),
+                 "closing_s": round(completed - (last[4] or created), 1),
+                 "last_job": last[0], "leases": last[1], "last_given_back": last[2],
+                 "done_by": last[3], "episode_s": round(last[5] or 0.0, 2)}
+    return worst
+
+
 def _show(m: Measured) -> None:
     print(f"{m.runs} runs, {m.workers:2d} workers: {m.evaluations} selection evaluations in "
           f"{m.serving_s:.1f} s, {m.evals_per_s:.0f}/s ({m.wall_s:.1f} s wall with start-up); "
@@ -185,6 +218,7 @@ def _show(m: Measured) -> None:
     print(f"   backup leases at generations' tails: {m.backups[0]} (extra evaluations, "
           f"{100 * m.backups[0] / max(1, m.evaluations):.1f} % of the selection evaluations), "
           f"{m.backups[1]} of them first in")
+    print(f"   the worst wait taken apart: {m.worst}")
 
 
 def main() -> None:
@@ -225,6 +259,7 @@ def main() -> None:
             "verified": main_run.verified[0], "accepted": main_run.verified[1],
             "backups": main_run.backups[0], "backups_won": main_run.backups[1],
             "worst_gap_s_2_workers": round(two.worst_gap_s, 1),
+            "worst": main_run.worst, "worst_2_workers": two.worst,
             "loadavg": [round(x, 2) for x in (load[0], os.getloadavg()[0])]}))
 
 

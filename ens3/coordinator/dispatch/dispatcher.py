@@ -67,6 +67,7 @@ BURST = 256  # requests answered in one store transaction at most
 # What one result may take of a submit's body (an error string of limits.MAX_TEXT, escaped):
 # a body is bounded by the leases its header holds, not by the largest submit allowed.
 RESULT_BYTES = 2 * limits.MAX_TEXT + 1024
+STALL_S = 10.0  # a generation waiting this long says what holds it (``_say_stalled``)
 REQUESTS_KEPT = 100_000  # lease requests remembered (identity, request) → jobs, to give back
 _T = TypeVar("_T")
 
@@ -95,6 +96,10 @@ class DispatchSettings:
     reap_every_s: float = 1.0
     tokens_per_identity: int = 1024  # liveliness tokens one identity may hold that we track
     verify: bool = True  # re-compute the top and a random share of results (dispatch/verify.py)
+    # A lease request that waited this long for the serving thread leases nothing: the asker
+    # (a worker waits 5 s for a reply) has likely given up, and jobs leased to it would sit
+    # out their lease (``ZenohDispatcher._lease``).
+    stale_lease_s: float = 3.0
 
 
 def _payload(item: Any) -> bytes:
@@ -146,6 +151,11 @@ class ZenohDispatcher:
         self._inbox = Inbox()  # operators' requests first (admission.Inbox)
         self._status_json: bytes | None = None
         self._next_reap = self._next_announce = 0.0
+        # True while a thread serves (``wait``, ``serve``); between them the run's thread is
+        # breeding its next generation or done, and a lease request is answered at once from
+        # the callback: no job (``_arrive``).
+        self._serving = False
+        self._arrived: dict[int, float] = {}  # id of a queued lease query → when it came
         self._entities: list[Any] = [
             session.declare_queryable(keys.leases(run_key), lambda q: self._arrive("lease", q)),
             session.declare_queryable(keys.submits(run_key), lambda q: self._arrive("submit", q)),
@@ -225,10 +235,33 @@ class ZenohDispatcher:
               and not self.book.traces.get(identity)):
             why = "oversized"  # only a holder of a trace job's lease may send a large body
         elif (why := self.door.admit(identity, size)) is None:
+            if kind == "lease" and not self._serving:
+                self._nothing_now(identity, size, q)
+                return
+            if kind == "lease":
+                if len(self._arrived) > 4 * REQUESTS_KEPT:  # queries lost in a failed burst
+                    self._arrived.clear()
+                self._arrived[id(q)] = time.monotonic()
             self._inbox.put((kind, identity, size, q))
             return
         self.counters[f"dropped_{why}"] += 1
         q.drop()
+
+    def _nothing_now(self, identity: str, size: int, q: Any) -> None:
+        """A lease request while no thread serves this run (it is breeding its next generation,
+        or done): no job, answered at once from the callback. Left in the inbox, it waited
+        for the next ``wait``: every worker asking every run in turn lost its query's timeout
+        (5 s) on each run between generations — with 40 runs, minutes a pass, while a run
+        with pending jobs waited for the pass to come round — and what it was leased late
+        sat out its lease with an asker long gone."""
+        self.counters["lease_idle"] += 1
+        try:
+            q.reply(keys.lease(self.key, identity), lease_reply(self.key, [], []))
+        except zenoh.ZError:
+            self.counters["reply_failed"] += 1
+        finally:
+            self.door.done(identity, size)
+            q.drop()
 
     # -- the Dispatcher seam ------------------------------------------------------------------
 
@@ -236,7 +269,15 @@ class ZenohDispatcher:
         """Serve requests until every selection job of the generation is in and its results
         hold up to verification (``verify.Verifier``): a liar's results are discarded and
         run again by others."""
+        self._serving = True
+        try:
+            self._wait(run_id, generation)
+        finally:
+            self._serving = False
+
+    def _wait(self, run_id: int, generation: int) -> None:
         self._next_announce = 0.0
+        began, stall_at = time.monotonic(), time.monotonic() + STALL_S
         while True:
             # Only a result can close the generation: asked after a burst that held a submit,
             # and once a second besides (40 runs of a campaign asking ten times a second each
@@ -246,9 +287,27 @@ class ZenohDispatcher:
                 if self._serve(0.1) or time.monotonic() >= recheck:
                     done = self.store.generation_done(run_id, generation)
                     recheck = time.monotonic() + 1.0
+                if not done and time.monotonic() >= stall_at:
+                    self._say_stalled(generation, time.monotonic() - began)
+                    stall_at = time.monotonic() + 6 * STALL_S
             if self.verifier is None or not self._liars(run_id, generation):
                 self.book.new_generation()
                 return
+
+    def _say_stalled(self, generation: int, waited: float) -> None:
+        """One line when a generation has waited ``STALL_S`` (then every 6 × that): what is
+        still out (each job's holders, how long ago leased, seconds to its deadline, who gave
+        it back), what is pending, and how this run's lease requests fared meanwhile — so a
+        stall names its job, its lease and why that job was not leased again."""
+        c, mono = self.counters, time.monotonic()
+        out = "; ".join(self.book.describe(mono)[:4]) or "none in the lease book"
+        print(f"coordinator: {self.key} generation {generation} waiting {waited:.0f} s: "
+              f"{self.store.pending(self.run_id)} pending; out: {out}; alive "
+              f"{len(self.workers)}; lease asks {c['lease_asks']} (empty {c['lease_empty']}, "
+              f"no room {c['lease_no_room']}, stale {c['lease_stale']}), answered idle "
+              f"{c['lease_idle']}, expired {c['expired']}, abandoned "
+              f"{c['abandoned']}, replies failed {c['reply_failed']}", file=sys.stderr,
+              flush=True)
 
     def _liars(self, run_id: int, generation: int) -> set[str]:
         """Verify the generation's results — re-computed on a thread of their own while this
@@ -308,7 +367,11 @@ class ZenohDispatcher:
     def serve(self, seconds: float) -> None:
         """Handle what arrives for up to ``seconds`` or until a submission (which may end the
         generation); reap and announce on schedule."""
-        self._serve(seconds)
+        self._serving = True
+        try:
+            self._serve(seconds)
+        finally:
+            self._serving = False
 
     def _serve(self, seconds: float) -> bool:
         """``serve``; True if a submission was handled."""
@@ -360,7 +423,9 @@ class ZenohDispatcher:
             if identity in self.revoked.names:  # revoked since it was admitted
                 raise Ens3Error(f"{identity} is revoked")
             if kind == "lease":
-                return True, self._lease(identity, _payload(item))
+                came = self._arrived.pop(id(item), None)
+                stale = came is not None and time.monotonic() - came > self.settings.stale_lease_s
+                return True, self._lease(identity, _payload(item), stale)
             if kind == "submit":
                 attachment = item.attachment.to_bytes() if item.attachment else None
                 return True, self._submit(identity, _payload(item), attachment)
@@ -400,7 +465,7 @@ class ZenohDispatcher:
         asker = None if identity.startswith("~") else identity  # the shared door: bare key
         return keys.status(self.key, asker) if kind == "status" else keys.control(self.key, asker)
 
-    def _lease(self, identity: str, payload: bytes) -> bytes:
+    def _lease(self, identity: str, payload: bytes, stale: bool = False) -> bytes:
         req = decode(LeaseRequest, payload)
         _same_identity(req.worker_id, identity, self.counters)
         target = keys.target_of(identity)
@@ -422,6 +487,9 @@ class ZenohDispatcher:
         if req.abandoned:
             self._abandon(identity, req.abandoned)
         n = self.book.room(identity, mono, self._share(req.max_jobs, identity, target))
+        if stale:  # its asker has likely stopped waiting: nothing it would not collect
+            self.counters["lease_stale"] += 1
+            n = 0
         # The lease length follows the job's target (an identity runs one target only), and
         # for sim jobs what the batch should take this identity (``LeaseBook.period``).
         lease_s = (self.settings.robot_lease_s if target == "robot" else
@@ -432,6 +500,8 @@ class ZenohDispatcher:
             jobs = self.store.lease(identity, {target}, n, lease_s, now, self.run_id,
                                     exclude=self.book.given_back(identity, alive))
         self.counters["leased"] += len(jobs)
+        self.counters["lease_asks"] += 1
+        self.counters["lease_no_room"] += n <= 0
         batch_steps = sum(j.steps for j in jobs)
         self._job_steps = jobs[-1].steps if jobs else self._job_steps
         tokens = [self.book.issue(j.id, identity, {"steps": j.steps, "trace": j.trace},
@@ -440,6 +510,7 @@ class ZenohDispatcher:
                   for j in jobs]
         if not jobs and n > 0 and self.settings.backups and not self.book.held.get(identity):
             jobs, tokens = self._backups(identity, target, now, mono)
+        self.counters["lease_empty"] += not jobs
         if req.request and jobs:
             self._requests[(identity, req.request)] = [j.id for j in jobs]
             while len(self._requests) > REQUESTS_KEPT:

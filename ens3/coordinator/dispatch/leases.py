@@ -280,6 +280,21 @@ class LeaseBook:
         out.sort(key=lambda x: (x[0], x[1]))
         return [(j, info) for _, j, info in out[:n]]
 
+    def describe(self, now: float) -> list[str]:
+        """What the book holds of each job still out, oldest lease first (a stall's report):
+        ``job J: W (backup) 12.0 s ago, deadline in 3.0 s, lapsed; given back by X, Y``."""
+        rows = []
+        for job_id, leases in self._leases.items():
+            parts = [f"{x.worker}{' (backup)' if x.backup else ''} {now - x.issued:.1f} s ago, "
+                     f"deadline in {x.deadline - now:.1f} s{'' if x.held else ', let go'}"
+                     for x in sorted(leases.values(), key=lambda x: x.issued)]
+            back = sorted(self._gave_back.get(job_id, ()))
+            rows.append((min((x.issued for x in leases.values()), default=now),
+                         f"job {job_id}: {', '.join(parts)}"
+                         + (f"; given back by {', '.join(back)}" if back else "")))
+        rows.sort(key=lambda r: r[0])
+        return [text for _, text in rows]
+
     def period(self, worker: str, steps: int, low: float, high: float) -> float:
         """How long a lease of ``steps`` steps to ``worker`` lasts (see the module doc)."""
         rate = self.rate(worker)
