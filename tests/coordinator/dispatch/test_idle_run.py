@@ -63,7 +63,12 @@ def test_a_run_between_generations_answers_a_lease_at_once_with_no_job(fresh_db:
         got: list[object] = []
         serving = threading.Thread(target=lambda: pair.dispatcher.serve(3.0), daemon=True)
         serving.start()
-        wait_for(lambda: bool(got.extend(pair.ask("worker.idle", timeout=5.0) or []) or got))
+
+        def leased() -> bool:
+            got.extend(pair.ask("worker.idle", timeout=5.0) or [])
+            return bool(got)
+
+        wait_for(leased)
         serving.join(10)
         assert len(got) == 3
     finally:
