@@ -101,3 +101,13 @@ def target_of(identity: str) -> str | None:
 
 WORKERS = f"{PREFIX}/workers/**"
 ALL_ANNOUNCE = f"{PREFIX}/*/announce"
+
+
+def manifest(run: str, digest: str) -> str:
+    """A generation manifest (``common.manifest``) by its hash: a worker queries it once."""
+    return f"{PREFIX}/{run}/manifest/{digest}"
+
+
+def manifests(run: str) -> str:
+    """What the coordinator answers: every manifest of the run."""
+    return f"{PREFIX}/{run}/manifest/*"
