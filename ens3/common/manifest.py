@@ -8,6 +8,7 @@ the sha256 of its canonical JSON (:meth:`Manifest.digest`); a :class:`ManifestJo
 A peer that holds the manifest checks the hash it fetched against the name it asked for, so a
 manifest cannot be swapped under a job. ``steps`` lives here only: one source of truth.
 
+Jobs of this form are protocol 2 (``messages.PROTOCOL``), once the coordinator sends them.
 Pure: no I/O. The zenoh key a worker fetches a manifest on is ``keys.manifest``.
 """
 
@@ -15,7 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from typing import Annotated, Literal
+from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter
 
@@ -28,9 +29,6 @@ from ens3.common.suite import Criterion
 from ens3.common.task import TaskConfig
 from ens3.common.world import World
 
-# The job contract's version: a worker and a coordinator of different protocols refuse each
-# other in one line (1: the whole spec in every job; 2: a manifest per generation).
-PROTOCOL: Literal[2] = 2
 MAX_WORLDS = 256  # worlds of one manifest: a stage's worlds × a champion's episodes fit
 Digest = Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")]
 _CRITERION: TypeAdapter[Criterion] = TypeAdapter(Criterion)

@@ -28,6 +28,20 @@ Identity = Annotated[str, Field(min_length=1, max_length=128,
 # (bench/batch_speed.py: throughput per core levels off between 32 and 128 episodes); the
 # coordinator's fair share cuts a lease down when a generation has fewer jobs per worker.
 DEFAULT_BATCH = 64
+# The job contract's version, apart from the message ``schema``: what a lease's jobs mean. A
+# coordinator refuses a worker of another protocol and a worker a lease reply of another, each
+# in one line. A peer that sends none speaks 1 (the protocol before it was named): so an old
+# peer stays refused once the contract changes (issue 36: a manifest per generation makes 2).
+PROTOCOL = 1
+Protocol = Annotated[int, Field(ge=0, le=1_000_000)]
+
+
+def protocol_problem(theirs: int, who: str, ours: str) -> str | None:
+    """One line naming the mismatch, or None if ``theirs`` is this release's protocol."""
+    if theirs == PROTOCOL:
+        return None
+    return (f"{who} speaks job protocol {theirs}, {ours} {PROTOCOL}: run the same ens3 "
+            "release on both")
 
 class Message(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
@@ -88,6 +102,7 @@ class LeaseRequest(Message):
     request: str = Field("", max_length=32, pattern=r"^[0-9a-f]*$")
     abandoned: list[Annotated[str, Field(max_length=32, pattern=r"^[0-9a-f]+$")]] = Field(
         [], max_length=16)
+    protocol: Protocol = 1  # absent: 1 (see ``PROTOCOL``)
 
 
 class LeasedJob(BaseModel):
@@ -100,8 +115,19 @@ class LeasedJob(BaseModel):
 
 
 class LeaseReply(Message):
+    """A lease's jobs. A worker refuses the reply of a coordinator of another protocol (in
+    ``decode``: one line), whose jobs it would misread."""
+
     run: Name
     jobs: list[LeasedJob] = Field(max_length=1024)
+    protocol: Protocol = 1  # absent: 1 (see ``PROTOCOL``)
+
+    @model_validator(mode="after")
+    def _same_protocol(self) -> LeaseReply:
+        problem = protocol_problem(self.protocol, "the coordinator", "this worker")
+        if problem:
+            raise ValueError(problem)
+        return self
 
 
 class Result(BaseModel):

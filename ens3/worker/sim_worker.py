@@ -21,6 +21,7 @@ import queue
 import re
 import signal
 import socket
+import sys
 import time
 import uuid
 from collections import deque
@@ -34,6 +35,7 @@ from ens3.common import keys, limits
 from ens3.common.errors import Ens3Error
 from ens3.common.messages import (
     DEFAULT_BATCH,
+    PROTOCOL,
     Announce,
     LeasedJob,
     LeaseReply,
@@ -135,6 +137,7 @@ class Worker:
                             "and '_' only, at most 128")
         self.sim_version = limits.sim_version() if settings.kind == "sim" else ""
         self._abandoned: deque[str] = deque(maxlen=16)  # lease requests never answered
+        self._said: set[str] = set()  # refusals of lease replies already printed
         self._token = session.liveliness().declare_token(
             keys.worker_token(settings.worker_id, f"{os.getpid()}-{uuid.uuid4().hex[:6]}"))
 
@@ -194,7 +197,7 @@ class Worker:
         req = LeaseRequest(worker_id=s.worker_id, host=_printable(socket.gethostname()),
                            kind=s.kind, capabilities=s.capabilities, max_jobs=s.batch,
                            sim_version=self.sim_version, request=request,
-                           abandoned=list(self._abandoned))
+                           abandoned=list(self._abandoned), protocol=PROTOCOL)
         reply = self._query(keys.lease(run, s.worker_id), encode(req))
         if reply is None:
             # The coordinator may have leased us jobs on a reply we never got: say so next time
@@ -203,7 +206,10 @@ class Worker:
         self._abandoned.clear()  # heard: the coordinator has given those back
         try:
             return decode(LeaseReply, reply).jobs
-        except Ens3Error:
+        except Ens3Error as exc:  # e.g. a coordinator of another protocol: said once, not per poll
+            if str(exc) not in self._said:
+                self._said.add(str(exc))
+                print(f"ens3 worker: run {run}: {exc}", file=sys.stderr, flush=True)
             return []
 
     def _submit(self, run: str, results: list[Result]) -> None:

@@ -39,6 +39,7 @@ import zenoh
 from ens3.common import keys, limits
 from ens3.common.errors import Ens3Error
 from ens3.common.messages import (
+    PROTOCOL,
     SCHEMA,
     Announce,
     ControlReply,
@@ -49,6 +50,7 @@ from ens3.common.messages import (
     SubmitRequest,
     decode,
     encode,
+    protocol_problem,
     read_header,
 )
 from ens3.coordinator.dispatch.admission import Door, Inbox, door_identity
@@ -412,6 +414,9 @@ class ZenohDispatcher:
             raise Ens3Error(f"worker {identity} is quarantined: " + self._quarantined.get(
                 identity, f"it reported errors for {self.settings.max_strikes} jobs that "
                           "other workers evaluated"))
+        if problem := protocol_problem(req.protocol, f"worker {identity}", "this coordinator"):
+            self.counters["version_refused"] += 1
+            raise Ens3Error(problem)
         if target == "sim" and req.sim_version != self.sim_version:
             self.counters["version_refused"] += 1
             raise Ens3Error(f"simulator version {req.sim_version or '(none)'!r} is not the "
@@ -676,8 +681,8 @@ def lease_reply(run: str, jobs: list[LeasedJobInfo], tokens: list[str]) -> bytes
     parts = [f'{{"job_id": {j.id}, "deadline": {float(j.deadline)!r}, "target": "{j.target}", '
              f'"spec": {j.payload_json}, "token": {_quoted(t)}}}'
              for j, t in zip(jobs, tokens, strict=True)]
-    return (f'{{"schema": {SCHEMA}, "run": {json.dumps(run)}, "jobs": [{", ".join(parts)}]}}'
-            .encode())
+    return (f'{{"schema": {SCHEMA}, "run": {json.dumps(run)}, "jobs": [{", ".join(parts)}], '
+            f'"protocol": {PROTOCOL}}}'.encode())
 
 
 @functools.lru_cache(maxsize=64)
