@@ -8,7 +8,9 @@ each identity gets rules of its own:
 * a worker (and a robot-worker) ``CN`` may query only ``ens3/*/lease/CN`` and
   ``ens3/*/submit/CN`` — so the key of a lease or submit names its sender, which is how the
   coordinator learns who sent it — hold liveliness tokens only under ``ens3/workers/CN/``,
-  and subscribe to announces; it may not ask status or control (it has no business there,
+  and subscribe to announces; it may fetch a run's generation manifests
+  (``ens3/*/manifest/<sha256>``, ``common.manifest``: content-addressed, the same for every
+  worker of the run, so not per identity); it may not ask status or control (it has no business there,
   and a flood of its queries never reaches the coordinator);
 * an operator ``CN`` may query only ``ens3/*/status/CN`` and ``ens3/*/control/CN`` (``ens3
   status``, ``ens3 set``, ``ens3 transfer``, the workbench's ``--connect`` with an operator's
@@ -38,9 +40,16 @@ SHARED: list[dict[str, Any]] = [
      "key_exprs": ["ens3/*/lease/*", "ens3/*/submit/*"]},
     {"id": "see-queries", "messages": ["declare_queryable"], "flows": ["egress"],
      "key_exprs": ["ens3/*/status/*", "ens3/*/control/*"]},
+    {"id": "see-manifests", "messages": ["declare_queryable"], "flows": ["egress"],
+     "key_exprs": ["ens3/*/manifest/*"]},
+    {"id": "ask-manifests", "messages": ["query"], "flows": ["ingress"],
+     "key_exprs": ["ens3/*/manifest/*"]},
+    {"id": "get-manifests", "messages": ["reply"], "flows": ["egress"],
+     "key_exprs": ["ens3/*/manifest/*"]},
 ]
 GRANTS = {
-    "worker": ["hear-announces", "get-announces", "see-service"],
+    "worker": ["hear-announces", "get-announces", "see-service", "see-manifests",
+               "ask-manifests", "get-manifests"],
     "operator": ["hear-announces", "get-announces", "see-queries"],
 }
 GRANTS["robot-worker"] = GRANTS["worker"]

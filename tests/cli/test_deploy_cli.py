@@ -70,10 +70,12 @@ def test_configs_are_tls_only_mutual_and_name_every_identity(tmp_path: Path, cli
         own = [rules[r] for r in grants[cn] if "ingress" in rules[r]["flows"]
                and rules[r]["messages"] != ["declare_subscriber"]]
         assert {k for r in own for k in r["key_exprs"]} == ({
-            f"ens3/*/lease/{cn}", f"ens3/*/submit/{cn}", f"ens3/workers/{cn}/*"}
+            f"ens3/*/lease/{cn}", f"ens3/*/submit/{cn}", f"ens3/workers/{cn}/*",
+            "ens3/*/manifest/*"}  # manifests: content-addressed, the same for every worker
             if cn.startswith(("worker.", "robot-worker.")) else {
             f"ens3/*/status/{cn}", f"ens3/*/control/{cn}"})
-    assert not any("lease" in k for r in grants["operator.op"]  # operators lease nothing
+    assert not any(("lease" in k or "manifest" in k)  # operators lease nothing
+                   for r in grants["operator.op"]
                    for k in rules[r]["key_exprs"] if "ingress" in rules[r]["flows"])
     assert not any("declare_queryable" in r["messages"] and "ingress" in r["flows"]
                    for r in acl["rules"])  # nobody remote may serve a run
