@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from functools import cached_property
 from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter
@@ -52,8 +53,12 @@ class Manifest(BaseModel):
         return json.dumps(self.model_dump(mode="json"), sort_keys=True,
                           separators=(",", ":"), allow_nan=False).encode()
 
-    def digest(self) -> str:
+    @cached_property
+    def _digest(self) -> str:  # frozen: worked out once per manifest, not once per job
         return hashlib.sha256(self.canonical()).hexdigest()
+
+    def digest(self) -> str:
+        return self._digest
 
 
 class ManifestJob(BaseModel):
@@ -97,3 +102,11 @@ def resolve(manifest: Manifest, job: ManifestJob) -> JobSpec:
                    task=manifest.task.model_dump(mode="json"), seed=job.seed,
                    steps=manifest.steps, start=job.start, trace=manifest.trace,
                    criterion=criterion)
+
+
+def inline_payload(manifest: Manifest, job: ManifestJob) -> dict[str, object]:
+    """The job as protocol 1 stores and sends it: the whole spec (``criterion`` only for a
+    champion job, as before). The producers build every job as a manifest and a ManifestJob,
+    so the shared parts have one source, whichever form goes on the wire."""
+    spec = resolve(manifest, job)
+    return spec.model_dump(mode="json", exclude=None if spec.criterion else {"criterion"})

@@ -25,11 +25,13 @@ from typing import Any
 
 from ens3.common.errors import Ens3Error
 from ens3.common.experiment import ChampionSelection, Experiment
+from ens3.common.manifest import Manifest, ManifestJob, inline_payload
+from ens3.common.network import Genome
 from ens3.common.sealing import check_unsealed, sealed_index, sealed_suites
 from ens3.common.seeding import champion_seed
 from ens3.common.suite import Criterion, ReachAndStay, Survive
 from ens3.common.task import TaskConfig
-from ens3.common.world import load_world, resolve_world_ref
+from ens3.common.world import World, load_world, resolve_world_ref
 from ens3.coordinator.dispatch.protocol import Dispatcher
 from ens3.coordinator.store.records import ChampionRecord, EvaluationInfo, NewJob, RunStore
 
@@ -95,21 +97,21 @@ def champion_jobs(store: RunStore, run_id: int, exp: Experiment, worlds: Sequenc
     sel = exp.champion
     assert sel is not None
     steps = sel.steps or exp.task.steps
-    robot = exp.robot.model_dump(mode="json")
-    task = TaskConfig(kind=exp.task.kind, steps=steps).model_dump(mode="json")
-    criterion = criterion_for(exp, sel).model_dump(mode="json")
-    jobs = []
+    manifest = Manifest(worlds=[World.model_validate(w) for w in worlds], robot=exp.robot,
+                        task=TaskConfig(kind=exp.task.kind, steps=steps), steps=steps,
+                        criterion=criterion_for(exp, sel))
+    digest, jobs = manifest.digest(), []
     for n in numbers:
         ind = store.individual(run_id, n)
         assert ind is not None, "a member is an individual"
-        for i, world in enumerate(worlds):
+        genome = Genome.model_validate(ind.genome)
+        for i in range(len(worlds)):
             for k in range(sel.episodes):
-                seed = champion_seed(exp.seed, i, k)
-                payload = {"genome": ind.genome, "world": world, "robot": robot, "task": task,
-                           "seed": seed, "steps": steps, "start": None, "trace": False,
-                           "criterion": criterion}
-                jobs.append(NewJob(run_id, None, n, CHAMPION_EPISODE + i * sel.episodes + k,
-                                   seed, "sim", "champion", payload))
+                seed, episode = champion_seed(exp.seed, i, k), CHAMPION_EPISODE + i * sel.episodes + k
+                job = ManifestJob(manifest=digest, genome=genome, seed=seed, episode=episode,
+                                  world=i)
+                jobs.append(NewJob(run_id, None, n, episode, seed, "sim", "champion",
+                                   inline_payload(manifest, job)))
     return jobs
 
 

@@ -24,6 +24,7 @@ import numpy as np
 from ens3.common.errors import Ens3Error
 from ens3.common.experiment import Experiment
 from ens3.common.live import LiveParams
+from ens3.common.manifest import Manifest, ManifestJob, inline_payload
 from ens3.common.network import Genome
 from ens3.common.seeding import breeding_rng, episode_seed, lamp_seed
 from ens3.common.task import TaskConfig
@@ -329,16 +330,17 @@ class Evolution:
         self, g: int, stage: int, individuals: Sequence[MemberInfo | NewIndividual], p: LiveParams
     ) -> list[NewJob]:
         worlds = episode_worlds(self.worlds[stage], self.exp.seed, g, p.task.episodes)
-        robot = self.exp.robot.model_dump(mode="json")
-        task = self.exp.stages[stage].task_for(p.task).model_dump(mode="json")
-        jobs = []
+        manifest = Manifest(worlds=[World.model_validate(w) for w in worlds],
+                            robot=self.exp.robot, task=self.exp.stages[stage].task_for(p.task),
+                            steps=p.task.steps)
+        digest, jobs = manifest.digest(), []
         for ind in sorted(individuals, key=lambda i: i.number):
-            for ep, world in enumerate(worlds):
+            genome = Genome.model_validate(ind.genome)
+            for ep in range(len(worlds)):  # episode k runs in the manifest's world k
                 seed = episode_seed(self.exp.seed, g, ind.number, ep)
-                payload = {"genome": ind.genome, "world": world, "robot": robot, "task": task,
-                           "seed": seed, "steps": p.task.steps, "start": None, "trace": False}
+                job = ManifestJob(manifest=digest, genome=genome, seed=seed, episode=ep, world=ep)
                 jobs.append(NewJob(self.run_id, g, ind.number, ep, seed, "sim", "selection",
-                                   payload))
+                                   inline_payload(manifest, job)))
         return jobs
 
     def _transfer_jobs(

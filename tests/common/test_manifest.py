@@ -8,7 +8,7 @@ import json
 import pytest
 
 from ens3.common.errors import Ens3Error
-from ens3.common.manifest import Manifest, ManifestJob, parse_manifest, resolve
+from ens3.common.manifest import Manifest, ManifestJob, inline_payload, parse_manifest, resolve
 from ens3.common.messages import JobSpec
 from ens3.common.network import Genome
 from ens3.common.robot import RobotConfig
@@ -42,6 +42,10 @@ def test_resolve_gives_the_inline_spec_of_today() -> None:
         "task": m.task.model_dump(mode="json"), "seed": 12345, "steps": 300, "start": None,
         "trace": False})
     assert resolve(m, job) == inline
+    # what the producers store today: the same keys as the hand-built payload before manifests
+    assert inline_payload(m, job) == inline.model_dump(mode="json", exclude={"criterion"})
+    assert list(inline_payload(m, job)) == ["genome", "world", "robot", "task", "seed", "steps",
+                                            "start", "trace"]
 
 
 def test_a_job_of_another_manifest_or_world_is_refused() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 import pytest
@@ -16,7 +17,14 @@ from ens3.coordinator.evolution import Evolution, generation_stats, next_stage, 
 from ens3.coordinator.store.memory import MemoryStore
 from ens3.coordinator.store.records import EvaluationInfo, EvaluationResult, MemberInfo
 
-WORLDS = [[{"name": "a"}], [{"name": "b"}]]  # per stage, its worlds
+
+def world(name: str) -> dict[str, Any]:
+    """The smallest valid world (a generation's manifest holds typed worlds)."""
+    return {"name": name, "arena": {"width": 1000, "height": 1000},
+            "starts": [{"pose": [500, 500, 0]}]}
+
+
+WORLDS = [[world("a")], [world("b")]]  # per stage, its worlds
 
 
 def experiment(**kw) -> Experiment:
@@ -313,7 +321,7 @@ def test_a_stage_of_several_worlds_gives_episode_k_the_world_k_mod_n() -> None:
     exp = experiment(task={"steps": 10, "episodes": 5}, generations=4,
                      stages=[{"worlds": ["a", "b"], "until_generation": 2}, {"world": "c"}])
     run_id = store.create_run("t", {}, exp.seed, "test", LiveParams.initial(exp).to_dict())
-    worlds = [[{"name": "a"}, {"name": "b"}], [{"name": "c"}]]
+    worlds = [[world("a"), world("b")], [world("c")]]
     Evolution(store, FakeDispatcher(store), run_id, exp, worlds,
               lambda: LiveParams.from_dict(store.run(run_id).params)).run()
     assert {g for g, _n, _e in store.worlds} == {0, 1, 2, 3}
