@@ -90,8 +90,11 @@ def one_run(model: str, seed: int, hidden: Path, work: Path, episodes: int,
                                  "--episodes", str(episodes)], capture_output=True, text=True,
                                 check=True)
         print(f"  {queued.stdout.strip()}", flush=True)
-        robot = start(["robot-worker", "--port", pty, "--connect", endpoint, "--between",
-                       "reposition", "--speedup", str(speedup)], work / f"{model}-s{seed}.robot")
+        robot = subprocess.Popen(  # its stdout (one line per job, late steps included) kept
+            [*ENS3, "robot-worker", "--port", pty, "--connect", endpoint, "--between",
+             "reposition", "--speedup", str(speedup)],
+            stdout=(work / f"{model}-s{seed}.robot").open("w"), stderr=subprocess.STDOUT,
+            text=True)
         procs.append(robot)
         coord.wait(1800)
     finally:

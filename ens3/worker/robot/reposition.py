@@ -4,6 +4,11 @@ A real Khepera cannot be teleported to a start pose. After an episode (often end
 this routine moves it off the obstacle and gives the next episode a fresh, random heading, which
 is what an experimenter would otherwise do by hand. The rear IR sensors cut the back-off short
 when something is close behind. It works on any Body, so the simulator can use it too.
+
+After the random turn the robot keeps turning (same way, at most one more full turn) until its
+front sensors read less than ``clear_ir``: backing off 40 mm from a wall and turning 30° leaves
+the wall in view, and an episode started there bumps within a few steps, which no start the
+simulator draws asks of a controller (issue 38's transfer test: every robot episode bumped).
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from ens3.worker.robot.khepera import KheperaBody
 from ens3.worker.robot.protocol import KheperaLink
 
 REAR = (6, 7)  # the two IR sensors at the back (docs/design.md §3 layout)
+FRONT = (0, 1, 2, 3, 4, 5)  # the six that look sideways and ahead
 
 
 class RepositionSettings(BaseModel):
@@ -32,6 +38,8 @@ class RepositionSettings(BaseModel):
     turn_speed: float = Field(0.5, gt=0, le=1)
     min_turn: float = Field(30.0, ge=0, le=180, description="degrees")
     max_turn: float = Field(180.0, ge=0, le=180, description="degrees")
+    clear_ir: float = Field(
+        200.0, gt=0, description="turn on until every front IR reads below this (0..1023)")
 
     @model_validator(mode="after")
     def _turn_range(self) -> RepositionSettings:
@@ -66,13 +74,27 @@ def _turn(body: Body, angle: float, settings: RepositionSettings) -> None:
         body.advance()
 
 
+def _turn_until_clear(body: Body, angle: float, settings: RepositionSettings) -> int:
+    """Keep turning the way ``angle`` turned until the front is clear; return the steps taken
+    (none if it already is; at most one full turn, then the episode starts anyway)."""
+    sign = 1.0 if angle >= 0 else -1.0
+    most = turn_steps(2 * math.pi, settings, body.config)
+    for taken in range(most):
+        if max(body.read_proximity()[list(FRONT)]) < settings.clear_ir:
+            return taken
+        body.set_wheel_speeds(-sign * settings.turn_speed, sign * settings.turn_speed)
+        body.advance()
+    return most
+
+
 def reposition(
     target: Body | KheperaLink,
     rng: np.random.Generator,
     settings: RepositionSettings | None = None,
     robot: RobotConfig | None = None,
 ) -> float:
-    """Back off, turn by a random angle in ±[min_turn, max_turn], stop; return the angle (rad).
+    """Back off, turn by a random angle in ±[min_turn, max_turn], turn on until the front is
+    clear, stop; return the random angle (rad).
 
     ``target`` is a Body, or a KheperaLink (then driven through a real-time KheperaBody with
     ``robot``, default RobotConfig()). The motors are stopped however this ends.
@@ -84,6 +106,7 @@ def reposition(
     try:
         _back_off(body, settings)
         _turn(body, angle, settings)
+        _turn_until_clear(body, angle, settings)
     finally:
         body.stop()
     return angle
