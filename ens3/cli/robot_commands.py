@@ -37,6 +37,9 @@ def robot_emulator(
              "(per-sensor gain/offset, wheel_scale, latency); default: the default model")] = None,
     start: Annotated[str | None, typer.Option(
         metavar="X,Y,THETA_DEG", help="start pose (default: drawn from the world)")] = None,
+    lockstep: Annotated[bool, typer.Option(
+        help="one control step (dt) per D command instead of the clock: a late client does not "
+             "let the robot run on (transfer tests on a loaded machine)")] = False,
 ) -> None:
     """Run a virtual Khepera; print its device path (or socket:// URL), serve until Ctrl-C."""
     import math
@@ -54,7 +57,8 @@ def robot_emulator(
     try:
         run_emulator(world, tcp=tcp, speedup=speedup, log_path=str(log) if log else None,
                      seed=seed, announce=lambda where: print(where, flush=True), host=host,
-                     robot_path=str(robot) if robot else None, start=where)  # fmt: skip
+                     robot_path=str(robot) if robot else None, start=where,
+                     lockstep=lockstep)  # fmt: skip
     except OSError as exc:
         raise Ens3Error(f"robot-emulator: {exc}") from None
 

@@ -75,7 +75,7 @@ def one_run(model: str, seed: int, hidden: Path, work: Path, episodes: int,
     procs: list[subprocess.Popen[str]] = []
     try:
         emu = start(["robot-emulator", "--robot", str(hidden), "--world", "simple",
-                     "--speedup", str(speedup), "--seed", str(seed)], work / f"{model}-s{seed}.emu")
+                     "--speedup", str(speedup), "--seed", str(seed), "--lockstep"], work / f"{model}-s{seed}.emu")
         procs.append(emu)
         pty = wait_line(emu, "/dev/", 120)
         coord = start(["coordinator", str(HERE / f"{model}.toml"), "--db", str(db), "--seed",
@@ -111,12 +111,14 @@ def main() -> None:
     parser.add_argument("hidden", type=Path, help="the emulator's robot file (hidden truth)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     parser.add_argument("--episodes", type=int, default=4, help="ens3 transfer --episodes")
-    parser.add_argument("--speedup", type=float, default=5.0)
+    parser.add_argument("--speedup", type=float, default=1000.0,
+                        help="the robot-worker's (the emulator is in --lockstep)")
+    parser.add_argument("--models", nargs="+", default=["default", "calibrated"])
     parser.add_argument("--work", type=Path, default=Path("runs/transfer"))
     parser.add_argument("--out", type=Path, default=HERE / "results.json")
     args = parser.parse_args()
     args.work.mkdir(parents=True, exist_ok=True)
-    results: dict[str, list[dict[str, object]]] = {"default": [], "calibrated": []}
+    results: dict[str, list[dict[str, object]]] = {m: [] for m in args.models}
     for seed in args.seeds:
         for model in results:
             t0 = time.monotonic()

@@ -55,8 +55,12 @@ class EmulatedKhepera:
     """
 
     def __init__(self, body: Body, log: TextIO | None = None, latency: float = 0.0,
-                 drop_every: int = 0) -> None:
+                 drop_every: int = 0, lockstep: bool = False) -> None:
         self.body = body
+        # lockstep: every D command is one control step (the world advances one dt after it),
+        # not the clock: a client late on a loaded machine then drives the robot it was evolved
+        # for, instead of one that moved several dt between its readings (docs/robot.md).
+        self.lockstep = lockstep
         self.latency = latency  # seconds before every reply (a slow robot, a slow cable)
         self.drop_every = drop_every  # lose the reply to every n-th command (0: never)
         self.commands = 0
@@ -86,6 +90,8 @@ class EmulatedKhepera:
             return encode_error()
         with self._lock:
             fields = getattr(self, f"_command_{letter}")(*args)
+        if self.lockstep and letter == "D":
+            self.step()
         if self.drop_every and self.commands % self.drop_every == 0:
             return b""
         return encode_reply(letter, fields)
@@ -256,13 +262,15 @@ def run_emulator(
     host: str = "127.0.0.1",
     robot_path: str | None = None,
     start: tuple[float, float, float] | None = None,
+    lockstep: bool = False,
 ) -> None:
     """Run a virtual Khepera in ``world_name`` until SIGINT/SIGTERM (the CLI's body).
 
     The simulated robot takes the firmware's whole speed range (±127 units of 8 mm/s), so the
     emulator's max_speed is 127 whatever a controller's RobotConfig says. ``robot_path``: a
     robot file whose fields and ``[emulator]`` table (the hidden truth) the robot plays;
-    ``start``: x mm, y mm, theta rad (default: drawn from the world).
+    ``start``: x mm, y mm, theta rad (default: drawn from the world). ``lockstep``: one
+    ``dt`` per D command and no clock (``speedup`` unused).
     """
     from ens3.common.world import load_world
 
@@ -270,11 +278,13 @@ def run_emulator(
     stop = threading.Event()
     with contextlib.ExitStack() as stack:
         log = stack.enter_context(open(log_path, "a", encoding="utf-8")) if log_path else None
-        emulator = EmulatedKhepera(body, log=log, latency=latency, drop_every=drop)
+        emulator = EmulatedKhepera(body, log=log, latency=latency, drop_every=drop,
+                                   lockstep=lockstep)
         stack.enter_context(_stop_on_signals(stop))
-        stepper = Stepper(emulator, stop, speedup)
-        stepper.start()
-        stack.callback(stepper.join, 5.0)
+        if not lockstep:
+            stepper = Stepper(emulator, stop, speedup)
+            stepper.start()
+            stack.callback(stepper.join, 5.0)
         stack.callback(stop.set)
         if tcp is None:
             serve_pty(emulator, stop, announce)
