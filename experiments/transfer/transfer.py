@@ -6,10 +6,11 @@ champions on an emulated robot with hidden parameters through ``ens3 transfer``.
 
 HIDDEN.toml is the emulator's robot file (RobotConfig fields plus an ``[emulator]`` table); keep
 it out of the repository. For each model (default.toml, calibrated.toml) and seed, with real
-processes: ``ens3 robot-emulator --robot HIDDEN --world simple --speedup S`` on a pty, ``ens3
+processes: ``ens3 robot-emulator --robot HIDDEN --world simple --lockstep`` on a pty (one dt per
+D command: a robot-worker late on a loaded machine does not let the robot run on), ``ens3
 coordinator --linger``, one ``ens3 worker``; when the last generation is in (its champion is
 queued for one robot episode by ``[robot_tests]``), ``ens3 transfer DB:best --episodes E`` queues
-E more; then ``ens3 robot-worker --between reposition --speedup S`` runs them and the run ends.
+E more; then ``ens3 robot-worker --between reposition --speedup 1000`` runs them and the run ends.
 ``ens3 transfer-report DB --json`` gives the rows; the table printed at the end is docs/robot.md's.
 """
 
@@ -50,10 +51,10 @@ def wait_line(proc: subprocess.Popen[str], want: str, timeout: float) -> str:
         if select.select([proc.stdout], [], [], 0.5)[0]:
             line = proc.stdout.readline()
             if not line:
-                raise RuntimeError(f"{proc.args} ended before printing {want!r}")
+                raise RuntimeError(f"{proc.args!r} ended before printing {want!r}")
             if want in line:
                 return line.strip()
-    raise RuntimeError(f"{proc.args}: no {want!r} in {timeout} s")
+    raise RuntimeError(f"{proc.args!r}: no {want!r} in {timeout} s")
 
 
 def stop(proc: subprocess.Popen[str]) -> None:
