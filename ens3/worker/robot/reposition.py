@@ -87,6 +87,20 @@ def _turn_until_clear(body: Body, angle: float, settings: RepositionSettings) ->
     return most
 
 
+def _move_clear(body: Body, settings: RepositionSettings) -> int:
+    """Drive forward (the front is clear) until nothing is in view behind either, for at most
+    ``back_time``: a back-off that ended against something leaves a rear IR at the bump level,
+    and the next episode would bump in its first step. Return the steps taken."""
+    steps = round(settings.back_time / body.config.dt)
+    for taken in range(steps):
+        readings = body.read_proximity()
+        if max(readings) < settings.clear_ir or max(readings[list(FRONT)]) >= settings.clear_ir:
+            return taken
+        body.set_wheel_speeds(settings.back_speed, settings.back_speed)
+        body.advance()
+    return steps
+
+
 def reposition(
     target: Body | KheperaLink,
     rng: np.random.Generator,
@@ -94,7 +108,7 @@ def reposition(
     robot: RobotConfig | None = None,
 ) -> float:
     """Back off, turn by a random angle in ±[min_turn, max_turn], turn on until the front is
-    clear, stop; return the random angle (rad).
+    clear, move forward until the rear is too, stop; return the random angle (rad).
 
     ``target`` is a Body, or a KheperaLink (then driven through a real-time KheperaBody with
     ``robot``, default RobotConfig()). The motors are stopped however this ends.
@@ -107,6 +121,7 @@ def reposition(
         _back_off(body, settings)
         _turn(body, angle, settings)
         _turn_until_clear(body, angle, settings)
+        _move_clear(body, settings)
     finally:
         body.stop()
     return angle

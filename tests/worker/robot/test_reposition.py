@@ -49,11 +49,12 @@ def test_angles_are_random_within_bounds_and_reproducible() -> None:
 
 
 def test_an_obstacle_behind_cuts_the_back_off_short() -> None:
-    """When a rear IR reads at least rear_stop, the robot stops reversing at once."""
+    """When a rear IR reads at least rear_stop, the robot does not reverse at all (it only
+    drives forward, away from it)."""
     body = FakeBody(proximity=[0, 0, 0, 0, 0, 0, 900, 0])
     settings = RepositionSettings(back_time=1.0, min_turn=0, max_turn=0)
     reposition(body, np.random.default_rng(0), settings)
-    assert body.wheels == [] and body.stops == 1
+    assert all(left > 0 and right > 0 for left, right in body.wheels) and body.stops == 1
 
 
 def test_stops_even_when_driving_fails() -> None:
@@ -78,3 +79,12 @@ def test_settings_are_checked() -> None:
     """min_turn above max_turn is refused."""
     with pytest.raises(ValidationError, match="min_turn"):
         RepositionSettings(min_turn=90, max_turn=10)
+
+
+def test_something_close_behind_is_driven_away_from() -> None:
+    """A rear IR still high after the turns (the back-off ended against a wall): the robot
+    drives forward, for at most back_time, since its front is clear."""
+    body = FakeBody(proximity=[0, 0, 0, 0, 0, 0, 900, 0])
+    settings = RepositionSettings(back_time=0.5, min_turn=0, max_turn=0)
+    reposition(body, np.random.default_rng(0), settings)
+    assert body.wheels == [(0.5, 0.5)] * 5 and body.stops == 1
