@@ -6,10 +6,11 @@ champions on an emulated robot with hidden parameters through ``ens3 transfer``.
 
 HIDDEN.toml is the emulator's robot file (RobotConfig fields plus an ``[emulator]`` table); keep
 it out of the repository. For each model (default.toml, calibrated.toml) and seed, with real
-processes: ``ens3 robot-emulator --robot HIDDEN --world simple --speedup S`` on a pty, ``ens3
+processes: ``ens3 robot-emulator --robot HIDDEN --world simple --lockstep`` on a pty (one dt per
+D command: a robot-worker late on a loaded machine does not let the robot run on), ``ens3
 coordinator --linger``, one ``ens3 worker``; when the last generation is in (its champion is
 queued for one robot episode by ``[robot_tests]``), ``ens3 transfer DB:best --episodes E`` queues
-E more; then ``ens3 robot-worker --between reposition --speedup S`` runs them and the run ends.
+E more; then ``ens3 robot-worker --between reposition --speedup 1000`` runs them and the run ends.
 ``ens3 transfer-report DB --json`` gives the rows; the table printed at the end is docs/robot.md's.
 """
 
@@ -50,10 +51,10 @@ def wait_line(proc: subprocess.Popen[str], want: str, timeout: float) -> str:
         if select.select([proc.stdout], [], [], 0.5)[0]:
             line = proc.stdout.readline()
             if not line:
-                raise RuntimeError(f"{proc.args} ended before printing {want!r}")
+                raise RuntimeError(f"{proc.args!r} ended before printing {want!r}")
             if want in line:
                 return line.strip()
-    raise RuntimeError(f"{proc.args}: no {want!r} in {timeout} s")
+    raise RuntimeError(f"{proc.args!r}: no {want!r} in {timeout} s")
 
 
 def stop(proc: subprocess.Popen[str]) -> None:
@@ -75,7 +76,7 @@ def one_run(model: str, seed: int, hidden: Path, work: Path, episodes: int,
     procs: list[subprocess.Popen[str]] = []
     try:
         emu = start(["robot-emulator", "--robot", str(hidden), "--world", "simple",
-                     "--speedup", str(speedup), "--seed", str(seed)], work / f"{model}-s{seed}.emu")
+                     "--speedup", str(speedup), "--seed", str(seed), "--lockstep"], work / f"{model}-s{seed}.emu")
         procs.append(emu)
         pty = wait_line(emu, "/dev/", 120)
         coord = start(["coordinator", str(HERE / f"{model}.toml"), "--db", str(db), "--seed",
@@ -90,8 +91,11 @@ def one_run(model: str, seed: int, hidden: Path, work: Path, episodes: int,
                                  "--episodes", str(episodes)], capture_output=True, text=True,
                                 check=True)
         print(f"  {queued.stdout.strip()}", flush=True)
-        robot = start(["robot-worker", "--port", pty, "--connect", endpoint, "--between",
-                       "reposition", "--speedup", str(speedup)], work / f"{model}-s{seed}.robot")
+        robot = subprocess.Popen(  # its stdout (one line per job, late steps included) kept
+            [*ENS3, "robot-worker", "--port", pty, "--connect", endpoint, "--between",
+             "reposition", "--speedup", str(speedup)],
+            stdout=(work / f"{model}-s{seed}.robot").open("w"), stderr=subprocess.STDOUT,
+            text=True)
         procs.append(robot)
         coord.wait(1800)
     finally:
@@ -108,12 +112,14 @@ def main() -> None:
     parser.add_argument("hidden", type=Path, help="the emulator's robot file (hidden truth)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     parser.add_argument("--episodes", type=int, default=4, help="ens3 transfer --episodes")
-    parser.add_argument("--speedup", type=float, default=5.0)
+    parser.add_argument("--speedup", type=float, default=1000.0,
+                        help="the robot-worker's (the emulator is in --lockstep)")
+    parser.add_argument("--models", nargs="+", default=["default", "calibrated"])
     parser.add_argument("--work", type=Path, default=Path("runs/transfer"))
     parser.add_argument("--out", type=Path, default=HERE / "results.json")
     args = parser.parse_args()
     args.work.mkdir(parents=True, exist_ok=True)
-    results: dict[str, list[dict[str, object]]] = {"default": [], "calibrated": []}
+    results: dict[str, list[dict[str, object]]] = {m: [] for m in args.models}
     for seed in args.seeds:
         for model in results:
             t0 = time.monotonic()
