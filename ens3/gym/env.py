@@ -163,7 +163,22 @@ def _with_length(spec: EnvSpec | None, steps: int) -> EnvSpec | None:
     return None if spec is None else dataclasses.replace(spec, max_episode_steps=steps)
 
 
-class KheperaEnv(gym.Env[np.ndarray, np.ndarray]):
+class _EpisodeSpec:
+    """The spec property both environments share: Gymnasium's spec, its length the task's."""
+
+    task: TaskConfig
+
+    @property
+    def spec(self) -> EnvSpec | None:
+        """Gymnasium's spec, with ``max_episode_steps`` = the episode length T."""
+        return self.__dict__.get("_spec")
+
+    @spec.setter
+    def spec(self, value: EnvSpec | None) -> None:
+        self._spec = _with_length(value, self.task.steps)
+
+
+class KheperaEnv(_EpisodeSpec, gym.Env[np.ndarray, np.ndarray]):
     """One simulated Khepera in an ens3 world (module docstring: spaces, reward, seeds).
 
     ``reset(options={"start": (x_mm, y_mm, theta_deg)})`` starts there (as ``ens3 evaluate
@@ -200,15 +215,6 @@ class KheperaEnv(gym.Env[np.ndarray, np.ndarray]):
         self._canvas: Any = None  # ens3.gym.render.Canvas, made on the first render
         self._path: list[tuple[float, float]] = []
         self._window: Any = None  # the "human" mode's matplotlib figure
-
-    @property
-    def spec(self) -> EnvSpec | None:
-        """Gymnasium's spec, with ``max_episode_steps`` = the episode length T."""
-        return self.__dict__.get("_spec")
-
-    @spec.setter
-    def spec(self, value: EnvSpec | None) -> None:
-        self._spec = _with_length(value, self.task.steps)
 
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
@@ -307,7 +313,7 @@ def _start(options: dict[str, Any] | None) -> StartDegrees | None:
     return x, y, theta
 
 
-class KheperaVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
+class KheperaVectorEnv(_EpisodeSpec, VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     """``num_envs`` simulated Kheperas stepped in one lockstep batch. ``world`` is one world
     for all, or one per sub-env.
 
@@ -350,15 +356,6 @@ class KheperaVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self._seeds = _Seeds(num_envs)
         self._autoreset = np.zeros(num_envs, dtype=bool)
         self._started = False
-
-    @property
-    def spec(self) -> EnvSpec | None:
-        """Gymnasium's spec, with ``max_episode_steps`` = the episode length T."""
-        return self.__dict__.get("_spec")
-
-    @spec.setter
-    def spec(self, value: EnvSpec | None) -> None:
-        self._spec = _with_length(value, self.task.steps)
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
